@@ -1,0 +1,1 @@
+"""The DYNAP-SE2 chip model: limits, bias generator, calibration, mismatch, build."""

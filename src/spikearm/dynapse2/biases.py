@@ -1,0 +1,81 @@
+"""Bias generator: (coarse, fine) pairs by chip parameter name → currents in amperes."""
+
+from dataclasses import dataclass
+
+from . import limits
+
+# Maximum current of each coarse range, by transistor type (A). DESIGN.md §2.
+I_MAX_A = {
+    "N": (71.8e-12, 573e-12, 4.57e-9, 36.4e-9, 290e-9, 2.28e-6),
+    "P": (66.9e-12, 536e-12, 4.30e-9, 34.4e-9, 277e-9, 2.24e-6),
+}
+I_FLOOR_A = 0.5e-12
+"""Smallest current a bias generator set to fine ≥ 1 delivers; fine = 0 switches it off."""
+
+# name → (what it sets, circuit scale factor). The type is the name's suffix (_N / _P).
+PARAMETERS = {
+    "SOIF_GAIN_N": ("membrane DPI gain current", 1.0),
+    "SOIF_LEAK_N": ("membrane leak (tau) current", 0.61),
+    "SOIF_REFR_N": ("refractory period current", 1.0),
+    "SOIF_DC_P": ("constant injected current", 0.38),
+    "SOIF_SPKTHR_P": ("spike threshold current", 0.38),
+    "SOAD_PWTAU_N": ("adaptation pulse width current", 1.0),
+    "SOAD_GAIN_P": ("adaptation DPI gain current", 0.68),
+    "SOAD_TAU_P": ("adaptation DPI tau current", 0.2),
+    "SOAD_W_N": ("adaptation weight current", 1.0),
+    "DEAM_ETAU_P": ("AMPA tau current", 0.2),
+    "DEAM_EGAIN_P": ("AMPA gain current", 0.68),
+    "DENM_ETAU_P": ("NMDA tau current", 0.2),
+    "DENM_EGAIN_P": ("NMDA gain current", 0.68),
+    "DENM_NMREV_N": ("NMDA gating threshold current", 1.0),
+    "DEGA_ITAU_P": ("GABA tau current", 0.2),
+    "DEGA_IGAIN_P": ("GABA gain current", 0.68),
+    "DESC_ITAU_P": ("SHUNT tau current", 0.2),
+    "DESC_IGAIN_P": ("SHUNT gain current", 0.68),
+    "SYAM_W0_P": ("base weight 0 current", 0.22),
+    "SYAM_W1_P": ("base weight 1 current", 0.22),
+    "SYAM_W2_P": ("base weight 2 current", 0.22),
+    "SYAM_W3_P": ("base weight 3 current", 0.22),
+    "SYPD_EXT_N": ("synaptic pulse extension current", 0.92),
+    "SYPD_DLY0_P": ("precise delay current", 1.0),
+    "SYPD_DLY1_P": ("mismatched delay current", 1.0),
+    "SYPD_DLY2_P": ("delay current for entries with both delay flags", 1.0),
+}
+
+
+@dataclass(frozen=True)
+class BiasPair:
+    """One bias generator setting: coarse range 0–5 and fine value 0–255."""
+
+    coarse: int
+    fine: int
+
+    def __post_init__(self):
+        for label, value, lo, hi in (
+            ("coarse", self.coarse, limits.COARSE_MIN, limits.COARSE_MAX),
+            ("fine", self.fine, limits.FINE_MIN, limits.FINE_MAX),
+        ):
+            if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+                raise ValueError(
+                    f"bias {label} value {value!r} is out of range: it must be an integer in "
+                    f"{lo}..{hi}; use a pair such as (3, 80)"
+                )
+
+
+def check_name(name: str) -> None:
+    """Raise a clear error if `name` is not a known DYNAP-SE2 core parameter."""
+    if name not in PARAMETERS:
+        close = [p for p in PARAMETERS if p.split("_")[0] == name.split("_")[0]] or sorted(PARAMETERS)
+        raise ValueError(
+            f"unknown DYNAP-SE2 parameter {name!r}; known names include: {', '.join(close)}"
+        )
+
+
+def current_A(name: str, pair: BiasPair) -> float:
+    """The current (A) that parameter `name` set to `pair` delivers, circuit scale included."""
+    check_name(name)
+    if pair.fine == 0:
+        return 0.0
+    kind = name[-1]
+    raw = I_MAX_A[kind][pair.coarse] * pair.fine / limits.FINE_MAX
+    return PARAMETERS[name][1] * max(raw, I_FLOOR_A)

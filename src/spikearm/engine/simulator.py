@@ -1,0 +1,125 @@
+"""Simulator: holds a built chip instance's state and advances it in time with the compiled kernel."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynapse2 import limits
+from ..dynapse2.build import ChipArrays
+from . import kernel
+from .inputs import InputSpikes
+
+DEFAULT_DT_S = 25e-6
+"""Default time step: halving it changes the experiments' spike counts by < 5 % (tested)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SpikeRecord:
+    """Spikes of one run: `times_s[k]` of neuron `ids[k]`, sorted by time; optional state traces."""
+
+    times_s: np.ndarray
+    ids: np.ndarray
+    start_s: float
+    stop_s: float
+    trace_ids: np.ndarray | None = None
+    trace_t_s: np.ndarray | None = None
+    imem_A: np.ndarray | None = None  # (steps, len(trace_ids))
+    synapse_A: np.ndarray | None = None  # (steps, 4, len(trace_ids))
+
+    def counts(self, n_neurons: int) -> np.ndarray:
+        """Spike count per neuron id (length n_neurons)."""
+        return np.bincount(self.ids, minlength=n_neurons)
+
+    def of(self, ids) -> "SpikeRecord":
+        """Only the spikes of neurons in `ids`."""
+        keep = np.isin(self.ids, np.asarray(ids))
+        return SpikeRecord(self.times_s[keep], self.ids[keep], self.start_s, self.stop_s)
+
+    def window(self, start_s: float, stop_s: float) -> "SpikeRecord":
+        keep = (self.times_s >= start_s) & (self.times_s < stop_s)
+        return SpikeRecord(self.times_s[keep], self.ids[keep], start_s, stop_s)
+
+
+class Simulator:
+    """Steps one chip instance; state persists across `run` calls until `reset`."""
+
+    def __init__(self, chip: ChipArrays, dt_s: float = DEFAULT_DT_S):
+        if not (isinstance(dt_s, (int, float)) and np.isfinite(dt_s) and 0 < dt_s <= 1e-3):
+            raise ValueError(f"time step {dt_s!r} s is out of range: use 0 < dt_s ≤ 1e-3 (default {DEFAULT_DT_S})")
+        self.chip, self.dt_s = chip, float(dt_s)
+        n = chip.n_neurons
+        f32 = np.float32
+        with np.errstate(divide="ignore", over="ignore"):
+            self._syn_decay = np.exp(-self.dt_s / chip.synapse_tau_s.astype(float)).astype(f32)
+            self._ahp_decay = np.exp(-self.dt_s / chip.ahp_tau_s.astype(float)).astype(f32)
+        self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
+        self._syn_delay = np.rint(chip.syn_delay_s.astype(float) / self.dt_s).astype(np.int64)
+        ring = int(self._syn_delay.max(initial=0)) + 1
+        self._state = dict(
+            imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32),
+            refr_left=np.zeros(n, np.int64), pending=np.zeros((ring, 4, n), f32),
+            spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
+        )
+        self._capacity = max(4096, 8 * n)
+        self.reset()
+
+    @property
+    def time_s(self) -> float:
+        return self._step * self.dt_s
+
+    def reset(self) -> None:
+        """Back to rest at t = 0: membranes at I_0, synapses empty."""
+        for a in self._state.values():
+            a[...] = 0
+        self._state["imem"][...] = limits.I0_A
+        self._step = 0
+
+    def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
+        """Advance `duration_s`; `inputs` are absolute times ≥ the current time."""
+        if not (np.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"duration {duration_s!r} s must be finite and ≥ 0")
+        chip, st = self.chip, self._state
+        inputs = inputs or InputSpikes.empty()
+        start = self.time_s
+        if inputs.times_s.size:
+            if inputs.times_s[0] < start - 1e-12:
+                raise ValueError(f"input spike at {inputs.times_s[0]:.6f} s is before the simulator's "
+                                 f"current time {start:.6f} s; shift the inputs or reset()")
+            bad = (inputs.channels < 0) | (inputs.channels >= chip.n_inputs)
+            if bad.any():
+                raise ValueError(f"input channel {inputs.channels[bad][0]} does not exist: "
+                                 f"this network has {chip.n_inputs} input channels (0..{chip.n_inputs - 1})")
+        n_steps = int(round(duration_s / self.dt_s))
+        ev_step = np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64)
+        ev_src = inputs.channels.astype(np.int64)
+        ev_pos = np.zeros(1, np.int64)
+        rec_ids = np.asarray([] if trace_ids is None else trace_ids, dtype=np.int64)
+        rec_imem = np.zeros((n_steps if rec_ids.size else 0, rec_ids.size), np.float32)
+        rec_syn = np.zeros((n_steps if rec_ids.size else 0, 4, rec_ids.size), np.float32)
+        steps_out, ids_out = [], []
+        done = 0
+        while done < n_steps:
+            out_step = np.empty(self._capacity, np.int64)
+            out_id = np.empty(self._capacity, np.int64)
+            n_out = np.zeros(1, np.int64)
+            k = kernel.run_steps(
+                self._step, n_steps - done, self.dt_s, limits.I0_A,
+                st["imem"], st["syn"], st["ahp"], st["refr_left"], st["pending"], st["spiked"], st["n_spiked"],
+                chip.leak_A, chip.gain_A, chip.threshold_A, chip.dc_A, chip.tau_mem_s, self._refr_steps,
+                chip.nmda_threshold_A, self._syn_decay, self._ahp_decay, chip.ahp_jump_A,
+                chip.syn_ptr, chip.syn_post, chip.syn_dendrite, chip.syn_jump_A, self._syn_delay,
+                ev_step, ev_src, ev_pos, out_step, out_id, n_out,
+                rec_ids, rec_imem[done:], rec_syn[done:],
+            )
+            steps_out.append(out_step[: n_out[0]].copy())
+            ids_out.append(out_id[: n_out[0]].copy())
+            done += k
+            self._step += k
+            if k < n_steps - done + k and n_out[0] + chip.n_neurons > self._capacity:
+                self._capacity *= 2
+        steps = np.concatenate(steps_out) if steps_out else np.zeros(0, np.int64)
+        ids = np.concatenate(ids_out) if ids_out else np.zeros(0, np.int64)
+        trace_t = (start + self.dt_s * (1 + np.arange(n_steps))) if rec_ids.size else None
+        return SpikeRecord((steps + 1) * self.dt_s, ids, start, self.time_s,
+                           rec_ids if rec_ids.size else None, trace_t,
+                           rec_imem if rec_ids.size else None, rec_syn if rec_ids.size else None)

@@ -1,0 +1,1 @@
+"""The paper's experiments (hardware stimulus protocol) and the calibration against recordings."""

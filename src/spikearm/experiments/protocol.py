@@ -1,0 +1,69 @@
+"""The hardware stimulus protocol (DESIGN.md §1): bursts, 500 ms read-out, 100 ms gap per case."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynapse2.build import ChipArrays, build
+from ..dynapse2.calibration import CALIBRATION
+from ..engine import InputSpikes, Simulator, SpikeRecord
+from ..engine.inputs import burst
+from ..engine.simulator import DEFAULT_DT_S
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Timing of one sweep case: each active input sends `burst_spikes` spikes `burst_interval_s` apart."""
+
+    burst_spikes: int = 10
+    burst_interval_s: float = 1e-3
+    read_s: float = 0.5
+    gap_s: float = 0.1
+
+    @property
+    def case_s(self) -> float:
+        return self.read_s + self.gap_s
+
+
+HARDWARE = Protocol()
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What every experiment takes: mismatch seed and CV, time step, calibration table."""
+
+    seed: int = 0
+    mismatch_cv: float = 0.2
+    dt_s: float = DEFAULT_DT_S
+    calibration: object = CALIBRATION
+    protocol: Protocol = HARDWARE
+
+    def simulator(self, network) -> Simulator:
+        return Simulator(build(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
+
+
+def case_inputs(chip: ChipArrays, active: dict, start_s: float, protocol: Protocol) -> InputSpikes:
+    """Bursts at `start_s` on `{virtual population: index}` (None = inactive)."""
+    spikes = InputSpikes.empty()
+    for population, index in active.items():
+        if index is not None:
+            channel = int(chip.channels(population)[index])
+            spikes = spikes + burst(channel, start_s, protocol.burst_spikes, protocol.burst_interval_s)
+    return spikes
+
+
+def run_case(sim: Simulator, active: dict, protocol: Protocol) -> tuple:
+    """One case from the simulator's current time: bursts, read-out and gap → (record, inputs)."""
+    inputs = case_inputs(sim.chip, active, sim.time_s, protocol)
+    return sim.run(protocol.case_s, inputs), inputs
+
+
+def population_counts(record: SpikeRecord, chip: ChipArrays, population: str) -> list:
+    """Spikes per neuron of `population` in `record`."""
+    return [int(c) for c in record.counts(chip.n_neurons)[chip.ids(population)]]
+
+
+def last_spike_ms(record: SpikeRecord, ids, onset_s: float):
+    """Time from `onset_s` to the last spike of `ids` (ms), or None without spikes."""
+    sel = record.of(ids)
+    return None if sel.times_s.size == 0 else float((sel.times_s[-1] - onset_s) * 1e3)

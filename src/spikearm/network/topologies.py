@@ -1,0 +1,146 @@
+"""Builders of the paper's networks (authors' DYNAP-SE2 topology, DESIGN.md §1). Each returns a spec."""
+
+import math
+
+import numpy as np
+
+from . import parameters
+from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
+
+REPEAT = 16
+"""CAM entries per synapse used by the authors on hardware."""
+
+BOUNDARIES = ("wrap", "clamp")
+WTA_CORE, FINE_CORE, COMPARATOR_CORE = 0, 1, 2
+"""The authors' core layout."""
+
+
+def check_positions(n, what="positions"):
+    if not isinstance(n, int) or isinstance(n, bool) or n < 2:
+        raise ValueError(f"{what} = {n!r}: need an integer ≥ 2 (one one-hot neuron per position)")
+
+
+def check_offset(positions, offset, boundary):
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary {boundary!r} is unknown; use one of {', '.join(BOUNDARIES)}")
+    if not isinstance(offset, int) or isinstance(offset, bool):
+        raise ValueError(f"offset {offset!r} must be an integer number of positions")
+    limit = positions - 1 if boundary == "wrap" else positions - 2
+    if abs(offset) > limit:
+        fix = ("a wrapping ring repeats itself after N positions" if boundary == "wrap"
+               else "with clamping a larger shift sends every input to the end position")
+        raise ValueError(
+            f"offset {offset} does not fit {positions} positions with boundary={boundary}: "
+            f"|offset| must be ≤ {limit} ({fix}); use a smaller offset or more positions"
+        )
+
+
+def shift_targets(positions, offset, boundary):
+    """The inner-ring index each outer-ring index drives: (i + offset) mod N, or clamped."""
+    i = np.arange(positions) + offset
+    return i % positions if boundary == "wrap" else np.clip(i, 0, positions - 1)
+
+
+def shifted_wta(positions, offset=1, boundary="wrap", *, core=WTA_CORE,
+                core_parameters=parameters.WTA_CORE, repeat=REPEAT, reference="reference"):
+    """Shifted winner-take-all: `reference[i]` → `outR[i]` → `inR[shift(i)]`, inR all-to-all SHUNT."""
+    check_positions(positions)
+    check_offset(positions, offset, boundary)
+    pops, conns = _wta_parts(positions, offset, boundary, core, repeat, reference)
+    return Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters})
+
+
+def _wta_parts(positions, offset, boundary, core, repeat, reference):
+    pops = [Population("outR", positions, core), Population("inR", positions, core)]
+    targets = shift_targets(positions, offset, boundary)
+    conns = [
+        Connection(reference, "outR", "AMPA", one_to_one(positions), repeat=repeat),
+        Connection("outR", "inR", "AMPA", np.stack([np.arange(positions), targets], 1), repeat=repeat),
+        Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat),
+    ]
+    return pops, conns
+
+
+def _and_unit(names, a, b, a_to_inh, b_to_inh, pairs_a, pairs_b, n, core, repeat):
+    """AND units out[i] = a ∧ b: two relays (NMDA) and a local inhibitor (GABA + SHUNT kick).
+
+    `names` = (relay of a, relay of b, local inhibitor, output), each a population of `n`.
+    """
+    relay_a, relay_b, inh, out = names
+    pops = [Population(name, n, core) for name in names]
+    same = one_to_one(n)
+    conns = [
+        Connection(a, relay_a, "NMDA", pairs_a, repeat=repeat),
+        Connection(a, inh, a_to_inh, pairs_a, repeat=repeat),
+        Connection(b, relay_b, "NMDA", pairs_b, repeat=repeat),
+        Connection(b, inh, b_to_inh, pairs_b, repeat=repeat),
+        Connection(relay_a, out, "NMDA", same, repeat=repeat),
+        Connection(relay_b, out, "NMDA", same, repeat=repeat),
+        Connection(inh, out, "GABA", same, repeat=repeat, precise_delay=True),
+        Connection(inh, out, "SHUNT", same, weight_mask=0b0001, repeat=repeat),
+    ]
+    return pops, conns
+
+
+def _coarse_parts(positions, core, repeat, robot, reference):
+    same = one_to_one(positions)
+    return _and_unit(("cmprobp", "cmprefp", "linh", "cmpout"), robot, reference, "NMDA", "AMPA",
+                     same, same, positions, core, repeat)
+
+
+def comparator(positions, *, core=COMPARATOR_CORE, core_parameters=parameters.COMPARATOR_CORE,
+               repeat=REPEAT):
+    """Coarse comparator: `cmpout[i]` fires when `robot[i]` and `reference[i]` are both active."""
+    check_positions(positions)
+    pops, conns = _coarse_parts(positions, core, repeat, "robot", "reference")
+    inputs = [Population("robot", positions, virtual=True), Population("reference", positions, virtual=True)]
+    return Network(inputs + pops, conns, {core: core_parameters})
+
+
+def default_fine_threshold(fine):
+    """The paper's static fine threshold f* = ceil(F/2) − 1."""
+    return math.ceil(fine / 2) - 1
+
+
+def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
+                 cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=REPEAT,
+                 core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
+                                  parameters.COMPARATOR_CORE)):
+    """The full network of one joint: shifted WTA + coarse, fine and output comparators.
+
+    Inputs: `reference[C]`, `robot_coarse[C]`, `robot_fine[F]`. Outputs: `inR[C]` (the
+    interpolated reference) and `signal` (reference reached: send the next one).
+    """
+    check_positions(coarse, "coarse positions")
+    check_positions(fine, "fine positions")
+    check_offset(coarse, offset, boundary)
+    if fine_threshold is None:
+        fine_threshold = default_fine_threshold(fine)
+    if not isinstance(fine_threshold, int) or not 0 <= fine_threshold < fine:
+        raise ValueError(
+            f"fine threshold {fine_threshold!r} is out of range: it must be an integer in "
+            f"0..{fine - 1} (one of the {fine} fine positions); the default is ceil(F/2)-1 = "
+            f"{default_fine_threshold(fine)}"
+        )
+    wta_core, fine_core, cmp_core = cores
+    inputs = [Population("reference", coarse, virtual=True),
+              Population("robot_coarse", coarse, virtual=True),
+              Population("robot_fine", fine, virtual=True)]
+    wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference")
+    cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference")
+    fine_pop = Population("fine", 1, fine_core)
+    fine_conn = Connection("robot_fine", "fine", "AMPA", [[fine_threshold, 0]], repeat=repeat)
+    gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
+    gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
+                  Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
+    one = [[0, 0]]
+    out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
+                                    "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
+    params = dict(zip(cores, core_parameters))
+    return Network(inputs + wta_pops + cmp_pops + [fine_pop] + gate_pops + out_pops,
+                   wta_conns + cmp_conns + [fine_conn] + gate_conns + out_conns, params)
+
+
+def joints(networks):
+    """Several joints' networks on one board, each on its own cores: names become `jK.name`."""
+    return compose({f"j{k}": net for k, net in enumerate(networks)})

@@ -1,0 +1,100 @@
+"""The chip model against its own equations: bias currents, time constants, refractoriness, mismatch."""
+
+import numpy as np
+import pytest
+
+from spikearm.dynapse2 import biases, limits
+from spikearm.dynapse2.build import build
+from spikearm.dynapse2.calibration import CALIBRATION
+from spikearm.engine import InputSpikes, Simulator
+from spikearm.engine.inputs import burst
+from spikearm.network import parameters, topologies
+from spikearm.network.spec import Connection, Network, Population
+
+
+def test_bias_generator_follows_the_lookup_table():
+    assert biases.current_A("SOIF_GAIN_N", biases.BiasPair(3, 255)) == pytest.approx(36.4e-9)
+    assert biases.current_A("SOIF_LEAK_N", biases.BiasPair(0, 50)) == pytest.approx(0.61 * 71.8e-12 * 50 / 255)
+    assert biases.current_A("DEAM_ETAU_P", biases.BiasPair(2, 40)) == pytest.approx(0.2 * 4.30e-9 * 40 / 255)
+    assert biases.current_A("SYAM_W0_P", biases.BiasPair(0, 0)) == 0.0
+    assert biases.current_A("SOIF_DC_P", biases.BiasPair(0, 1)) == pytest.approx(0.38 * biases.I_FLOOR_A)
+
+
+def single_neuron(dendrite="AMPA", params=parameters.WTA_CORE, repeat=1, mask=0b0001):
+    net = Network([Population("in", 1, virtual=True), Population("n", 1)],
+                  [Connection("in", "n", dendrite, [[0, 0]], weight_mask=mask, repeat=repeat)], {0: params})
+    return build(net, seed=0, mismatch_cv=0.0)
+
+
+def test_synaptic_current_decays_with_the_dpi_time_constant():
+    chip = single_neuron()
+    i_tau = parameters.WTA_CORE.current_A("DEAM_ETAU_P")
+    tau = CALIBRATION.synapse_tau * limits.U_T_V / limits.KAPPA_P * limits.C_AMPA_F / i_tau
+    sim = Simulator(chip, dt_s=1e-5)
+    rec = sim.run(0.02, InputSpikes([0.0], [0]), trace_ids=[0])
+    ampa = rec.synapse_A[:, 0, 0].astype(float)
+    k0 = int(np.argmax(ampa))
+    k1 = k0 + int(round(tau / 1e-5))
+    assert ampa[k1] / ampa[k0] == pytest.approx(np.exp(-1), rel=0.01)
+
+
+def test_refractory_period_bounds_the_firing_rate():
+    chip = single_neuron(repeat=16, mask=0b1111)
+    sim = Simulator(chip, dt_s=1e-5)
+    rec = sim.run(0.05, burst(0, 0.0, 40, 2e-4))
+    isi = np.diff(rec.times_s)
+    assert rec.times_s.size > 10
+    assert isi.min() >= chip.refractory_s[0] - 1e-9
+    assert isi.min() <= chip.refractory_s[0] * 1.2
+
+
+def test_more_input_gives_more_spikes():
+    counts = []
+    for mask in (0b0001, 0b0011, 0b1111):
+        sim = Simulator(single_neuron(repeat=16, mask=mask))
+        counts.append(sim.run(0.1, burst(0, 0.0)).times_s.size)
+    assert counts[0] < counts[1] < counts[2]
+
+
+def test_inhibition_suppresses_firing():
+    base = [Population("in", 2, virtual=True), Population("n", 1)]
+    exc = Connection("in", "n", "AMPA", [[0, 0]], repeat=16)
+    spikes = {}
+    # each inhibitory dendrite on a core where the authors set it strong
+    for dendrite, core in (("GABA", parameters.FINE_COMPARATOR_CORE), ("SHUNT", parameters.WTA_CORE)):
+        for inhibit in (False, True):
+            conns = [exc] + ([Connection("in", "n", dendrite, [[1, 0]], repeat=16)] if inhibit else [])
+            net = Network(base, conns, {0: core})
+            sim = Simulator(build(net, 0, 0.0))
+            inputs = burst(0, 0.0) + (burst(1, 0.0) if inhibit else InputSpikes.empty())
+            spikes[dendrite, inhibit] = sim.run(0.1, inputs).times_s.size
+        assert spikes[dendrite, True] < spikes[dendrite, False] / 2, spikes
+
+
+def test_mismatch_draws_have_the_requested_spread_and_are_frozen_by_seed():
+    net = topologies.joints([topologies.shifted_wta(64, 1) for _ in range(4)])
+    a, b, c = build(net, 1, 0.2), build(net, 1, 0.2), build(net, 2, 0.2)
+    assert np.array_equal(a.leak_A, b.leak_A) and np.array_equal(a.syn_jump_A, b.syn_jump_A)
+    assert not np.array_equal(a.leak_A, c.leak_A)
+    cv = np.std(a.leak_A) / np.mean(a.leak_A)
+    assert cv == pytest.approx(0.2, abs=0.03)
+    flat = build(net, 1, 0.0)
+    assert np.ptp(flat.leak_A) == 0
+
+
+def test_bad_simulation_input_is_refused():
+    chip = single_neuron()
+    with pytest.raises(ValueError, match="time step"):
+        Simulator(chip, dt_s=0.0)
+    with pytest.raises(ValueError, match="must be finite and ≥ 0"):
+        InputSpikes([-1e-3], [0])
+    with pytest.raises(ValueError, match="must be finite and ≥ 0"):
+        InputSpikes([np.nan], [0])
+    sim = Simulator(chip)
+    with pytest.raises(ValueError, match="input channel 3 does not exist"):
+        sim.run(0.01, InputSpikes([0.0], [3]))
+    sim.run(0.01)
+    with pytest.raises(ValueError, match="before the simulator's current time"):
+        sim.run(0.01, InputSpikes([0.0], [0]))
+    with pytest.raises(ValueError, match="mismatch CV 1.0"):
+        build(topologies.shifted_wta(4), 0, 1.0)

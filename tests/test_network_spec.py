@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from spikearm.network import parameters, topologies
+from spikearm.network.spec import Connection, Network, ParameterSet, Population, compose
+
+
+def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
+    net = topologies.interpolator(4, 4, 1)
+    assert net.n_neurons == 31
+    cores = {p.name: p.core for p in net.neurons}
+    assert cores["outR"] == cores["inR"] == 0
+    assert cores["fine"] == 1
+    assert {cores[n] for n in ("cmprobp", "cmprefp", "linh", "cmpout", "signal")} == {2}
+    assert all(c.repeat == 16 for c in net.connections)
+
+
+@pytest.mark.parametrize("n,x", [(4, 1), (8, 3), (16, 3), (5, -2)])
+def test_wrapping_shift_targets(n, x):
+    net = topologies.shifted_wta(n, x)
+    (conn,) = [c for c in net.connections if (c.source, c.target) == ("outR", "inR")]
+    assert [tuple(p) for p in conn.pairs] == [(i, (i + x) % n) for i in range(n)]
+    (inh,) = [c for c in net.connections if c.dendrite == "SHUNT"]
+    assert len(inh.pairs) == n * (n - 1) and not any(a == b for a, b in inh.pairs)
+
+
+def test_clamped_shift_stops_at_the_ends():
+    assert list(topologies.shift_targets(5, 2, "clamp")) == [2, 3, 4, 4, 4]
+    assert list(topologies.shift_targets(5, -2, "clamp")) == [0, 0, 0, 1, 2]
+
+
+def test_comparator_unit_wiring_follows_the_authors():
+    net = topologies.comparator(4)
+    dend = {(c.source, c.target, c.dendrite) for c in net.connections}
+    assert ("robot", "linh", "NMDA") in dend and ("reference", "linh", "AMPA") in dend
+    (gaba,) = [c for c in net.connections if c.dendrite == "GABA"]
+    (shunt,) = [c for c in net.connections if c.dendrite == "SHUNT"]
+    assert gaba.precise_delay and gaba.weight_mask == 0b1111
+    assert shunt.weight_mask == 0b0001
+
+
+def test_compose_puts_joints_on_their_own_cores():
+    net = topologies.joints([topologies.interpolator(), topologies.interpolator(8, 4, 2)])
+    assert net.n_neurons == 31 + (8 * 2 + 8 * 4 + 1 + 6)
+    assert net.population("j1.inR").core == 3 and net.population("j1.fine").core == 4
+    assert set(net.core_parameters) == {0, 1, 2, 3, 4, 5}
+
+
+@pytest.mark.parametrize("call,words", [
+    (lambda: topologies.shifted_wta(1, 0), ["positions = 1", "≥ 2"]),
+    (lambda: topologies.shifted_wta(4, 4), ["offset 4", "≤ 3"]),
+    (lambda: topologies.shifted_wta(4, 3, "clamp"), ["offset 3", "≤ 2", "clamp"]),
+    (lambda: topologies.shifted_wta(4, 1, "reflect"), ["boundary 'reflect'", "wrap, clamp"]),
+    (lambda: topologies.interpolator(4, 4, 1, fine_threshold=4), ["fine threshold 4", "0..3"]),
+    (lambda: ParameterSet({"SOIF_GAIN_N": (6, 80)}), ["SOIF_GAIN_N", "coarse value 6", "0..5"]),
+    (lambda: ParameterSet({"SOIF_GAIN_N": (3, 256)}), ["fine value 256", "0..255"]),
+    (lambda: ParameterSet({"SOIF_GAIN": (3, 80)}), ["unknown DYNAP-SE2 parameter 'SOIF_GAIN'", "SOIF_GAIN_N"]),
+    (lambda: Connection("a", "b", "GLUT", [[0, 0]]), ["unknown dendrite 'GLUT'", "AMPA"]),
+    (lambda: Connection("a", "b", "AMPA", [[0, 0]], weight_mask=16), ["weight mask 16", "0..15"]),
+    (lambda: Connection("a", "b", "AMPA", [[0, 0]], repeat=65), ["repeat 65", "1..64"]),
+])
+def test_bad_descriptions_get_one_clear_message(call, words):
+    with pytest.raises(ValueError) as err:
+        call()
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_network_checks_references_and_indices():
+    pops = [Population("in", 2, virtual=True), Population("a", 2)]
+    with pytest.raises(ValueError, match="no parameter set"):
+        Network(pops, [], {})
+    with pytest.raises(ValueError, match="outside the populations' sizes"):
+        Network(pops, [Connection("in", "a", "AMPA", [[0, 2]])], {0: parameters.WTA_CORE})
+    with pytest.raises(ValueError, match="'b' is not a population"):
+        Network(pops, [Connection("in", "b", "AMPA", [[0, 0]])], {0: parameters.WTA_CORE})
+    with pytest.raises(ValueError, match="virtual"):
+        Network(pops, [Connection("a", "in", "AMPA", [[0, 0]])], {0: parameters.WTA_CORE})
+
+
+def test_specs_are_frozen():
+    net = topologies.shifted_wta(4, 1)
+    with pytest.raises(Exception):
+        net.connections[0].pairs[0, 0] = 3
+    with pytest.raises(Exception):
+        net.core_parameters[5] = parameters.WTA_CORE
+    assert np.array_equal(net.connections[0].pairs[:, 0], np.arange(4))
