@@ -128,7 +128,7 @@ def demo(out, seed, mismatch):
 
 @cli.command()
 @click.option("--fit", is_flag=True, help="Refit the factors (several minutes) and print the new table.")
-@click.option("--generations", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--generations", type=click.IntRange(min=1), default=12, show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the comparison (JSON) here.")
 def calibrate(fit, generations, json_path):
     """Compare the chip model with the real-chip recordings (and optionally refit the table)."""
@@ -139,8 +139,8 @@ def calibrate(fit, generations, json_path):
 
     table = CALIBRATION
     if fit:
-        table, final = cal.fit(CALIBRATION, generations)
-        click.echo(f"fitted (cost {final:.4f}):\n{table}")
+        table, final, stages = cal.fit(CALIBRATION, generations)
+        click.echo(f"fitted (cost {final:.4f}; per stage {', '.join(f'{c:.4f}' for c in stages)}):\n{table}")
     settings = RunSettings(mismatch_cv=0.0, calibration=table)
     report = [recordings.compare(name, settings) for name in recordings.NAMES]
     for c in report:

@@ -101,10 +101,9 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
         values = {core: ps.current_A(name) for core, ps in network.core_parameters.items()}
         return np.array([values[c] for c in core_of], dtype=float)
 
-    core_eff = np.array([calibration.core_efficacy.get(int(c), 1.0) for c in core_of])
     core_ref = np.array([calibration.core_refractory.get(int(c), 1.0) for c in core_of])
 
-    leak = per_neuron("SOIF_LEAK_N") * draw(n)
+    leak = calibration.leak * per_neuron("SOIF_LEAK_N") * draw(n)
     gain = per_neuron("SOIF_GAIN_N") * draw(n)
     threshold = per_neuron("SOIF_SPKTHR_P") * draw(n)
     dc = per_neuron("SOIF_DC_P") * draw(n)
@@ -120,7 +119,9 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
         tau_name, gain_name = prefixes[dendrite]
         i_tau = per_neuron(tau_name) * draw(n)
         i_gain = per_neuron(gain_name) * draw(n)
-        syn_tau[d] = calibration.synapse_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
+        core_tau = np.array([calibration.core_synapse_tau.get((int(c), dendrite), 1.0) for c in core_of])
+        syn_tau[d] = calibration.synapse_tau * core_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
+        core_eff = np.array([calibration.core_efficacy.get((int(c), dendrite), 1.0) for c in core_of])
         syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, pulse, syn_tau[d])
 
     ahp_tau = _tau_s(limits.C_AHP_F, limits.KAPPA_P, per_neuron("SOAD_TAU_P") * draw(n))

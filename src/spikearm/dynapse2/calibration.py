@@ -5,7 +5,6 @@ Fitted to the two shared DYNAP-SE2 recordings by `spikearm calibrate` (see docs/
 """
 
 from dataclasses import dataclass, field, replace
-from types import MappingProxyType
 
 
 @dataclass(frozen=True)
@@ -18,16 +17,21 @@ class Calibration:
     """Multiplies every DPI synapse time constant."""
     refractory: float = 1.0
     """Multiplies the refractory period V_th·C_ref/I_ref."""
+    leak: float = 1.0
+    """Multiplies the membrane leak current I_leak (sets τ_mem and the rheobase)."""
     delay_capacitance_F: float = 1e-12
     """Capacitance of the synaptic delay circuit: delay = V_th·C/I_dly."""
     core_efficacy: dict = field(default_factory=dict)
-    """Per global core of the recorded chip: multiplies all synaptic jumps there (default 1)."""
+    """Per (global core, dendrite) of the recorded chip — one bias generator each: multiplies
+    that dendrite's jumps on that core (default 1)."""
+    core_synapse_tau: dict = field(default_factory=dict)
+    """Per (global core, dendrite) of the recorded chip: multiplies that dendrite's τ there."""
     core_refractory: dict = field(default_factory=dict)
     """Per global core of the recorded chip: multiplies the refractory period (default 1)."""
 
-    def __post_init__(self):
-        for name in ("efficacy", "core_efficacy", "core_refractory"):
-            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+    def __post_init__(self):  # own copies, so a table never changes behind its users' backs
+        for name in ("efficacy", "core_efficacy", "core_synapse_tau", "core_refractory"):
+            object.__setattr__(self, name, dict(getattr(self, name)))
 
     def with_values(self, **changes) -> "Calibration":
         return replace(self, **changes)
@@ -36,8 +40,9 @@ class Calibration:
 NOMINAL = Calibration()
 
 CALIBRATION = Calibration(
-    efficacy={"AMPA": 1.6e-4, "NMDA": 6.8e-5, "GABA": 3e-3, "SHUNT": 100.0},
-    synapse_tau=0.34, refractory=2.18, delay_capacitance_F=8e-12,
-    core_efficacy={2: 1.07}, core_refractory={2: 1.22},
+    efficacy={"AMPA": 4.05e-4, "NMDA": 6.64e-5, "GABA": 1.0e-2, "SHUNT": 10.0},
+    synapse_tau=0.361, refractory=2.16, leak=0.758, delay_capacitance_F=8e-12,
+    core_efficacy={(2, "AMPA"): 0.205}, core_synapse_tau={(2, "AMPA"): 1.0, (2, "NMDA"): 1.0},
+    core_refractory={2: 1.245},
 )
 """The table in force by default (fitted values; see docs/model.md)."""

@@ -1,8 +1,12 @@
-"""The compiled step loop. All arrays are prepared once by Simulator; nothing is allocated per step.
+"""The compiled network step. All arrays are prepared once by Simulator; nothing is allocated per step.
 
 Per step dt (docs/model.md): synaptic DPI currents decay exactly, delayed jumps arrive, the
 membrane DPI current advances in the log domain (forward Euler on u = ln I_mem), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
+
+`net` = (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
+syn_ptr, syn_post, syn_dend, syn_jump, syn_delay); `state` = (imem, syn, ahp, refr_left,
+pending, spiked, n_spiked). `spiked[:n_spiked[0]]` holds the neurons that fired in the last step.
 """
 
 import numpy as np
@@ -12,70 +16,79 @@ AMPA, NMDA, GABA, SHUNT = 0, 1, 2, 3
 MAX_LOG_STEP = 30.0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def deliver(pre, t, net, state):
+    """Queue the jumps of presynaptic id `pre` firing at step t (after each entry's delay)."""
+    syn_ptr, syn_post, syn_dend, syn_jump, syn_delay = net[10], net[11], net[12], net[13], net[14]
+    pending = state[4]
+    ring = pending.shape[0]
+    for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
+        pending[(t + syn_delay[e]) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
+
+
 @njit(cache=True, nogil=True)
-def run_steps(t0, n_steps, dt_s, i0_A,
-              imem, syn, ahp, refr_left, pending, spiked, n_spiked,
-              leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
-              syn_ptr, syn_post, syn_dend, syn_jump, syn_delay,
-              ev_step, ev_src, ev_pos,
-              out_step, out_id, n_out,
-              rec_ids, rec_imem, rec_syn):
-    """Advance `n_steps` from absolute step `t0`; return the number of steps done.
+def network_step(t, dt_s, i0_A, net, state):
+    """Advance every neuron by one step t; afterwards `spiked` holds this step's spikes."""
+    leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump = net[:10]
+    imem, syn, ahp, refr_left, pending, spiked, n_spiked = state
+    for s in range(n_spiked[0]):
+        deliver(spiked[s], t, net, state)
+    n_spiked[0] = 0
+    slot = t % pending.shape[0]
+    for i in range(imem.shape[0]):
+        for d in range(4):
+            syn[d, i] = syn[d, i] * syn_decay[d, i] + pending[slot, d, i]
+            pending[slot, d, i] = 0.0
+        ahp[i] *= ahp_decay[i]
+        if refr_left[i] > 0:
+            refr_left[i] -= 1
+            imem[i] = i0_A
+            continue
+        x = imem[i]
+        i_nmda = syn[NMDA, i] if x > nmda_thr[i] else 0.0
+        i_in = dc[i] + syn[AMPA, i] + i_nmda - syn[GABA, i] - ahp[i]
+        if i_in < 0.0:
+            i_in = 0.0
+        shunt = 1.0 + syn[SHUNT, i] / leak[i]
+        du = (-shunt * x + gain[i] / leak[i] * (i_in - leak[i])) / (tau_mem[i] * (x + gain[i])) * dt_s
+        if du > MAX_LOG_STEP:
+            du = MAX_LOG_STEP
+        x = x * np.exp(du)
+        if x < i0_A:
+            x = i0_A
+        if x >= thr[i]:
+            spiked[n_spiked[0]] = i
+            n_spiked[0] += 1
+            ahp[i] += ahp_jump[i]
+            refr_left[i] = refr_steps[i]
+            x = i0_A
+        imem[i] = x
+
+
+@njit(cache=True, nogil=True)
+def run_steps(t0, n_steps, dt_s, i0_A, net, state, ev_step, ev_src, ev_pos,
+              out_step, out_id, n_out, rec_ids, rec_imem, rec_syn):
+    """Advance `n_steps` from absolute step `t0` with input events; return the steps done.
 
     Stops early (returning fewer steps) when the spike buffer could overflow in the next step.
-    `spiked[:n_spiked[0]]` carries the neurons that fired in the previous step.
     """
-    n = imem.shape[0]
-    ring = pending.shape[0]
+    n = state[0].shape[0]
     cap = out_step.shape[0]
     n_ev = ev_step.shape[0]
+    spiked, n_spiked = state[5], state[6]
+    syn, imem = state[1], state[0]
     for k in range(n_steps):
         if n_out[0] + n > cap:
             return k
         t = t0 + k
-        slot = t % ring
-        # propagate last step's spikes and this step's input events
-        for s in range(n_spiked[0]):
-            pre = spiked[s]
-            for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
-                pending[(t + syn_delay[e]) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
         while ev_pos[0] < n_ev and ev_step[ev_pos[0]] <= t:
-            pre = n + ev_src[ev_pos[0]]
-            for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
-                pending[(t + syn_delay[e]) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
+            deliver(n + ev_src[ev_pos[0]], t, net, state)
             ev_pos[0] += 1
-        n_spiked[0] = 0
-        for i in range(n):
-            for d in range(4):
-                syn[d, i] = syn[d, i] * syn_decay[d, i] + pending[slot, d, i]
-                pending[slot, d, i] = 0.0
-            ahp[i] *= ahp_decay[i]
-            if refr_left[i] > 0:
-                refr_left[i] -= 1
-                imem[i] = i0_A
-                continue
-            x = imem[i]
-            i_nmda = syn[NMDA, i] if x > nmda_thr[i] else 0.0
-            i_in = dc[i] + syn[AMPA, i] + i_nmda - syn[GABA, i] - ahp[i]
-            if i_in < 0.0:
-                i_in = 0.0
-            shunt = 1.0 + syn[SHUNT, i] / leak[i]
-            du = (-shunt * x + gain[i] / leak[i] * (i_in - leak[i])) / (tau_mem[i] * (x + gain[i])) * dt_s
-            if du > MAX_LOG_STEP:
-                du = MAX_LOG_STEP
-            x = x * np.exp(du)
-            if x < i0_A:
-                x = i0_A
-            if x >= thr[i]:
-                out_step[n_out[0]] = t
-                out_id[n_out[0]] = i
-                n_out[0] += 1
-                spiked[n_spiked[0]] = i
-                n_spiked[0] += 1
-                ahp[i] += ahp_jump[i]
-                refr_left[i] = refr_steps[i]
-                x = i0_A
-            imem[i] = x
+        network_step(t, dt_s, i0_A, net, state)
+        for s in range(n_spiked[0]):
+            out_step[n_out[0]] = t
+            out_id[n_out[0]] = spiked[s]
+            n_out[0] += 1
         for r in range(rec_ids.shape[0]):
             rec_imem[k, r] = imem[rec_ids[r]]
             for d in range(4):

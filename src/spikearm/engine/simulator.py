@@ -55,11 +55,12 @@ class Simulator:
         self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
         self._syn_delay = np.rint(chip.syn_delay_s.astype(float) / self.dt_s).astype(np.int64)
         ring = int(self._syn_delay.max(initial=0)) + 1
-        self._state = dict(
-            imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32),
-            refr_left=np.zeros(n, np.int64), pending=np.zeros((ring, 4, n), f32),
-            spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
-        )
+        self.state = (np.zeros(n, f32), np.zeros((4, n), f32), np.zeros(n, f32), np.zeros(n, np.int64),
+                      np.zeros((ring, 4, n), f32), np.zeros(n, np.int64), np.zeros(1, np.int64))
+        """(imem, syn, ahp, refr_left, pending, spiked, n_spiked): see engine/kernel.py."""
+        self.net = (chip.leak_A, chip.gain_A, chip.threshold_A, chip.dc_A, chip.tau_mem_s, self._refr_steps,
+                    chip.nmda_threshold_A, self._syn_decay, self._ahp_decay, chip.ahp_jump_A,
+                    chip.syn_ptr, chip.syn_post, chip.syn_dendrite, chip.syn_jump_A, self._syn_delay)
         self._capacity = max(4096, 8 * n)
         self.reset()
 
@@ -69,16 +70,16 @@ class Simulator:
 
     def reset(self) -> None:
         """Back to rest at t = 0: membranes at I_0, synapses empty."""
-        for a in self._state.values():
+        for a in self.state:
             a[...] = 0
-        self._state["imem"][...] = limits.I0_A
+        self.state[0][...] = limits.I0_A
         self._step = 0
 
     def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
         """Advance `duration_s`; `inputs` are absolute times ≥ the current time."""
         if not (np.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"duration {duration_s!r} s must be finite and ≥ 0")
-        chip, st = self.chip, self._state
+        chip = self.chip
         inputs = inputs or InputSpikes.empty()
         start = self.time_s
         if inputs.times_s.size:
@@ -103,13 +104,8 @@ class Simulator:
             out_id = np.empty(self._capacity, np.int64)
             n_out = np.zeros(1, np.int64)
             k = kernel.run_steps(
-                self._step, n_steps - done, self.dt_s, limits.I0_A,
-                st["imem"], st["syn"], st["ahp"], st["refr_left"], st["pending"], st["spiked"], st["n_spiked"],
-                chip.leak_A, chip.gain_A, chip.threshold_A, chip.dc_A, chip.tau_mem_s, self._refr_steps,
-                chip.nmda_threshold_A, self._syn_decay, self._ahp_decay, chip.ahp_jump_A,
-                chip.syn_ptr, chip.syn_post, chip.syn_dendrite, chip.syn_jump_A, self._syn_delay,
-                ev_step, ev_src, ev_pos, out_step, out_id, n_out,
-                rec_ids, rec_imem[done:], rec_syn[done:],
+                self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state,
+                ev_step, ev_src, ev_pos, out_step, out_id, n_out, rec_ids, rec_imem[done:], rec_syn[done:],
             )
             steps_out.append(out_step[: n_out[0]].copy())
             ids_out.append(out_id[: n_out[0]].copy())

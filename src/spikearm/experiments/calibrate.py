@@ -13,25 +13,27 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from tqdm import tqdm
 
-from ..dynapse2.calibration import CALIBRATION, NOMINAL, Calibration
+from ..dynapse2.calibration import CALIBRATION, Calibration
 from . import recordings
 from .protocol import RunSettings
 
 GATES = ("inR", "cmpout")
 """Populations whose per-case, per-neuron counts are fitted, not only their medians."""
 
-# the factors that are fitted, each a path into Calibration
-FACTORS = (
-    ("efficacy", "AMPA"), ("efficacy", "NMDA"), ("efficacy", "GABA"), ("efficacy", "SHUNT"),
-    ("synapse_tau", None), ("refractory", None), ("delay_capacitance_F", None),
-    ("core_efficacy", 2), ("core_refractory", 2),
+STAGES = (
+    ("wta_ring4_offset1", None, 1.0,
+     (("efficacy", "AMPA"), ("synapse_tau", None), ("refractory", None), ("leak", None))),
+    ("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0,
+     (("efficacy", "NMDA"), ("core_efficacy", (2, "AMPA")), ("core_synapse_tau", (2, "AMPA")),
+      ("core_synapse_tau", (2, "NMDA")), ("core_refractory", 2))),
+    ("comparator_4pos", None, 3.0,
+     (("efficacy", "GABA"), ("efficacy", "SHUNT"), ("delay_capacitance_F", None))),
 )
-
-
-SPANS = {("efficacy", "AMPA"): 1.5, ("efficacy", "NMDA"): 1.5, ("efficacy", "GABA"): 2.0,
-         ("efficacy", "SHUNT"): 2.0, ("synapse_tau", None): 1.0, ("refractory", None): 0.7,
-         ("delay_capacitance_F", None): 1.5, ("core_efficacy", 2): 0.7, ("core_refractory", 2): 0.5}
-"""Search half-width of each factor, in natural-log units around the starting table."""
+"""Fit order: (recording, populations scored (None = all), search half-width in natural-log
+units around the starting table, factors fitted). Each stage fits only the factors its data
+constrain, holding the ones fitted before: core 0's synapse, refractory and membrane factors
+from the WTA; then core 2's relays and inhibitors; then the AND's inhibition, whose working
+window is narrow and is searched widely."""
 
 
 def get(cal: Calibration, factor) -> float:
@@ -51,50 +53,55 @@ def _log_ratio(sim, rec):
     return np.log((sim + 1.0) / (rec + 1.0))
 
 
-def cost(cal: Calibration, dt_s=None) -> float:
-    """The fit objective for one calibration table."""
-    settings = RunSettings(mismatch_cv=0.0, calibration=cal, **({} if dt_s is None else {"dt_s": dt_s}))
+def cost(cal: Calibration, names=recordings.NAMES, populations=None) -> float:
+    """The fit objective for one calibration table over recordings `names` (all populations by default)."""
+    settings = RunSettings(mismatch_cv=0.0, calibration=cal)
     total = 0.0
-    for name in recordings.NAMES:
+    for name in names:
         recorded, simulated = recordings.load(name), recordings.simulate(name, settings)
+        scored = lambda pop: populations is None or pop in populations  # noqa: E731
         sim_summary = recordings.summary(simulated)
         for pop, rec in recordings.summary(recorded).items():
-            sim = sim_summary.get(pop, {"count": 0.0, "duration_ms": 0.0})
-            total += _log_ratio(sim["count"], rec["count"]) ** 2
-            total += _log_ratio(sim["duration_ms"], rec["duration_ms"]) ** 2
+            if scored(pop):
+                sim = sim_summary.get(pop, {"count": 0.0, "duration_ms": 0.0})
+                total += _log_ratio(sim["count"], rec["count"]) ** 2
+                total += _log_ratio(sim["duration_ms"], rec["duration_ms"]) ** 2
         for rec_case, sim_case in zip(recorded, simulated):
             for key in set(rec_case.neurons) | set(sim_case.neurons):
-                if key[0] in GATES:
+                if key[0] in GATES and scored(key[0]):
                     count = lambda case: case.neurons.get(key, (0, 0))[0]  # noqa: E731
                     total += _log_ratio(count(sim_case), count(rec_case)) ** 2
     return total
 
 
-def table(log_factors) -> Calibration:
-    """The calibration table whose FACTORS are exp(log_factors); other cores stay at 1."""
-    cal = NOMINAL
-    for f, v in zip(FACTORS, np.exp(log_factors)):
+def _with(cal, factors, log_values):
+    for f, v in zip(factors, np.exp(log_values)):
         cal = put(cal, f, v)
     return cal
 
 
-def _objective(log_factors):
-    return cost(table(log_factors))
+def _stage_objective(log_values, cal, name, populations, factors):
+    return cost(_with(cal, factors, log_values), (name,), populations)
 
 
-def fit(start: Calibration = CALIBRATION, generations=8, population=4, width=1.0, seed=0,
-        workers=2, progress=True) -> tuple:
-    """Differential evolution over log-factors within ±`width`·(per-factor span) of `start`.
+def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0, workers=2,
+        progress=True) -> tuple:
+    """Fit the STAGES in order by differential evolution over log-factors around `start`.
 
-    Spike counts are integers, so the objective is piecewise constant: a population-based
-    search is used instead of a local simplex. Returns (fitted Calibration, final cost).
+    Spike counts are integers, so each objective is piecewise constant: a population-based
+    search is used instead of a local simplex. A stage keeps its starting values unless the
+    search beats them. Returns (fitted Calibration, total cost, per-stage costs).
     """
-    x0 = np.log([get(start, f) for f in FACTORS])
-    spans = np.array([SPANS[f] for f in FACTORS]) * width
-    bar = tqdm(total=generations, desc="calibrate (generations)", disable=not progress, leave=False)
-    res = differential_evolution(
-        _objective, list(zip(x0 - spans, x0 + spans)), x0=x0, maxiter=generations, popsize=population,
-        seed=seed, workers=workers, updating="deferred", polish=False, tol=0, callback=lambda *a, **k: bar.update(1),
-    )
-    bar.close()
-    return table(res.x), float(res.fun)
+    cal, stage_costs = start, []
+    for name, populations, span, factors in tqdm(STAGES, desc="calibrate", disable=not progress, leave=False):
+        x0 = np.log([get(cal, f) for f in factors])
+        args = (cal, name, populations, factors)
+        res = differential_evolution(
+            _stage_objective, list(zip(x0 - span, x0 + span)), args=args, x0=x0, maxiter=generations,
+            popsize=population, seed=seed, workers=workers, updating="deferred", polish=False, tol=0, atol=0,
+        )
+        before = _stage_objective(x0, *args)
+        if res.fun < before:
+            cal = _with(cal, factors, res.x)
+        stage_costs.append(min(res.fun, before))
+    return cal, cost(cal), stage_costs

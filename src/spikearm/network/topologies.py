@@ -50,14 +50,17 @@ def shifted_wta(positions, offset=1, boundary="wrap", *, core=WTA_CORE,
     return Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters})
 
 
-def _wta_parts(positions, offset, boundary, core, repeat, reference):
-    pops = [Population("outR", positions, core), Population("inR", positions, core)]
-    targets = shift_targets(positions, offset, boundary)
-    conns = [
-        Connection(reference, "outR", "AMPA", one_to_one(positions), repeat=repeat),
-        Connection("outR", "inR", "AMPA", np.stack([np.arange(positions), targets], 1), repeat=repeat),
-        Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat),
-    ]
+def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None):
+    """Outer ring(s) → one inner WTA ring. `rings` = {(input, outer ring): shift}; by default one ring."""
+    rings = rings or {(reference, "outR"): offset}
+    pops, conns = [], []
+    for (source, outer), shift in rings.items():
+        pops.append(Population(outer, positions, core))
+        targets = shift_targets(positions, shift, boundary)
+        conns += [Connection(source, outer, "AMPA", one_to_one(positions), repeat=repeat),
+                  Connection(outer, "inR", "AMPA", np.stack([np.arange(positions), targets], 1), repeat=repeat)]
+    pops.append(Population("inR", positions, core))
+    conns.append(Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat))
     return pops, conns
 
 
@@ -102,14 +105,23 @@ def default_fine_threshold(fine):
     return math.ceil(fine / 2) - 1
 
 
+DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "reference_stop"}
+"""Bidirectional interpolator: the input population the trajectory source drives per segment."""
+
+
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
-                 cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=REPEAT,
+                 bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=REPEAT,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
                                   parameters.COMPARATOR_CORE)):
     """The full network of one joint: shifted WTA + coarse, fine and output comparators.
 
     Inputs: `reference[C]`, `robot_coarse[C]`, `robot_fine[F]`. Outputs: `inR[C]` (the
     interpolated reference) and `signal` (reference reached: send the next one).
+
+    `bidirectional=True` (for closed-loop joints with end stops) adds the inputs
+    `reference_down` (outer ring `outR_down`, shift −offset) and `reference_stop` (`outR_stop`,
+    no shift: turning and last points), all three driving the one inner ring and the comparator;
+    the fine comparator then also fires on F−1−f*, the threshold as met when moving down.
     """
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
@@ -123,13 +135,19 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
             f"{default_fine_threshold(fine)}"
         )
     wta_core, fine_core, cmp_core = cores
-    inputs = [Population("reference", coarse, virtual=True),
-              Population("robot_coarse", coarse, virtual=True),
-              Population("robot_fine", fine, virtual=True)]
-    wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference")
+    refs = list(DIRECTION_INPUTS.values()) if bidirectional else ["reference"]
+    inputs = [Population(r, coarse, virtual=True) for r in refs]
+    inputs += [Population("robot_coarse", coarse, virtual=True), Population("robot_fine", fine, virtual=True)]
+    rings = ({("reference", "outR"): offset, ("reference_down", "outR_down"): -offset,
+              ("reference_stop", "outR_stop"): 0} if bidirectional else None)
+    wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
     cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference")
+    # the other reference inputs reach the comparator exactly as `reference` does
+    cmp_conns += [Connection(r, c.target, c.dendrite, c.pairs, c.weight_mask, c.repeat)
+                  for r in refs[1:] for c in cmp_conns if c.source == "reference"]
     fine_pop = Population("fine", 1, fine_core)
-    fine_conn = Connection("robot_fine", "fine", "AMPA", [[fine_threshold, 0]], repeat=repeat)
+    thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
+    fine_conn = Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)
     gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
     gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
                   Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
