@@ -42,8 +42,10 @@ def test_comparator_unit_wiring_follows_the_authors():
 def test_compose_puts_joints_on_their_own_cores():
     net = topologies.joints([topologies.interpolator(), topologies.interpolator(8, 4, 2)])
     assert net.n_neurons == 31 + (8 * 2 + 8 * 4 + 1 + 6)
-    assert net.population("j1.inR").core == 3 and net.population("j1.fine").core == 4
-    assert set(net.core_parameters) == {0, 1, 2, 3, 4, 5}
+    # joint k keeps the paper's layout on (logical) chip k: WTA core 0, fine 1, comparators 2
+    assert net.population("j1.inR").core == 4 and net.population("j1.fine").core == 5
+    assert net.population("j1.signal").core == 6
+    assert set(net.core_parameters) == {0, 1, 2, 4, 5, 6}
 
 
 @pytest.mark.parametrize("call,words", [

@@ -6,6 +6,7 @@ non-virtual populations; presynaptic ids ≥ n_neurons are the virtual (input) c
 
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -76,14 +77,46 @@ def _dpi_jump_ratio(i_gain_A, i_tau_A, pulse_s, tau_s):
     return ratio * charge
 
 
-def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibration = CALIBRATION) -> ChipArrays:
-    """Turn `network` into engine arrays for one chip instance (mismatch frozen by `seed`)."""
-    mismatch.check_cv(mismatch_cv)
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
-    rng = np.random.default_rng(seed)
-    draw = lambda shape: mismatch.factors(rng, mismatch_cv, shape)  # noqa: E731
+@dataclass(frozen=True, eq=False)
+class ChipTable:
+    """What a configured chip holds, however it was described: every neuron's core (and that
+    core's parameter set) and every CAM entry, repeats expanded, in CAM order per neuron.
 
+    Presynaptic ids ≥ n_neurons are input channels. Built from a spec (`table`) or from an
+    exported configuration (`spikearm.hardware.configuration.table`); `build` makes arrays of it.
+    """
+
+    neuron_slices: Mapping[str, slice]
+    input_slices: Mapping[str, slice]
+    core_of: np.ndarray  # (n_neurons,) global core of each neuron
+    core_parameters: Mapping  # global core → ParameterSet
+    pre: np.ndarray  # one row per CAM entry
+    post: np.ndarray
+    dendrite: np.ndarray  # index into limits.DENDRITES
+    weight_mask: np.ndarray
+    precise_delay: np.ndarray
+    mismatched_delay: np.ndarray
+
+    @property
+    def n_neurons(self) -> int:
+        return len(self.core_of)
+
+    @property
+    def n_inputs(self) -> int:
+        return sum(s.stop - s.start for s in self.input_slices.values())
+
+    def slots(self) -> np.ndarray:
+        """Each entry's position in its neuron's CAM (0, 1, ... in table order)."""
+        order = np.argsort(self.post, kind="stable")
+        counts = np.bincount(self.post, minlength=self.n_neurons)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        slot = np.empty(len(self.post), np.int64)
+        slot[order] = np.arange(len(order)) - np.repeat(first, counts)
+        return slot
+
+
+def table(network) -> ChipTable:
+    """The chip-level table of a spec: connections in order, each pair's `repeat` entries in a row."""
     neuron_slices, input_slices, n, m = {}, {}, 0, 0
     for p in network.populations:
         if p.virtual:
@@ -95,19 +128,57 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     core_of = np.empty(n, dtype=np.int64)
     for p in network.neurons:
         core_of[neuron_slices[p.name]] = p.core
+    cols = {k: [] for k in ("pre", "post", "dendrite", "weight_mask", "precise_delay", "mismatched_delay")}
+    for c in network.connections:
+        src = network.population(c.source)
+        offset = (input_slices[c.source].start + n) if src.virtual else neuron_slices[c.source].start
+        k = len(c.pairs) * c.repeat
+        cols["pre"].append(np.repeat(c.pairs[:, 0] + offset, c.repeat))
+        cols["post"].append(np.repeat(c.pairs[:, 1] + neuron_slices[c.target].start, c.repeat))
+        for name, value in (("dendrite", c.dendrite_index), ("weight_mask", c.weight_mask),
+                            ("precise_delay", c.precise_delay), ("mismatched_delay", c.mismatched_delay)):
+            cols[name].append(np.full(k, value))
+    cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
+    dtypes = {"pre": np.int64, "post": np.int64, "dendrite": np.int64, "weight_mask": np.int64,
+              "precise_delay": bool, "mismatched_delay": bool}
+    return ChipTable(MappingProxyType(neuron_slices), MappingProxyType(input_slices), core_of,
+                     MappingProxyType(dict(network.core_parameters)),
+                     **{k: cat(v, dtypes[k]) for k, v in cols.items()})
+
+
+DELAY_PARAMETERS = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", (True, True): "SYPD_DLY2_P"}
+"""The delay current an entry uses, by its (precise, mismatched) delay flags."""
+
+
+def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibration = CALIBRATION) -> ChipArrays:
+    """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
+
+    Draw order (so that a spec and its exported configuration give the same instance): each
+    per-neuron circuit value over all neurons, then one weight and one delay factor per
+    (neuron, CAM slot)."""
+    mismatch.check_cv(mismatch_cv)
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
+    chip = network if isinstance(network, ChipTable) else table(network)
+    rng = np.random.default_rng(seed)
+    draw = lambda shape: mismatch.factors(rng, mismatch_cv, shape)  # noqa: E731
+    n, m, core_of = chip.n_neurons, chip.n_inputs, chip.core_of
 
     def per_neuron(name):
         """Nominal current of `name` for each neuron's core (A)."""
-        values = {core: ps.current_A(name) for core, ps in network.core_parameters.items()}
+        values = {core: ps.current_A(name) for core, ps in chip.core_parameters.items()}
         return np.array([values[c] for c in core_of], dtype=float)
 
-    core_ref = np.array([calibration.core_refractory.get(int(c), 1.0) for c in core_of])
+    def per_core(table_, key=lambda c: c):
+        """A calibration factor by core index within its chip (the recorded chip's bias generators)."""
+        return np.array([table_.get(key(int(c) % limits.CORES_PER_CHIP), 1.0) for c in core_of])
 
     leak = calibration.leak * per_neuron("SOIF_LEAK_N") * draw(n)
     gain = per_neuron("SOIF_GAIN_N") * draw(n)
     threshold = per_neuron("SOIF_SPKTHR_P") * draw(n)
     dc = per_neuron("SOIF_DC_P") * draw(n)
-    refr = calibration.refractory * core_ref * _pulse_s(limits.C_REF_F, per_neuron("SOIF_REFR_N") * draw(n))
+    refr = (calibration.refractory * per_core(calibration.core_refractory)
+            * _pulse_s(limits.C_REF_F, per_neuron("SOIF_REFR_N") * draw(n)))
     nmda_thr = per_neuron("DENM_NMREV_N") * draw(n)
     pulse = _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N") * draw(n))
 
@@ -119,9 +190,9 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
         tau_name, gain_name = prefixes[dendrite]
         i_tau = per_neuron(tau_name) * draw(n)
         i_gain = per_neuron(gain_name) * draw(n)
-        core_tau = np.array([calibration.core_synapse_tau.get((int(c), dendrite), 1.0) for c in core_of])
+        core_tau = per_core(calibration.core_synapse_tau, lambda c: (c, dendrite))
         syn_tau[d] = calibration.synapse_tau * core_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
-        core_eff = np.array([calibration.core_efficacy.get((int(c), dendrite), 1.0) for c in core_of])
+        core_eff = per_core(calibration.core_efficacy, lambda c: (c, dendrite))
         syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, pulse, syn_tau[d])
 
     ahp_tau = _tau_s(limits.C_AHP_F, limits.KAPPA_P, per_neuron("SOAD_TAU_P") * draw(n))
@@ -129,46 +200,45 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
                                _pulse_s(limits.C_PULSE_F, per_neuron("SOAD_PWTAU_N") * draw(n)), ahp_tau)
     ahp_jump = ahp_jump * per_neuron("SOAD_W_N") * draw(n)
 
-    # synapses: one row per (connection, pair); repeat entries each carry their own mismatch
-    base_w = {core: np.array([ps.current_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)])
-              for core, ps in network.core_parameters.items()}
-    delay_names = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", (True, True): "SYPD_DLY2_P"}
-    pres, posts, dends, jumps, delays = [], [], [], [], []
-    for c in network.connections:
-        src = network.population(c.source)
-        offset = (input_slices[c.source].start + n) if src.virtual else neuron_slices[c.source].start
-        pre = c.pairs[:, 0] + offset
-        post = c.pairs[:, 1] + neuron_slices[c.target].start
-        k = len(post)
-        bits = np.array([(c.weight_mask >> b) & 1 for b in range(limits.WEIGHT_BITS)], dtype=float)
-        tcore = network.population(c.target).core
-        entry_w = float(bits @ base_w[tcore])
-        weight = entry_w * draw((k, c.repeat)).sum(axis=1)
-        jump = weight * syn_gain_ratio[c.dendrite_index, post]
-        if (c.precise_delay, c.mismatched_delay) in delay_names:
-            i_dly = network.core_parameters[tcore].current_A(delay_names[(c.precise_delay, c.mismatched_delay)])
-            dly = _pulse_s(calibration.delay_capacitance_F, np.full(k, i_dly))
-            if c.mismatched_delay:
-                dly = dly * draw(k)
-            dly = np.where(np.isfinite(dly), dly, 0.0)
-        else:
-            dly = np.zeros(k)
-        pres.append(pre); posts.append(post); jumps.append(jump); delays.append(dly)
-        dends.append(np.full(k, c.dendrite_index))
-    cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
-    pre = cat(pres, np.int64)
-    order = np.argsort(pre, kind="stable")
+    # synapses: every CAM entry has its own weight (and mismatched-delay) factor, by (neuron, slot)
+    slot = chip.slots()
+    width = int(slot.max()) + 1 if len(slot) else 0
+    w_factor, d_factor = draw((n, width)), draw((n, width))
+    cores = sorted(chip.core_parameters)
+    base_w = np.array([[chip.core_parameters[c].current_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)]
+                       for c in cores]).reshape(len(cores), limits.WEIGHT_BITS)
+    core_row = np.searchsorted(cores, core_of[chip.post])
+    bits = (chip.weight_mask[:, None] >> np.arange(limits.WEIGHT_BITS)) & 1
+    weight = (bits * base_w[core_row]).sum(axis=1) * w_factor[chip.post, slot]
+    jump = weight * syn_gain_ratio[chip.dendrite, chip.post]
+    delay = np.zeros(len(chip.post))
+    for flags, name in DELAY_PARAMETERS.items():
+        sel = (chip.precise_delay == flags[0]) & (chip.mismatched_delay == flags[1])
+        if sel.any():
+            i_dly = np.array([chip.core_parameters[c].current_A(name) for c in cores])[core_row[sel]]
+            dly = _pulse_s(calibration.delay_capacitance_F, i_dly)
+            if flags[1]:
+                dly = dly * d_factor[chip.post[sel], slot[sel]]
+            delay[sel] = np.where(np.isfinite(dly), dly, 0.0)
+    # entries that differ only in weight act as one synapse: merge them (sum of jumps)
+    keys = np.stack([chip.pre, chip.post, chip.dendrite], axis=1)
+    order = np.lexsort((delay, chip.dendrite, chip.post, chip.pre))
+    keys, delay_s, jump = keys[order], delay[order], jump[order]
+    new = np.ones(len(order), bool)
+    new[1:] = np.any(keys[1:] != keys[:-1], axis=1) | (delay_s[1:] != delay_s[:-1])
+    group = np.cumsum(new) - 1
+    merged_jump = np.bincount(group, weights=jump) if len(group) else np.zeros(0)
+    pre, post, dend, delay_s = keys[new, 0], keys[new, 1], keys[new, 2], delay_s[new]
     ptr = np.zeros(n + m + 1, dtype=np.int64)
     np.add.at(ptr, pre + 1, 1)
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return ChipArrays(
         n_neurons=n, n_inputs=m,
-        neuron_slices=MappingProxyType(neuron_slices), input_slices=MappingProxyType(input_slices),
+        neuron_slices=MappingProxyType(dict(chip.neuron_slices)), input_slices=MappingProxyType(dict(chip.input_slices)),
         leak_A=f32(leak), gain_A=f32(gain), threshold_A=f32(threshold), dc_A=f32(dc),
         tau_mem_s=f32(_tau_s(limits.C_MEM_F, limits.KAPPA_N, leak)), refractory_s=f32(refr),
         nmda_threshold_A=f32(nmda_thr), synapse_tau_s=f32(syn_tau),
         ahp_tau_s=f32(ahp_tau), ahp_jump_A=f32(ahp_jump),
-        syn_ptr=np.cumsum(ptr), syn_post=cat(posts, np.int32)[order],
-        syn_dendrite=cat(dends, np.int8)[order], syn_jump_A=f32(cat(jumps, np.float64)[order]),
-        syn_delay_s=f32(cat(delays, np.float64)[order]),
+        syn_ptr=np.cumsum(ptr), syn_post=post.astype(np.int32), syn_dendrite=dend.astype(np.int8),
+        syn_jump_A=f32(merged_jump), syn_delay_s=f32(delay_s),
     )

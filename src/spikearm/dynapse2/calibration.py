@@ -22,12 +22,12 @@ class Calibration:
     delay_capacitance_F: float = 1e-12
     """Capacitance of the synaptic delay circuit: delay = V_th·C/I_dly."""
     core_efficacy: dict = field(default_factory=dict)
-    """Per (global core, dendrite) of the recorded chip — one bias generator each: multiplies
-    that dendrite's jumps on that core (default 1)."""
+    """Per (core index in its chip 0..3, dendrite) — the recorded chip's bias generators, one
+    per core: multiplies that dendrite's jumps on that core of every chip (default 1)."""
     core_synapse_tau: dict = field(default_factory=dict)
-    """Per (global core, dendrite) of the recorded chip: multiplies that dendrite's τ there."""
+    """Per (core index in its chip, dendrite): multiplies that dendrite's τ there."""
     core_refractory: dict = field(default_factory=dict)
-    """Per global core of the recorded chip: multiplies the refractory period (default 1)."""
+    """Per core index in its chip: multiplies the refractory period (default 1)."""
 
     def __post_init__(self):  # own copies, so a table never changes behind its users' backs
         for name in ("efficacy", "core_efficacy", "core_synapse_tau", "core_refractory"):

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from ..dynapse2 import limits
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
@@ -160,5 +161,6 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
 
 
 def joints(networks):
-    """Several joints' networks on one board, each on its own cores: names become `jK.name`."""
-    return compose({f"j{k}": net for k, net in enumerate(networks)})
+    """Several joints' networks, each on its own cores — joint k on (logical) chip k, keeping
+    the paper's core layout there — with names `jK.name`. Placement packs them onto a board."""
+    return compose({f"j{k}": net for k, net in enumerate(networks)}, core_stride=limits.CORES_PER_CHIP)

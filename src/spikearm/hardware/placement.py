@@ -1,0 +1,204 @@
+"""Place a network spec on a DYNAP-SE2 board: neurons on (chip, core, neuron), tags, CAM, SRAM.
+
+Rules: populations whose cores carry different parameter sets land on different physical cores
+(parameters are per core); populations with identical parameter sets share cores and are packed;
+`pinned` fixes a logical core onto a physical one. Every source (neuron or input channel) gets,
+per target chip, one SRAM destination (core mask) and a tag that is free in every core of that
+mask. Every limit is checked; a network that does not fit raises PlacementError saying which
+limit, where, by how much and what would make it fit.
+"""
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from ..dynapse2 import limits
+from ..dynapse2.build import table
+
+CHIP_GRID = {0: (0, 0), 1: (1, 0), 2: (0, 1), 3: (1, 1)}
+"""(x, y) of each chip on a board (2 × 2 grid); hops are differences of these."""
+
+
+class PlacementError(ValueError):
+    """A network does not fit the board: the message names the limit, where, by how much, the fix."""
+
+
+@dataclass(frozen=True)
+class Board:
+    """A DYNAP-SE2 board of `chips` chips; `monitor` keeps one SRAM destination for monitoring."""
+
+    chips: int = 1
+    monitor: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.chips, int) or not 1 <= self.chips <= limits.MAX_CHIPS:
+            raise ValueError(f"board chips = {self.chips!r}: a board has 1..{limits.MAX_CHIPS} DYNAP-SE2 chips")
+
+    @property
+    def destinations_per_neuron(self) -> int:
+        return limits.SRAM_DESTINATIONS_PER_NEURON - (1 if self.monitor else 0)
+
+    @property
+    def n_cores(self) -> int:
+        return self.chips * limits.CORES_PER_CHIP
+
+
+@dataclass(frozen=True, eq=False)
+class Placement:
+    """Where every neuron lives and how every event is routed (global core = chip · 4 + core)."""
+
+    network: object
+    board: Board
+    table: object  # dynapse2.build.ChipTable of the network (logical cores)
+    core_of: np.ndarray  # (n_neurons,) physical global core
+    slot_of: np.ndarray  # (n_neurons,) neuron index 0..255 in its core
+    physical_core: MappingProxyType  # logical core → tuple of physical cores it uses
+    entry_tag: np.ndarray  # per CAM entry of `table`: the tag it matches
+    destinations: tuple  # per source id (neurons, then inputs): tuple of (chip, core mask, tag)
+    cam_used: np.ndarray  # (n_neurons,) CAM entries used
+    notes: tuple = field(default=())
+
+    def chip_of(self, ids):
+        return self.core_of[ids] // limits.CORES_PER_CHIP
+
+    def hops(self, source_chip: int, target_chip: int) -> tuple:
+        (xs, ys), (xt, yt) = CHIP_GRID[source_chip], CHIP_GRID[target_chip]
+        return xt - xs, yt - ys
+
+    def usage(self) -> list:
+        """Per used physical core: neurons, max/total CAM entries, max SRAM destinations."""
+        n = self.table.n_neurons
+        sram = np.array([len(d) for d in self.destinations[:n]]) if n else np.zeros(0, int)
+        rows = []
+        for core in sorted(set(self.core_of.tolist())):
+            sel = self.core_of == core
+            rows.append({"chip": core // limits.CORES_PER_CHIP, "core": core % limits.CORES_PER_CHIP,
+                         "neurons": int(sel.sum()), "cam_max": int(self.cam_used[sel].max()),
+                         "cam_total": int(self.cam_used[sel].sum()), "sram_max": int(sram[sel].max())})
+        return rows
+
+
+def _parameter_key(ps):
+    return tuple(sorted((k, v.coarse, v.fine) for k, v in ps.values.items()))
+
+
+def _assign_cores(network, chip_table, board, pinned):
+    """Logical cores → physical cores; neurons → (physical core, slot). Packs equal parameter sets."""
+    groups = {}  # parameter key → logical cores, in first-use order
+    for core in dict.fromkeys(int(c) for c in chip_table.core_of):
+        key = ("pinned", core) if core in pinned else _parameter_key(network.core_parameters[core])
+        groups.setdefault(key, []).append(core)
+    free = [c for c in range(board.n_cores) if c not in pinned.values()]
+    for logical, physical in pinned.items():
+        if not isinstance(physical, int) or not 0 <= physical < board.n_cores:
+            raise PlacementError(f"pinned core {logical} → {physical!r}: the board has physical cores "
+                                 f"0..{board.n_cores - 1} ({board.chips} chip(s)); pin inside them or add chips")
+    core_of = np.empty(chip_table.n_neurons, np.int64)
+    slot_of = np.empty(chip_table.n_neurons, np.int64)
+    physical_core = {}
+    pop_of = np.empty(chip_table.n_neurons, object)
+    for name, sl in chip_table.neuron_slices.items():
+        pop_of[sl] = name
+    for key, logical_cores in groups.items():
+        ids = np.flatnonzero(np.isin(chip_table.core_of, logical_cores))
+        need = -(-len(ids) // limits.NEURONS_PER_CORE)
+        if key[0] == "pinned":
+            if need > 1:
+                raise PlacementError(
+                    f"core {logical_cores[0]} is pinned to physical core {pinned[logical_cores[0]]} but holds "
+                    f"{len(ids)} neurons, {len(ids) - limits.NEURONS_PER_CORE} more than the "
+                    f"{limits.NEURONS_PER_CORE} of one core; unpin it or split its populations")
+            cores = [pinned[logical_cores[0]]]
+        else:  # prefer the cores with the same index in their chip (the calibration is per core index)
+            index = logical_cores[0] % limits.CORES_PER_CHIP
+            ranked = sorted(free, key=lambda c: (c % limits.CORES_PER_CHIP != index, c))
+            if need > len(ranked):
+                first = ids[len(ranked) * limits.NEURONS_PER_CORE]
+                pop = pop_of[first]
+                raise PlacementError(
+                    f"out of cores: population {pop!r} (neuron {first - chip_table.neuron_slices[pop].start}) "
+                    f"needs {need - len(ranked)} more core(s) than the {board.n_cores} of a {board.chips}-chip "
+                    f"board leave free (each distinct parameter set needs its own cores, "
+                    f"{limits.NEURONS_PER_CORE} neurons each); use more chips (up to {limits.MAX_CHIPS}) "
+                    f"or fewer/smaller populations")
+            cores = ranked[:need]
+            for c in cores:
+                free.remove(c)
+        k = np.arange(len(ids))
+        core_of[ids] = np.array(cores)[k // limits.NEURONS_PER_CORE]
+        slot_of[ids] = k % limits.NEURONS_PER_CORE
+        for lc in logical_cores:
+            physical_core[lc] = tuple(cores)
+    return core_of, slot_of, physical_core, pop_of
+
+
+def _where(chip_table, pop_of, i):
+    n = chip_table.n_neurons
+    if i < n:
+        return f"population {pop_of[i]!r} neuron {i - chip_table.neuron_slices[pop_of[i]].start}"
+    for name, sl in chip_table.input_slices.items():
+        if sl.start <= i - n < sl.stop:
+            return f"input {name!r} channel {i - n - sl.start}"
+    return f"source {i}"
+
+
+def place(network, board: Board = Board(), pinned=None) -> Placement:
+    """Place `network` on `board`; `pinned` = {logical core: physical global core}."""
+    pinned = dict(pinned or {})
+    chip_table = table(network)
+    core_of, slot_of, physical_core, pop_of = _assign_cores(network, chip_table, board, pinned)
+    n = chip_table.n_neurons
+    # fan-in: CAM entries per neuron
+    cam_used = np.bincount(chip_table.post, minlength=n)
+    over = np.flatnonzero(cam_used > limits.CAM_ENTRIES_PER_NEURON)
+    if over.size:
+        i = over[np.argmax(cam_used[over])]
+        incoming = chip_table.post == i
+        sources = len(set(zip(chip_table.pre[incoming].tolist(), chip_table.dendrite[incoming].tolist())))
+        fit_repeat = limits.CAM_ENTRIES_PER_NEURON // max(sources, 1)
+        fix = (f"use repeat ≤ {fit_repeat} for its {sources} incoming synapses" if fit_repeat >= 1 else
+               f"it has {sources} distinct presynaptic sources, more than {limits.CAM_ENTRIES_PER_NEURON}: "
+               f"reduce its fan-in")
+        raise PlacementError(
+            f"CAM full: {_where(chip_table, pop_of, i)} needs {cam_used[i]} CAM entries, "
+            f"{cam_used[i] - limits.CAM_ENTRIES_PER_NEURON} more than the {limits.CAM_ENTRIES_PER_NEURON} "
+            f"a neuron has ({len(over)} neuron(s) over); {fix}")
+    # fan-out: per source, the physical cores its targets live on, grouped by chip
+    post_core = core_of[chip_table.post]
+    pairs = np.unique(np.stack([chip_table.pre, post_core], 1), axis=0) if len(post_core) else np.zeros((0, 2), int)
+    used = np.zeros((board.n_cores, limits.N_TAGS), bool)
+    n_sources = n + chip_table.n_inputs
+    destinations = [() for _ in range(n_sources)]
+    tag_of = {}  # (source, physical core) → tag
+    starts = np.searchsorted(pairs[:, 0], np.arange(n_sources + 1)) if len(pairs) else np.zeros(n_sources + 1, int)
+    for src in range(n_sources):
+        cores = pairs[starts[src]:starts[src + 1], 1]
+        if not cores.size:
+            continue
+        chips = np.unique(cores // limits.CORES_PER_CHIP)
+        if src < n and len(chips) > board.destinations_per_neuron:
+            raise PlacementError(
+                f"SRAM full: {_where(chip_table, pop_of, src)} projects to {len(chips)} chips but a neuron has "
+                f"{board.destinations_per_neuron} destination(s) left "
+                f"({limits.SRAM_DESTINATIONS_PER_NEURON}{' minus one kept for monitoring' if board.monitor else ''}); "
+                f"place its targets on fewer chips" + (" or give up monitoring (monitor=False)" if board.monitor else ""))
+        dest = []
+        for chip in chips:
+            on_chip = cores[cores // limits.CORES_PER_CHIP == chip]
+            free = np.flatnonzero(~used[on_chip].any(axis=0))
+            if not free.size:
+                raise PlacementError(
+                    f"tags exhausted: {_where(chip_table, pop_of, src)} needs a tag free in chip {chip} cores "
+                    f"{sorted((on_chip % limits.CORES_PER_CHIP).tolist())}, but all {limits.N_TAGS} are taken there; "
+                    f"spread the populations that project there over more cores or chips")
+            tag = int(free[0])
+            used[on_chip, tag] = True
+            mask = sum(1 << int(c % limits.CORES_PER_CHIP) for c in on_chip)
+            dest.append((int(chip), mask, tag))
+            for c in on_chip:
+                tag_of[(src, int(c))] = tag
+        destinations[src] = tuple(dest)
+    entry_tag = np.array([tag_of[(int(p), int(c))] for p, c in zip(chip_table.pre, post_core)], np.int64)
+    return Placement(network, board, chip_table, core_of, slot_of, MappingProxyType(physical_core), entry_tag,
+                     tuple(destinations), cam_used)
