@@ -154,8 +154,8 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
 
     Draw order (so that a spec and its exported configuration give the same instance): each
-    per-neuron circuit value over all neurons, then one weight and one delay factor per
-    (neuron, CAM slot)."""
+    per-neuron circuit value over all neurons, then one weight, one pulse-extender and one delay
+    factor per (neuron, CAM slot)."""
     mismatch.check_cv(mismatch_cv)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
@@ -180,7 +180,7 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     refr = (calibration.refractory * per_core(calibration.core_refractory)
             * _pulse_s(limits.C_REF_F, per_neuron("SOIF_REFR_N") * draw(n)))
     nmda_thr = per_neuron("DENM_NMREV_N") * draw(n)
-    pulse = _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N") * draw(n))
+    pulse = _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N"))  # nominal; each CAM entry's own below
 
     syn_tau = np.empty((N_DENDRITES, n))
     syn_gain_ratio = np.empty((N_DENDRITES, n))
@@ -193,24 +193,26 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
         core_tau = per_core(calibration.core_synapse_tau, lambda c: (c, dendrite))
         syn_tau[d] = calibration.synapse_tau * core_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
         core_eff = per_core(calibration.core_efficacy, lambda c: (c, dendrite))
-        syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, pulse, syn_tau[d])
+        syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, np.inf, syn_tau[d])
 
     ahp_tau = _tau_s(limits.C_AHP_F, limits.KAPPA_P, per_neuron("SOAD_TAU_P") * draw(n))
     ahp_jump = _dpi_jump_ratio(per_neuron("SOAD_GAIN_P") * draw(n), per_neuron("SOAD_TAU_P"),
                                _pulse_s(limits.C_PULSE_F, per_neuron("SOAD_PWTAU_N") * draw(n)), ahp_tau)
     ahp_jump = ahp_jump * per_neuron("SOAD_W_N") * draw(n)
 
-    # synapses: every CAM entry has its own weight (and mismatched-delay) factor, by (neuron, slot)
+    # synapses: every CAM entry has its own weight, pulse-extender and mismatched-delay factor
     slot = chip.slots()
     width = int(slot.max()) + 1 if len(slot) else 0
-    w_factor, d_factor = draw((n, width)), draw((n, width))
+    w_factor, p_factor, d_factor = draw((n, width)), draw((n, width)), draw((n, width))
     cores = sorted(chip.core_parameters)
     base_w = np.array([[chip.core_parameters[c].current_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)]
                        for c in cores]).reshape(len(cores), limits.WEIGHT_BITS)
     core_row = np.searchsorted(cores, core_of[chip.post])
     bits = (chip.weight_mask[:, None] >> np.arange(limits.WEIGHT_BITS)) & 1
     weight = (bits * base_w[core_row]).sum(axis=1) * w_factor[chip.post, slot]
-    jump = weight * syn_gain_ratio[chip.dendrite, chip.post]
+    entry_pulse = pulse[chip.post] / p_factor[chip.post, slot]  # t_pulse ∝ 1 / I_ext
+    charge = -np.expm1(-entry_pulse / syn_tau[chip.dendrite, chip.post])
+    jump = weight * syn_gain_ratio[chip.dendrite, chip.post] * np.where(np.isfinite(entry_pulse), charge, 1.0)
     delay = np.zeros(len(chip.post))
     for flags, name in DELAY_PARAMETERS.items():
         sel = (chip.precise_delay == flags[0]) & (chip.mismatched_delay == flags[1])

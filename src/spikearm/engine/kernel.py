@@ -1,7 +1,8 @@
 """The compiled network step. All arrays are prepared once by Simulator; nothing is allocated per step.
 
 Per step dt (docs/model.md): synaptic DPI currents decay exactly, delayed jumps arrive, the
-membrane DPI current advances in the log domain (forward Euler on u = ln I_mem), threshold
+membrane DPI current advances in the log domain (linearly implicit Euler on u = ln I_mem, which
+stays stable when SHUNT makes the membrane stiff), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
 `net` = (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
@@ -14,6 +15,8 @@ from numba import njit
 
 AMPA, NMDA, GABA, SHUNT = 0, 1, 2, 3
 MAX_LOG_STEP = 30.0
+SYN_FLOOR_A = 1e-21
+"""Synaptic currents below this (far under I_0) are zero."""
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -37,7 +40,8 @@ def network_step(t, dt_s, i0_A, net, state):
     slot = t % pending.shape[0]
     for i in range(imem.shape[0]):
         for d in range(4):
-            syn[d, i] = syn[d, i] * syn_decay[d, i] + pending[slot, d, i]
+            v = syn[d, i] * syn_decay[d, i] + pending[slot, d, i]
+            syn[d, i] = v if v > SYN_FLOOR_A else 0.0  # no denormals (slow) from endless decay
             pending[slot, d, i] = 0.0
         ahp[i] *= ahp_decay[i]
         if refr_left[i] > 0:
@@ -50,7 +54,11 @@ def network_step(t, dt_s, i0_A, net, state):
         if i_in < 0.0:
             i_in = 0.0
         shunt = 1.0 + syn[SHUNT, i] / leak[i]
-        du = (-shunt * x + gain[i] / leak[i] * (i_in - leak[i])) / (tau_mem[i] * (x + gain[i])) * dt_s
+        drive = gain[i] / leak[i] * (i_in - leak[i])
+        g_x = tau_mem[i] * (x + gain[i])
+        f = (drive - shunt * x) / g_x  # du/dt
+        df = -x * (shunt * gain[i] + drive) / (g_x * (x + gain[i]))  # ∂f/∂u ≤ 0
+        du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
         if du > MAX_LOG_STEP:
             du = MAX_LOG_STEP
         x = x * np.exp(du)
