@@ -110,20 +110,212 @@ def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch,
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--mismatch", type=float, default=0.2, show_default=True)
 def demo(out, seed, mismatch):
-    """The full-network sweep for C = F = 4 on a mismatched chip: raster, JSON and a summary."""
+    """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
+    trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run."""
+    from . import loop, plots
+    from .dynapse2.mismatch import check_cv
     from .experiments.sweeps import sweep_interpolator
+    from .robot.joints import JOINTS
 
+    check_cv(mismatch)
     out = Path(out)
     t = time.perf_counter()
-    result = sweep_interpolator(4, 4, 1, None, _settings(seed, mismatch, DEFAULT_DT_S), progress=True)
+    sweep = sweep_interpolator(4, 4, 1, None, _settings(seed, mismatch, DEFAULT_DT_S), progress=True)
+    write_json(out / "interpolator.json", sweep.to_dict())
+    sweep.plot(out / "interpolator.png")
+    reached = [c["reference"] for c in sweep.cases if c["signal_count"]]
+    click.echo(f"full-network sweep: signal for references {reached} in {len(reached)} of {len(sweep.cases)} cases")
+    tasks = [loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), 4, 4, 1, (-60.0, 60.0))]
+    results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
+    results[0].plot(out / "loop_J1_snn.png")
+    plots.compare_figure(results, out / "compare_J1.png")
+    write_json(out / "compare_J1.json", {r.controller: r.to_dict() for r in results})
+    click.echo("J1, ascending 0,1,2,3 (C = F = 4, offset 1):")
+    click.echo(metrics_table(results))
+    arm = [loop.JointTask(JOINTS[n], pts, 4, 4, 1) for n, pts in
+           (("J1", (0, 3, 1)), ("J2", (1, 3)), ("J3", (3, 0, 2)), ("J4", (0, 2, 1)))]
+    multi = loop.run(arm, "snn", seed, mismatch)
+    multi.plot(out / "loop_4joints.png")
+    plots.arm_animation(multi, out / "arm.gif")
+    write_json(out / "loop_4joints.json", multi.to_dict())
+    click.echo("four joints at once (snn):")
+    click.echo(metrics_table([multi]))
+    click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")
+
+
+def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file):
+    """JointTasks from the command line or from a trajectory file (warnings printed, not raised)."""
+    import warnings
+
+    from . import trajectory as trajectory_file
+    from .loop import JointTask
+    from .robot.joints import joint as joint_named
+
+    if file:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            tasks = trajectory_file.load(file)
+        for w in caught:
+            click.echo(f"spikearm: warning: {w.message}", err=True)
+        return tasks
+    if not trajectory:
+        raise ValueError("no trajectory: give --trajectory 0,3,1,2 (coarse cells) or --file TRAJECTORY.toml")
+    try:
+        points = tuple(int(p) for p in trajectory.split(","))
+    except ValueError:
+        raise ValueError(f"trajectory {trajectory!r} must be comma-separated coarse cell indices, e.g. 0,3,1,2") from None
+    rng = None
+    if range_deg:
+        try:
+            rng = tuple(float(v) for v in range_deg.split(","))
+        except ValueError:
+            rng = ()
+        if len(rng) != 2:
+            raise ValueError(f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60")
+    return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold)]
+
+
+def loop_options(f):
+    for opt in reversed([
+        click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 (single-joint runs)."),
+        click.option("--trajectory", help="Points as coarse cells, e.g. 0,3,1,2."),
+        click.option("--coarse", type=int, default=4, show_default=True),
+        click.option("--fine", type=int, default=4, show_default=True),
+        click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0)."),
+        click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits]."),
+        click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
+        click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
+        click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True),
+        click.option("--mismatch", type=float, default=0.2, show_default=True),
+    ]):
+        f = opt(f)
+    return f
+
+
+METRIC_COLUMNS = (("completed", "done"), ("completion_s", "time s"), ("stops", "stops"),
+                  ("final_error_deg", "final err °"), ("max_overshoot_deg", "overshoot °"),
+                  ("rms_jerk_deg_s3", "RMS jerk °/s³"), ("limit_violations", "limit viol."))
+
+
+def metrics_table(results) -> str:
+    """One row per (controller, joint) with the closed-loop metrics."""
+    head = f"{'controller':10s} {'joint':5s} " + " ".join(f"{label:>13s}" for _, label in METRIC_COLUMNS) + "  reached"
+    rows = [head]
+    for r in results:
+        for m in r.metrics:
+            cells = []
+            for key, _ in METRIC_COLUMNS:
+                v = m[key]
+                cells.append(f"{'-' if v is None else (f'{v:.3g}' if isinstance(v, float) else str(v)):>13s}")
+            rows.append(f"{r.controller:10s} {m['joint']:5s} " + " ".join(cells) + f"  {m['reached']}")
+    return "\n".join(rows)
+
+
+@cli.command("run")
+@loop_options
+@click.option("--controller", type=click.Choice(["snn", "direct", "stepped"]), default="snn", show_default=True)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the metrics (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), help="Write the run's figure (PNG) here.")
+@click.option("--gif", type=click.Path(dir_okay=False), help="Write an animation of the arm (GIF) here.")
+def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
+            controller, json_path, plot, gif):
+    """Closed loop: a trajectory on simulated ED-Scorbot joints under one controller."""
+    from . import loop
+    from .dynapse2.mismatch import check_cv
+
+    check_cv(mismatch)
+    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file)
+    t = time.perf_counter()
+    result = loop.run(tasks, controller, seed, mismatch)
     elapsed = time.perf_counter() - t
-    write_json(out / "interpolator.json", result.to_dict())
-    result.plot(out / "interpolator.png")
-    click.echo(summarise(result))
-    reached = [c["reference"] for c in result.cases if c["signal_count"]]
-    click.echo(f"references reached in order: {reached}; signal fired in {len(reached)} of {len(result.cases)} cases")
-    click.echo(f"simulated {result.record.stop_s:.1f} s in {elapsed:.2f} s; wrote {out / 'interpolator.png'} "
-               f"and {out / 'interpolator.json'}")
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        result.plot(plot)
+    if gif:
+        from . import plots
+        plots.arm_animation(result, gif)
+    click.echo(metrics_table([result]))
+    click.echo(f"simulated {result.t_s[-1]:.2f} s in {elapsed:.2f} s wall time")
+
+
+@cli.command("compare")
+@loop_options
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write every controller's metrics (JSON).")
+@click.option("--plot", type=click.Path(dir_okay=False), help="Write the side-by-side figure (PNG) here.")
+def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
+                json_path, plot):
+    """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
+    from . import loop, plots
+    from .dynapse2.mismatch import check_cv
+
+    check_cv(mismatch)
+    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file)
+    results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
+    if json_path:
+        write_json(json_path, {r.controller: r.to_dict() for r in results})
+    if plot:
+        plots.compare_figure(results, plot)
+    click.echo(metrics_table(results))
+
+
+def _interpolators(coarse, fine, offset, joints, repeat):
+    from .network import topologies
+
+    nets = [topologies.interpolator(coarse, fine, offset, repeat=repeat) for _ in range(joints)]
+    return nets[0] if joints == 1 else topologies.joints(nets)
+
+
+def board_options(f):
+    for opt in reversed([
+        click.option("--coarse", type=int, default=4, show_default=True),
+        click.option("--fine", type=int, default=4, show_default=True),
+        click.option("--joints", type=click.IntRange(min=1), default=1, show_default=True),
+        click.option("--repeat", type=click.IntRange(1, 64), default=16, show_default=True,
+                     help="CAM entries per synapse (the authors used 16)."),
+        click.option("--chips", type=click.IntRange(1, 4), default=1, show_default=True),
+        click.option("--no-monitor", is_flag=True, help="Use all 4 SRAM destinations (no monitoring)."),
+    ]):
+        f = opt(f)
+    return f
+
+
+@cli.command("capacity")
+@board_options
+def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
+    """Chip resources the paper's interpolator uses, and the largest C, F, joints that fit."""
+    from .hardware import capacity
+    from .hardware.placement import Board, place
+
+    placement = place(_interpolators(coarse, fine, 1, joints, repeat), Board(chips, not no_monitor))
+    click.echo(f"C={coarse} F={fine} joints={joints} repeat={repeat} on {chips} chip(s): "
+               f"{placement.table.n_neurons} neurons, {len(placement.usage())} cores")
+    click.echo(f"{'chip':>4} {'core':>4} {'neurons':>7} {'CAM max':>7} {'CAM total':>9} {'SRAM max':>8}")
+    for u in placement.usage():
+        click.echo(f"{u['chip']:4d} {u['core']:4d} {u['neurons']:7d} {u['cam_max']:7d} {u['cam_total']:9d} {u['sram_max']:8d}")
+    for n_chips in (1, 4):
+        parts = []
+        for vary in ("coarse", "fine", "joints"):
+            v = capacity.largest(vary, coarse, fine, joints, n_chips, repeat)
+            parts.append(f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}")
+        click.echo(f"largest that fit {n_chips} chip(s), the others held: " + ", ".join(parts))
+
+
+@cli.command("export")
+@board_options
+@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
+def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out):
+    """Place the interpolator(s) on a board and write the samna-shaped chip configuration."""
+    from .hardware import configuration
+    from .hardware.placement import Board, place
+
+    placement = place(_interpolators(coarse, fine, offset, joints, repeat), Board(chips, not no_monitor))
+    config = configuration.export(placement)
+    configuration.check(config)
+    write_json(out, config)
+    click.echo(f"wrote {out}: {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "
+               f"{len(placement.table.post)} CAM entries")
 
 
 @cli.command()
@@ -162,6 +354,6 @@ def main(argv=None):
     except click.ClickException as err:
         err.show()
         sys.exit(err.exit_code)
-    except (ValueError, KeyError) as err:
+    except (ValueError, KeyError, RuntimeError) as err:
         click.echo(f"spikearm: error: {err.args[0] if err.args else err}", err=True)
         sys.exit(2)

@@ -86,3 +86,146 @@ def sweep_raster(result, path, window_ms=None):
 
 def _header(header):
     return ", ".join(f"{k} {v}" for k, v in header.items())
+
+
+def _cell_deg(task, cells):
+    return task.range_deg[0] + (np.asarray(cells, dtype=float) + 0.5) * task.coarse_width_deg
+
+
+def _loop_axes(plt, result, with_raster):
+    n_j = len(result.tasks)
+    heights = [2.2] * n_j + ([2.6] if with_raster else []) + [1.4]
+    fig, axes = plt.subplots(len(heights), 1, sharex=True, figsize=(10, sum(heights) + 0.8),
+                             gridspec_kw={"height_ratios": heights})
+    return fig, np.atleast_1d(axes)
+
+
+def loop_figure(result, path):
+    """A closed-loop run on one time axis: per joint the reference cell, the commanded
+    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V)."""
+    plt = _pyplot()
+    with_raster = result.spikes is not None
+    fig, axes = _loop_axes(plt, result, with_raster)
+    t = result.t_s
+    for j, (task, ax) in enumerate(zip(result.tasks, axes)):
+        lo, hi = task.range_deg
+        for edge in np.linspace(lo, hi, task.coarse * task.fine + 1):
+            ax.axhline(edge, color="0.93", lw=0.5, zorder=0)
+        for edge in np.linspace(lo, hi, task.coarse + 1):
+            ax.axhline(edge, color="0.8", lw=0.7, zorder=0)
+        ax.step(t, _cell_deg(task, result.reference_cell[:, j]), where="post", color="tab:blue", lw=1.2,
+                label="reference cell")
+        ax.step(t, _cell_deg(task, result.command_cell[:, j]), where="post", color="tab:orange", lw=1.2,
+                ls="--", label="commanded cell (interpolated)")
+        ax.plot(t, result.angle_deg[:, j], color="k", lw=1.4, label="joint angle")
+        adv_t, adv_c = result.advances[j]
+        ax.plot(adv_t, _cell_deg(task, adv_c), "v", color="tab:red", ms=5, label="next point requested")
+        m = result.metrics[j]
+        done = f"done in {m['completion_s']:.2f} s" if m["completed"] else f"not completed ({m['status']})"
+        ax.set_ylabel(f"{task.joint.name} (deg)")
+        ax.set_title(f"{task.joint.name} {result.controller}: points {list(task.points)}, C={task.coarse} F={task.fine} "
+                     f"offset {task.offset} — {done}, {m['stops']} stops, final error {m['final_error_deg']:.2f}°",
+                     fontsize=8, loc="left")
+        ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+    axes[0].legend(fontsize=7, loc="upper left", ncol=4)
+    k = len(result.tasks)
+    if with_raster:
+        ax, chip, spikes = axes[k], result.chip, result.spikes
+        row, ticks, labels = 0, [], []
+        cmap = plt.get_cmap("tab20")
+        for g, (name, sl) in enumerate(chip.neuron_slices.items()):
+            m = (spikes.ids >= sl.start) & (spikes.ids < sl.stop)
+            ax.scatter(spikes.times_s[m], row + spikes.ids[m] - sl.start, s=2, marker="|", color=cmap(g % 20),
+                       linewidths=0.5, rasterized=True)
+            ticks.append(row + (sl.stop - sl.start - 1) / 2)
+            labels.append(name)
+            row += sl.stop - sl.start
+        ax.set_yticks(ticks, labels, fontsize=5)
+        ax.set_ylim(-1, row)
+        ax.set_ylabel("network")
+        k += 1
+    ax = axes[k]
+    for j, task in enumerate(result.tasks):
+        ax.plot(t, result.drive_V[:, j], lw=0.8, label=task.joint.name)
+    ax.set_ylabel("motor drive (V,\n1 ms mean)")
+    ax.set_xlabel("time (s)")
+    if len(result.tasks) > 1:
+        ax.legend(fontsize=7, ncol=len(result.tasks), loc="upper right")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def compare_figure(results, path):
+    """The same trajectory under several controllers: joint angle against the points, one panel per joint."""
+    plt = _pyplot()
+    tasks = results[0].tasks
+    fig, axes = plt.subplots(len(tasks), 1, figsize=(10, 2.6 * len(tasks) + 0.6), squeeze=False)
+    colours = {"snn": "tab:green", "direct": "tab:purple", "stepped": "tab:gray"}
+    for j, (task, ax) in enumerate(zip(tasks, axes[:, 0])):
+        for r in results:
+            m = r.metrics[j]
+            end = f"{m['completion_s']:.2f} s" if m["completed"] else m["status"]
+            ax.plot(r.t_s, r.angle_deg[:, j], color=colours.get(r.controller), lw=1.3,
+                    label=f"{r.controller}: {end}, {m['stops']} stops")
+        for p in _cell_deg(task, task.points):
+            ax.axhline(p, color="tab:blue", lw=0.6, ls=":")
+        ax.set_ylabel(f"{task.joint.name} (deg)")
+        ax.legend(fontsize=7, loc="best")
+        ax.set_title(f"{task.joint.name}: points {list(task.points)} (dotted: cell centres)", fontsize=8, loc="left")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def arm_animation(result, path, fps=20, max_s=None):
+    """GIF of the arm (DH chain J1..J4, side and top views) following the run's joint angles."""
+    plt = _pyplot()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from .robot import kinematics
+
+    names = [t.joint.name for t in result.tasks]
+    cols = [kinematics.ARM_JOINTS.index(n) for n in names if n in kinematics.ARM_JOINTS]
+    if not cols:
+        raise ValueError(f"joints {names} have no DH links to draw; animate a run that includes one of J1..J4")
+    stop = result.t_s[-1] if max_s is None else min(max_s, result.t_s[-1])
+    frames = np.searchsorted(result.t_s, np.arange(0.0, stop + 1e-9, 1.0 / fps))
+    angles = np.zeros((len(frames), len(kinematics.ARM_JOINTS)))
+    for j, n in enumerate(names):
+        if n in kinematics.ARM_JOINTS:
+            angles[:, kinematics.ARM_JOINTS.index(n)] = result.angle_deg[frames, j]
+    pts = kinematics.link_points_m(angles)
+    fig, (side, top) = plt.subplots(1, 2, figsize=(8, 4))
+    reach = 0.9
+    for ax, title in ((side, "side (x–z)"), (top, "top (x–y)")):
+        ax.set_aspect("equal")
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach * 0.6 if ax is side else -reach, reach)
+        ax.set_title(title, fontsize=9)
+        ax.grid(color="0.92")
+    line_s, = side.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
+    line_t, = top.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
+    trail_s, = side.plot([], [], color="tab:orange", lw=0.8)
+    trail_t, = top.plot([], [], color="tab:orange", lw=0.8)
+    label = fig.suptitle("")
+
+    def draw(k):
+        p = pts[k]
+        line_s.set_data(p[:, 0], p[:, 2])
+        line_t.set_data(p[:, 0], p[:, 1])
+        trail_s.set_data(pts[:k + 1, -1, 0], pts[:k + 1, -1, 2])
+        trail_t.set_data(pts[:k + 1, -1, 0], pts[:k + 1, -1, 1])
+        label.set_text(f"ED-Scorbot, {result.controller} controller — t = {result.t_s[frames[k]]:.2f} s")
+        return line_s, line_t, trail_s, trail_t, label
+
+    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

@@ -1,0 +1,136 @@
+"""The closed loop: spiking interpolator ⇄ SPID ⇄ simulated ED-Scorbot joints, against the baselines."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from spikearm import loop, trajectory
+from spikearm.cli import main
+from spikearm.robot.joints import JOINTS
+
+RANGE = (-60.0, 60.0)
+
+
+def task(name="J1", points=(0, 1, 2, 3), **kw):
+    kw.setdefault("range_deg", RANGE)
+    return loop.JointTask(JOINTS[name], points, **kw)
+
+
+def fine_cell_deg(t):
+    return t.coarse_width_deg / t.fine
+
+
+@pytest.fixture(scope="module")
+def ascending_direct():
+    return loop.run([task()], "direct").metrics[0]
+
+
+@pytest.mark.parametrize("name,seed,cv", [("J1", 0, 0.0), ("J1", 1, 0.2), ("J2", 2, 0.2), ("J3", 3, 0.2)])
+def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
+    t = task(name)
+    snn = loop.run([t], "snn", seed=seed, mismatch_cv=cv).metrics[0]
+    direct = loop.run([t], "direct").metrics[0]
+    assert snn["completed"], snn
+    assert snn["reached"] == [0, 1, 2, 3]
+    assert snn["final_error_deg"] < fine_cell_deg(t)
+    assert snn["limit_violations"] == 0
+    # moving on before arriving: faster than point-to-point control, and stopping only at the end
+    assert snn["completion_s"] < direct["completion_s"]
+    assert snn["stops"] < direct["stops"]
+    assert snn["stops"] <= 1
+
+
+def test_snn_stops_only_where_the_direction_changes():
+    t = task("J1", (0, 3, 1, 2))
+    snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
+    m = snn.metrics[0]
+    assert m["completed"] and m["reached"] == [0, 3, 1, 2]
+    assert m["stops"] <= 3  # turning at 3 and at 1, and the end at 2
+    assert m["final_error_deg"] < fine_cell_deg(t)
+    # the commanded cell never leaves the range and moves ahead in the direction of motion
+    assert snn.command_cell.min() >= 0 and snn.command_cell.max() <= 3
+
+
+def test_a_loop_that_stops_advancing_ends_cleanly_inside_the_range():
+    # a far first point with a stall time shorter than the move: no signal in time
+    t = task("J1", (0, 3), start_deg=-50.0)
+    result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stall_s=0.3))
+    m = result.metrics[0]
+    assert not m["completed"] and m["status"] == "stalled"
+    assert "no signal for 0.3 s" in m["reason"]
+    assert m["limit_violations"] == 0
+    assert result.t_s[-1] < 3.0  # ended, did not run on
+
+
+def test_four_joints_at_once_each_on_its_own_network():
+    tasks = [loop.JointTask(JOINTS[n], pts) for n, pts in
+             (("J1", (0, 3, 1)), ("J2", (1, 3)), ("J3", (3, 0, 2)), ("J4", (0, 2, 1)))]
+    result = loop.run(tasks, "snn", seed=0, mismatch_cv=0.0)
+    assert result.chip.n_neurons == 4 * 39  # four bidirectional interpolators
+    for t, m in zip(tasks, result.metrics):
+        assert m["completed"], m
+        assert m["reached"] == list(t.points)
+        assert m["final_error_deg"] < fine_cell_deg(t)
+
+
+def test_stepped_baseline_issues_a_point_every_250_ms():
+    result = loop.run([task()], "stepped")
+    times, cells = result.advances[0]
+    assert list(cells) == [0, 1, 2, 3]
+    assert np.allclose(np.diff(times), 0.25, atol=1e-3)
+
+
+@pytest.mark.parametrize("make,words", [
+    (lambda: task(points=()), ["empty"]),
+    (lambda: task(points=(0, 4)), ["point 4", "0..3"]),
+    (lambda: task(points=(1, 1)), ["repeats a point"]),
+    (lambda: task(range_deg=(-170.0, 0.0)), ["range [-170, 0]", "limits"]),
+    (lambda: task(offset=-1), ["offset -1", "≥ 0"]),
+    (lambda: task(coarse=4, offset=3), ["offset 3", "≤ 2"]),
+    (lambda: loop.Coupling(min_gap_s=0.005), ["does not fit", "min_gap_s"]),
+    (lambda: loop.run([task()], "pid"), ["unknown controller 'pid'", "snn, direct, stepped"]),
+    (lambda: loop.run([task(), task()], "direct"), ["joint listed twice"]),
+])
+def test_bad_runs_are_refused_before_anything_runs(make, words):
+    with pytest.raises(ValueError) as err:
+        make()
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_trajectory_file_snaps_degrees_with_a_warning(tmp_path):
+    f = tmp_path / "arm.toml"
+    f.write_text('[defaults]\ncoarse = 4\n\n[[joint]]\nname = "J1"\nrange_deg = [-60, 60]\npoints = [0, 2]\n\n'
+                 '[[joint]]\nname = "J2"\nrange_deg = [-40, 40]\npoints_deg = [-30.0, 12.0]\n')
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        tasks = trajectory.load(f)
+    assert [t.points for t in tasks] == [(0, 2), (0, 2)]
+    assert any("12° snapped to cell 2 (centre 10°)" in str(w.message) for w in caught)
+    f.write_text('[[joint]]\nname = "J1"\npoints = [0, 2]\nspeed = 3\n')
+    with pytest.raises(ValueError, match="unknown keys \\['speed'\\]"):
+        trajectory.load(f)
+    f.write_text('[[joint]]\nname = "J1"\npoints_deg = [170.0]\n')
+    with pytest.raises(ValueError, match="170° is outside the range"):
+        trajectory.load(f)
+
+
+def test_cli_run_writes_the_documented_json(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    main(["run", "--joint", "J1", "--trajectory", "0,1,2,3", "--range", "-60,60", "--controller", "direct",
+          "--json", str(out)])
+    data = json.loads(out.read_text())
+    for key in ("joint", "trajectory", "controller", "completed", "reached", "completion_s", "stops",
+                "final_error_deg", "max_overshoot_deg", "rms_jerk_deg_s3", "limit_violations"):
+        assert key in data
+    assert data["reached"] == [0, 1, 2, 3] and data["completed"]
+
+
+def test_cli_bad_trajectory_is_one_line(capsys):
+    with pytest.raises(SystemExit) as code:
+        main(["run", "--trajectory", "0,x"])
+    assert code.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
