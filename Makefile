@@ -8,12 +8,16 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-.PHONY: demo test clean
+.PHONY: demo test bench clean
 demo: $(STAMP)
 	$(VENV)/bin/spikearm demo --out demo-output
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+bench: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) benchmarks/run.py --quick --json benchmarks/latest.json
 
 clean:
 	rm -rf $(VENV) demo-output

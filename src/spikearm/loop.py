@@ -116,21 +116,22 @@ class Coupling:
     needs to settle after one (the sweeps' read-out)."""
 
     burst_spikes: int = 10
-    burst_interval_s: float = 1e-3
+    burst_interval_s: float = 0.0
+    """As the chip receives the hardware protocol's bursts (see experiments.protocol.HARDWARE)."""
     min_gap_s: float = 0.12
-    refresh_s: float = 0.5
+    refresh_s: float = 0.3
     """Longest time without a burst: the input rate while nothing changes is 1/refresh_s bursts/s."""
     holdoff_s: float = 0.1
     """After an advance, further `signal` spikes are ignored for this long."""
     stall_s: float = 5.0
     """No advance for this long ends the run: `completed: false`, joint held where it is commanded."""
-    settle_s: float = 1.0
+    settle_s: float = 2.0
     """Simulated after the last point is reached, to measure the final error."""
 
     def __post_init__(self):
         for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "stall_s", "settle_s"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
                 raise ValueError(f"coupling {name} = {v!r} must be a finite time > 0 (s)")
         if not isinstance(self.burst_spikes, int) or self.burst_spikes < 1:
             raise ValueError(f"coupling burst_spikes = {self.burst_spikes!r} must be an integer ≥ 1")
@@ -139,6 +140,19 @@ class Coupling:
                              f"fit in min_gap_s = {self.min_gap_s * 1e3:g} ms; lengthen min_gap_s or shorten the burst")
         if self.refresh_s < self.min_gap_s:
             raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
+
+
+@njit(cache=True, nogil=True)
+def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
+    """The fine cell (0 .. C·F−1) an encoder count lies in, clamped to the range."""
+    theta = (count - M.J_ENCODER_CENTRE) / counts_per_deg
+    return min(max(int(np.floor((theta - lo_deg) / fine_w_deg)), 0), n_cells - 1)
+
+
+@njit(cache=True, nogil=True)
+def burst_due(cell, ref, sent_cell, sent_ref, since_steps, refresh_steps):
+    """The coupling's rule (once the minimum gap has passed): burst on a new cell or reference, or to refresh."""
+    return cell != sent_cell or ref != sent_ref or since_steps >= refresh_steps
 
 
 @njit(cache=True, nogil=True)
@@ -169,16 +183,19 @@ def _snn_loop(n_steps, dt_s, i0_A, joint_every, net, state,
         for j in range(n_joints):
             since = t - burst_at[j]
             if since >= gap_steps and t % joint_every == 0:
-                theta = (M.encoder_count(jp, js, j) - M.J_ENCODER_CENTRE) / jp[j, M.P_CPD]
-                cell = int(np.floor((theta - lo_deg[j]) / fine_w_deg[j]))
-                cell = min(max(cell, 0), n_coarse[j] * n_fine[j] - 1)
+                cell = fine_cell(M.encoder_count(jp, js, j), jp[j, M.P_CPD], lo_deg[j], fine_w_deg[j],
+                                 n_coarse[j] * n_fine[j])
                 k = min(k_point[j], n_points[j] - 1)
                 ref = ch_ref[j, modes[j, k] + 1, points[j, k]]
-                if cell != sent_cell[j] or ref != sent_ref[j] or since >= refresh_steps:
+                if burst_due(cell, ref, sent_cell[j], sent_ref[j], since, refresh_steps):
                     rc[j], rf[j], ref_ch[j] = cell // n_fine[j], cell % n_fine[j], ref
                     sent_cell[j], sent_ref[j], burst_at[j] = cell, ref, t
                     since = 0
-            if since % burst_steps == 0 and since // burst_steps < burst_spikes:
+            if burst_steps == 0:  # the whole burst at once
+                n_now = burst_spikes if since == 0 else 0
+            else:
+                n_now = 1 if since % burst_steps == 0 and since // burst_steps < burst_spikes else 0
+            for _ in range(n_now):
                 deliver(n_neur + ch_rc[j, rc[j]], t, net, state)
                 deliver(n_neur + ch_rf[j, rf[j]], t, net, state)
                 deliver(n_neur + ref_ch[j], t, net, state)
@@ -395,7 +412,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
             k_point, command, status, adv_step, adv_cell, n_adv, *rec, spk_step, spk_id, n_spk)
         from .engine import SpikeRecord
         spikes = SpikeRecord((spk_step[:n_spk[0]] + 1) * dt_s, spk_id[:n_spk[0]], 0.0, steps * dt_s)
-        step_s, n_rec_used = dt_s, steps // record_every + 1
+        step_s, n_rec_used = dt_s, (steps - 1) // record_every + 1
     else:
         step_s = JOINT_DT_S
         record_every = max(1, int(round(RECORD_DT_S / step_s)))
@@ -405,7 +422,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
         targets = np.zeros(points.shape)
         for j, t in enumerate(tasks):
             targets[j, :len(t.points)] = [t.cell_centre_deg(p) for p in t.points]
-        tol = np.min([t.coarse_width_deg / t.fine / 2 for t in tasks])
+        tol = np.min([t.coarse_width_deg / t.fine for t in tasks])  # within one fine cell, as the metrics
         if controller == "stepped":  # the first point is issued at t = 0
             adv_step[:, 0], adv_cell[:, 0], n_adv[:] = 0, points[:, 0], 1
         steps = _baseline_loop(
@@ -413,7 +430,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
             int(round(STOP_MIN_S / step_s)), int(round(STEPPED_PERIOD_S / step_s)),
             int(round(coupling.stall_s / step_s)), int(round(coupling.settle_s / step_s)), record_every, points,
             k_point, status, adv_step, adv_cell, n_adv, *rec)
-        n_rec_used = steps // record_every + 1
+        n_rec_used = (steps - 1) // record_every + 1
     theta, cmd, ref, volt = (r[:n_rec_used] for r in rec)
     t_s = np.arange(n_rec_used) * record_every * step_s
     advances = tuple((adv_step[j, :n_adv[j]] * step_s, adv_cell[j, :n_adv[j]].copy()) for j in range(n_j))
@@ -425,8 +442,12 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
                       {"seed": seed, "mismatch_cv": mismatch_cv, "dt_s": dt_s})
 
 
+START_MOVE_DEG = 1.0
+"""The start of a run lasts until the joint has moved this far; slow spells before don't count."""
+
+
 def count_stops(t_s, angle_deg):
-    """Intervals slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting one at the start."""
+    """Intervals slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting the start."""
     if len(t_s) < 3:
         return 0
     speed = np.abs(np.gradient(angle_deg, t_s))
@@ -434,12 +455,14 @@ def count_stops(t_s, angle_deg):
     edges = np.flatnonzero(np.diff(np.concatenate([[0], slow.astype(int), [0]])))
     starts, ends = edges[::2], edges[1::2]
     long_enough = (t_s[np.minimum(ends, len(t_s)) - 1] - t_s[starts]) >= STOP_MIN_S
-    return int(np.sum(long_enough & (starts > 0)))
+    moved = np.flatnonzero(np.abs(angle_deg - angle_deg[0]) > START_MOVE_DEG)
+    first_move = moved[0] if moved.size else len(t_s)
+    return int(np.sum(long_enough & (ends > first_move) & (starts > 0)))
 
 
 def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits, coupling):
     last = task.cell_centre_deg(task.points[-1])
-    tol = task.coarse_width_deg / task.fine / 2
+    tol = task.coarse_width_deg / task.fine  # "ends within one fine cell of the last point"
     adv_t, adv_cells = advances
     # when the last point became the active reference: stepped records issues, the others arrivals
     n = len(task.points)

@@ -40,9 +40,11 @@ class Calibration:
 NOMINAL = Calibration()
 
 CALIBRATION = Calibration(
-    efficacy={"AMPA": 4.05e-4, "NMDA": 6.64e-5, "GABA": 1.0e-2, "SHUNT": 10.0},
-    synapse_tau=0.361, refractory=2.16, leak=0.758, delay_capacitance_F=8e-12,
-    core_efficacy={(2, "AMPA"): 0.205}, core_synapse_tau={(2, "AMPA"): 1.0, (2, "NMDA"): 1.0},
-    core_refractory={2: 1.245},
+    efficacy={"AMPA": 0.0002466, "NMDA": 2.892e-05, "GABA": 0.02892, "SHUNT": 1.182},
+    synapse_tau=0.4909, refractory=2.005, leak=0.4168,
+    delay_capacitance_F=3.541e-12,
+    core_efficacy={(2, "AMPA"): 0.07928},
+    core_synapse_tau={(2, "AMPA"): 0.3277, (2, "NMDA"): 0.9398, (2, "GABA"): 0.5, (2, "SHUNT"): 0.3247},
+    core_refractory={2: 0.3757},
 )
 """The table in force by default (fitted values; see docs/model.md)."""

@@ -21,19 +21,26 @@ GATES = ("inR", "cmpout")
 """Populations whose per-case, per-neuron counts are fitted, not only their medians."""
 
 STAGES = (
-    ("wta_ring4_offset1", None, 1.0,
+    ("wta_ring4_offset1", None, 1.0, False,
      (("efficacy", "AMPA"), ("synapse_tau", None), ("refractory", None), ("leak", None))),
-    ("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0,
+    ("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0, False,
      (("efficacy", "NMDA"), ("core_efficacy", (2, "AMPA")), ("core_synapse_tau", (2, "AMPA")),
       ("core_synapse_tau", (2, "NMDA")), ("core_refractory", 2))),
-    ("comparator_4pos", None, 3.0,
-     (("efficacy", "GABA"), ("efficacy", "SHUNT"), ("delay_capacitance_F", None))),
+    ("comparator_4pos", None, 2.0, True,
+     (("efficacy", "GABA"), ("efficacy", "SHUNT"), ("delay_capacitance_F", None),
+      ("core_synapse_tau", (2, "GABA")), ("core_synapse_tau", (2, "SHUNT")))),
 )
 """Fit order: (recording, populations scored (None = all), search half-width in natural-log
-units around the starting table, factors fitted). Each stage fits only the factors its data
-constrain, holding the ones fitted before: core 0's synapse, refractory and membrane factors
-from the WTA; then core 2's relays and inhibitors; then the AND's inhibition, whose working
-window is narrow and is searched widely."""
+units around the starting table, whether the paper's sweeps must also come out right, factors
+fitted). Each stage fits only the factors its data constrain, holding the ones fitted before:
+core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
+inhibitors; then the AND's inhibition. The recording alone leaves that last stage loose (its
+AND fires 2 spikes), so it must also make the paper's comparator and full-network sweeps —
+run with the authors' full-network biases and the 1 ms burst protocol — right, on the nominal
+chip and on mismatched instances (MISMATCH_SEEDS)."""
+
+SWEEP_ERROR_COST = 1.0
+"""Cost of one wrong case of the paper's sweeps (a 2-vs-3-spike miss on the recording costs ≈ 0.1)."""
 
 
 def get(cal: Calibration, factor) -> float:
@@ -47,6 +54,31 @@ def put(cal: Calibration, factor, value: float) -> Calibration:
     if key is None:
         return replace(cal, **{field: float(value)})
     return replace(cal, **{field: {**getattr(cal, field), key: float(value)}})
+
+
+MISMATCH_SEEDS = ()
+"""Chip instances (CV 0.2) on which the comparator sweep is also scored in the last stage."""
+
+
+def sweep_errors(cal: Calibration) -> int:
+    """Wrong cases of the paper's comparator sweep (nominal chip and MISMATCH_SEEDS at CV 0.2) and
+    of its full-network sweep (nominal chip), C = F = 4."""
+    from .sweeps import sweep_comparator, sweep_interpolator
+
+    wrong = 0
+    for seed, cv in [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS]:
+        for case in sweep_comparator(4, RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)).cases:
+            r, q, out = case["robot"], case["reference"], case["output_counts"]
+            matched = r is not None and r == q
+            wrong += not ((out[r] > 0 and sum(out) == out[r]) if matched else sum(out) == 0)
+    result = sweep_interpolator(4, 4, 1, None, RunSettings(mismatch_cv=0.0, calibration=cal))
+    f_star = result.header["fine_threshold"]
+    for case in result.cases:
+        fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == f_star
+        inner, target = case["inner_counts"], (case["reference"] + 1) % 4
+        wrong += (case["signal_count"] > 0) != fire
+        wrong += not (inner[target] > 0 and sum(inner) == inner[target])
+    return wrong
 
 
 def _log_ratio(sim, rec):
@@ -80,12 +112,14 @@ def _with(cal, factors, log_values):
     return cal
 
 
-def _stage_objective(log_values, cal, name, populations, factors):
-    return cost(_with(cal, factors, log_values), (name,), populations)
+def _stage_objective(log_values, cal, name, populations, constrained, factors):
+    table = _with(cal, factors, log_values)
+    total = cost(table, (name,), populations)
+    return total + SWEEP_ERROR_COST * sweep_errors(table) if constrained else total
 
 
 def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0, workers=2,
-        progress=True) -> tuple:
+        progress=True, stages=STAGES) -> tuple:
     """Fit the STAGES in order by differential evolution over log-factors around `start`.
 
     Spike counts are integers, so each objective is piecewise constant: a population-based
@@ -93,9 +127,10 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
     search beats them. Returns (fitted Calibration, total cost, per-stage costs).
     """
     cal, stage_costs = start, []
-    for name, populations, span, factors in tqdm(STAGES, desc="calibrate", disable=not progress, leave=False):
+    for name, populations, span, constrained, factors in tqdm(stages, desc="calibrate", disable=not progress,
+                                                               leave=False):
         x0 = np.log([get(cal, f) for f in factors])
-        args = (cal, name, populations, factors)
+        args = (cal, name, populations, constrained, factors)
         res = differential_evolution(
             _stage_objective, list(zip(x0 - span, x0 + span)), args=args, x0=x0, maxiter=generations,
             popsize=population, seed=seed, workers=workers, updating="deferred", polish=False, tol=0, atol=0,

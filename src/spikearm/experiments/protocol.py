@@ -16,7 +16,7 @@ class Protocol:
     """Timing of one sweep case: each active input sends `burst_spikes` spikes `burst_interval_s` apart."""
 
     burst_spikes: int = 10
-    burst_interval_s: float = 1e-3
+    burst_interval_s: float = 0.0
     read_s: float = 0.5
     gap_s: float = 0.1
 
@@ -26,6 +26,14 @@ class Protocol:
 
 
 HARDWARE = Protocol()
+"""The hardware protocol as the chip receives it — the sweeps' and the calibration's default.
+The authors program 10 spikes 1 ms apart (DESIGN.md §1), but in both shared recordings every
+burst's 10 input spikes carry the onset's timestamp (the stamps resolve 1 ms; the network's own
+spikes are spread over 15–45 ms in the same files): the board delivers a burst within one
+millisecond. The model therefore receives a burst at one instant."""
+
+PROGRAMMED = Protocol(burst_interval_s=1e-3)
+"""The bursts as the authors' scripts write them, 1 ms apart — for comparison."""
 
 
 @dataclass(frozen=True)

@@ -5,13 +5,13 @@ so that the chip and the model are compared with one piece of code.
 """
 
 import ast
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 
 import numpy as np
 
 from ..network import parameters
-from .protocol import RunSettings
+from .protocol import HARDWARE, RunSettings
 from .sweeps import sweep_comparator, sweep_wta
 
 # recording name → (neuron id → (population, index)), and the virtual (input) populations
@@ -64,7 +64,8 @@ def load(name: str) -> list:
 
 
 def simulate(name: str, settings: RunSettings = RunSettings()) -> list:
-    """The recording's experiment run on the chip model, reduced like `load`."""
+    """The recording's experiment run on the chip model with the recorded stimulus timing, reduced like `load`."""
+    settings = replace(settings, protocol=HARDWARE)
     if name == "wta_ring4_offset1":
         result = sweep_wta(4, 1, "wrap", settings)
     elif name == "comparator_4pos":

@@ -1,0 +1,43 @@
+"""The chip model against the two shared real DYNAP-SE2 recordings (authors' biases, hardware protocol)."""
+
+import pytest
+
+from spikearm.experiments import calibrate, recordings
+from spikearm.experiments.protocol import RunSettings
+
+TOLERANCE = 0.25
+"""±25 % on each population's median spike count per burst and response duration."""
+
+
+@pytest.fixture(scope="module")
+def report():
+    return {name: recordings.compare(name, RunSettings(mismatch_cv=0.0)) for name in recordings.NAMES}
+
+
+@pytest.mark.parametrize("name", recordings.NAMES)
+def test_the_same_neurons_respond_to_the_same_inputs(report, name):
+    assert report[name]["same_responders"] == 1.0, report[name]["mismatched_cases"]
+
+
+@pytest.mark.parametrize("name,population", [
+    ("wta_ring4_offset1", "outR"), ("wta_ring4_offset1", "inR"),
+    ("comparator_4pos", "cmprobp"), ("comparator_4pos", "cmprefp"), ("comparator_4pos", "linh"),
+])
+def test_counts_and_durations_within_25_percent(report, name, population):
+    chip, model = report[name]["recorded"][population], report[name]["simulated"][population]
+    print(f"\n{name} {population}: count {chip['count']} vs {model['count']}, "
+          f"last spike {chip['duration_ms']} vs {model['duration_ms']:.1f} ms")
+    assert abs(model["count"] / chip["count"] - 1) <= TOLERANCE
+    assert abs(model["duration_ms"] / chip["duration_ms"] - 1) <= TOLERANCE
+
+
+def test_the_and_output_is_a_brief_onset_response_as_on_the_chip(report):
+    """The chip's AND output fires 2 spikes within the first 1 ms bin; the model's 1 or 2 there."""
+    chip = report["comparator_4pos"]["recorded"]["cmpout"]
+    model = report["comparator_4pos"]["simulated"]["cmpout"]
+    assert chip["count"] == 2 and model["count"] in (1, 2)
+    assert model["duration_ms"] <= 1.0 and model["responses"] == chip["responses"] == 4
+
+
+def test_the_paper_sweeps_come_out_right_with_the_table_in_force():
+    assert calibrate.sweep_errors(calibrate.CALIBRATION) == 0
