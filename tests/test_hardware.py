@@ -148,3 +148,14 @@ def test_samna_missing_is_a_clear_message():
     config = configuration.export_network(topologies.interpolator())
     with pytest.raises(RuntimeError, match="samna.*not importable.*SynSense"):
         samna_board.apply(config)
+
+
+def test_monitored_events_map_back_to_populations():
+    from types import SimpleNamespace
+
+    config = configuration.export_network(topologies.interpolator())
+    sl = config["spikearm"]["populations"]["neurons"]["signal"]
+    tag = config["spikearm"]["outputs"][str(sl[0])]["monitor_tag"]
+    events = [SimpleNamespace(event=SimpleNamespace(tag=tag), timestamp=1200),
+              SimpleNamespace(event=SimpleNamespace(tag=2047), timestamp=1300)]  # no such output
+    assert samna_board.output_spikes(config, events) == [(1200, "signal", 0)]

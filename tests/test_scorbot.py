@@ -223,3 +223,42 @@ def test_nothing_answering_is_a_clear_timeout(tmp_path):
             link.receive(0.3)
     finally:
         link.close()
+
+
+def test_spiking_loop_drives_the_twin_over_udp_in_real_time(broker):
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    ref, fb = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    simulated = loop.run([task], "snn", seed=0, mismatch_cv=0.0).metrics[0]
+    with Twin(broker.address, udp_ref_port=ref, udp_feedback_port=fb):
+        t0 = time.monotonic()
+        wire = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
+        wall = time.monotonic() - t0
+    assert wire["completed"] and wire["reached"] == simulated["reached"] == [0, 1, 2, 3]
+    assert wire["stops"] <= simulated["stops"]
+    assert wire["limit_violations"] == 0
+    assert wall > wire["completion_s"]  # paced to wall-clock time, not faster
+
+
+def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
+    import threading
+
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    ref, fb = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    twin = Twin(broker.address, udp_ref_port=ref, udp_feedback_port=fb).start()
+    threading.Timer(3.0, twin.stop).start()
+    task = loop.JointTask(JOINTS["J1"], (0, 3), range_deg=(-60.0, 60.0))
+    m = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
+    assert not m["completed"] and "no feedback for 0.5 s" in m["reason"]
+
+
+def test_robot_address_must_be_udp():
+    from spikearm.scorbot import remote
+
+    with pytest.raises(ValueError, match="use udp://HOST"):
+        remote.parse_robot("tcp://robot")
+    assert remote.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)

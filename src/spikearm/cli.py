@@ -217,16 +217,27 @@ def metrics_table(results) -> str:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the metrics (JSON) here.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write the run's figure (PNG) here.")
 @click.option("--gif", type=click.Path(dir_okay=False), help="Write an animation of the arm (GIF) here.")
+@click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT].")
+@click.option("--feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True,
+              help="Local UDP port the robot streams its counters to (with --robot).")
 def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
-            controller, json_path, plot, gif):
-    """Closed loop: a trajectory on simulated ED-Scorbot joints under one controller."""
+            controller, json_path, plot, gif, robot, feedback_port):
+    """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
     tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file)
     t = time.perf_counter()
-    result = loop.run(tasks, controller, seed, mismatch)
+    if robot:
+        from .scorbot import remote
+
+        _, host, port = remote.parse_robot(robot)
+        if controller != "snn" or len(tasks) != 1:
+            raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
+        result = remote.run_udp(tasks[0], host, port, feedback_port, seed, mismatch)
+    else:
+        result = loop.run(tasks, controller, seed, mismatch)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())
@@ -318,6 +329,26 @@ def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out):
                f"{len(placement.table.post)} CAM entries")
 
 
+@cli.command("twin")
+@click.option("--broker", default="127.0.0.1:1883", show_default=True, help="MQTT broker HOST:PORT.")
+@click.option("--name", default="EDScorbotSim", show_default=True, help="Robot name (topic prefix).")
+@click.option("--udp-ref-port", type=click.IntRange(1, 65535), default=25000, show_default=True)
+@click.option("--udp-feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True)
+@click.option("--home-s", type=click.FloatRange(0, 300), default=2.0, show_default=True,
+              help="Home search time after a connect (the real arm takes up to ~2 min).")
+def twin_cmd(broker, name, udp_ref_port, udp_feedback_port, home_s):
+    """Serve a simulated ED-Scorbot on the MQTT controller protocol and the UDP link, in real time."""
+    from .scorbot.twin import Twin
+
+    host, _, port = broker.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"broker {broker!r} must be HOST:PORT, e.g. 127.0.0.1:1883")
+    twin = Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s).start()
+    click.echo(f"twin {name}: MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
+               f"UDP references on :{udp_ref_port}, counters to the sender's :{udp_feedback_port}; Ctrl-C stops")
+    twin.serve_forever()
+
+
 @cli.command()
 @click.option("--fit", is_flag=True, help="Refit the factors (several minutes) and print the new table.")
 @click.option("--generations", type=click.IntRange(min=1), default=12, show_default=True)
@@ -354,6 +385,6 @@ def main(argv=None):
     except click.ClickException as err:
         err.show()
         sys.exit(err.exit_code)
-    except (ValueError, KeyError, RuntimeError) as err:
+    except (ValueError, KeyError, RuntimeError, TimeoutError, PermissionError) as err:
         click.echo(f"spikearm: error: {err.args[0] if err.args else err}", err=True)
         sys.exit(2)

@@ -59,3 +59,27 @@ def input_events(config: dict, channels, times_us):
             ev.timestamp = int(t)
             events.append(ev)
     return events
+
+
+def output_spikes(config: dict, events) -> list:
+    """Monitored output events → [(time µs, population, index)], by the configuration's output map."""
+    by_tag = {o["monitor_tag"]: (o["population"], o["index"])
+              for o in config["spikearm"]["outputs"].values() if o["monitor_tag"] is not None}
+    out = []
+    for ev in events:
+        tag = getattr(getattr(ev, "event", ev), "tag", None)
+        if tag in by_tag:
+            out.append((int(ev.timestamp), *by_tag[tag]))
+    return out
+
+
+def stream(board, config: dict, channels, times_us, listen_s: float):
+    """Send input spikes to an applied board and collect its output spikes for `listen_s`."""
+    import time
+
+    samna = _samna()
+    source = samna.graph.source_to(board.get_model_sink_node())
+    sink = samna.graph.sink_from(board.get_model_source_node())
+    source.write(input_events(config, channels, times_us))
+    time.sleep(listen_s)
+    return output_spikes(config, sink.get_events())

@@ -1,0 +1,146 @@
+"""The spiking closed loop on a robot over the wire: the chip model fed by the robot's measured
+positions (UDP feedback), its interpolated references sent back on the link, in real time."""
+
+import time
+from dataclasses import replace
+from urllib.parse import urlparse
+
+import numpy as np
+
+from .. import loop
+from ..dynapse2.build import build
+from ..engine import InputSpikes, Simulator, SpikeRecord
+from ..engine.inputs import burst
+from ..network import topologies
+from ..robot import joints as J
+from .client import NoAnswer, UdpLink
+from .twin import UDP_JOINTS
+
+TICK_S = 0.01
+"""The loop's wall-clock period: read feedback, step the network 10 ms, send the reference."""
+FEEDBACK_GAP_S = 0.5
+"""Longer without feedback ends the run: the last reference is held."""
+
+
+def parse_robot(url: str) -> tuple:
+    """`udp://HOST[:PORT]` → ("udp", host, port)."""
+    u = urlparse(url)
+    if u.scheme != "udp" or not u.hostname:
+        raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default 25000)")
+    return "udp", u.hostname, u.port or 25000
+
+
+def _go_to_start(link, task, j, hold, limits, timeout_s=30.0):
+    """Bring the joint to its first point's cell centre (as a simulated run starts), then return."""
+    target = list(hold)
+    target[j] = float(np.clip(round(task.cell_centre_deg(task.points[0]) * task.joint.dsr_per_deg), *limits[j]))
+    tol = task.coarse_width_deg / task.fine / 2
+    deadline, previous, calm = time.monotonic() + timeout_s, None, 0
+    while time.monotonic() < deadline:
+        link.send(target)
+        angle = (link.receive(FEEDBACK_GAP_S)[j] - J.ENCODER_CENTRE) / task.joint.counts_per_deg
+        still = previous is not None and abs(angle - previous) < 0.02
+        calm = calm + 1 if still and abs(angle - task.cell_centre_deg(task.points[0])) < tol else 0
+        if calm >= 20:
+            return
+        previous = angle
+        time.sleep(TICK_S)
+    raise TimeoutError(f"{task.joint.name} did not reach its first point ({task.cell_centre_deg(task.points[0]):g}°) "
+                       f"within {timeout_s:g} s; check the robot and its limits")
+
+
+def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, seed=0, mismatch_cv=0.2,
+            coupling=loop.Coupling(), max_s=None) -> loop.LoopResult:
+    """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link."""
+    if task.joint.name not in UDP_JOINTS:
+        raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
+    j = UDP_JOINTS.index(task.joint.name)
+    joints = [J.JOINTS[n] for n in UDP_JOINTS]
+    limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
+    chip = build(task.network(), seed, mismatch_cv)
+    sim = Simulator(chip)
+    steps_per_tick = int(round(TICK_S / sim.dt_s))
+    inr, signal = chip.ids("inR"), chip.ids("signal")[0]
+    ch = {m: chip.channels(topologies.DIRECTION_INPUTS[name]) for m, name in ((1, "up"), (-1, "down"), (0, "stop"))}
+    rc_ch, rf_ch = chip.channels("robot_coarse"), chip.channels("robot_fine")
+    modes, points = task.modes(), task.points
+    max_s = max_s or coupling.stall_s * (len(points) + 1) + coupling.settle_s
+    link = UdpLink(host, ref_port, feedback_port, limits)
+    t_s, angles, cmds, refs, spikes_t, spikes_id = [], [], [], [], [], []
+    adv_t, adv_c = [], []
+    k, status, reason = 0, "timeout", None
+    sent_cell = sent_ref = -1
+    burst_at, last_adv, done_at = -1e9, -1e9, None
+    command = int(np.clip((task.start_deg - task.range_deg[0]) // task.coarse_width_deg, 0, task.coarse - 1))
+    pending = InputSpikes.empty()
+    try:
+        counts = link.receive(2.0)
+        hold = [(c - J.ENCODER_CENTRE) / jt.counts_per_dsr for c, jt in zip(counts, joints)]
+        _go_to_start(link, task, j, hold, limits)
+        task = replace(task, start_deg=task.cell_centre_deg(points[0]))
+        start = time.monotonic()
+        while True:
+            now = sim.time_s
+            try:
+                counts = link.receive(FEEDBACK_GAP_S)
+            except NoAnswer:
+                status, reason = "feedback lost", f"no feedback for {FEEDBACK_GAP_S:g} s: held the last reference"
+                break
+            count = counts[j]
+            cell = loop.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0],
+                                  task.coarse_width_deg / task.fine, task.coarse * task.fine)
+            kk = min(k, len(points) - 1)
+            ref = int(ch[modes[kk]][points[kk]])
+            since = round((now - burst_at) / sim.dt_s)
+            if now - burst_at >= coupling.min_gap_s and loop.burst_due(cell, ref, sent_cell, sent_ref, since,
+                                                                      round(coupling.refresh_s / sim.dt_s)):
+                sent_cell, sent_ref, burst_at = cell, ref, now
+                for channel in (rc_ch[cell // task.fine], rf_ch[cell % task.fine], ref):
+                    pending = pending + burst(int(channel), now, coupling.burst_spikes, coupling.burst_interval_s)
+            due = pending.times_s < now + TICK_S
+            tick_in = InputSpikes(pending.times_s[due], pending.channels[due])
+            pending = InputSpikes(pending.times_s[~due], pending.channels[~due])
+            rec = sim.run(steps_per_tick * sim.dt_s, tick_in)
+            spikes_t.append(rec.times_s)
+            spikes_id.append(rec.ids)
+            won = rec.ids[np.isin(rec.ids, inr)]
+            if won.size:
+                command = int(won[-1] - inr[0])
+            if np.any(rec.ids == signal) and status == "timeout" and now - last_adv >= coupling.holdoff_s:
+                adv_t.append(now)
+                adv_c.append(points[k])
+                last_adv = now
+                if k + 1 >= len(points):
+                    status, done_at = "completed", now
+                else:
+                    k += 1
+            elif status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
+                status, reason = "stalled", f"no signal for {coupling.stall_s:g} s: held at its last reference"
+                done_at = now
+            target = list(hold)
+            target[j] = float(np.clip(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg), *limits[j]))
+            link.send(target)
+            t_s.append(now)
+            angles.append((count - J.ENCODER_CENTRE) / task.joint.counts_per_deg)
+            cmds.append(command)
+            refs.append(points[min(k, len(points) - 1)])
+            if (done_at is not None and now - done_at >= coupling.settle_s) or now >= max_s:
+                break
+            delay = start + sim.time_s - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+    finally:
+        link.close()
+    t = np.array(t_s)
+    angle = np.array(angles)
+    advances = (np.array(adv_t), np.array(adv_c, dtype=np.int64))
+    state = status if status in ("completed", "stalled") else ("stalled" if status == "feedback lost" else status)
+    metrics = loop._metrics(task, "snn", t, angle, np.array(cmds), advances, state, 0, coupling)
+    if reason and not metrics["completed"]:
+        metrics["reason"] = reason
+    metrics["transport"] = f"udp://{host}:{ref_port}"
+    record = SpikeRecord(np.concatenate(spikes_t) if spikes_t else np.zeros(0),
+                         np.concatenate(spikes_id) if spikes_id else np.zeros(0, np.int64), 0.0, sim.time_s)
+    return loop.LoopResult((task,), "snn", t, angle[:, None], np.array(cmds)[:, None], np.array(refs)[:, None],
+                           np.zeros((len(t), 1)), (advances,), (state,), (metrics,), record, chip,
+                           {"seed": seed, "mismatch_cv": mismatch_cv, "transport": metrics["transport"]})
