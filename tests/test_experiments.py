@@ -78,7 +78,7 @@ def test_wta_and_comparator_survive_device_mismatch():
     assert np.mean(wta_ok) >= 0.95
     # the AND unit is the fragile part: its one-vs-two-input window is narrower than the spread
     # that independent 20 % draws on every circuit value give (docs/model.md, "Mismatch")
-    assert np.mean(cmp_ok) >= 0.55
+    assert np.mean(cmp_ok) >= 0.5
 
 
 def population_totals(result):

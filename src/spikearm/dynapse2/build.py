@@ -80,7 +80,8 @@ def _dpi_jump_ratio(i_gain_A, i_tau_A, pulse_s, tau_s):
 @dataclass(frozen=True, eq=False)
 class ChipTable:
     """What a configured chip holds, however it was described: every neuron's core (and that
-    core's parameter set) and every CAM entry, repeats expanded, in CAM order per neuron.
+    core's parameter set) and its CAM as rows of `repeat` identical consecutive entries, in CAM
+    order per neuron.
 
     Presynaptic ids ≥ n_neurons are input channels. Built from a spec (`table`) or from an
     exported configuration (`spikearm.hardware.configuration.table`); `build` makes arrays of it.
@@ -90,12 +91,13 @@ class ChipTable:
     input_slices: Mapping[str, slice]
     core_of: np.ndarray  # (n_neurons,) global core of each neuron
     core_parameters: Mapping  # global core → ParameterSet
-    pre: np.ndarray  # one row per CAM entry
+    pre: np.ndarray  # one row per run of identical CAM entries
     post: np.ndarray
     dendrite: np.ndarray  # index into limits.DENDRITES
     weight_mask: np.ndarray
     precise_delay: np.ndarray
     mismatched_delay: np.ndarray
+    repeat: np.ndarray  # CAM entries of the row
 
     @property
     def n_neurons(self) -> int:
@@ -105,18 +107,27 @@ class ChipTable:
     def n_inputs(self) -> int:
         return sum(s.stop - s.start for s in self.input_slices.values())
 
-    def slots(self) -> np.ndarray:
-        """Each entry's position in its neuron's CAM (0, 1, ... in table order)."""
+    def cam_entries(self) -> np.ndarray:
+        """CAM entries used per neuron."""
+        return np.bincount(self.post, weights=self.repeat, minlength=self.n_neurons).astype(np.int64)
+
+    def first_slot(self) -> np.ndarray:
+        """Each row's first CAM slot in its neuron (rows in table order fill slots 0, 1, ...)."""
         order = np.argsort(self.post, kind="stable")
-        counts = np.bincount(self.post, minlength=self.n_neurons)
-        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        slot = np.empty(len(self.post), np.int64)
-        slot[order] = np.arange(len(order)) - np.repeat(first, counts)
-        return slot
+        ends = np.cumsum(self.repeat[order])
+        starts_of_post = np.concatenate([[0], np.cumsum(self.cam_entries())[:-1]])
+        first = np.empty(len(order), np.int64)
+        first[order] = ends - self.repeat[order] - starts_of_post[self.post[order]]
+        return first
+
+
+COLUMNS = {"pre": np.int32, "post": np.int32, "dendrite": np.int8, "weight_mask": np.int8,
+           "precise_delay": bool, "mismatched_delay": bool, "repeat": np.int16}
+"""Column types of a ChipTable (compact: large networks have millions of rows)."""
 
 
 def table(network) -> ChipTable:
-    """The chip-level table of a spec: connections in order, each pair's `repeat` entries in a row."""
+    """The chip-level table of a spec: connections in order, one row per pair with its `repeat`."""
     neuron_slices, input_slices, n, m = {}, {}, 0, 0
     for p in network.populations:
         if p.virtual:
@@ -128,22 +139,27 @@ def table(network) -> ChipTable:
     core_of = np.empty(n, dtype=np.int64)
     for p in network.neurons:
         core_of[neuron_slices[p.name]] = p.core
-    cols = {k: [] for k in ("pre", "post", "dendrite", "weight_mask", "precise_delay", "mismatched_delay")}
+    cols = {k: [] for k in COLUMNS}
     for c in network.connections:
         src = network.population(c.source)
         offset = (input_slices[c.source].start + n) if src.virtual else neuron_slices[c.source].start
-        k = len(c.pairs) * c.repeat
-        cols["pre"].append(np.repeat(c.pairs[:, 0] + offset, c.repeat))
-        cols["post"].append(np.repeat(c.pairs[:, 1] + neuron_slices[c.target].start, c.repeat))
-        for name, value in (("dendrite", c.dendrite_index), ("weight_mask", c.weight_mask),
+        k = len(c.pairs)
+        cols["pre"].append(c.pairs[:, 0] + offset)
+        cols["post"].append(c.pairs[:, 1] + neuron_slices[c.target].start)
+        for name, value in (("dendrite", c.dendrite_index), ("weight_mask", c.weight_mask), ("repeat", c.repeat),
                             ("precise_delay", c.precise_delay), ("mismatched_delay", c.mismatched_delay)):
             cols[name].append(np.full(k, value))
-    cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
-    dtypes = {"pre": np.int64, "post": np.int64, "dendrite": np.int64, "weight_mask": np.int64,
-              "precise_delay": bool, "mismatched_delay": bool}
     return ChipTable(MappingProxyType(neuron_slices), MappingProxyType(input_slices), core_of,
-                     MappingProxyType(dict(network.core_parameters)),
-                     **{k: cat(v, dtypes[k]) for k, v in cols.items()})
+                     MappingProxyType(dict(network.core_parameters)), **columns(cols))
+
+
+def columns(cols: dict) -> dict:
+    """Lists of column pieces → the ChipTable's arrays."""
+    return {k: np.concatenate(v).astype(COLUMNS[k]) if len(v) else np.zeros(0, COLUMNS[k]) for k, v in cols.items()}
+
+
+ENTRY_CHUNK = 1 << 20
+"""CAM entries whose mismatch factors are drawn at a time (memory stays O(chunk))."""
 
 
 DELAY_PARAMETERS = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", (True, True): "SYPD_DLY2_P"}
@@ -153,9 +169,9 @@ DELAY_PARAMETERS = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", 
 def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibration = CALIBRATION) -> ChipArrays:
     """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
 
-    Draw order (so that a spec and its exported configuration give the same instance): each
-    per-neuron circuit value over all neurons, then one weight, one pulse-extender and one delay
-    factor per (neuron, CAM slot)."""
+    Draws (so that a spec and its exported configuration give the same instance): each per-neuron
+    circuit value over all neurons from the seed's stream; one weight, one pulse-extender and one
+    delay factor per CAM entry, in (neuron, slot) order, from three streams of their own."""
     mismatch.check_cv(mismatch_cv)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
@@ -200,37 +216,62 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
                                _pulse_s(limits.C_PULSE_F, per_neuron("SOAD_PWTAU_N") * draw(n)), ahp_tau)
     ahp_jump = ahp_jump * per_neuron("SOAD_W_N") * draw(n)
 
-    # synapses: every CAM entry has its own weight, pulse-extender and mismatched-delay factor
-    slot = chip.slots()
-    width = int(slot.max()) + 1 if len(slot) else 0
-    w_factor, p_factor, d_factor = draw((n, width)), draw((n, width)), draw((n, width))
+    # synapses: every CAM entry has its own weight, pulse-extender and mismatched-delay factor,
+    # drawn in (neuron, slot) order from their own streams, so any grouping of entries into rows
+    # (a spec, an exported configuration) gives the same instance
+    streams = [np.random.default_rng([seed, k]) for k in (1, 2, 3)]
     cores = sorted(chip.core_parameters)
     base_w = np.array([[chip.core_parameters[c].current_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)]
                        for c in cores]).reshape(len(cores), limits.WEIGHT_BITS)
     core_row = np.searchsorted(cores, core_of[chip.post])
     bits = (chip.weight_mask[:, None] >> np.arange(limits.WEIGHT_BITS)) & 1
-    weight = (bits * base_w[core_row]).sum(axis=1) * w_factor[chip.post, slot]
-    entry_pulse = pulse[chip.post] / p_factor[chip.post, slot]  # t_pulse ∝ 1 / I_ext
-    charge = -np.expm1(-entry_pulse / syn_tau[chip.dendrite, chip.post])
-    jump = weight * syn_gain_ratio[chip.dendrite, chip.post] * np.where(np.isfinite(entry_pulse), charge, 1.0)
-    delay = np.zeros(len(chip.post))
+    row_w = (bits * base_w[core_row]).sum(axis=1) * syn_gain_ratio[chip.dendrite, chip.post]
+    row_delay = np.zeros(len(chip.post))
     for flags, name in DELAY_PARAMETERS.items():
         sel = (chip.precise_delay == flags[0]) & (chip.mismatched_delay == flags[1])
         if sel.any():
             i_dly = np.array([chip.core_parameters[c].current_A(name) for c in cores])[core_row[sel]]
-            dly = _pulse_s(calibration.delay_capacitance_F, i_dly)
-            if flags[1]:
-                dly = dly * d_factor[chip.post[sel], slot[sel]]
-            delay[sel] = np.where(np.isfinite(dly), dly, 0.0)
-    # entries that differ only in weight act as one synapse: merge them (sum of jumps)
-    keys = np.stack([chip.pre, chip.post, chip.dendrite], axis=1)
-    order = np.lexsort((delay, chip.dendrite, chip.post, chip.pre))
-    keys, delay_s, jump = keys[order], delay[order], jump[order]
-    new = np.ones(len(order), bool)
-    new[1:] = np.any(keys[1:] != keys[:-1], axis=1) | (delay_s[1:] != delay_s[:-1])
-    group = np.cumsum(new) - 1
-    merged_jump = np.bincount(group, weights=jump) if len(group) else np.zeros(0)
-    pre, post, dend, delay_s = keys[new, 0], keys[new, 1], keys[new, 2], delay_s[new]
+            row_delay[sel] = _pulse_s(calibration.delay_capacitance_F, i_dly)
+    order = np.lexsort((chip.first_slot(), chip.post))
+    pres, posts, dends, jumps, delays = [], [], [], [], []
+    ends = np.cumsum(chip.repeat[order])
+    start = 0
+    while start < len(order):  # rows in (neuron, slot) order, about ENTRY_CHUNK entries at a time
+        stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + ENTRY_CHUNK, side="right"))
+        stop = max(stop, start + 1)
+        rows = order[start:stop]
+        rep = chip.repeat[rows]
+        w_f, p_f, d_f = (mismatch.factors(g, mismatch_cv, int(rep.sum())) for g in streams)
+        of = np.repeat(np.arange(len(rows)), rep)
+        post_e, dend_e = chip.post[rows][of], chip.dendrite[rows][of]
+        entry_pulse = pulse[post_e] / p_f  # t_pulse ∝ 1 / I_ext
+        charge = np.where(np.isfinite(entry_pulse), -np.expm1(-entry_pulse / syn_tau[dend_e, post_e]), 1.0)
+        entry_jump = row_w[rows][of] * w_f * charge
+        spread = chip.mismatched_delay[rows]
+        fixed = ~spread[of]  # entries of one row act as one synapse (sum of jumps) ...
+        starts = np.concatenate([[0], np.cumsum(rep)[:-1]])
+        summed = np.add.reduceat(np.where(fixed, entry_jump, 0.0), starts) if len(rows) else np.zeros(0)
+        keep = ~spread
+        pres.append(chip.pre[rows][keep]); posts.append(chip.post[rows][keep]); dends.append(chip.dendrite[rows][keep])
+        jumps.append(summed[keep]); delays.append(row_delay[rows][keep])
+        mm = ~fixed  # ... unless their delays are mismatched: then each entry is its own synapse
+        pres.append(chip.pre[rows][of][mm]); posts.append(post_e[mm]); dends.append(dend_e[mm])
+        jumps.append(entry_jump[mm]); delays.append((row_delay[rows][of] * d_f)[mm])
+        start = stop
+    cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
+    pre_s, post_s, dend_s = cat(pres, np.int32), cat(posts, np.int32), cat(dends, np.int8)
+    jump, delay = cat(jumps, np.float64), cat(delays, np.float64)
+    del pres, posts, dends, jumps, delays
+    delay = np.where(np.isfinite(delay), delay, 0.0)
+    # synapses that differ only in weight act as one: merge them (sum of jumps)
+    order = np.lexsort((delay, dend_s, post_s, pre_s))
+    pre_s, post_s, dend_s, delay_s, jump = pre_s[order], post_s[order], dend_s[order], delay[order], jump[order]
+    del order, delay
+    new = np.ones(len(pre_s), bool)
+    new[1:] = ((pre_s[1:] != pre_s[:-1]) | (post_s[1:] != post_s[:-1]) | (dend_s[1:] != dend_s[:-1])
+               | (delay_s[1:] != delay_s[:-1]))
+    merged_jump = np.bincount(np.cumsum(new) - 1, weights=jump) if len(new) else np.zeros(0)
+    pre, post, dend, delay_s = pre_s[new].astype(np.int64), post_s[new], dend_s[new], delay_s[new]
     ptr = np.zeros(n + m + 1, dtype=np.int64)
     np.add.at(ptr, pre + 1, 1)
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731

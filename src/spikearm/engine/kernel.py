@@ -40,7 +40,10 @@ def network_step(t, dt_s, i0_A, net, state):
     slot = t % pending.shape[0]
     for i in range(imem.shape[0]):
         for d in range(4):
-            v = syn[d, i] * syn_decay[d, i] + pending[slot, d, i]
+            p = pending[slot, d, i]
+            if syn[d, i] == 0.0 and p == 0.0:
+                continue  # a silent dendrite stays silent (most of them, most of the time)
+            v = syn[d, i] * syn_decay[d, i] + p
             syn[d, i] = v if v > SYN_FLOOR_A else 0.0  # no denormals (slow) from endless decay
             pending[slot, d, i] = 0.0
         ahp[i] *= ahp_decay[i]
@@ -53,6 +56,9 @@ def network_step(t, dt_s, i0_A, net, state):
         i_in = dc[i] + syn[AMPA, i] + i_nmda - syn[GABA, i] - ahp[i]
         if i_in < 0.0:
             i_in = 0.0
+        if x <= i0_A and i_in <= leak[i]:
+            imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
+            continue
         shunt = 1.0 + syn[SHUNT, i] / leak[i]
         drive = gain[i] / leak[i] * (i_in - leak[i])
         g_x = tau_mem[i] * (x + gain[i])

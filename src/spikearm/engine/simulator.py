@@ -100,8 +100,8 @@ class Simulator:
         steps_out, ids_out = [], []
         done = 0
         while done < n_steps:
-            out_step = np.empty(self._capacity, np.int64)
-            out_id = np.empty(self._capacity, np.int64)
+            out_step = np.empty(self._capacity, np.int32)
+            out_id = np.empty(self._capacity, np.int32)
             n_out = np.zeros(1, np.int64)
             k = kernel.run_steps(
                 self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state,
@@ -113,9 +113,14 @@ class Simulator:
             self._step += k
             if k < n_steps - done + k and n_out[0] + chip.n_neurons > self._capacity:
                 self._capacity *= 2
-        steps = np.concatenate(steps_out) if steps_out else np.zeros(0, np.int64)
-        ids = np.concatenate(ids_out) if ids_out else np.zeros(0, np.int64)
+        total = sum(len(c) for c in ids_out)
+        times, ids, k = np.empty(total), np.empty(total, np.int32), 0
+        while ids_out:  # fill the record chunk by chunk, freeing each (long runs hold many spikes)
+            step_chunk, id_chunk = steps_out.pop(0), ids_out.pop(0)
+            times[k:k + len(id_chunk)] = (step_chunk + 1) * self.dt_s
+            ids[k:k + len(id_chunk)] = id_chunk
+            k += len(id_chunk)
         trace_t = (start + self.dt_s * (1 + np.arange(n_steps))) if rec_ids.size else None
-        return SpikeRecord((steps + 1) * self.dt_s, ids, start, self.time_s,
+        return SpikeRecord(times, ids, start, self.time_s,
                            rec_ids if rec_ids.size else None, trace_t,
                            rec_imem if rec_ids.size else None, rec_syn if rec_ids.size else None)

@@ -12,7 +12,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..dynapse2 import limits
-from ..dynapse2.build import ChipTable
+from ..dynapse2.build import COLUMNS, ChipTable
 from ..network.spec import ParameterSet
 from .placement import CHIP_GRID, Board, Placement, place
 
@@ -47,11 +47,11 @@ def export(placement: Placement) -> dict:
     def neuron(i):
         c = placement.core_of[i]
         return chips[c // limits.CORES_PER_CHIP]["cores"][c % limits.CORES_PER_CHIP]["neurons"][placement.slot_of[i]]
-    for e in range(len(t.post)):  # CAM in table order = CAM order per neuron
-        neuron(t.post[e])["synapses"].append({
-            "dendrite": DENDRITE_NAMES[t.dendrite[e]], "weight": _mask_bits(int(t.weight_mask[e]), limits.WEIGHT_BITS),
-            "tag": int(placement.entry_tag[e]), "precise_delay": bool(t.precise_delay[e]),
-            "mismatched_delay": bool(t.mismatched_delay[e]), "stp": False})
+    for e in range(len(t.post)):  # CAM in table order = CAM order per neuron; a row is `repeat` entries
+        entry = {"dendrite": DENDRITE_NAMES[t.dendrite[e]], "weight": _mask_bits(int(t.weight_mask[e]), limits.WEIGHT_BITS),
+                 "tag": int(placement.entry_tag[e]), "precise_delay": bool(t.precise_delay[e]),
+                 "mismatched_delay": bool(t.mismatched_delay[e]), "stp": False}
+        neuron(t.post[e])["synapses"].extend(dict(entry) for _ in range(int(t.repeat[e])))
     outputs, names = {}, np.empty(n, object)
     for name, sl in t.neuron_slices.items():
         names[sl] = name
@@ -153,7 +153,7 @@ def table(config: dict) -> ChipTable:
             for k in range(limits.CORES_PER_CHIP):
                 if d["core"][k]:
                     source_at[(d["chip"], k, d["tag"])] = n + int(key)
-    cols = {k: [] for k in ("pre", "post", "dendrite", "weight_mask", "precise_delay", "mismatched_delay")}
+    cols = {k: [] for k in COLUMNS}
     core_params = {}
     for i in range(n):
         chip, core, slot = (int(v) for v in loc[i])
@@ -161,18 +161,21 @@ def table(config: dict) -> ChipTable:
         gcore = chip * limits.CORES_PER_CHIP + core
         if gcore not in core_params:
             core_params[gcore] = ParameterSet({k: (v["coarse_value"], v["fine_value"]) for k, v in c["parameters"].items()})
+        previous = None
         for s in c["neurons"][slot]["synapses"]:
             if (chip, core, s["tag"]) not in source_at:
                 _fail(f"chip {chip} core {core} neuron {slot}", f"CAM tag {s['tag']} is sent by no neuron or input")
-            cols["pre"].append(source_at[(chip, core, s["tag"])])
+            row = (source_at[(chip, core, s["tag"])], DENDRITE_NAMES.index(s["dendrite"]), _bits_mask(s["weight"]),
+                   bool(s["precise_delay"]), bool(s["mismatched_delay"]))
+            if row == previous:  # identical consecutive entries: one row, repeated
+                cols["repeat"][-1] += 1
+                continue
+            previous = row
+            for key, value in zip(("pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"), row):
+                cols[key].append(value)
             cols["post"].append(i)
-            cols["dendrite"].append(DENDRITE_NAMES.index(s["dendrite"]))
-            cols["weight_mask"].append(_bits_mask(s["weight"]))
-            cols["precise_delay"].append(s["precise_delay"])
-            cols["mismatched_delay"].append(s["mismatched_delay"])
-    dtypes = {"pre": np.int64, "post": np.int64, "dendrite": np.int64, "weight_mask": np.int64,
-              "precise_delay": bool, "mismatched_delay": bool}
+            cols["repeat"].append(1)
     slices = lambda d: MappingProxyType({k: slice(*v) for k, v in d.items()})  # noqa: E731
     return ChipTable(slices(meta["populations"]["neurons"]), slices(meta["populations"]["inputs"]),
                      loc[:, 0] * limits.CORES_PER_CHIP + loc[:, 1], MappingProxyType(core_params),
-                     **{k: np.array(v, dtype=dtypes[k]) for k, v in cols.items()})
+                     **{k: np.array(v, dtype=COLUMNS[k]) for k, v in cols.items()})

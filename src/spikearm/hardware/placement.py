@@ -54,7 +54,7 @@ class Placement:
     core_of: np.ndarray  # (n_neurons,) physical global core
     slot_of: np.ndarray  # (n_neurons,) neuron index 0..255 in its core
     physical_core: MappingProxyType  # logical core → tuple of physical cores it uses
-    entry_tag: np.ndarray  # per CAM entry of `table`: the tag it matches
+    entry_tag: np.ndarray  # per row of `table`: the tag its CAM entries match
     destinations: tuple  # per source id (neurons, then inputs): tuple of (chip, core mask, tag)
     cam_used: np.ndarray  # (n_neurons,) CAM entries used
     notes: tuple = field(default=())
@@ -150,7 +150,7 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
     core_of, slot_of, physical_core, pop_of = _assign_cores(network, chip_table, board, pinned)
     n = chip_table.n_neurons
     # fan-in: CAM entries per neuron
-    cam_used = np.bincount(chip_table.post, minlength=n)
+    cam_used = chip_table.cam_entries()
     over = np.flatnonzero(cam_used > limits.CAM_ENTRIES_PER_NEURON)
     if over.size:
         i = over[np.argmax(cam_used[over])]

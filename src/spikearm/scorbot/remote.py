@@ -59,6 +59,8 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
     limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
     chip = build(task.network(), seed, mismatch_cv)
     sim = Simulator(chip)
+    sim.run(sim.dt_s)  # compile (or load) the kernel now, not inside the real-time loop
+    sim.reset()
     steps_per_tick = int(round(TICK_S / sim.dt_s))
     inr, signal = chip.ids("inR"), chip.ids("signal")[0]
     ch = {m: chip.channels(topologies.DIRECTION_INPUTS[name]) for m, name in ((1, "up"), (-1, "down"), (0, "stop"))}
