@@ -133,14 +133,22 @@ def loop_figure(result, path):
         ax, chip, spikes = axes[k], result.chip, result.spikes
         row, ticks, labels = 0, [], []
         cmap = plt.get_cmap("tab20")
+        many = len(result.tasks) > 1  # several joints: one label per joint's network
         for g, (name, sl) in enumerate(chip.neuron_slices.items()):
             m = (spikes.ids >= sl.start) & (spikes.ids < sl.stop)
             ax.scatter(spikes.times_s[m], row + spikes.ids[m] - sl.start, s=2, marker="|", color=cmap(g % 20),
                        linewidths=0.5, rasterized=True)
-            ticks.append(row + (sl.stop - sl.start - 1) / 2)
-            labels.append(name)
+            if not many:
+                ticks.append(row + (sl.stop - sl.start - 1) / 2)
+                labels.append(name)
             row += sl.stop - sl.start
-        ax.set_yticks(ticks, labels, fontsize=5)
+        if many:
+            per = row / len(result.tasks)
+            ticks = [per * (b + 0.5) for b in range(len(result.tasks))]
+            labels = [f"{t.joint.name} network" for t in result.tasks]
+            for b in range(1, len(result.tasks)):
+                ax.axhline(per * b - 0.5, color="0.8", lw=0.6)
+        ax.set_yticks(ticks, labels, fontsize=5 if not many else 7)
         ax.set_ylim(-1, row)
         ax.set_ylabel("network")
         k += 1
@@ -208,6 +216,8 @@ def arm_animation(result, path, fps=20, max_s=None):
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach * 0.6 if ax is side else -reach, reach)
         ax.set_title(title, fontsize=9)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("z (m)" if ax is side else "y (m)", fontsize=8)
         ax.grid(color="0.92")
     line_s, = side.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
     line_t, = top.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
