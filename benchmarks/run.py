@@ -1,0 +1,235 @@
+"""spikearm against Brian2 on the same chip model, side by side in one run (see benchmarks/README.md).
+
+    python benchmarks/run.py [--quick] [--json PATH] [--cases paper,arm64,...]
+
+Each case runs in its own child process per engine and repetition (so peak memory is the case's
+own), engines alternating: spikearm, Brian2 cpp_standalone, Brian2 cython, spikearm, ...
+Medians are reported; a ratio is printed only when both engines' total spike counts agree
+within 5 %.
+"""
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+CASES = ("paper", "arm64", "large", "montecarlo", "loop1", "loop6")
+PEERED = {"paper", "arm64"}
+SPIKE_TOLERANCE = 0.05
+
+
+def _network(name, quick):
+    """(chip arrays, input spikes, simulated seconds, dt) of a network case."""
+    from spikearm.dynapse2.build import build
+    from spikearm.engine.inputs import poisson
+    from spikearm.experiments.protocol import RunSettings
+    from spikearm.experiments.sweeps import sweep_interpolator
+    from spikearm.network import spec, topologies
+
+    if name == "paper":  # the full-network sweep's stimuli, replayed open loop
+        sweep = sweep_interpolator(4, 4, 1, None, RunSettings(seed=0))
+        return sweep.chip, sweep.inputs, sweep.record.stop_s, 25e-6
+    positions, joints = {"arm64": (64, 6), "large": (256, 66)}[name]
+    part = spec.compose({"wta": topologies.shifted_wta(positions, 1), "cmp": topologies.comparator(positions)})
+    net = topologies.joints([part] * joints)
+    chip = build(net, seed=0, mismatch_cv=0.2)
+    duration = {"arm64": 2.0 if quick else 10.0, "large": 1.0}[name]
+    inputs = poisson(np.arange(chip.n_inputs), 100.0, 0.0, duration, np.random.default_rng(0))
+    return chip, inputs, duration, 1e-4
+
+
+def child_spikearm(name, quick):
+    from spikearm.engine import Simulator
+
+    if name == "montecarlo":
+        return _montecarlo(quick)
+    if name.startswith("loop"):
+        return _loop(int(name[4:]), quick)
+    t_build = time.perf_counter()
+    chip, inputs, duration, dt = _network(name, quick)
+    sim = Simulator(chip, dt)
+    sim.run(10 * dt)  # compiled kernels load from the cache; not timed
+    sim.reset()
+    build_s = time.perf_counter() - t_build
+    t = time.perf_counter()
+    rec = sim.run(duration, inputs)
+    wall = time.perf_counter() - t
+    return {"neurons": chip.n_neurons, "synapses": chip.n_synapses, "simulated_s": duration,
+            "wall_s": wall, "spikes": int(rec.ids.size), "build_s": build_s}
+
+
+def _montecarlo(quick):
+    """Instances batched in one block-diagonal network (each with its own mismatch), two threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from spikearm.dynapse2.build import build
+    from spikearm.engine import Simulator
+    from spikearm.experiments.protocol import RunSettings
+    from spikearm.experiments.sweeps import sweep_interpolator
+    from spikearm.network import topologies
+
+    instances = 200 if quick else 1000
+    threads = 2
+    stim = sweep_interpolator(4, 4, 1, None, RunSettings(seed=0)).inputs
+    first = stim.times_s < 1.0
+    per = instances // threads
+    sims = []
+    for k in range(threads):
+        chip = build(topologies.joints([topologies.interpolator()] * per), seed=k, mismatch_cv=0.2)
+        n_in = chip.n_inputs // per
+        from spikearm.engine import InputSpikes
+        times = np.tile(stim.times_s[first], per)
+        chans = (stim.channels[first][None, :] + n_in * np.arange(per)[:, None]).ravel()
+        sims.append((Simulator(chip, 25e-6), InputSpikes(times, chans)))
+    for sim, _ in sims:
+        sim.run(250e-6)
+        sim.reset()
+    t = time.perf_counter()
+    with ThreadPoolExecutor(threads) as pool:
+        recs = list(pool.map(lambda s: s[0].run(1.0, s[1]), sims))
+    wall = time.perf_counter() - t
+    return {"neurons": sum(s.chip.n_neurons for s, _ in sims), "synapses": sum(s.chip.n_synapses for s, _ in sims),
+            "simulated_s": 1.0, "instances": instances, "wall_s": wall, "spikes": int(sum(r.ids.size for r in recs)),
+            "instance_s_per_wall_s": instances / wall}
+
+
+def _loop(n_joints, quick):
+    from spikearm import loop
+    from spikearm.robot.joints import JOINTS
+
+    names = ("J1", "J2", "J3", "J4", "J5", "J6")[:n_joints]
+    tasks = [loop.JointTask(JOINTS[n], (0, 3) * 6, 4, 4, 1) for n in names]
+    loop.run(tasks[:1], "snn", max_s=0.01)  # load the compiled loop
+    t = time.perf_counter()
+    result = loop.run(tasks, "snn", max_s=10.0)
+    wall = time.perf_counter() - t
+    return {"neurons": result.chip.n_neurons, "synapses": result.chip.n_synapses, "simulated_s": float(result.t_s[-1]),
+            "wall_s": wall, "spikes": int(result.spikes.ids.size)}
+
+
+def child_brian2(name, quick, target):
+    sys.path.insert(0, HERE)
+    import peer_brian2
+
+    chip, inputs, duration, dt = _network(name, quick)
+    with tempfile.TemporaryDirectory() as work:
+        out = peer_brian2.run(chip, inputs, duration, dt, target, workdir=work)
+    return {"wall_s": out["run_s"], "compile_s": out["compile_s"], "spikes": out["spikes"]}
+
+
+def child(args):
+    if args.engine == "spikearm":
+        out = child_spikearm(args.child, args.quick)
+    else:
+        out = child_brian2(args.child, args.quick, args.engine)
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(out))
+
+
+def spawn(case, engine, quick):
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", case, "--engine", engine] + (["--quick"] if quick else [])
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode:
+        return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def median(rows, key):
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.median(vals)) if vals else None
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter arm64, 200 Monte Carlo instances")
+    ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--no-peer", action="store_true", help="spikearm only (no Brian2)")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--engine", default="spikearm", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        return child(args)
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = set(cases) - set(CASES)
+    if unknown:
+        ap.error(f"unknown cases {sorted(unknown)}; choose from {', '.join(CASES)}")
+    peer = not args.no_peer
+    if peer:
+        try:
+            import brian2  # noqa: F401
+        except ImportError:
+            ap.error("Brian2 is not installed: pip install -e '.[bench]' (or run with --no-peer)")
+    reps = 2 if args.quick else 3
+    results = []
+    for case in cases:
+        engines = ["spikearm"] + (["cpp_standalone", "cython"] if peer and case in PEERED else [])
+        runs = {e: [] for e in engines}
+        for _ in range(reps if case != "large" else 1):
+            for e in engines:
+                runs[e].append(spawn(case, e, args.quick))
+                print(f"  {case:10s} {e:15s} {runs[e][-1]}", file=sys.stderr, flush=True)
+        ok = [r for r in runs["spikearm"] if "error" not in r]
+        if not ok:
+            results.append({"name": case, "error": runs["spikearm"][0]["error"]})
+            continue
+        row = {"name": case, "neurons": ok[0]["neurons"], "synapses": ok[0]["synapses"],
+               "simulated_s": ok[0]["simulated_s"], "spikearm_s": median(ok, "wall_s"),
+               "spikearm_spikes": ok[0]["spikes"], "brian2_cpp_s": None, "brian2_cpp_compile_s": None,
+               "brian2_cython_s": None, "ratio_vs_brian2_cpp": None, "ratio_vs_brian2_cython": None,
+               "peak_rss_mb": max(r["peak_rss_mb"] for r in ok), "notes": []}
+        if case == "montecarlo":
+            row["instance_s_per_wall_s"] = median(ok, "instance_s_per_wall_s")
+        for e, key in (("cpp_standalone", "brian2_cpp"), ("cython", "brian2_cython")):
+            good = [r for r in runs.get(e, []) if "error" not in r]
+            if not good:
+                if e in runs:
+                    row["notes"].append(f"{e}: {runs[e][0].get('error')}")
+                continue
+            spikes = good[0]["spikes"]
+            row[f"{key}_s"] = median(good, "wall_s")
+            if e == "cpp_standalone":
+                row["brian2_cpp_compile_s"] = median(good, "compile_s")
+            if abs(spikes - row["spikearm_spikes"]) <= SPIKE_TOLERANCE * max(row["spikearm_spikes"], 1):
+                row[f"ratio_vs_{key}"] = row[f"{key}_s"] / row["spikearm_s"]
+            else:
+                row["notes"].append(f"{e}: {spikes} spikes vs spikearm {row['spikearm_spikes']} (> 5 % apart): no ratio")
+        results.append(row)
+    machine = {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
+               "date": time.strftime("%Y-%m-%d")}
+    print_table(results, machine)
+    if args.json:
+        sys.path.insert(0, os.path.join(HERE, "..", "src"))
+        from spikearm.io import write_json
+        write_json(args.json, {"machine": machine, "cases": results})
+
+
+def print_table(results, machine):
+    fmt = lambda v, spec=".3g": "-" if v is None else format(v, spec)  # noqa: E731
+    print(f"machine: {machine['platform']}, {machine['cpus']} CPUs, Python {machine['python']}, {machine['date']}")
+    print(f"{'case':11s} {'neurons':>8s} {'synapses':>9s} {'sim s':>6s} {'spikearm s':>10s} {'x real':>7s} "
+          f"{'b2 cpp s':>9s} {'(compile)':>9s} {'b2 cython s':>11s} {'vs cpp':>7s} {'vs cython':>9s} {'RSS MB':>7s}")
+    for r in results:
+        if "error" in r:
+            print(f"{r['name']:11s} error: {r['error']}")
+            continue
+        print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} {fmt(r['spikearm_s']):>10s} "
+              f"{fmt(r['simulated_s'] / r['spikearm_s']):>7s} {fmt(r['brian2_cpp_s']):>9s} "
+              f"{fmt(r['brian2_cpp_compile_s']):>9s} {fmt(r['brian2_cython_s']):>11s} "
+              f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
+        if r.get("instance_s_per_wall_s"):
+            print(f"{'':11s} Monte Carlo: {r['instance_s_per_wall_s']:.0f} instance-seconds per wall second")
+        for note in r["notes"]:
+            print(f"{'':11s} note: {note}")
+
+
+if __name__ == "__main__":
+    main()
