@@ -149,7 +149,7 @@ def median(rows, key):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repetitions, shorter arm64, 200 Monte Carlo instances")
+    ap.add_argument("--quick", action="store_true", help="two repetitions, shorter arm64, 200 Monte Carlo instances")
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--no-peer", action="store_true", help="spikearm only (no Brian2)")

@@ -27,7 +27,7 @@ def ascending_direct():
     return loop.run([task()], "direct").metrics[0]
 
 
-@pytest.mark.parametrize("name,seed,cv", [("J1", 0, 0.0), ("J2", 0, 0.0), ("J3", 0, 0.0)])
+@pytest.mark.parametrize("name,seed,cv", [("J1", 0, 0.0), ("J2", 0, 0.0), ("J3", 0, 0.0), ("J4", 0, 0.0)])
 def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
     t = task(name)
     snn = loop.run([t], "snn", seed=seed, mismatch_cv=cv).metrics[0]
@@ -133,3 +133,14 @@ def test_cli_bad_trajectory_is_one_line(capsys):
     assert code.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
+
+
+def test_closed_loop_under_device_mismatch_reports_its_success_rate():
+    """CV 0.2: the AND units' fragility (see the experiments' mismatch test) reaches the loop."""
+    ok = []
+    for seed in range(1, 9):
+        for name in ("J1", "J3"):
+            m = loop.run([task(name)], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
+            ok.append(m["completed"] and m["reached"] == [0, 1, 2, 3] and m["limit_violations"] == 0)
+    print(f"\nCV 0.2, 8 seeds × J1, J3: {np.mean(ok):.0%} of closed-loop runs complete in order")
+    assert np.mean(ok) >= 0.5
