@@ -262,3 +262,21 @@ def test_robot_address_must_be_udp():
     with pytest.raises(ValueError, match="use udp://HOST"):
         remote.parse_robot("tcp://robot")
     assert remote.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)
+    assert remote.parse_robot("mqtt://broker:1884/EDScorbot") == ("mqtt", "broker", 1884, "EDScorbot")
+    with pytest.raises(ValueError, match="mqtt://HOST"):
+        remote.parse_robot("mqtt://broker")  # no robot name
+
+
+def test_spiking_loop_drives_the_twin_through_the_controller_protocol(broker):
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    simulated = loop.run([task], "snn", seed=0, mismatch_cv=0.0).metrics[0]
+    with Twin(broker.address, udp_ref_port=free_port(socket.SOCK_DGRAM),
+              udp_feedback_port=free_port(socket.SOCK_DGRAM), home_s=0.3) as twin:
+        wire = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0).metrics[0]
+        assert twin.owner is None  # the loop gave the arm back
+    assert wire["completed"] and wire["reached"] == simulated["reached"]
+    assert wire["transport"].startswith("mqtt://127.0.0.1")
+    assert wire["limit_violations"] == 0

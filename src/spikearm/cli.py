@@ -217,7 +217,8 @@ def metrics_table(results) -> str:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the metrics (JSON) here.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write the run's figure (PNG) here.")
 @click.option("--gif", type=click.Path(dir_okay=False), help="Write an animation of the arm (GIF) here.")
-@click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT].")
+@click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
+                               "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
 def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
@@ -232,10 +233,13 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
     if robot:
         from .scorbot import remote
 
-        _, host, port = remote.parse_robot(robot)
+        kind, host, port, *name = remote.parse_robot(robot)
         if controller != "snn" or len(tasks) != 1:
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
-        result = remote.run_udp(tasks[0], host, port, feedback_port, seed, mismatch)
+        if kind == "udp":
+            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch)
+        else:
+            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch)
     else:
         result = loop.run(tasks, controller, seed, mismatch)
     elapsed = time.perf_counter() - t

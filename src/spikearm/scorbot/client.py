@@ -31,7 +31,9 @@ class ArmClient:
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
         self._answers = queue.Queue()
         self.moved = queue.Queue()
-        """Every `moved` message addressed to this client, in arrival order."""
+        """Every `moved` message addressed to this client (points reached, refusals), in order."""
+        self._position, self._position_t = None, -1e9
+        self._position_at = threading.Condition()
         self._connected = threading.Event()
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=self.id)
         self._mqtt.will_set(P.commands_topic(robot), P.encode(Signal.ARM_DISCONNECT, self.id), qos=1)
@@ -71,7 +73,13 @@ class ArmClient:
         try:
             if message.topic == P.moved_topic(self.robot):
                 msg = json.loads(message.payload)
-                if P.client_id(msg) == self.id:
+                if P.client_id(msg) != self.id:
+                    return
+                if msg.get("state") == P.POSITION:
+                    with self._position_at:
+                        self._position, self._position_t = msg["content"], time.monotonic()
+                        self._position_at.notify_all()
+                else:
                     self.moved.put(msg)
                 return
             msg = P.decode(message.payload)
@@ -132,6 +140,17 @@ class ArmClient:
     def disconnect(self) -> dict:
         self._send(Signal.ARM_DISCONNECT)
         return self._await({Signal.ARM_DISCONNECTED})
+
+    def latest_position(self, max_age_s=None) -> list:
+        """The newest position report (DSR per joint + 0) if younger than `max_age_s`, else the next
+        one within that time; NoAnswer when none comes."""
+        age = max_age_s or self.timeout_s
+        with self._position_at:
+            fresh = lambda: self._position is not None and time.monotonic() - self._position_t < age  # noqa: E731
+            if not self._position_at.wait_for(fresh, age):
+                raise NoAnswer(f"no position from {self.robot!r} within {age:g} s; "
+                               f"does this client own the arm (connect first)?")
+            return list(self._position)
 
     def next_moved(self, timeout_s=None) -> dict:
         try:

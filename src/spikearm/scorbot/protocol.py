@@ -52,9 +52,13 @@ def encode(signal: Signal, client_id=None, error=False, **fields) -> bytes:
     return json.dumps(msg).encode()
 
 
-def encode_moved(client_id, content, error=False, reason=None) -> bytes:
-    """A `moved` message: `{client, error, content: point}` (no signal)."""
-    msg = {"client": {"id": client_id}, "error": bool(error), "content": content}
+REACHED, POSITION = "reached", "position"
+"""`moved` messages: a point the arm settled on, or (every 50 ms while owned) where it is now."""
+
+
+def encode_moved(client_id, content, error=False, reason=None, state=REACHED) -> bytes:
+    """A `moved` message: `{client, error, content: point, state}` (no signal; `state` is a twin extension)."""
+    msg = {"client": {"id": client_id}, "error": bool(error), "content": content, "state": state}
     if reason:
         msg["reason"] = reason
     return json.dumps(msg).encode()

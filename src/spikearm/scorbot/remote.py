@@ -1,5 +1,6 @@
 """The spiking closed loop on a robot over the wire: the chip model fed by the robot's measured
-positions (UDP feedback), its interpolated references sent back on the link, in real time."""
+positions, its interpolated references sent back, in real time — over the UDP link or the MQTT
+controller protocol."""
 
 import time
 from dataclasses import replace
@@ -13,7 +14,7 @@ from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
 from ..network import topologies
 from ..robot import joints as J
-from .client import NoAnswer, UdpLink
+from .client import ArmClient, NoAnswer, UdpLink
 from .twin import UDP_JOINTS
 
 TICK_S = 0.01
@@ -23,40 +24,118 @@ FEEDBACK_GAP_S = 0.5
 
 
 def parse_robot(url: str) -> tuple:
-    """`udp://HOST[:PORT]` → ("udp", host, port)."""
+    """`udp://HOST[:PORT]` → ("udp", host, port); `mqtt://HOST[:PORT]/NAME` → ("mqtt", host, port, name)."""
     u = urlparse(url)
-    if u.scheme != "udp" or not u.hostname:
-        raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default 25000)")
-    return "udp", u.hostname, u.port or 25000
+    if u.scheme == "udp" and u.hostname:
+        return "udp", u.hostname, u.port or 25000
+    if u.scheme == "mqtt" and u.hostname and u.path.strip("/"):
+        return "mqtt", u.hostname, u.port or 1883, u.path.strip("/")
+    raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default 25000) "
+                     f"or mqtt://HOST[:PORT]/NAME (broker, robot name)")
 
 
-def _go_to_start(link, task, j, hold, limits, timeout_s=30.0):
+class UdpTransport:
+    """The UDP link: counters in, references (DSR, J1..J4) out on every tick."""
+
+    def __init__(self, task, host, ref_port=25000, feedback_port=26000):
+        if task.joint.name not in UDP_JOINTS:
+            raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
+        self.j, self.joint = UDP_JOINTS.index(task.joint.name), task.joint
+        self.joints = [J.JOINTS[n] for n in UDP_JOINTS]
+        self.limits = [(jt.dsr_min, jt.dsr_max) for jt in self.joints]
+        self.name = f"udp://{host}:{ref_port}"
+        self.link = UdpLink(host, ref_port, feedback_port, self.limits)
+        counts = self.link.receive(2.0)
+        self.hold = [(c - J.ENCODER_CENTRE) / jt.counts_per_dsr for c, jt in zip(counts, self.joints)]
+
+    def angle_deg(self, timeout_s):
+        return (self.link.receive(timeout_s)[self.j] - J.ENCODER_CENTRE) / self.joint.counts_per_deg
+
+    def command(self, dsr):
+        target = list(self.hold)
+        target[self.j] = float(np.clip(dsr, *self.limits[self.j]))
+        self.link.send(target)
+
+    def close(self):
+        self.link.close()
+
+
+class MqttTransport:
+    """The controller protocol: takes the arm (home search first), positions from `moved`,
+    references as ARM_MOVE_TO_POINT whenever the commanded cell changes."""
+
+    def __init__(self, task, host, port, robot, home_timeout_s=180.0):
+        self.joint, self.name = task.joint, f"mqtt://{host}:{port}/{robot}"
+        self.client = ArmClient((host, port), robot).open()
+        info = self.client.metainfo()
+        self.limits = [(jt["minimum"], jt["maximum"]) for jt in info["joints"]]
+        self.j = list(J.JOINTS).index(task.joint.name)
+        if self.j >= len(self.limits):
+            raise ValueError(f"{robot} has {len(self.limits)} joints; {task.joint.name} is not one of them")
+        self.client.connect(wait_home_s=home_timeout_s)
+        self.hold = [0.0] * len(self.limits)
+        self.sent = None
+
+    def angle_deg(self, timeout_s):
+        refused = [m for m in iter_queue(self.client.moved) if m["error"]]
+        if refused:
+            raise RuntimeError(f"{self.name} refused a move: {refused[-1].get('reason')}")
+        position = self.client.latest_position(timeout_s)
+        return position[self.j] * self.joint.counts_per_dsr / self.joint.counts_per_deg
+
+    def command(self, dsr):
+        dsr = float(np.clip(round(dsr), *self.limits[self.j]))
+        if dsr != self.sent:
+            point = list(self.hold)
+            point[self.j] = dsr
+            self.client.move(point + [0.0])
+            self.sent = dsr
+
+    def close(self):
+        try:
+            self.client.disconnect()
+        except NoAnswer:
+            pass
+        self.client.close()
+
+
+def iter_queue(q):
+    """Everything waiting in queue `q`, without blocking."""
+    while not q.empty():
+        yield q.get_nowait()
+
+
+def _go_to_start(transport, task, timeout_s=30.0):
     """Bring the joint to its first point's cell centre (as a simulated run starts), then return."""
-    target = list(hold)
-    target[j] = float(np.clip(round(task.cell_centre_deg(task.points[0]) * task.joint.dsr_per_deg), *limits[j]))
+    centre = task.cell_centre_deg(task.points[0])
     tol = task.coarse_width_deg / task.fine / 2
     deadline, previous, calm = time.monotonic() + timeout_s, None, 0
     while time.monotonic() < deadline:
-        link.send(target)
-        angle = (link.receive(FEEDBACK_GAP_S)[j] - J.ENCODER_CENTRE) / task.joint.counts_per_deg
+        transport.command(round(centre * task.joint.dsr_per_deg))
+        angle = transport.angle_deg(FEEDBACK_GAP_S)
         still = previous is not None and abs(angle - previous) < 0.02
-        calm = calm + 1 if still and abs(angle - task.cell_centre_deg(task.points[0])) < tol else 0
+        calm = calm + 1 if still and abs(angle - centre) < tol else 0
         if calm >= 20:
             return
         previous = angle
         time.sleep(TICK_S)
-    raise TimeoutError(f"{task.joint.name} did not reach its first point ({task.cell_centre_deg(task.points[0]):g}°) "
-                       f"within {timeout_s:g} s; check the robot and its limits")
+    raise TimeoutError(f"{task.joint.name} did not reach its first point ({centre:g}°) within {timeout_s:g} s; "
+                       f"check the robot and its limits")
 
 
-def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, seed=0, mismatch_cv=0.2,
-            coupling=loop.Coupling(), max_s=None) -> loop.LoopResult:
+def run_udp(task, host, ref_port=25000, feedback_port=26000, **kw) -> loop.LoopResult:
     """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link."""
-    if task.joint.name not in UDP_JOINTS:
-        raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
-    j = UDP_JOINTS.index(task.joint.name)
-    joints = [J.JOINTS[n] for n in UDP_JOINTS]
-    limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
+    return run_remote(task, UdpTransport(task, host, ref_port, feedback_port), **kw)
+
+
+def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> loop.LoopResult:
+    """The `snn` controller driving `task`'s joint through the controller protocol on a broker."""
+    return run_remote(task, MqttTransport(task, host, port, robot), **kw)
+
+
+def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, coupling=loop.Coupling(),
+               max_s=None) -> loop.LoopResult:
+    """The `snn` closed loop in real time over `transport` (positions in, DSR references out)."""
     chip = build(task.network(), seed, mismatch_cv)
     sim = Simulator(chip)
     sim.run(sim.dt_s)  # compile (or load) the kernel now, not inside the real-time loop
@@ -67,7 +146,6 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
     rc_ch, rf_ch = chip.channels("robot_coarse"), chip.channels("robot_fine")
     modes, points = task.modes(), task.points
     max_s = max_s or coupling.stall_s * (len(points) + 1) + coupling.settle_s
-    link = UdpLink(host, ref_port, feedback_port, limits)
     t_s, angles, cmds, refs, spikes_t, spikes_id = [], [], [], [], [], []
     adv_t, adv_c = [], []
     k, status, reason = 0, "timeout", None
@@ -76,19 +154,17 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
     command = int(np.clip((task.start_deg - task.range_deg[0]) // task.coarse_width_deg, 0, task.coarse - 1))
     pending = InputSpikes.empty()
     try:
-        counts = link.receive(2.0)
-        hold = [(c - J.ENCODER_CENTRE) / jt.counts_per_dsr for c, jt in zip(counts, joints)]
-        _go_to_start(link, task, j, hold, limits)
+        _go_to_start(transport, task)
         task = replace(task, start_deg=task.cell_centre_deg(points[0]))
         start = time.monotonic()
         while True:
             now = sim.time_s
             try:
-                counts = link.receive(FEEDBACK_GAP_S)
+                angle_now = transport.angle_deg(FEEDBACK_GAP_S)
             except NoAnswer:
                 status, reason = "feedback lost", f"no feedback for {FEEDBACK_GAP_S:g} s: held the last reference"
                 break
-            count = counts[j]
+            count = J.ENCODER_CENTRE + np.floor(angle_now * task.joint.counts_per_deg + 1e-6)
             cell = loop.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0],
                                   task.coarse_width_deg / task.fine, task.coarse * task.fine)
             kk = min(k, len(points) - 1)
@@ -119,11 +195,9 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
             elif status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
                 status, reason = "stalled", f"no signal for {coupling.stall_s:g} s: held at its last reference"
                 done_at = now
-            target = list(hold)
-            target[j] = float(np.clip(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg), *limits[j]))
-            link.send(target)
+            transport.command(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg))
             t_s.append(now)
-            angles.append((count - J.ENCODER_CENTRE) / task.joint.counts_per_deg)
+            angles.append(angle_now)
             cmds.append(command)
             refs.append(points[min(k, len(points) - 1)])
             if (done_at is not None and now - done_at >= coupling.settle_s) or now >= max_s:
@@ -132,7 +206,7 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
             if delay > 0:
                 time.sleep(delay)
     finally:
-        link.close()
+        transport.close()
     t = np.array(t_s)
     angle = np.array(angles)
     advances = (np.array(adv_t), np.array(adv_c, dtype=np.int64))
@@ -140,7 +214,7 @@ def run_udp(task: loop.JointTask, host, ref_port=25000, feedback_port=26000, see
     metrics = loop._metrics(task, "snn", t, angle, np.array(cmds), advances, state, 0, coupling)
     if reason and not metrics["completed"]:
         metrics["reason"] = reason
-    metrics["transport"] = f"udp://{host}:{ref_port}"
+    metrics["transport"] = transport.name
     record = SpikeRecord(np.concatenate(spikes_t) if spikes_t else np.zeros(0),
                          np.concatenate(spikes_id) if spikes_id else np.zeros(0, np.int64), 0.0, sim.time_s)
     return loop.LoopResult((task,), "snn", t, angle[:, None], np.array(cmds)[:, None], np.array(refs)[:, None],

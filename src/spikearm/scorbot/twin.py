@@ -58,6 +58,7 @@ class Twin:
         self.feedback_host = feedback_host
         self._udp_peer, self._udp_last = None, -np.inf
         self._stream_index = 0
+        self._ticks = 0
         self._cancel = threading.Event()
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"{name}-controller")
         self._mqtt.on_connect = self._on_connect
@@ -195,6 +196,8 @@ class Twin:
                 if not isinstance(raw, list) or not raw:
                     raise P.ProtocolError("trajectory must be {points: [point, ...]} with at least one point")
                 points = [P.check_point(p, self.limits) for p in raw]  # all or nothing
+            if sig == Signal.ARM_MOVE_TO_POINT:
+                self._cancel_jobs()  # go there now: a move replaces whatever was under way
             for p in points:
                 self._queue(("point", cid, p))
 
@@ -266,12 +269,23 @@ class Twin:
                 refs = np.tile(self._refs, (n, 1))
                 M.advance(self._p, self._s, refs, n, PHYSICS_DT_S, th, vo, ds)
             self._stream()
+            self._ticks += 1
+            if self._ticks % 5 == 0:
+                self._report_position()
             next_t += TICK_S
             delay = next_t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             else:
                 next_t = time.monotonic()  # behind: do not try to catch up in a burst
+
+    def _report_position(self):
+        """Every 50 ms while the arm is owned and homed: where it is, on `moved`."""
+        with self._lock:
+            owner, homed = self.owner, self.homed
+        if owner is not None and homed:
+            here = [float(v) for v in np.round(self.positions_dsr(), 2)] + [0.0]
+            self._mqtt.publish(P.moved_topic(self.name), P.encode_moved(owner, here, state=P.POSITION), qos=0)
 
     # ----- UDP
     def _udp_receiver(self):
