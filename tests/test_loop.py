@@ -41,14 +41,17 @@ def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
     assert snn["stops"] < direct["stops"]
 
 
-def test_snn_stops_only_where_the_direction_changes():
-    t = task("J1", (0, 3, 1, 2))
+@pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
+def test_snn_stops_only_where_the_direction_changes(name):
+    t = task(name, (0, 3, 1, 2))
     snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
+    direct = loop.run([t], "direct").metrics[0]
     m = snn.metrics[0]
     assert m["completed"] and m["reached"] == [0, 3, 1, 2]
     assert m["stops"] <= 3  # turning at 3 and at 1, and the end at 2
     assert m["final_error_deg"] < fine_cell_deg(t)
-    # the commanded cell never leaves the range and moves ahead in the direction of motion
+    assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"]
+    # the commanded cell never leaves the range
     assert snn.command_cell.min() >= 0 and snn.command_cell.max() <= 3
 
 

@@ -43,7 +43,7 @@ CALIBRATION = Calibration(
     efficacy={"AMPA": 0.0002466, "NMDA": 2.892e-05, "GABA": 0.02892, "SHUNT": 1.182},
     synapse_tau=0.4909, refractory=2.005, leak=0.4168,
     delay_capacitance_F=3.541e-12,
-    core_efficacy={(2, "AMPA"): 0.07928},
+    core_efficacy={(2, "AMPA"): 0.07928, (0, "SHUNT"): 1e-4},
     core_synapse_tau={(2, "AMPA"): 0.3277, (2, "NMDA"): 0.9398, (2, "GABA"): 0.5, (2, "SHUNT"): 0.3247},
     core_refractory={2: 0.3757},
 )
