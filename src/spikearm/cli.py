@@ -132,8 +132,8 @@ def demo(out, seed, mismatch):
     write_json(out / "compare_J1.json", {r.controller: r.to_dict() for r in results})
     click.echo("J1, ascending 0,1,2,3 (C = F = 4, offset 1):")
     click.echo(metrics_table(results))
-    arm = [loop.JointTask(JOINTS[n], pts, 4, 4, 1) for n, pts in
-           (("J1", (0, 3, 1)), ("J2", (1, 3)), ("J3", (3, 0, 2)), ("J4", (0, 2, 1)))]
+    arm = [loop.JointTask(JOINTS[n], pts, 4, 4, 1, (-60.0, 60.0)) for n, pts in
+           (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]
     multi = loop.run(arm, "snn", seed, mismatch)
     multi.plot(out / "loop_4joints.png")
     plots.arm_animation(multi, out / "arm.gif")

@@ -470,7 +470,11 @@ def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits
     t_last_active = adv_t[k_before] if 0 <= k_before < len(adv_t) else 0.0
     speed = np.abs(np.gradient(angle, t_s)) if len(t_s) > 2 else np.zeros_like(angle)
     settled = (t_s >= t_last_active) & (np.abs(angle - last) < tol) & (speed < STOP_SPEED_DEG_S)
-    completed = status == "completed" and bool(settled.any())
+    # an advance counts only if the joint was there: inside the point's coarse cell (± a fine cell)
+    at = np.clip(np.searchsorted(t_s, adv_t), 0, max(len(t_s) - 1, 0))
+    lo_edge = task.range_deg[0] + np.asarray(adv_cells) * task.coarse_width_deg - tol
+    early = int(np.sum((angle[at] < lo_edge) | (angle[at] > lo_edge + task.coarse_width_deg + 2 * tol))) if len(t_s) else 0
+    completed = status == "completed" and bool(settled.any()) and early == 0
     completion = float(t_s[np.argmax(settled)]) if completed else None
     end = np.searchsorted(t_s, completion) + 1 if completion is not None else len(t_s)
     jerk = np.gradient(np.gradient(np.gradient(angle[:end], t_s[:end]), t_s[:end]), t_s[:end]) if end > 3 else np.zeros(1)
@@ -494,8 +498,10 @@ def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits
         "joint": task.joint.name, "trajectory": list(task.points), "controller": controller,
         "completed": completed, "status": status,
         "reason": None if completed else (f"no signal for {coupling.stall_s:g} s: held at its last reference"
-                                          if status == "stalled" else "did not settle on the last point"),
-        "reached": [int(c) for c in adv_cells], "completion_s": completion,
+                                          if status == "stalled" else
+                                          f"{early} point(s) requested before the joint was there" if early else
+                                          "did not settle on the last point"),
+        "reached": [int(c) for c in adv_cells], "premature_advances": early, "completion_s": completion,
         "stops": count_stops(t_s[:end + int(0.2 / RECORD_DT_S)], angle[:end + int(0.2 / RECORD_DT_S)]),
         "final_error_deg": float(abs(angle[-1] - last)) if len(angle) else None,
         "max_overshoot_deg": max(0.0, overshoot), "rms_jerk_deg_s3": float(np.sqrt(np.mean(jerk**2))),
