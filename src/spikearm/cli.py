@@ -130,7 +130,7 @@ def demo(out, seed, mismatch):
     results[0].plot(out / "loop_J1_snn.png")
     plots.compare_figure(results, out / "compare_J1.png")
     write_json(out / "compare_J1.json", {r.controller: r.to_dict() for r in results})
-    click.echo("J1, ascending 0,1,2,3 (C = F = 4, offset 1):")
+    click.echo(f"J1, ascending 0,1,2,3 (C = F = 4, offset 1; chip seed {seed}, mismatch CV {mismatch:g}):")
     click.echo(metrics_table(results))
     arm = [loop.JointTask(JOINTS[n], pts, 4, 4, 1, (-60.0, 60.0)) for n, pts in
            (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]
@@ -138,7 +138,7 @@ def demo(out, seed, mismatch):
     multi.plot(out / "loop_4joints.png")
     plots.arm_animation(multi, out / "arm.gif")
     write_json(out / "loop_4joints.json", multi.to_dict())
-    click.echo("four joints at once (snn):")
+    click.echo(f"four joints at once (snn; mismatch CV {mismatch:g} — `--mismatch 0` for the nominal chip):")
     click.echo(metrics_table([multi]))
     click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")
 

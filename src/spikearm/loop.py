@@ -473,7 +473,8 @@ def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits
     # an advance counts only if the joint was there: inside the point's coarse cell (± a fine cell)
     at = np.clip(np.searchsorted(t_s, adv_t), 0, max(len(t_s) - 1, 0))
     lo_edge = task.range_deg[0] + np.asarray(adv_cells) * task.coarse_width_deg - tol
-    early = int(np.sum((angle[at] < lo_edge) | (angle[at] > lo_edge + task.coarse_width_deg + 2 * tol))) if len(t_s) else 0
+    early = int(np.sum((angle[at] < lo_edge) | (angle[at] > lo_edge + task.coarse_width_deg + 2 * tol))) \
+        if len(t_s) and controller != "stepped" else 0  # stepped issues points blind: it claims no arrivals
     completed = status == "completed" and bool(settled.any()) and early == 0
     completion = float(t_s[np.argmax(settled)]) if completed else None
     end = np.searchsorted(t_s, completion) + 1 if completion is not None else len(t_s)
