@@ -36,8 +36,7 @@ fitted). Each stage fits only the factors its data constrain, holding the ones f
 core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
 inhibitors; then the AND's inhibition. The recording alone leaves that last stage loose (its
 AND fires 2 spikes), so it must also make the paper's comparator and full-network sweeps —
-run with the authors' full-network biases and the 1 ms burst protocol — right, on the nominal
-chip and on mismatched instances (MISMATCH_SEEDS)."""
+run with the authors' full-network biases — right on the nominal chip (and on MISMATCH_SEEDS)."""
 
 SWEEP_ERROR_COST = 1.0
 """Cost of one wrong case of the paper's sweeps (a 2-vs-3-spike miss on the recording costs ≈ 0.1)."""
@@ -57,7 +56,9 @@ def put(cal: Calibration, factor, value: float) -> Calibration:
 
 
 MISMATCH_SEEDS = ()
-"""Chip instances (CV 0.2) on which the comparator sweep is also scored in the last stage."""
+"""Chip instances (CV 0.2) on which the comparator sweep is also scored in the last stage. Empty:
+scored on seeds 1–3, the search found no bias point where the AND works on mismatched
+instances, and settled on silencing it (every matched case missed)."""
 
 
 def sweep_errors(cal: Calibration) -> int:
