@@ -9,6 +9,7 @@ within 5 %.
 """
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -164,9 +165,7 @@ def main():
         ap.error(f"unknown cases {sorted(unknown)}; choose from {', '.join(CASES)}")
     peer = not args.no_peer
     if peer:
-        try:
-            import brian2  # noqa: F401
-        except ImportError:
+        if importlib.util.find_spec("brian2") is None:
             ap.error("Brian2 is not installed: pip install -e '.[bench]' (or run with --no-peer)")
     reps = 2 if args.quick else 3
     results = []

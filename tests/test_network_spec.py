@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spikearm.network import parameters, topologies
-from spikearm.network.spec import Connection, Network, ParameterSet, Population, compose
+from spikearm.network.spec import Connection, Network, ParameterSet, Population
 
 
 def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():

@@ -2,8 +2,6 @@
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..dynapse2.build import ChipArrays, build
 from ..dynapse2.calibration import CALIBRATION
 from ..engine import InputSpikes, Simulator, SpikeRecord
