@@ -86,8 +86,14 @@ class JointTask:
     def coarse_width_deg(self) -> float:
         return (self.range_deg[1] - self.range_deg[0]) / self.coarse
 
-    def cell_centre_deg(self, cell: int) -> float:
-        return self.range_deg[0] + (cell + 0.5) * self.coarse_width_deg
+    def cell_centre_deg(self, cell):
+        """Centre (deg) of coarse cell `cell` (an index or an array of them)."""
+        return self.range_deg[0] + (np.asarray(cell, dtype=float) + 0.5) * self.coarse_width_deg
+
+    @property
+    def start_cell(self) -> int:
+        """The coarse cell the joint starts in: the first command before the network speaks."""
+        return int(np.clip((self.start_deg - self.range_deg[0]) // self.coarse_width_deg, 0, self.coarse - 1))
 
     def modes(self) -> tuple:
         """Per point: +1 ahead upwards, −1 ahead downwards, 0 no shift (turning or last point)."""
@@ -153,6 +159,16 @@ def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
 def burst_due(cell, ref, sent_cell, sent_ref, since_steps, refresh_steps):
     """The coupling's rule (once the minimum gap has passed): burst on a new cell or reference, or to refresh."""
     return cell != sent_cell or ref != sent_ref or since_steps >= refresh_steps
+
+
+@njit(cache=True, nogil=True)
+def run_over(all_done, t, finished_at, after_steps):
+    """(finished_at, stop?): a run stops `after_steps` after the step every joint was done."""
+    if not all_done:
+        return finished_at, False
+    if finished_at < 0:
+        return t, False
+    return finished_at, t - finished_at >= after_steps
 
 
 @njit(cache=True, nogil=True)
@@ -238,11 +254,9 @@ def _snn_loop(n_steps, dt_s, i0_A, joint_every, net, state,
                     status[j] = STALLED
                 else:
                     all_done = False
-        if all_done:
-            if finished_at < 0:
-                finished_at = t
-            elif t - finished_at >= settle_steps:
-                return t + 1
+        finished_at, over = run_over(all_done, t, finished_at, settle_steps)
+        if over:
+            return t + 1
     return n_steps
 
 
@@ -296,11 +310,9 @@ def _baseline_loop(stepped, n_steps, dt_s, jp, js, targets_deg, dsr_per_deg, n_p
         all_done = True
         for j in range(n_joints):
             all_done = all_done and status[j] != RUNNING
-        if all_done:
-            if finished_at < 0:
-                finished_at = t
-            elif t - finished_at >= after_steps:
-                return t + 1
+        finished_at, over = run_over(all_done, t, finished_at, after_steps)
+        if over:
+            return t + 1
     return n_steps
 
 
@@ -393,8 +405,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
             role[ids], joint_of[ids], index_of[ids] = 1, j, np.arange(t.coarse)
             sid = chip.ids(pre + "signal")
             role[sid], joint_of[sid] = 2, j
-        command = np.array([int(np.clip((t.start_deg - t.range_deg[0]) // t.coarse_width_deg, 0, t.coarse - 1))
-                            for t in tasks], np.int64)
+        command = np.array([t.start_cell for t in tasks], np.int64)
         n_rec = n_steps // record_every + 1
         rec = [np.zeros((n_rec, n_j)) for _ in range(4)]
         cap = 4_000_000

@@ -88,10 +88,6 @@ def _header(header):
     return ", ".join(f"{k} {v}" for k, v in header.items())
 
 
-def _cell_deg(task, cells):
-    return task.range_deg[0] + (np.asarray(cells, dtype=float) + 0.5) * task.coarse_width_deg
-
-
 def _loop_axes(plt, result, with_raster):
     n_j = len(result.tasks)
     heights = [2.2] * n_j + ([2.6] if with_raster else []) + [1.4]
@@ -113,13 +109,13 @@ def loop_figure(result, path):
             ax.axhline(edge, color="0.93", lw=0.5, zorder=0)
         for edge in np.linspace(lo, hi, task.coarse + 1):
             ax.axhline(edge, color="0.8", lw=0.7, zorder=0)
-        ax.step(t, _cell_deg(task, result.reference_cell[:, j]), where="post", color="tab:blue", lw=1.2,
+        ax.step(t, task.cell_centre_deg(result.reference_cell[:, j]), where="post", color="tab:blue", lw=1.2,
                 label="reference cell")
-        ax.step(t, _cell_deg(task, result.command_cell[:, j]), where="post", color="tab:orange", lw=1.2,
+        ax.step(t, task.cell_centre_deg(result.command_cell[:, j]), where="post", color="tab:orange", lw=1.2,
                 ls="--", label="commanded cell (interpolated)")
         ax.plot(t, result.angle_deg[:, j], color="k", lw=1.4, label="joint angle")
         adv_t, adv_c = result.advances[j]
-        ax.plot(adv_t, _cell_deg(task, adv_c), "v", color="tab:red", ms=5, label="next point requested")
+        ax.plot(adv_t, task.cell_centre_deg(adv_c), "v", color="tab:red", ms=5, label="next point requested")
         m = result.metrics[j]
         done = f"done in {m['completion_s']:.2f} s" if m["completed"] else f"not completed ({m['status']})"
         ax.set_ylabel(f"{task.joint.name} (deg)")
@@ -178,7 +174,7 @@ def compare_figure(results, path):
             end = f"{m['completion_s']:.2f} s" if m["completed"] else m["status"]
             ax.plot(r.t_s, r.angle_deg[:, j], color=colours.get(r.controller), lw=1.3,
                     label=f"{r.controller}: {end}, {m['stops']} stops")
-        for p in _cell_deg(task, task.points):
+        for p in task.cell_centre_deg(task.points):
             ax.axhline(p, color="tab:blue", lw=0.6, ls=":")
         ax.set_ylabel(f"{task.joint.name} (deg)")
         ax.legend(fontsize=7, loc="best")

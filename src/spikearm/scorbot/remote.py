@@ -151,7 +151,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
     k, status, reason = 0, "timeout", None
     sent_cell = sent_ref = -1
     burst_at, last_adv, done_at = -1e9, -1e9, None
-    command = int(np.clip((task.start_deg - task.range_deg[0]) // task.coarse_width_deg, 0, task.coarse - 1))
+    command = task.start_cell
     pending = InputSpikes.empty()
     try:
         _go_to_start(transport, task)
