@@ -76,10 +76,27 @@ def test_mismatch_draws_have_the_requested_spread_and_are_frozen_by_seed():
     a, b, c = build(net, 1, 0.2), build(net, 1, 0.2), build(net, 2, 0.2)
     assert np.array_equal(a.leak_A, b.leak_A) and np.array_equal(a.syn_jump_A, b.syn_jump_A)
     assert not np.array_equal(a.leak_A, c.leak_A)
-    cv = np.std(a.leak_A) / np.mean(a.leak_A)
-    assert cv == pytest.approx(0.2, abs=0.03)
+    cv = lambda x: np.std(x) / np.mean(x)  # noqa: E731
+    # per-neuron circuits at the calibrated share of the CV, or all of it
+    assert cv(a.leak_A) == pytest.approx(0.2 * CALIBRATION.neuron_mismatch, rel=0.15)
+    uniform = build(net, 1, 0.2, CALIBRATION.with_values(neuron_mismatch=1.0))
+    assert cv(uniform.leak_A) == pytest.approx(0.2, abs=0.03)
+    assert cv(uniform.threshold_A) == pytest.approx(0.2, abs=0.03)
     flat = build(net, 1, 0.0)
     assert np.ptp(flat.leak_A) == 0
+
+
+def test_cam_entries_carry_the_whole_cv_and_repeats_average_it():
+    """One entry's weight and pulse extender are drawn at the full CV; a 16-entry synapse is their sum."""
+    def input_jumps(repeat):
+        chip = build(topologies.shifted_wta(256, 1, repeat=repeat), 3, 0.2)
+        first_input = chip.n_neurons
+        rows = slice(chip.syn_ptr[first_input], chip.syn_ptr[-1])
+        return chip.syn_jump_A[rows]
+    single, repeated = input_jumps(1), input_jumps(16)
+    cv = lambda x: np.std(x) / np.mean(x)  # noqa: E731
+    assert cv(single) > 0.2
+    assert cv(repeated) < cv(single) / 2.5
 
 
 def test_bad_simulation_input_is_refused():

@@ -41,12 +41,7 @@ def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
     assert snn["stops"] < direct["stops"]
 
 
-PREMATURE = pytest.mark.xfail(strict=True, reason="known defect (issue #3): on the long first move the "
-                               "comparator's AND fires on the repeated reference burst alone and the trajectory "
-                               "advances before the joint is there")
-
-
-@pytest.mark.parametrize("name", [pytest.param("J1", marks=PREMATURE), pytest.param("J2", marks=PREMATURE), "J3", "J4"])
+@pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_snn_stops_only_where_the_direction_changes(name):
     t = task(name, (0, 3, 1, 2))
     snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
@@ -144,7 +139,6 @@ def test_cli_bad_trajectory_is_one_line(capsys):
     assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (issue #3): ≈ 25 % of runs complete at CV 0.2")
 def test_closed_loop_under_device_mismatch_reports_its_success_rate():
     """CV 0.2: the AND units' fragility (see the experiments' mismatch test) reaches the loop."""
     ok = []

@@ -377,8 +377,11 @@ def calibrate(fit, generations, json_path):
             click.echo(f"  {pop:8s} count chip {rec['count']:5.1f} model {sim['count']:5.1f} "
                        f"({sim['count'] / rec['count'] - 1:+.0%})   last spike chip {rec['duration_ms']:5.1f} ms "
                        f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / rec['duration_ms'] - 1:+.0%})")
+    chip, model = cal.chip_unit_spread(), cal.unit_spread(table)
+    click.echo(f"spike-count spread across the units of a population (CV 0.2, {len(cal.SPREAD_SEEDS)} instances): "
+               f"chip {chip:.1%}, model {model:.1%}")
     if json_path:
-        write_json(json_path, report)
+        write_json(json_path, {"recordings": report, "unit_spread": {"chip": chip, "model": model}})
 
 
 def main(argv=None):

@@ -170,14 +170,15 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
 
     Draws (so that a spec and its exported configuration give the same instance): each per-neuron
-    circuit value over all neurons from the seed's stream; one weight, one pulse-extender and one
+    circuit value over all neurons from the seed's stream, at CV × calibration.neuron_mismatch;
+    one weight, one pulse-extender and one
     delay factor per CAM entry, in (neuron, slot) order, from three streams of their own."""
     mismatch.check_cv(mismatch_cv)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
     chip = network if isinstance(network, ChipTable) else table(network)
     rng = np.random.default_rng(seed)
-    draw = lambda shape: mismatch.factors(rng, mismatch_cv, shape)  # noqa: E731
+    draw = lambda shape: mismatch.factors(rng, mismatch_cv * calibration.neuron_mismatch, shape)  # noqa: E731
     n, m, core_of = chip.n_neurons, chip.n_inputs, chip.core_of
 
     def per_neuron(name):

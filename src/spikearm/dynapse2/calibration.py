@@ -28,6 +28,9 @@ class Calibration:
     """Per (core index in its chip, dendrite): multiplies that dendrite's τ there."""
     core_refractory: dict = field(default_factory=dict)
     """Per core index in its chip: multiplies the refractory period (default 1)."""
+    neuron_mismatch: float = 1.0
+    """Share of the mismatch CV that per-neuron circuit values (soma, dendrites, adaptation) are
+    drawn with; the per-CAM-entry circuits (weight, pulse extender, delay) get the whole CV."""
 
     def __post_init__(self):  # own copies, so a table never changes behind its users' backs
         for name in ("efficacy", "core_efficacy", "core_synapse_tau", "core_refractory"):
@@ -40,11 +43,12 @@ class Calibration:
 NOMINAL = Calibration()
 
 CALIBRATION = Calibration(
-    efficacy={"AMPA": 0.0002466, "NMDA": 2.892e-05, "GABA": 0.02892, "SHUNT": 1.182},
+    efficacy={"AMPA": 0.0002466, "NMDA": 2.892e-05, "GABA": 0.03567, "SHUNT": 1.182},
     synapse_tau=0.4909, refractory=2.005, leak=0.4168,
-    delay_capacitance_F=3.541e-12,
-    core_efficacy={(2, "AMPA"): 0.07928, (0, "SHUNT"): 1e-4},
-    core_synapse_tau={(2, "AMPA"): 0.3277, (2, "NMDA"): 0.9398, (2, "GABA"): 0.5, (2, "SHUNT"): 0.3247},
+    delay_capacitance_F=9.568e-12,
+    core_efficacy={(2, "AMPA"): 0.07928, (0, "SHUNT"): 1e-4, (2, "SHUNT"): 2.2},
+    core_synapse_tau={(2, "AMPA"): 0.3277, (2, "NMDA"): 0.9398, (2, "GABA"): 0.5, (2, "SHUNT"): 0.5849},
     core_refractory={2: 0.3757},
+    neuron_mismatch=0.219,
 )
 """The table in force by default (fitted values; see docs/model.md)."""

@@ -3,14 +3,16 @@
 Objective: squared log-ratios (simulated / recorded) of each population's median spike count and
 median last-spike time, plus, for the gating populations (`inR`, `cmpout`), the squared log-ratio
 of every neuron's count in every case (so off-target winners and missed or spurious AND outputs
-cost smoothly). Mismatch is off during the fit (the factors describe the nominal chip).
+cost smoothly), on the chip model without mismatch (the factors describe the nominal chip).
 Minimised by differential evolution over the logarithms of the factors (seeded, reproducible).
+The per-neuron share of the device mismatch is fitted to how far the recorded units of one
+population spread (`fit_neuron_mismatch`).
 """
 
 from dataclasses import replace
 
 import numpy as np
-from scipy.optimize import differential_evolution
+from scipy.optimize import brentq, differential_evolution
 from tqdm import tqdm
 
 from ..dynapse2.calibration import CALIBRATION, Calibration
@@ -20,23 +22,28 @@ from .protocol import RunSettings
 GATES = ("inR", "cmpout")
 """Populations whose per-case, per-neuron counts are fitted, not only their medians."""
 
+NEURON_MISMATCH = "neuron_mismatch"
+"""The stage that fits the per-neuron share of the mismatch (see `fit_neuron_mismatch`)."""
+
 STAGES = (
     ("wta_ring4_offset1", None, 1.0, False,
      (("efficacy", "AMPA"), ("synapse_tau", None), ("refractory", None), ("leak", None))),
     ("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0, False,
      (("efficacy", "NMDA"), ("core_efficacy", (2, "AMPA")), ("core_synapse_tau", (2, "AMPA")),
       ("core_synapse_tau", (2, "NMDA")), ("core_refractory", 2))),
-    ("comparator_4pos", None, 2.0, True,
-     (("efficacy", "GABA"), ("efficacy", "SHUNT"), ("delay_capacitance_F", None),
-      ("core_synapse_tau", (2, "GABA")), ("core_synapse_tau", (2, "SHUNT")))),
+    NEURON_MISMATCH,
+    ("comparator_4pos", None, 1.0, True,
+     (("efficacy", "GABA"), ("core_efficacy", (2, "SHUNT")), ("delay_capacitance_F", None),
+      ("core_synapse_tau", (2, "SHUNT")))),
 )
 """Fit order: (recording, populations scored (None = all), search half-width in natural-log
 units around the starting table, whether the paper's sweeps must also come out right, factors
 fitted). Each stage fits only the factors its data constrain, holding the ones fitted before:
 core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
-inhibitors; then the AND's inhibition. The recording alone leaves that last stage loose (its
-AND fires 2 spikes), so it must also make the paper's comparator and full-network sweeps —
-run with the authors' full-network biases — right on the nominal chip (and on MISMATCH_SEEDS)."""
+inhibitors; then the per-neuron mismatch from the spread across units; then the AND's
+inhibition on core 2. The recording alone leaves that last stage loose (its AND fires 2 spikes),
+so it must also make the paper's comparator and full-network sweeps — run with the authors'
+full-network biases — right on the nominal chip and on MISMATCH_SEEDS."""
 
 SWEEP_ERROR_COST = 1.0
 """Cost of one wrong case of the paper's sweeps (a 2-vs-3-spike miss on the recording costs ≈ 0.1)."""
@@ -55,31 +62,65 @@ def put(cal: Calibration, factor, value: float) -> Calibration:
     return replace(cal, **{field: {**getattr(cal, field), key: float(value)}})
 
 
-MISMATCH_SEEDS = ()
-"""Chip instances (CV 0.2) on which the comparator sweep is also scored in the last stage. Empty:
-scored on seeds 1–3, the search found no bias point where the AND works on mismatched
-instances, and settled on silencing it (every matched case missed)."""
+MISMATCH_SEEDS = (1, 2, 3, 4)
+"""Chip instances (CV 0.2) on which the paper's sweeps are also scored in the last stage, so that
+the AND sits in the middle of its window rather than on an edge of it."""
+
+SPREAD_SEEDS = range(8)
+"""Chip instances over which the model's spread across units is averaged."""
 
 
-def sweep_errors(cal: Calibration) -> int:
-    """Wrong cases of the paper's comparator sweep (nominal chip and MISMATCH_SEEDS at CV 0.2) and
-    of its full-network sweep (nominal chip), C = F = 4."""
+def sweep_errors(cal: Calibration, instances=None) -> int:
+    """Wrong cases of the paper's comparator and full-network sweeps (C = F = 4) on the nominal
+    chip and on MISMATCH_SEEDS at CV 0.2 (or on `instances`, a list of (seed, cv))."""
     from .sweeps import sweep_comparator, sweep_interpolator
 
     wrong = 0
-    for seed, cv in [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS]:
-        for case in sweep_comparator(4, RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)).cases:
+    for seed, cv in instances or [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS]:
+        settings = RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)
+        for case in sweep_comparator(4, settings).cases:
             r, q, out = case["robot"], case["reference"], case["output_counts"]
             matched = r is not None and r == q
             wrong += not ((out[r] > 0 and sum(out) == out[r]) if matched else sum(out) == 0)
-    result = sweep_interpolator(4, 4, 1, None, RunSettings(mismatch_cv=0.0, calibration=cal))
-    f_star = result.header["fine_threshold"]
-    for case in result.cases:
-        fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == f_star
-        inner, target = case["inner_counts"], (case["reference"] + 1) % 4
-        wrong += (case["signal_count"] > 0) != fire
-        wrong += not (inner[target] > 0 and sum(inner) == inner[target])
+        result = sweep_interpolator(4, 4, 1, None, settings)
+        f_star = result.header["fine_threshold"]
+        for case in result.cases:
+            fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == f_star
+            inner, target = case["inner_counts"], (case["reference"] + 1) % 4
+            wrong += (case["signal_count"] > 0) != fire
+            wrong += not (inner[target] > 0 and sum(inner) == inner[target])
     return wrong
+
+
+def unit_spread(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
+    """The model's spread across units (mean over recordings' SPREAD_POPULATIONS and `seeds`)."""
+    values = []
+    for seed in seeds:
+        for name in recordings.NAMES:
+            s = recordings.spread(recordings.simulate(name, RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)))
+            values += [s[p] for p in recordings.SPREAD_POPULATIONS if p in s]
+    return float(np.mean(values))
+
+
+def chip_unit_spread() -> float:
+    """The recorded chip's spread across units (mean over the SPREAD_POPULATIONS)."""
+    values = []
+    for name in recordings.NAMES:
+        s = recordings.spread(recordings.load(name))
+        values += [s[p] for p in recordings.SPREAD_POPULATIONS if p in s]
+    return float(np.mean(values))
+
+
+def fit_neuron_mismatch(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
+    """The share of `cv` for per-neuron circuits at which the model's units spread as the chip's.
+
+    The spread grows with the share (CAM-entry mismatch alone gives a floor); solved by Brent's
+    method on the log-ratio of model to chip spread."""
+    target = chip_unit_spread()
+    gap = lambda share: np.log(unit_spread(put(cal, (NEURON_MISMATCH, None), share), cv, seeds) / target)  # noqa: E731
+    if gap(0.0) >= 0:
+        return 0.0
+    return float(brentq(gap, 0.0, 1.0, xtol=0.01))
 
 
 def _log_ratio(sim, rec):
@@ -125,11 +166,16 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
 
     Spike counts are integers, so each objective is piecewise constant: a population-based
     search is used instead of a local simplex. A stage keeps its starting values unless the
-    search beats them. Returns (fitted Calibration, total cost, per-stage costs).
+    search beats them. The NEURON_MISMATCH stage solves `fit_neuron_mismatch`. Returns (fitted Calibration, total cost, per-stage costs).
     """
     cal, stage_costs = start, []
-    for name, populations, span, constrained, factors in tqdm(stages, desc="calibrate", disable=not progress,
-                                                               leave=False):
+    for stage in tqdm(stages, desc="calibrate", disable=not progress, leave=False):
+        if stage == NEURON_MISMATCH:
+            share = fit_neuron_mismatch(cal)
+            cal = put(cal, (NEURON_MISMATCH, None), share)
+            stage_costs.append(np.log(unit_spread(cal) / chip_unit_spread()) ** 2)
+            continue
+        name, populations, span, constrained, factors = stage
         x0 = np.log([get(cal, f) for f in factors])
         args = (cal, name, populations, constrained, factors)
         res = differential_evolution(

@@ -96,6 +96,26 @@ def summary(cases: list) -> dict:
             for pop, v in sorted(per.items())}
 
 
+SPREAD_POPULATIONS = ("outR", "inR", "cmprobp", "cmprefp", "linh")
+"""Populations whose units answer every input the same way (one-hot relays and rings): their
+spread across units measures the chip's per-neuron mismatch. (The AND output `cmpout` sits at
+threshold, so its counts vary for other reasons.)"""
+
+
+def spread(cases: list) -> dict:
+    """Per population: coefficient of variation, across its neurons, of each neuron's mean spike
+    count over the cases it responds in."""
+    per = {}
+    for case in cases:
+        for (pop, i), (count, _) in case.neurons.items():
+            per.setdefault(pop, {}).setdefault(i, []).append(count)
+    out = {}
+    for pop, units in sorted(per.items()):
+        means = np.array([np.mean(v) for v in units.values()])
+        out[pop] = float(means.std() / means.mean())
+    return out
+
+
 def compare(name: str, settings: RunSettings = RunSettings()) -> dict:
     """Recorded vs simulated: per-population summaries and the fraction of cases whose set of
     responding neurons is identical."""
