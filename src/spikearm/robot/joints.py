@@ -4,7 +4,9 @@ Sources: RTC-research-group ED-Scorbot and Py-EDScorbotTool repositories (counts
 degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); lab accuracy
 tests (steady-state counts per DSR unit, peak speeds); Pittman GM9434 data sheet (motor).
 J5 and J6 have no published counts/DSR calibration: their entries are marked `estimated`
-(J4's wrist values, EI_FD-scaled steady-state gain 4.6·(EI_FD+1)).
+(J4's wrist encoder and drive train; steady-state gain 4.6·(EI_FD+1) counts per DSR unit, as the
+SPID structure gives for J1–J4; DSR per degree = counts per degree / that gain, so that a
+commanded angle is the angle the joint settles at).
 """
 
 from dataclasses import dataclass
@@ -45,7 +47,7 @@ class Joint:
     i_fd: int
     se: int
     counts_per_dsr: float  # measured steady state (encoder counts per DSR unit)
-    peak_speed_deg_s: float  # measured, 10° steps every 0.25 s
+    peak_speed_deg_s: float  # measured, 10° steps every 0.25 s (NOT_MEASURED for J5, J6)
     gear_ratio: float  # motor revolutions per joint revolution
     viscous_Nm_s_per_rad: float  # at the motor shaft
     coulomb_Nm: float  # at the motor shaft
@@ -68,6 +70,7 @@ class Joint:
 
 
 MOTOR = Motor()
+NOT_MEASURED = float("nan")
 
 # Drive-train values: the gear ratio is fitted so that the simulated joint under its tuned SPID
 # reaches the measured peak speed for 10° steps every 0.25 s (96 ppr × 480 nominal gives a 12 V
@@ -82,9 +85,9 @@ JOINTS = {j.name: j for j in (
           466.0, 2.0e-5, 2.0e-3, 2.5e-5, 0.0, 0.065, 0.25),
     Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58, 54.0,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22),
-    Joint("J5", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13, 54.0,
+    Joint("J5", 80.7, 80.7 / (4.6 * 13), -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13, NOT_MEASURED,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
-    Joint("J6", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52, 54.0,
+    Joint("J6", 80.7, 80.7 / (4.6 * 52), -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52, NOT_MEASURED,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
 )}
 
