@@ -139,12 +139,29 @@ def test_cli_bad_trajectory_is_one_line(capsys):
     assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
 
 
-def test_closed_loop_under_device_mismatch_reports_its_success_rate():
-    """CV 0.2: the AND units' fragility (see the experiments' mismatch test) reaches the loop."""
-    ok = []
+@pytest.mark.parametrize("points", [(0, 1, 2, 3), (0, 3, 1, 2)], ids=["ascending", "turning"])
+@pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
+def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(name, points):
+    """CV 0.2, 8 chip instances: a run that completes does what the paper claims (every point in
+    order, faster and with fewer stops than `direct`, within one fine cell of the last point). A
+    run whose AND units miss (see the experiments' mismatch test) is not counted as completed and
+    says why: it stalled and held, or a point was requested before the joint was there. No run
+    touches a limit. The yield is a floor against regressions, not the goal (issue #3: every
+    instance): measured 5–6 of 8 ascending, 4 of 8 with turning points."""
+    t = task(name, points)
+    direct = loop.run([t], "direct").metrics[0]
+    outcomes = []
     for seed in range(1, 9):
-        for name in ("J1", "J3"):
-            m = loop.run([task(name)], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
-            ok.append(m["completed"] and m["reached"] == [0, 1, 2, 3] and m["limit_violations"] == 0)
-    print(f"\nCV 0.2, 8 seeds × J1, J3: {np.mean(ok):.0%} of closed-loop runs complete in order")
-    assert np.mean(ok) >= 0.5
+        m = loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
+        assert m["limit_violations"] == 0, (seed, m)
+        assert m["reached"] == list(points[:len(m["reached"])]), (seed, m)
+        if m["completed"]:
+            assert m["premature_advances"] == 0 and m["final_error_deg"] < fine_cell_deg(t), (seed, m)
+            assert m["stops"] <= len(points) - 2 if points == (0, 3, 1, 2) else m["stops"] <= 1, (seed, m)
+            assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"], (seed, m)
+            outcomes.append("completed")
+        else:
+            assert m["reason"], (seed, m)
+            outcomes.append("early" if m["premature_advances"] else "stalled")
+    print(f"\nCV 0.2, {name} {points}, seeds 1-8: " + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
+    assert outcomes.count("completed") >= (5 if points == (0, 1, 2, 3) else 4)
