@@ -59,3 +59,27 @@ def test_units_differ_from_one_another_as_much_as_on_the_recorded_chip():
           f"all circuits at CV 0.2 {uniform:.1%}")
     assert 0.75 < model / chip < 1.33
     assert uniform > 2.5 * chip
+
+
+def test_a_fit_stage_brings_a_perturbed_table_back_to_the_recording():
+    stage = calibrate.STAGES[0]
+    factor = ("efficacy", "AMPA")
+    start = calibrate.put(calibrate.CALIBRATION, factor, 5.0 * calibrate.get(calibrate.CALIBRATION, factor))
+
+    def count_errors(table):
+        report = recordings.compare(stage[0], RunSettings(mismatch_cv=0.0, calibration=table))
+        return [abs(report["simulated"][p]["count"] / chip["count"] - 1) for p, chip in report["recorded"].items()]
+
+    assert min(count_errors(start)) > TOLERANCE
+    fitted, _, (stage_cost,) = calibrate.fit(start, generations=3, population=4, workers=1, progress=False,
+                                            stages=(stage,))
+    assert stage_cost < calibrate.cost(start, (stage[0],)) / 2
+    assert max(count_errors(fitted)) <= TOLERANCE  # the stage's factors trade off: check the response
+
+
+def test_the_neuron_mismatch_share_is_where_model_and_chip_units_spread_alike():
+    seeds = range(2)
+    share = calibrate.fit_neuron_mismatch(calibrate.CALIBRATION, seeds=seeds)
+    model = calibrate.unit_spread(calibrate.put(calibrate.CALIBRATION, calibrate.NEURON_MISMATCH, share), seeds=seeds)
+    assert 0.05 < share < 0.6
+    assert abs(model / calibrate.chip_unit_spread() - 1) < 0.15

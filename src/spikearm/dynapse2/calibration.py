@@ -51,4 +51,5 @@ CALIBRATION = Calibration(
     core_refractory={2: 0.3757},
     neuron_mismatch=0.219,
 )
-"""The table in force by default (fitted values; see docs/model.md)."""
+"""The table in force by default: fitted values, except core 2's GABA τ and SHUNT efficacy and
+core 0's SHUNT efficacy, set by hand as docs/model.md ("Calibration") says and why."""

@@ -22,8 +22,8 @@ from .protocol import RunSettings
 GATES = ("inR", "cmpout")
 """Populations whose per-case, per-neuron counts are fitted, not only their medians."""
 
-NEURON_MISMATCH = "neuron_mismatch"
-"""The stage that fits the per-neuron share of the mismatch (see `fit_neuron_mismatch`)."""
+NEURON_MISMATCH = ("neuron_mismatch", None)
+"""The factor (and the stage in STAGES) of the per-neuron share of the mismatch (`fit_neuron_mismatch`)."""
 
 STAGES = (
     ("wta_ring4_offset1", None, 1.0, False,
@@ -92,23 +92,23 @@ def sweep_errors(cal: Calibration, instances=None) -> int:
     return wrong
 
 
-def unit_spread(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
-    """The model's spread across units (mean over recordings' SPREAD_POPULATIONS and `seeds`)."""
+def _mean_spread(case_lists) -> float:
     values = []
-    for seed in seeds:
-        for name in recordings.NAMES:
-            s = recordings.spread(recordings.simulate(name, RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)))
-            values += [s[p] for p in recordings.SPREAD_POPULATIONS if p in s]
+    for cases in case_lists:
+        s = recordings.spread(cases)
+        values += [s[p] for p in recordings.SPREAD_POPULATIONS if p in s]
     return float(np.mean(values))
+
+
+def unit_spread(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
+    """The model's spread across units (mean over the recordings' SPREAD_POPULATIONS and `seeds`)."""
+    return _mean_spread(recordings.simulate(name, RunSettings(seed=seed, mismatch_cv=cv, calibration=cal))
+                        for seed in seeds for name in recordings.NAMES)
 
 
 def chip_unit_spread() -> float:
     """The recorded chip's spread across units (mean over the SPREAD_POPULATIONS)."""
-    values = []
-    for name in recordings.NAMES:
-        s = recordings.spread(recordings.load(name))
-        values += [s[p] for p in recordings.SPREAD_POPULATIONS if p in s]
-    return float(np.mean(values))
+    return _mean_spread(recordings.load(name) for name in recordings.NAMES)
 
 
 def fit_neuron_mismatch(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
@@ -117,7 +117,7 @@ def fit_neuron_mismatch(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
     The spread grows with the share (CAM-entry mismatch alone gives a floor); solved by Brent's
     method on the log-ratio of model to chip spread."""
     target = chip_unit_spread()
-    gap = lambda share: np.log(unit_spread(put(cal, (NEURON_MISMATCH, None), share), cv, seeds) / target)  # noqa: E731
+    gap = lambda share: np.log(unit_spread(put(cal, NEURON_MISMATCH, share), cv, seeds) / target)  # noqa: E731
     if gap(0.0) >= 0:
         return 0.0
     return float(brentq(gap, 0.0, 1.0, xtol=0.01))
@@ -166,13 +166,14 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
 
     Spike counts are integers, so each objective is piecewise constant: a population-based
     search is used instead of a local simplex. A stage keeps its starting values unless the
-    search beats them. The NEURON_MISMATCH stage solves `fit_neuron_mismatch`. Returns (fitted Calibration, total cost, per-stage costs).
+    search beats them. The NEURON_MISMATCH stage solves `fit_neuron_mismatch`.
+    Returns (fitted Calibration, total cost, per-stage costs).
     """
     cal, stage_costs = start, []
     for stage in tqdm(stages, desc="calibrate", disable=not progress, leave=False):
         if stage == NEURON_MISMATCH:
             share = fit_neuron_mismatch(cal)
-            cal = put(cal, (NEURON_MISMATCH, None), share)
+            cal = put(cal, NEURON_MISMATCH, share)
             stage_costs.append(np.log(unit_spread(cal) / chip_unit_spread()) ** 2)
             continue
         name, populations, span, constrained, factors = stage
