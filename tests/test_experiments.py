@@ -76,9 +76,9 @@ def test_wta_and_comparator_survive_device_mismatch():
     print(f"\nmismatch CV 0.2, {len(SEEDS)} seeds: WTA {np.mean(wta_ok):.1%} correct, "
           f"comparator {np.mean(cmp_ok):.1%} correct")
     assert np.mean(wta_ok) >= 0.95
-    # the AND unit is the fragile part: its one-vs-two-input window is narrower than the spread
-    # that independent 20 % draws on every circuit value give (docs/model.md, "Mismatch")
-    assert np.mean(cmp_ok) >= 0.5
+    # the AND unit is the fragile part: its one-vs-two-input window is a factor < 2 wide
+    # (docs/model.md, "Device mismatch"); measured 90 %, and 54 % with every circuit at CV 0.2
+    assert np.mean(cmp_ok) >= 0.85
 
 
 def population_totals(result):
