@@ -162,6 +162,19 @@ def burst_due(cell, ref, sent_cell, sent_ref, since_steps, refresh_steps):
 
 
 @njit(cache=True, nogil=True)
+def on_signal(k, n_points, t, last_adv, holdoff):
+    """The trajectory source on a `signal` spike at t for point k: (counted, next k, completed).
+
+    A signal within `holdoff` of the last advance is the same request again; the one for the
+    last point completes the trajectory. Times in any one unit (steps or seconds)."""
+    if t - last_adv < holdoff:
+        return False, k, False
+    if k + 1 >= n_points:
+        return True, k, True
+    return True, k + 1, False
+
+
+@njit(cache=True, nogil=True)
 def run_over(all_done, t, finished_at, after_steps):
     """(finished_at, stop?): a run stops `after_steps` after the step every joint was done."""
     if not all_done:
@@ -225,16 +238,16 @@ def _snn_loop(n_steps, dt_s, i0_A, joint_every, net, state,
             j = joint_of[i]
             if role[i] == 1:
                 command[j] = index_of[i]
-            elif role[i] == 2 and status[j] == RUNNING and t - last_adv[j] >= holdoff_steps:
+            elif role[i] == 2 and status[j] == RUNNING:
                 k = k_point[j]
-                advance_step[j, n_adv[j]] = t
-                advance_cell[j, n_adv[j]] = points[j, k]
-                n_adv[j] += 1
-                last_adv[j] = t
-                if k + 1 >= n_points[j]:
+                counted, k_point[j], completed = on_signal(k, n_points[j], t, last_adv[j], holdoff_steps)
+                if counted:
+                    advance_step[j, n_adv[j]] = t
+                    advance_cell[j, n_adv[j]] = points[j, k]
+                    n_adv[j] += 1
+                    last_adv[j] = t
+                if completed:
                     status[j] = COMPLETED
-                else:
-                    k_point[j] = k + 1
         if t % joint_every == 0:
             for j in range(n_joints):
                 centre = lo_deg[j] + (command[j] + 0.5) * coarse_w_deg[j]

@@ -184,15 +184,17 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
             won = rec.ids[np.isin(rec.ids, inr)]
             if won.size:
                 command = int(won[-1] - inr[0])
-            if np.any(rec.ids == signal) and status == "timeout" and now - last_adv >= coupling.holdoff_s:
-                adv_t.append(now)
-                adv_c.append(points[k])
-                last_adv = now
-                if k + 1 >= len(points):
+            counted = False
+            if np.any(rec.ids == signal) and status == "timeout":
+                k_was = k
+                counted, k, completed = loop.on_signal(k, len(points), now, last_adv, coupling.holdoff_s)
+                if counted:
+                    adv_t.append(now)
+                    adv_c.append(points[k_was])
+                    last_adv = now
+                if completed:
                     status, done_at = "completed", now
-                else:
-                    k += 1
-            elif status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
+            if not counted and status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
                 status, reason = "stalled", f"no signal for {coupling.stall_s:g} s: held at its last reference"
                 done_at = now
             transport.command(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg))
