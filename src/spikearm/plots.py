@@ -117,7 +117,7 @@ def loop_figure(result, path):
         adv_t, adv_c = result.advances[j]
         ax.plot(adv_t, task.cell_centre_deg(adv_c), "v", color="tab:red", ms=5, label="next point requested")
         m = result.metrics[j]
-        done = f"done in {m['completion_s']:.2f} s" if m["completed"] else f"not completed ({m['status']})"
+        done = f"done in {m['completion_s']:.2f} s" if m["completed"] else f"not completed: {m.get('reason') or m['status']}"
         ax.set_ylabel(f"{task.joint.name} (deg)")
         ax.set_title(f"{task.joint.name} {result.controller}: points {list(task.points)}, C={task.coarse} F={task.fine} "
                      f"offset {task.offset} — {done}, {m['stops']} stops, final error {m['final_error_deg']:.2f}°",
