@@ -18,6 +18,10 @@ def task(name="J1", points=(0, 1, 2, 3), **kw):
     return loop.JointTask(JOINTS[name], points, **kw)
 
 
+STOPS_ALLOWED = {(0, 1, 2, 3): 1, (0, 3, 1, 2): 3}
+"""Where a trajectory may stop: at its end, and where its direction changes (at 3 and at 1)."""
+
+
 def fine_cell_deg(t):
     return t.coarse_width_deg / t.fine
 
@@ -49,7 +53,7 @@ def test_snn_stops_only_where_the_direction_changes(name):
     m = snn.metrics[0]
     assert m["premature_advances"] == 0, m
     assert m["completed"] and m["reached"] == [0, 3, 1, 2]
-    assert m["stops"] <= 3  # turning at 3 and at 1, and the end at 2
+    assert m["stops"] <= STOPS_ALLOWED[(0, 3, 1, 2)]
     assert m["final_error_deg"] < fine_cell_deg(t)
     assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"]
     # the commanded cell never leaves the range
@@ -139,7 +143,7 @@ def test_cli_bad_trajectory_is_one_line(capsys):
     assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
 
 
-@pytest.mark.parametrize("points", [(0, 1, 2, 3), (0, 3, 1, 2)], ids=["ascending", "turning"])
+@pytest.mark.parametrize("points", list(STOPS_ALLOWED), ids=["ascending", "turning"])
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(name, points):
     """CV 0.2, 8 chip instances: a run that completes does what the paper claims (every point in
@@ -157,7 +161,7 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
         assert m["reached"] == list(points[:len(m["reached"])]), (seed, m)
         if m["completed"]:
             assert m["premature_advances"] == 0 and m["final_error_deg"] < fine_cell_deg(t), (seed, m)
-            assert m["stops"] <= len(points) - 2 if points == (0, 3, 1, 2) else m["stops"] <= 1, (seed, m)
+            assert m["stops"] <= STOPS_ALLOWED[points], (seed, m)
             assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"], (seed, m)
             outcomes.append("completed")
         else:

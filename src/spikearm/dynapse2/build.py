@@ -171,8 +171,8 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
 
     Draws (so that a spec and its exported configuration give the same instance): each per-neuron
     circuit value over all neurons from the seed's stream, at CV × calibration.neuron_mismatch;
-    one weight, one pulse-extender and one
-    delay factor per CAM entry, in (neuron, slot) order, from three streams of their own."""
+    one weight, one pulse-extender and one delay factor per CAM entry, at CV, in (neuron, slot)
+    order, from three streams of their own."""
     mismatch.check_cv(mismatch_cv)
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
