@@ -207,7 +207,8 @@ def metrics_table(results) -> str:
             for key, _ in METRIC_COLUMNS:
                 v = m[key]
                 cells.append(f"{'-' if v is None else (f'{v:.3g}' if isinstance(v, float) else str(v)):>13s}")
-            rows.append(f"{r.controller:10s} {m['joint']:5s} " + " ".join(cells) + f"  {m['reached']}")
+            rows.append(f"{r.controller:10s} {m['joint']:5s} " + " ".join(cells) + f"  {m['reached']}"
+                        + (f"  ({m['reason']})" if not m["completed"] and m.get("reason") else ""))
     return "\n".join(rows)
 
 
