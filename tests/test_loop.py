@@ -23,7 +23,7 @@ STOPS_ALLOWED = {(0, 1, 2, 3): 1, (0, 3, 1, 2): 3}
 
 
 def fine_cell_deg(t):
-    return t.coarse_width_deg / t.fine
+    return t.fine_width_deg
 
 
 @pytest.fixture(scope="module")

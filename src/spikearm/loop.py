@@ -33,6 +33,9 @@ STOP_MIN_S = 0.05
 """... for at least this long."""
 STEPPED_PERIOD_S = 0.25
 """The stock host tool's wait between trajectory points (open loop)."""
+MODE_INPUTS = {1: topologies.DIRECTION_INPUTS["up"], -1: topologies.DIRECTION_INPUTS["down"],
+               0: topologies.DIRECTION_INPUTS["stop"]}
+"""The reference input a point drives, by its mode (JointTask.modes)."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +76,7 @@ class JointTask:
         if any(a == b for a, b in zip(pts, pts[1:])):
             raise ValueError(f"{self.joint.name}: trajectory {list(pts)} repeats a point back to back; drop the repeat")
         object.__setattr__(self, "points", tuple(int(p) for p in pts))
-        f_star = topologies.default_fine_threshold(self.fine) if self.fine_threshold is None else self.fine_threshold
-        if not isinstance(f_star, int) or not 0 <= f_star < self.fine:
-            raise ValueError(f"fine threshold {f_star!r} is out of range 0..{self.fine - 1}")
-        object.__setattr__(self, "fine_threshold", f_star)
+        object.__setattr__(self, "fine_threshold", topologies.check_fine_threshold(self.fine, self.fine_threshold))
         start = self.cell_centre_deg(pts[0]) if self.start_deg is None else float(self.start_deg)
         if not lo <= start <= hi:
             raise ValueError(f"{self.joint.name}: start angle {start:g}° is outside the range [{lo:g}, {hi:g}]°")
@@ -86,14 +86,22 @@ class JointTask:
     def coarse_width_deg(self) -> float:
         return (self.range_deg[1] - self.range_deg[0]) / self.coarse
 
+    @property
+    def fine_width_deg(self) -> float:
+        return self.coarse_width_deg / self.fine
+
     def cell_centre_deg(self, cell):
         """Centre (deg) of coarse cell `cell` (an index or an array of them)."""
         return self.range_deg[0] + (np.asarray(cell, dtype=float) + 0.5) * self.coarse_width_deg
 
+    def cell_of_deg(self, angle_deg) -> int:
+        """The coarse cell an angle (deg) lies in, clamped to the range."""
+        return int(np.clip((angle_deg - self.range_deg[0]) // self.coarse_width_deg, 0, self.coarse - 1))
+
     @property
     def start_cell(self) -> int:
         """The coarse cell the joint starts in: the first command before the network speaks."""
-        return int(np.clip((self.start_deg - self.range_deg[0]) // self.coarse_width_deg, 0, self.coarse - 1))
+        return self.cell_of_deg(self.start_deg)
 
     def modes(self) -> tuple:
         """Per point: +1 ahead upwards, −1 ahead downwards, 0 no shift (turning or last point)."""
@@ -410,8 +418,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
         joint_of = np.zeros(chip.n_neurons, np.int64)
         index_of = np.zeros(chip.n_neurons, np.int64)
         for j, (t, pre) in enumerate(zip(tasks, prefixes)):
-            for m, name in ((1, "up"), (-1, "down"), (0, "stop")):
-                ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + topologies.DIRECTION_INPUTS[name])
+            for m, name in MODE_INPUTS.items():
+                ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name)
             ch_rc[j, :t.coarse] = chip.channels(pre + "robot_coarse")
             ch_rf[j, :t.fine] = chip.channels(pre + "robot_fine")
             ids = chip.ids(pre + "inR")
@@ -430,7 +438,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
             int(round(coupling.holdoff_s / dt_s)), int(round(coupling.stall_s / dt_s)),
             int(round(coupling.settle_s / dt_s)), record_every,
             jp, js, np.array([t.range_deg[0] for t in tasks]),
-            np.array([t.coarse_width_deg / t.fine for t in tasks]), np.array([t.coarse_width_deg for t in tasks]),
+            np.array([t.fine_width_deg for t in tasks]), np.array([t.coarse_width_deg for t in tasks]),
             np.array([t.coarse for t in tasks], np.int64), np.array([t.fine for t in tasks], np.int64), dsr_per_deg,
             ch_ref, ch_rc, ch_rf, role, joint_of, index_of, points, modes, n_points,
             k_point, command, status, adv_step, adv_cell, n_adv, *rec, spk_step, spk_id, n_spk)
@@ -446,7 +454,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
         targets = np.zeros(points.shape)
         for j, t in enumerate(tasks):
             targets[j, :len(t.points)] = [t.cell_centre_deg(p) for p in t.points]
-        tol = np.min([t.coarse_width_deg / t.fine for t in tasks])  # within one fine cell, as the metrics
+        tol = np.min([t.fine_width_deg for t in tasks])  # within one fine cell, as the metrics
         if controller == "stepped":  # the first point is issued at t = 0
             adv_step[:, 0], adv_cell[:, 0], n_adv[:] = 0, points[:, 0], 1
         steps = _baseline_loop(
@@ -486,7 +494,7 @@ def count_stops(t_s, angle_deg):
 
 def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits, coupling):
     last = task.cell_centre_deg(task.points[-1])
-    tol = task.coarse_width_deg / task.fine  # "ends within one fine cell of the last point"
+    tol = task.fine_width_deg  # "ends within one fine cell of the last point"
     adv_t, adv_cells = advances
     # when the last point became the active reference: stepped records issues, the others arrivals
     n = len(task.points)

@@ -36,7 +36,7 @@ def snap_deg(task_kwargs: dict, joint: J.Joint, points_deg, where: str) -> list:
         if not lo <= a <= hi:
             raise ValueError(f"{where}: point {a:g}° is outside the range [{lo:g}, {hi:g}]°; "
                              f"move it inside or widen range_deg")
-        cell = min(int((a - lo) // probe.coarse_width_deg), probe.coarse - 1)
+        cell = probe.cell_of_deg(a)
         centre = probe.cell_centre_deg(cell)
         if abs(centre - a) > 1e-6:
             warnings.warn(f"{where}: {a:g}° snapped to cell {cell} (centre {centre:g}°)", stacklevel=2)

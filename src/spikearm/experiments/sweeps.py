@@ -95,8 +95,7 @@ def ascending_references(coarse, offset):
 def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings=RunSettings(),
                        progress=False) -> SweepResult:
     """Robot coarse 0..C-1, inside it fine 0..F-1; the reference advances when `signal` fires."""
-    if fine_threshold is None:
-        fine_threshold = topologies.default_fine_threshold(fine)
+    fine_threshold = topologies.check_fine_threshold(fine, fine_threshold)
     net = topologies.interpolator(coarse, fine, offset, fine_threshold)
     sim = settings.simulator(net)
     refs = ascending_references(coarse, offset)

@@ -106,6 +106,19 @@ def default_fine_threshold(fine):
     return math.ceil(fine / 2) - 1
 
 
+def check_fine_threshold(fine, fine_threshold=None):
+    """The fine threshold f* to use (the default for None), or a clear error."""
+    if fine_threshold is None:
+        return default_fine_threshold(fine)
+    if not isinstance(fine_threshold, int) or not 0 <= fine_threshold < fine:
+        raise ValueError(
+            f"fine threshold {fine_threshold!r} is out of range: it must be an integer in "
+            f"0..{fine - 1} (one of the {fine} fine positions); the default is ceil(F/2)-1 = "
+            f"{default_fine_threshold(fine)}"
+        )
+    return fine_threshold
+
+
 DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "reference_stop"}
 """Bidirectional interpolator: the input population the trajectory source drives per segment."""
 
@@ -127,14 +140,7 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
     check_offset(coarse, offset, boundary)
-    if fine_threshold is None:
-        fine_threshold = default_fine_threshold(fine)
-    if not isinstance(fine_threshold, int) or not 0 <= fine_threshold < fine:
-        raise ValueError(
-            f"fine threshold {fine_threshold!r} is out of range: it must be an integer in "
-            f"0..{fine - 1} (one of the {fine} fine positions); the default is ceil(F/2)-1 = "
-            f"{default_fine_threshold(fine)}"
-        )
+    fine_threshold = check_fine_threshold(fine, fine_threshold)
     wta_core, fine_core, cmp_core = cores
     refs = list(DIRECTION_INPUTS.values()) if bidirectional else ["reference"]
     inputs = [Population(r, coarse, virtual=True) for r in refs]

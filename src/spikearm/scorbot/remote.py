@@ -12,7 +12,6 @@ from .. import loop
 from ..dynapse2.build import build
 from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
-from ..network import topologies
 from ..robot import joints as J
 from .client import ArmClient, NoAnswer, UdpLink
 from .twin import UDP_JOINTS
@@ -108,7 +107,7 @@ def iter_queue(q):
 def _go_to_start(transport, task, timeout_s=30.0):
     """Bring the joint to its first point's cell centre (as a simulated run starts), then return."""
     centre = task.cell_centre_deg(task.points[0])
-    tol = task.coarse_width_deg / task.fine / 2
+    tol = task.fine_width_deg / 2
     deadline, previous, calm = time.monotonic() + timeout_s, None, 0
     while time.monotonic() < deadline:
         transport.command(round(centre * task.joint.dsr_per_deg))
@@ -142,7 +141,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
     sim.reset()
     steps_per_tick = int(round(TICK_S / sim.dt_s))
     inr, signal = chip.ids("inR"), chip.ids("signal")[0]
-    ch = {m: chip.channels(topologies.DIRECTION_INPUTS[name]) for m, name in ((1, "up"), (-1, "down"), (0, "stop"))}
+    ch = {m: chip.channels(name) for m, name in loop.MODE_INPUTS.items()}
     rc_ch, rf_ch = chip.channels("robot_coarse"), chip.channels("robot_fine")
     modes, points = task.modes(), task.points
     max_s = max_s or coupling.stall_s * (len(points) + 1) + coupling.settle_s
@@ -166,7 +165,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
                 break
             count = J.ENCODER_CENTRE + np.floor(angle_now * task.joint.counts_per_deg + 1e-6)
             cell = loop.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0],
-                                  task.coarse_width_deg / task.fine, task.coarse * task.fine)
+                                  task.fine_width_deg, task.coarse * task.fine)
             kk = min(k, len(points) - 1)
             ref = int(ch[modes[kk]][points[kk]])
             since = round((now - burst_at) / sim.dt_s)
@@ -195,8 +194,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
                 if completed:
                     status, done_at = "completed", now
             if not counted and status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
-                status, reason = "stalled", f"no signal for {coupling.stall_s:g} s: held at its last reference"
-                done_at = now
+                status, done_at = "stalled", now  # the metrics give the reason
             transport.command(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg))
             t_s.append(now)
             angles.append(angle_now)
