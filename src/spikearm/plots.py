@@ -45,8 +45,9 @@ def sweep_raster(result, path, window_ms=None):
         labels.append(name)
         row += size
     if window_ms is None:
-        last = max([0.0] + [float(rec.window(s, s + result.settings.protocol.case_s).times_s.max() - s) * 1e3
-                            for s in result.case_starts_s if rec.window(s, s + 1).times_s.size])
+        case_s = result.settings.protocol.case_s
+        case_spikes = [(s, rec.window(s, s + case_s).times_s) for s in result.case_starts_s]
+        last = max([0.0] + [float(t.max() - s) * 1e3 for s, t in case_spikes if t.size])
         window_ms = max(20.0, np.ceil(last / 10) * 10 + 10)
     n_cases = len(result.cases)
     fig, ax = plt.subplots(figsize=(min(4 + 0.9 * n_cases, 26), 2.5 + 0.18 * row))
@@ -77,9 +78,14 @@ def sweep_raster(result, path, window_ms=None):
     ax.set_title(f"{TITLES[result.kind]} — {_header(result.header)}  (seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
                  fontsize=9, pad=22)
     ax.set_xticks(np.arange(n_cases) * window_ms + window_ms / 2, [str(k) for k in range(n_cases)], fontsize=6)
+    return _save(plt, fig, path, 130)
+
+
+def _save(plt, fig, path, dpi):
+    """Lay out, write the PNG whole or not at all, close; returns `path`."""
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
+        fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
     return path
 
@@ -155,11 +161,7 @@ def loop_figure(result, path):
     ax.set_xlabel("time (s)")
     if len(result.tasks) > 1:
         ax.legend(fontsize=7, ncol=len(result.tasks), loc="upper right")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, 110)
 
 
 def compare_figure(results, path):
@@ -180,11 +182,7 @@ def compare_figure(results, path):
         ax.legend(fontsize=7, loc="best")
         ax.set_title(f"{task.joint.name}: points {list(task.points)} (dotted: cell centres)", fontsize=8, loc="left")
     axes[-1, 0].set_xlabel("time (s)")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, 110)
 
 
 def arm_animation(result, path, fps=20, max_s=None):
