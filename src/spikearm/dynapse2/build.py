@@ -179,16 +179,21 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     chip = network if isinstance(network, ChipTable) else table(network)
     rng = np.random.default_rng(seed)
     draw = lambda shape: mismatch.factors(rng, mismatch_cv * calibration.neuron_mismatch, shape)  # noqa: E731
-    n, m, core_of = chip.n_neurons, chip.n_inputs, chip.core_of
+    n, m = chip.n_neurons, chip.n_inputs
+    cores = sorted(chip.core_parameters)
+    row_of = np.searchsorted(cores, chip.core_of)  # each neuron's core, as an index into `cores`
+
+    def core_currents(name):
+        """Nominal current of `name` on each of `cores` (A)."""
+        return np.array([chip.core_parameters[c].current_A(name) for c in cores], dtype=float)
 
     def per_neuron(name):
         """Nominal current of `name` for each neuron's core (A)."""
-        values = {core: ps.current_A(name) for core, ps in chip.core_parameters.items()}
-        return np.array([values[c] for c in core_of], dtype=float)
+        return core_currents(name)[row_of]
 
     def per_core(table_, key=lambda c: c):
         """A calibration factor by core index within its chip (the recorded chip's bias generators)."""
-        return np.array([table_.get(key(int(c) % limits.CORES_PER_CHIP), 1.0) for c in core_of])
+        return np.array([table_.get(key(int(c) % limits.CORES_PER_CHIP), 1.0) for c in cores])[row_of]
 
     leak = calibration.leak * per_neuron("SOIF_LEAK_N") * draw(n)
     gain = per_neuron("SOIF_GAIN_N") * draw(n)
@@ -221,17 +226,15 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     # drawn in (neuron, slot) order from their own streams, so any grouping of entries into rows
     # (a spec, an exported configuration) gives the same instance
     streams = [np.random.default_rng([seed, k]) for k in (1, 2, 3)]
-    cores = sorted(chip.core_parameters)
-    base_w = np.array([[chip.core_parameters[c].current_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)]
-                       for c in cores]).reshape(len(cores), limits.WEIGHT_BITS)
-    core_row = np.searchsorted(cores, core_of[chip.post])
+    base_w = np.stack([core_currents(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)], axis=1)
+    core_row = row_of[chip.post]
     bits = (chip.weight_mask[:, None] >> np.arange(limits.WEIGHT_BITS)) & 1
     row_w = (bits * base_w[core_row]).sum(axis=1) * syn_gain_ratio[chip.dendrite, chip.post]
     row_delay = np.zeros(len(chip.post))
     for flags, name in DELAY_PARAMETERS.items():
         sel = (chip.precise_delay == flags[0]) & (chip.mismatched_delay == flags[1])
         if sel.any():
-            i_dly = np.array([chip.core_parameters[c].current_A(name) for c in cores])[core_row[sel]]
+            i_dly = core_currents(name)[core_row[sel]]
             row_delay[sel] = _pulse_s(calibration.delay_capacitance_F, i_dly)
     order = np.lexsort((chip.first_slot(), chip.post))
     pres, posts, dends, jumps, delays = [], [], [], [], []
