@@ -113,11 +113,9 @@ def demo(out, seed, mismatch):
     """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
     trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run."""
     from . import loop, plots
-    from .dynapse2.mismatch import check_cv
     from .experiments.sweeps import sweep_interpolator
     from .robot.joints import JOINTS
 
-    check_cv(mismatch)
     out = Path(out)
     t = time.perf_counter()
     sweep = sweep_interpolator(4, 4, 1, None, _settings(seed, mismatch, DEFAULT_DT_S), progress=True)
