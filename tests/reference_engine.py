@@ -62,7 +62,9 @@ def run(sim, duration_s, inputs):
             df = -x * (shunt * gain[i] + drive) / (g_x * (x + gain[i]))
             du = f * dt / (F64(1.0) - df * dt)
             du = min(du, F64(30.0))
-            x = F64(x) * math.exp(du)
+            stepped = F64(x) * math.exp(du)
+            x_eq = drive / shunt  # the flow's equilibrium: a step may reach it, never cross it
+            x = min(stepped, x_eq) if f > 0 else max(stepped, x_eq)
             x = max(x, i0)
             if x >= thr[i]:
                 spiked.append(i)

@@ -8,6 +8,7 @@ from spikearm.dynapse2.build import build
 from spikearm.dynapse2.calibration import CALIBRATION
 from spikearm.engine import InputSpikes, Simulator
 from spikearm.engine.inputs import burst
+from spikearm.engine.simulator import DEFAULT_DT_S
 from spikearm.network import parameters, topologies
 from spikearm.network.spec import Connection, Network, Population
 
@@ -69,6 +70,35 @@ def test_inhibition_suppresses_firing():
             inputs = burst(0, 0.0) + (burst(1, 0.0) if inhibit else InputSpikes.empty())
             spikes[dendrite, inhibit] = sim.run(0.1, inputs).times_s.size
         assert spikes[dendrite, True] < spikes[dendrite, False] / 2, spikes
+
+
+def shunted_nmda_response(nmda_repeat):
+    """One core-2 neuron: a steady SHUNT train, and at 1 ms a 10-spike NMDA burst → (spikes,
+    peak I_mem / threshold, peak equilibrium I_mem / threshold after the burst)."""
+    net = Network([Population("in", 2, virtual=True), Population("n", 1, core=2)],
+                  [Connection("in", "n", "NMDA", [[0, 0]], weight_mask=0b1111, repeat=nmda_repeat),
+                   Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)], {2: parameters.COMPARATOR_CORE})
+    chip = build(net, seed=0, mismatch_cv=0.0)
+    shunt_times = np.arange(0.0, 0.01, 2e-4)
+    rec = Simulator(chip).run(0.01, burst(0, 1e-3) + InputSpikes(shunt_times, np.ones(shunt_times.size, int)),
+                              trace_ids=[0])
+    syn = rec.synapse_A[:, :, 0].astype(float)
+    leak, gain, thr = float(chip.leak_A[0]), float(chip.gain_A[0]), float(chip.threshold_A[0])
+    drive = gain / leak * (np.maximum(syn[:, 0] + syn[:, 1] - syn[:, 2], 0.0) - leak)
+    equilibrium = drive / (1.0 + syn[:, 3] / leak)
+    return rec.times_s.size, float(rec.imem_A[:, 0].max()) / thr, float(equilibrium.max()) / thr, float(syn[:, 1].max())
+
+
+def test_a_large_jump_does_not_step_the_membrane_past_its_equilibrium():
+    """The NMDA jump is > 2× what one step's growth from rest would carry over threshold
+    (≈ 10 U_T C_mem / (κ dt) = 40 nA), but the SHUNT holds the equilibrium at ≈ 0.55 of threshold:
+    I_mem settles there and the neuron stays silent. Twice the NMDA puts the equilibrium above
+    threshold, and it fires."""
+    spikes, peak, equilibrium, nmda = shunted_nmda_response(4)
+    assert nmda > 2 * 10 * limits.U_T_V * limits.C_MEM_F / (limits.KAPPA_N * DEFAULT_DT_S)
+    assert spikes == 0 and 0.4 < equilibrium < 0.7 and peak == pytest.approx(equilibrium, rel=0.01)
+    spikes, _, equilibrium, _ = shunted_nmda_response(8)
+    assert equilibrium > 1.0 and spikes > 0
 
 
 def test_mismatch_draws_have_the_requested_spread_and_are_frozen_by_seed():

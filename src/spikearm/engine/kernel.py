@@ -2,7 +2,9 @@
 
 Per step dt (docs/model.md): synaptic DPI currents decay exactly, delayed jumps arrive, the
 membrane DPI current advances in the log domain (linearly implicit Euler on u = ln I_mem, which
-stays stable when SHUNT makes the membrane stiff), threshold
+stays stable when SHUNT makes the membrane stiff, and never steps past the equilibrium
+drive/shunt that the exact flow approaches but cannot cross — a large synaptic jump would
+otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
 `net` = (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
@@ -67,7 +69,8 @@ def network_step(t, dt_s, i0_A, net, state):
         du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
         if du > MAX_LOG_STEP:
             du = MAX_LOG_STEP
-        x = x * np.exp(du)
+        x_eq = drive / shunt  # where du/dt = 0: the flow never crosses it, so neither may a step
+        x = min(x * np.exp(du), x_eq) if f > 0.0 else max(x * np.exp(du), x_eq)
         if x < i0_A:
             x = i0_A
         if x >= thr[i]:
