@@ -30,9 +30,13 @@ def test_clamped_shift_stops_at_the_ends():
 
 
 def test_comparator_unit_wiring_follows_the_authors():
+    """Their comparator script (the shared recording) drives the inhibitor from both inputs
+    through AMPA; their full network drives it from the robot through NMDA."""
     net = topologies.comparator(4)
     dend = {(c.source, c.target, c.dendrite) for c in net.connections}
-    assert ("robot", "linh", "NMDA") in dend and ("reference", "linh", "AMPA") in dend
+    assert ("robot", "linh", "AMPA") in dend and ("reference", "linh", "AMPA") in dend
+    full = {(c.source, c.target, c.dendrite) for c in topologies.interpolator().connections}
+    assert ("robot_coarse", "linh", "NMDA") in full and ("reference", "linh", "AMPA") in full
     (gaba,) = [c for c in net.connections if c.dendrite == "GABA"]
     (shunt,) = [c for c in net.connections if c.dendrite == "SHUNT"]
     assert gaba.precise_delay and gaba.weight_mask == 0b1111

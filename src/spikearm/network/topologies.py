@@ -86,17 +86,21 @@ def _and_unit(names, a, b, a_to_inh, b_to_inh, pairs_a, pairs_b, n, core, repeat
     return pops, conns
 
 
-def _coarse_parts(positions, core, repeat, robot, reference):
+def _coarse_parts(positions, core, repeat, robot, reference, robot_to_inhibitor):
     same = one_to_one(positions)
-    return _and_unit(("cmprobp", "cmprefp", "linh", "cmpout"), robot, reference, "NMDA", "AMPA",
+    return _and_unit(("cmprobp", "cmprefp", "linh", "cmpout"), robot, reference, robot_to_inhibitor, "AMPA",
                      same, same, positions, core, repeat)
 
 
 def comparator(positions, *, core=COMPARATOR_CORE, core_parameters=parameters.COMPARATOR_CORE,
                repeat=REPEAT):
-    """Coarse comparator: `cmpout[i]` fires when `robot[i]` and `reference[i]` are both active."""
+    """Coarse comparator: `cmpout[i]` fires when `robot[i]` and `reference[i]` are both active.
+
+    As the authors ran it alone (their comparator script, the shared recording): both inputs
+    drive the local inhibitor through AMPA. In their full network the robot's goes through NMDA
+    (`interpolator`)."""
     check_positions(positions)
-    pops, conns = _coarse_parts(positions, core, repeat, "robot", "reference")
+    pops, conns = _coarse_parts(positions, core, repeat, "robot", "reference", "AMPA")
     inputs = [Population("robot", positions, virtual=True), Population("reference", positions, virtual=True)]
     return Network(inputs + pops, conns, {core: core_parameters})
 
@@ -148,7 +152,7 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     rings = ({("reference", "outR"): offset, ("reference_down", "outR_down"): -offset,
               ("reference_stop", "outR_stop"): 0} if bidirectional else None)
     wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
-    cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference")
+    cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
     # the other reference inputs reach the comparator exactly as `reference` does
     cmp_conns += [Connection(r, c.target, c.dendrite, c.pairs, c.weight_mask, c.repeat)
                   for r in refs[1:] for c in cmp_conns if c.source == "reference"]
