@@ -77,8 +77,8 @@ def test_wta_and_comparator_survive_device_mismatch():
           f"comparator {np.mean(cmp_ok):.1%} correct")
     assert np.mean(wta_ok) >= 0.95
     # the AND unit is the fragile part: its one-vs-two-input window is a factor < 2 wide
-    # (docs/model.md, "Device mismatch"); measured 90 %, and 80 % with every circuit at CV 0.2
-    assert np.mean(cmp_ok) >= 0.85
+    # (docs/model.md, "Device mismatch"); measured 97 %
+    assert np.mean(cmp_ok) >= 0.9
 
 
 def population_totals(result):

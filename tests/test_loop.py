@@ -151,7 +151,7 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
     run whose AND units miss (see the experiments' mismatch test) is not counted as completed and
     says why: it stalled and held, or a point was requested before the joint was there. No run
     touches a limit. The yield is a floor against regressions, not the goal (issue #3: every
-    instance): measured 5–6 of 8 ascending, 4 of 8 with turning points."""
+    instance): measured 5 of 8 for each joint and trajectory (the rest stall)."""
     t = task(name, points)
     direct = loop.run([t], "direct").metrics[0]
     outcomes = []
@@ -168,4 +168,4 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
             assert m["reason"], (seed, m)
             outcomes.append("early" if m["premature_advances"] else "stalled")
     print(f"\nCV 0.2, {name} {points}, seeds 1-8: " + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
-    assert outcomes.count("completed") >= (5 if points == (0, 1, 2, 3) else 4)
+    assert outcomes.count("completed") >= 5

@@ -43,13 +43,13 @@ class Calibration:
 NOMINAL = Calibration()
 
 CALIBRATION = Calibration(
-    efficacy={"AMPA": 0.0002466, "NMDA": 2.892e-05, "GABA": 0.03567, "SHUNT": 1.182},
+    efficacy={"AMPA": 0.0002466, "NMDA": 0.001266, "GABA": 0.1241, "SHUNT": 1.182},
     synapse_tau=0.4909, refractory=2.005, leak=0.4168,
-    delay_capacitance_F=9.568e-12,
-    core_efficacy={(2, "AMPA"): 0.07928, (0, "SHUNT"): 1e-4, (2, "SHUNT"): 2.2},
-    core_synapse_tau={(2, "AMPA"): 0.3277, (2, "NMDA"): 0.9398, (2, "GABA"): 0.5, (2, "SHUNT"): 0.5849},
-    core_refractory={2: 0.3757},
-    neuron_mismatch=0.219,
+    delay_capacitance_F=1.987e-11,
+    core_efficacy={(2, "AMPA"): 4.518, (0, "SHUNT"): 1e-4, (2, "SHUNT"): 168.4},
+    core_synapse_tau={(2, "AMPA"): 0.5522, (2, "NMDA"): 0.6345, (2, "GABA"): 0.6532, (2, "SHUNT"): 0.2414},
+    core_refractory={2: 1.413},
+    neuron_mismatch=0.233,
 )
-"""The table in force by default: fitted values, except core 2's GABA τ and SHUNT efficacy and
-core 0's SHUNT efficacy, set by hand as docs/model.md ("Calibration") says and why."""
+"""The table in force by default: fitted values, except core 0's SHUNT efficacy, set by hand as
+docs/model.md ("Calibration") says and why."""

@@ -1,9 +1,12 @@
 """Fit the calibration table's factors to the shared real-chip recordings.
 
 Objective: squared log-ratios (simulated / recorded) of each population's median spike count and
-median last-spike time, plus, for the gating populations (`inR`, `cmpout`), the squared log-ratio
-of every neuron's count in every case (so off-target winners and missed or spurious AND outputs
-cost smoothly), on the chip model without mismatch (the factors describe the nominal chip).
+median last-spike time, plus, for the populations in PER_CASE, the squared log-ratio of every
+neuron's count in every case (so off-target winners, missed or spurious AND outputs, and an
+inhibitor that answers one input weaker than the other cost smoothly) and, for the AND's relays,
+inhibitors and output (TIMED), of its last-spike time and its spikes in the onset window
+(recordings.EARLY_MS), on the chip model
+without mismatch (the factors describe the nominal chip).
 Minimised by differential evolution over the logarithms of the factors (seeded, reproducible).
 The per-neuron share of the device mismatch is fitted to how far the recorded units of one
 population spread (`fit_neuron_mismatch`).
@@ -19,8 +22,16 @@ from ..dynapse2.calibration import CALIBRATION, Calibration
 from . import recordings
 from .protocol import RunSettings
 
-GATES = ("inR", "cmpout")
-"""Populations whose per-case, per-neuron counts are fitted, not only their medians."""
+AND_INPUTS = ("cmprobp", "cmprefp", "linh")
+"""The coarse AND's relays and local inhibitor: their balance in the onset window is the AND."""
+
+TIMED = AND_INPUTS + ("cmpout",)
+"""Populations whose per-case last-spike time and onset-window spikes are fitted too: the AND
+decides in its first milliseconds (the chip's output fires within 2 ms of the onset)."""
+
+PER_CASE = ("inR", "cmpout") + AND_INPUTS
+"""Populations whose per-case, per-neuron counts are fitted, not only their medians: the gates
+(what the networks decide) and the AND's inputs."""
 
 NEURON_MISMATCH = ("neuron_mismatch", None)
 """The factor (and the stage in STAGES) of the per-neuron share of the mismatch (`fit_neuron_mismatch`)."""
@@ -34,7 +45,7 @@ STAGES = (
     NEURON_MISMATCH,
     ("comparator_4pos", None, 1.0, True,
      (("efficacy", "GABA"), ("core_efficacy", (2, "SHUNT")), ("delay_capacitance_F", None),
-      ("core_synapse_tau", (2, "SHUNT")))),
+      ("core_synapse_tau", (2, "SHUNT")), ("core_synapse_tau", (2, "GABA")), ("core_efficacy", (2, "AMPA")))),
 )
 """Fit order: (recording, populations scored (None = all), search half-width in natural-log
 units around the starting table, whether the paper's sweeps must also come out right, factors
@@ -142,9 +153,12 @@ def cost(cal: Calibration, names=recordings.NAMES, populations=None) -> float:
                 total += _log_ratio(sim["duration_ms"], rec["duration_ms"]) ** 2
         for rec_case, sim_case in zip(recorded, simulated):
             for key in set(rec_case.neurons) | set(sim_case.neurons):
-                if key[0] in GATES and scored(key[0]):
-                    count = lambda case: case.neurons.get(key, (0, 0))[0]  # noqa: E731
-                    total += _log_ratio(count(sim_case), count(rec_case)) ** 2
+                if key[0] in PER_CASE and scored(key[0]):
+                    rec_n, sim_n = (case.neurons.get(key, (0, 0.0, 0)) for case in (rec_case, sim_case))
+                    total += _log_ratio(sim_n[0], rec_n[0]) ** 2
+                    if key[0] in TIMED:
+                        total += _log_ratio(max(sim_n[1], 0.0), max(rec_n[1], 0.0)) ** 2
+                        total += _log_ratio(sim_n[2], rec_n[2]) ** 2
     return total
 
 

@@ -1,7 +1,7 @@
 """The shared real-chip recordings, and the same statistics from the simulator for comparison.
 
-Both sides are reduced to, per case, `{(population, index): (spike count, last spike − onset ms)}`
-so that the chip and the model are compared with one piece of code.
+Both sides are reduced to, per case, `{(population, index): (spike count, last spike − onset ms,
+spikes in the first EARLY_MS)}` so that the chip and the model are compared with one piece of code.
 """
 
 import ast
@@ -28,23 +28,27 @@ ID_MAPS = {
 }
 INPUTS = {"reference", "robot"}
 NAMES = tuple(ID_MAPS)
+EARLY_MS = 2.0
+"""The onset window in which an AND unit decides (before its delayed GABA arrives): the spikes a
+relay or inhibitor fires in it set the AND's balance. The recordings' stamps resolve 1 ms."""
 
 
 @dataclass(frozen=True)
 class CaseStats:
-    """Per responding neuron of one case: (population, index) → (count, last spike after onset, ms)."""
+    """Per responding neuron of one case: (population, index) → (count, last spike after onset ms,
+    spikes in the first EARLY_MS)."""
 
     neurons: dict
 
     def active(self) -> set:
-        return {key for key, (count, _) in self.neurons.items() if count > 0}
+        return {key for key, (count, _, _) in self.neurons.items() if count > 0}
 
 
 def _stats(pops, idx, times_ms, onset_ms) -> CaseStats:
     out = {}
     for p, i, t in zip(pops, idx, times_ms):
-        count, last = out.get((p, i), (0, -np.inf))
-        out[(p, i)] = (count + 1, max(last, t - onset_ms))
+        count, last, early = out.get((p, i), (0, -np.inf, 0))
+        out[(p, i)] = (count + 1, max(last, t - onset_ms), early + (t - onset_ms < EARLY_MS))
     return CaseStats(out)
 
 
@@ -89,7 +93,7 @@ def summary(cases: list) -> dict:
     """Per population: median spike count and median last-spike time (ms) of responding neurons."""
     per = {}
     for case in cases:
-        for (pop, _), (count, last) in case.neurons.items():
+        for (pop, _), (count, last, _) in case.neurons.items():
             per.setdefault(pop, []).append((count, last))
     return {pop: {"count": float(np.median([c for c, _ in v])),
                   "duration_ms": float(np.median([d for _, d in v])), "responses": len(v)}
@@ -107,7 +111,7 @@ def spread(cases: list) -> dict:
     count over the cases it responds in."""
     per = {}
     for case in cases:
-        for (pop, i), (count, _) in case.neurons.items():
+        for (pop, i), (count, _, _) in case.neurons.items():
             per.setdefault(pop, {}).setdefault(i, []).append(count)
     out = {}
     for pop, units in sorted(per.items()):
