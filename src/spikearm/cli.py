@@ -141,7 +141,16 @@ def demo(out, seed, mismatch):
     click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")
 
 
-def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file):
+def _bias_pair(text, what):
+    """'COARSE,FINE' → (coarse, fine), or a clear error."""
+    try:
+        coarse, fine = (int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"{what} {text!r} must be a bias pair COARSE,FINE, e.g. 0,20") from None
+    return coarse, fine
+
+
+def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None):
     """JointTasks from the command line or from a trajectory file (warnings printed, not raised)."""
     import warnings
 
@@ -150,6 +159,9 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
     from .robot.joints import joint as joint_named
 
     if file:
+        if shunt_gain:
+            raise ValueError("--comparator-shunt-gain is per joint in a trajectory file: set "
+                             "comparator_shunt_gain = [COARSE, FINE] in its [[joint]] table")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             tasks = trajectory_file.load(file)
@@ -170,7 +182,9 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
             rng = ()
         if len(rng) != 2:
             raise ValueError(f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60")
-    return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold)]
+    gain = _bias_pair(shunt_gain, "comparator SHUNT gain") if shunt_gain else None
+    return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold,
+                      comparator_shunt_gain=gain)]
 
 
 def loop_options(f):
@@ -185,6 +199,9 @@ def loop_options(f):
         click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
         click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True),
         click.option("--mismatch", type=float, default=0.2, show_default=True),
+        click.option("--comparator-shunt-gain", "shunt_gain",
+                     help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
+                          "finds one for a chip instance."),
     ]):
         f = opt(f)
     return f
@@ -220,14 +237,14 @@ def metrics_table(results) -> str:
                                "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
-def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
+def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
             controller, json_path, plot, gif, robot, feedback_port):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file)
+    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain)
     t = time.perf_counter()
     if robot:
         from .scorbot import remote
@@ -257,20 +274,53 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
 @loop_options
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write every controller's metrics (JSON).")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write the side-by-side figure (PNG) here.")
-def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch,
+def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
                 json_path, plot):
     """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
     from . import loop, plots
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file)
+    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain)
     results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
     if json_path:
         write_json(json_path, {r.controller: r.to_dict() for r in results})
     if plot:
         plots.compare_figure(results, plot)
     click.echo(metrics_table(results))
+
+
+@cli.command("tune")
+@click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 the chip drives.")
+@click.option("--coarse", type=int, default=4, show_default=True)
+@click.option("--fine", type=int, default=4, show_default=True)
+@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits].")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--mismatch", type=float, default=0.2, show_default=True)
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the scan (JSON) here.")
+def tune_cmd(joint, coarse, fine, offset, range_deg, seed, mismatch, json_path):
+    """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint."""
+    from .dynapse2.mismatch import check_cv
+    from .experiments.tune import tune_comparator_shunt, tuning_trajectories
+
+    check_cv(mismatch)
+    (task,) = _tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
+                     None, None)
+    t = time.perf_counter()
+    result = tune_comparator_shunt(task, seed, mismatch, progress=True)
+    if json_path:
+        write_json(json_path, result.to_dict())
+    click.echo(f"DESC_IGAIN_P (0, fine), closed loop on {task.joint.name}, seed {seed}, CV {mismatch:g}: "
+               "+ every tuning trajectory completes")
+    click.echo("fine " + "".join(f"{f:>3d}" for f in result.fine_values))
+    click.echo("     " + "".join(f"{'+' if all(c) else '.':>3s}" for c in result.completed))
+    if result.chosen is None:
+        click.echo(f"no setting completes {[list(p) for p in result.trajectories]} on this instance "
+                   f"({time.perf_counter() - t:.1f} s)")
+    else:
+        click.echo(f"chosen: --comparator-shunt-gain {result.chosen[0]},{result.chosen[1]} "
+                   f"({time.perf_counter() - t:.1f} s)")
 
 
 def _interpolators(coarse, fine, offset, joints, repeat):

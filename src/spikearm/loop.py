@@ -17,7 +17,8 @@ from .dynapse2.build import build
 from .engine import Simulator
 from .engine.kernel import deliver, network_step
 from .engine.simulator import DEFAULT_DT_S
-from .network import topologies
+from .dynapse2.biases import BiasPair
+from .network import parameters, topologies
 from .robot import joints as J
 from .robot import model as M
 
@@ -50,6 +51,9 @@ class JointTask:
     range_deg: tuple = None
     fine_threshold: int = None
     start_deg: float = None
+    comparator_shunt_gain: tuple = None
+    """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the authors'
+    (network.parameters.COMPARATOR_CORE). `experiments.tune` finds one for a chip instance."""
 
     def __post_init__(self):
         topologies.check_positions(self.coarse, "coarse positions")
@@ -81,6 +85,13 @@ class JointTask:
         if not lo <= start <= hi:
             raise ValueError(f"{self.joint.name}: start angle {start:g}° is outside the range [{lo:g}, {hi:g}]°")
         object.__setattr__(self, "start_deg", start)
+        if self.comparator_shunt_gain is not None:
+            gain = self.comparator_shunt_gain
+            if isinstance(gain, (str, bytes)) or not hasattr(gain, "__len__") or len(gain) != 2:
+                raise ValueError(f"{self.joint.name}: comparator SHUNT gain {gain!r} must be a bias pair "
+                                 f"(coarse, fine), e.g. (0, 20)")
+            pair = BiasPair(*gain)
+            object.__setattr__(self, "comparator_shunt_gain", (pair.coarse, pair.fine))
 
     @property
     def coarse_width_deg(self) -> float:
@@ -116,8 +127,13 @@ class JointTask:
         return tuple(out)
 
     def network(self):
+        comparator = parameters.COMPARATOR_CORE
+        if self.comparator_shunt_gain is not None:
+            comparator = comparator.with_values(DESC_IGAIN_P=self.comparator_shunt_gain)
         return topologies.interpolator(self.coarse, self.fine, self.offset, self.fine_threshold,
-                                       boundary="clamp", bidirectional=True)
+                                       boundary="clamp", bidirectional=True,
+                                       core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
+                                                        comparator))
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@
     [[joint]]
     name = "J2"
     points_deg = [-20.0, 25.0]     # ... or angles, snapped to the nearest cell centre (with a warning)
+    comparator_shunt_gain = [0, 18]  # optional: its chip's tuned DESC_IGAIN_P (`spikearm tune`)
 """
 
 import tomllib
@@ -21,7 +22,8 @@ import warnings
 from .loop import JointTask
 from .robot import joints as J
 
-KEYS = {"name", "range_deg", "points", "points_deg", "coarse", "fine", "offset", "fine_threshold", "start_deg"}
+KEYS = {"name", "range_deg", "points", "points_deg", "coarse", "fine", "offset", "fine_threshold", "start_deg",
+        "comparator_shunt_gain"}
 DEFAULT_KEYS = {"coarse", "fine", "offset", "fine_threshold"}
 
 

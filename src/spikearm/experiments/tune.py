@@ -1,0 +1,64 @@
+"""Tune a chip instance in closed loop: the comparator core's SHUNT gain at which its AND units work.
+
+The AND units of one instance sit anywhere in a window of SHUNT gain about 1.3× wide (their
+mismatch spreads them; docs/model.md, "Device mismatch"), and the authors' setting misses it on
+some instances. As one tunes a real chip against the joint's twin, `tune_comparator_shunt` runs
+the closed loop on the simulated joint for each fine value of `DESC_IGAIN_P` (coarse 0) and takes
+the middle of the longest run of values at which every tuning trajectory completes.
+"""
+
+from dataclasses import dataclass, replace
+
+from tqdm import tqdm
+
+from .. import loop
+
+FINE_VALUES = tuple(range(10, 41))
+"""`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting is (0, 20))."""
+
+
+def tuning_trajectories(coarse: int) -> tuple:
+    """Up through every cell, down through every cell, and one with direction changes."""
+    up = tuple(range(coarse))
+    turning = (0, coarse - 1, 1, coarse - 2) if coarse >= 4 else (0, coarse - 1, 0)
+    return up, up[::-1], turning
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The scan: per fine value, whether each tuning trajectory completed; the chosen pair or None."""
+
+    task: loop.JointTask
+    seed: int
+    mismatch_cv: float
+    trajectories: tuple
+    fine_values: tuple
+    completed: tuple  # per fine value: tuple of bools, one per trajectory
+    chosen: tuple | None  # (coarse, fine) of DESC_IGAIN_P
+
+    def tuned(self, task: loop.JointTask) -> loop.JointTask:
+        """`task` with the chosen SHUNT gain (unchanged if the scan found none)."""
+        return task if self.chosen is None else replace(task, comparator_shunt_gain=self.chosen)
+
+    def to_dict(self) -> dict:
+        return {"joint": self.task.joint.name, "seed": self.seed, "mismatch_cv": self.mismatch_cv,
+                "parameter": "DESC_IGAIN_P", "trajectories": [list(t) for t in self.trajectories],
+                "scan": [{"bias": [0, f], "completed": list(c)} for f, c in zip(self.fine_values, self.completed)],
+                "chosen": None if self.chosen is None else list(self.chosen)}
+
+
+def tune_comparator_shunt(task: loop.JointTask, seed=0, mismatch_cv=0.2, fine_values=FINE_VALUES,
+                          progress=False) -> TuneResult:
+    """Scan the SHUNT gain of `task`'s comparator core on chip instance (`seed`, `mismatch_cv`)."""
+    trajectories = tuning_trajectories(task.coarse)
+    completed = []
+    for f in tqdm(fine_values, desc="tune", unit="value", disable=not progress, leave=False):
+        runs = [replace(task, points=p, start_deg=None, comparator_shunt_gain=(0, f)) for p in trajectories]
+        completed.append(tuple(loop.run([t], "snn", seed, mismatch_cv).metrics[0]["completed"] for t in runs))
+    best_len, best_start, run_len = 0, 0, 0
+    for i, row in enumerate(completed):
+        run_len = run_len + 1 if all(row) else 0
+        if run_len > best_len:
+            best_len, best_start = run_len, i - run_len + 1
+    chosen = (0, fine_values[best_start + (best_len - 1) // 2]) if best_len else None
+    return TuneResult(task, seed, mismatch_cv, trajectories, tuple(fine_values), tuple(completed), chosen)

@@ -1,0 +1,97 @@
+"""Tuning a chip instance's comparator SHUNT gain in closed loop, and what it buys on other joints."""
+
+import json
+
+import pytest
+
+from spikearm import loop, trajectory
+from spikearm.cli import main
+from spikearm.experiments.tune import tune_comparator_shunt, tuning_trajectories
+from spikearm.robot.joints import JOINTS
+
+RANGE = (-60.0, 60.0)
+HELD_OUT = (("J2", (3, 0, 2, 1)), ("J3", (1, 3, 0, 2)), ("J4", (0, 2, 1, 3)), ("J2", (2, 0, 3)),
+            ("J3", (0, 3, 1, 2)), ("J4", (0, 1, 2, 3)))
+"""Other joints and trajectories than the tuning ones (J1: up, down, 0-3-1-2)."""
+
+
+def task(name, points):
+    return loop.JointTask(JOINTS[name], points, range_deg=RANGE)
+
+
+def stops_allowed(points):
+    """At the end and where the direction changes."""
+    steps = [b - a for a, b in zip(points, points[1:])]
+    return 1 + sum((x > 0) != (y > 0) for x, y in zip(steps, steps[1:]))
+
+
+def test_tuning_trajectories_cover_both_directions_and_a_turn():
+    assert tuning_trajectories(4) == ((0, 1, 2, 3), (3, 2, 1, 0), (0, 3, 1, 2))
+    assert tuning_trajectories(2) == ((0, 1), (1, 0), (0, 1, 0))
+    assert [stops_allowed(p) for p in tuning_trajectories(4)] == [1, 1, 3]
+
+
+def test_a_tuned_instance_completes_other_joints_and_trajectories():
+    """CV 0.2, seeds 1-8 (the loop tests' instances): tuned on J1 alone, every instance gets a
+    setting; with it the held-out runs complete as the paper claims — every point in order, none
+    early, stops only at direction changes and the end, within one fine cell of the last point,
+    faster and with fewer stops than `direct`, no limit touched — where the authors' setting
+    leaves about a third stalled. (On seeds 17-28: 54 of 72 complete, 39 untuned; docs/model.md.)"""
+    direct = {(n, p): loop.run([task(n, p)], "direct").metrics[0] for n, p in HELD_OUT}
+    tuned_done = untuned_done = 0
+    for seed in range(1, 9):
+        result = tune_comparator_shunt(task("J1", (0, 1, 2, 3)), seed, 0.2)
+        assert result.chosen is not None, result.to_dict()
+        assert all(result.completed[result.fine_values.index(result.chosen[1])])
+        for name, points in HELD_OUT:
+            t = task(name, points)
+            m = loop.run([result.tuned(t)], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
+            assert m["limit_violations"] == 0 and m["reached"] == list(points[:len(m["reached"])]), (seed, m)
+            if m["completed"]:
+                assert m["premature_advances"] == 0 and m["final_error_deg"] < t.fine_width_deg, (seed, m)
+                assert m["stops"] <= stops_allowed(points), (seed, m)
+                d = direct[name, points]
+                assert m["completion_s"] < d["completion_s"] and m["stops"] < d["stops"], (seed, m, d)
+            tuned_done += m["completed"]
+            untuned_done += loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]["completed"]
+    runs = 8 * len(HELD_OUT)
+    print(f"\nheld-out runs that complete, CV 0.2, seeds 1-8: tuned {tuned_done}/{runs}, "
+          f"authors' setting {untuned_done}/{runs}")
+    assert tuned_done >= runs - 2 and tuned_done > untuned_done + 8
+
+
+def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
+    """Instance 3 stalls with the authors' setting; the tuned setting completes another joint."""
+    out = tmp_path / "tune.json"
+    main(["tune", "--seed", "3", "--range", "-60,60", "--json", str(out)])
+    scan = json.loads(out.read_text())
+    assert scan["parameter"] == "DESC_IGAIN_P" and len(scan["scan"]) == 31
+    coarse, fine = scan["chosen"]
+    assert all(next(r for r in scan["scan"] if r["bias"] == [coarse, fine])["completed"])
+    t = task("J3", (1, 3, 0, 2))
+    assert not loop.run([t], "snn", seed=3, mismatch_cv=0.2).metrics[0]["completed"]
+    run_json = tmp_path / "run.json"
+    main(["run", "--joint", "J3", "--trajectory", "1,3,0,2", "--range", "-60,60", "--seed", "3",
+          "--comparator-shunt-gain", f"{coarse},{fine}", "--json", str(run_json)])
+    assert json.loads(run_json.read_text())["completed"]
+
+
+@pytest.mark.parametrize("value,message", [("0,x", "must be a bias pair COARSE,FINE"),
+                                           ("0,300", "fine value 300 is out of range")])
+def test_a_bad_shunt_gain_is_one_line(capsys, value, message):
+    with pytest.raises(SystemExit) as code:
+        main(["run", "--trajectory", "0,1", "--comparator-shunt-gain", value])
+    assert code.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+def test_a_trajectory_file_sets_each_joints_shunt_gain(tmp_path):
+    path = tmp_path / "arm.toml"
+    path.write_text('[[joint]]\nname = "J1"\npoints = [0, 1]\ncomparator_shunt_gain = [0, 18]\n'
+                    '[[joint]]\nname = "J2"\npoints = [1, 0]\n')
+    j1, j2 = trajectory.load(path)
+    assert j1.comparator_shunt_gain == (0, 18) and j2.comparator_shunt_gain is None
+    path.write_text('[[joint]]\nname = "J1"\npoints = [0, 1]\ncomparator_shunt_gain = [0]\n')
+    with pytest.raises(ValueError, match="must be a bias pair"):
+        trajectory.load(path)
