@@ -1,8 +1,8 @@
 """The same chip model in Brian2: the peer of the benchmarks (optional extra `.[bench]`).
 
 Equations are those of spikearm's engine (docs/model.md): u = ln(I_mem) advanced by the same
-linearly implicit Euler step (a per-step code block, as Brian2's built-in integrators are all
-explicit), four exponentially decaying DPI currents (exact) with per-synapse jumps and delays,
+linearly implicit Euler step, never past the membrane's equilibrium (a per-step code block, as
+Brian2's built-in integrators are all explicit), four exponentially decaying DPI currents (exact) with per-synapse jumps and delays,
 NMDA gating, subtractive GABA, shunting SHUNT, adaptation, refractory period, I_mem ≥ I_0.
 """
 
@@ -15,7 +15,10 @@ shunt = 1 + I_shunt / leak
 drive = gain / leak * (i_in - leak)
 f = (drive - shunt * x) / (tau_mem * (x + gain))
 df = -x * (shunt * gain + drive) / (tau_mem * (x + gain) ** 2)
-u = clip(u + int(not_refractory) * clip(f * dt / (1 - df * dt), -1e9, 30), logI0, 1e9)
+u_eq = log(clip(drive / shunt, 1e-30, 1e30))
+u_step = u + clip(f * dt / (1 - df * dt), -1e9, 30)
+u_step = int(drive > shunt * x) * clip(u_step, -1e9, u_eq) + int(drive <= shunt * x) * clip(u_step, u_eq, 1e9)
+u = clip(u + int(not_refractory) * (u_step - u), logI0, 1e9)
 """
 EQUATIONS = """
 x = exp(u) : 1
