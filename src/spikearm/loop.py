@@ -13,11 +13,11 @@ import numpy as np
 from numba import njit
 
 from .dynapse2 import limits
+from .dynapse2.biases import BiasPair
 from .dynapse2.build import build
 from .engine import Simulator
 from .engine.kernel import deliver, network_step
 from .engine.simulator import DEFAULT_DT_S
-from .dynapse2.biases import BiasPair
 from .network import parameters, topologies
 from .robot import joints as J
 from .robot import model as M
