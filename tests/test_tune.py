@@ -40,7 +40,7 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
     direct = {(n, p): loop.run([task(n, p)], "direct").metrics[0] for n, p in HELD_OUT}
     tuned_done = untuned_done = 0
     for seed in range(1, 9):
-        result = tune_comparator_shunt(task("J1", (0, 1, 2, 3)), seed, 0.2)
+        (result,) = tune_comparator_shunt([task("J1", (0, 1, 2, 3))], seed, 0.2)
         assert result.chosen is not None, result.to_dict()
         assert all(result.completed[result.fine_values.index(result.chosen[1])])
         for name, points in HELD_OUT:
@@ -58,6 +58,20 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
     print(f"\nheld-out runs that complete, CV 0.2, seeds 1-8: tuned {tuned_done}/{runs}, "
           f"authors' setting {untuned_done}/{runs}")
     assert tuned_done >= runs - 2 and tuned_done > untuned_done + 8
+
+
+def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
+    """Seed 0, CV 0.2, J1 and J2 in one composed network (each joint on its own chip): each gets its
+    own scan; J2's chip has a window, and with its setting J2 completes a trajectory it was not
+    tuned on, which it stalls on with the authors' setting (measured: J1's chip has no window)."""
+    tasks = [task(n, (0, 1, 2, 3)) for n in ("J1", "J2")]
+    results = tune_comparator_shunt(tasks, 0, 0.2)
+    assert [r.task.joint.name for r in results] == ["J1", "J2"] and results[0].completed != results[1].completed
+    assert results[1].chosen is not None
+    held = [task("J1", (3, 0, 2, 1)), task("J2", (1, 3, 0, 2))]
+    tuned = loop.run([r.tuned(t) for r, t in zip(results, held)], "snn", 0, 0.2).metrics
+    untuned = loop.run(held, "snn", 0, 0.2).metrics
+    assert tuned[1]["completed"] and not untuned[1]["completed"]
 
 
 def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):

@@ -104,6 +104,18 @@ def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch,
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
+def _tuned(tasks, seed, mismatch):
+    """`tasks` with their chips' comparator SHUNT gain tuned in closed loop (mismatched chips only)."""
+    if mismatch == 0:
+        return tasks
+    from .experiments.tune import tune_comparator_shunt
+
+    results = tune_comparator_shunt(tasks, seed, mismatch, progress=True)
+    click.echo("tuned each chip's comparator SHUNT gain (spikearm tune): " + ", ".join(
+        f"{r.task.joint.name} {'none found' if r.chosen is None else r.chosen}" for r in results))
+    return [r.tuned(t) for r, t in zip(results, tasks)]
+
+
 @cli.command()
 @click.option("--out", type=click.Path(file_okay=False), default="spikearm-demo", show_default=True,
               help="Folder for the figures and results.")
@@ -111,7 +123,8 @@ def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch,
 @click.option("--mismatch", type=float, default=0.2, show_default=True)
 def demo(out, seed, mismatch):
     """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
-    trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run."""
+    trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run
+    (each mismatched chip's comparator tuned first, as `spikearm tune` does)."""
     from . import loop, plots
     from .experiments.sweeps import sweep_interpolator
     from .robot.joints import JOINTS
@@ -123,15 +136,16 @@ def demo(out, seed, mismatch):
     sweep.plot(out / "interpolator.png")
     reached = [c["reference"] for c in sweep.cases if c["signal_count"]]
     click.echo(f"full-network sweep: signal for references {reached} in {len(reached)} of {len(sweep.cases)} cases")
-    tasks = [loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), 4, 4, 1, (-60.0, 60.0))]
+    tasks = _tuned([loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), 4, 4, 1, (-60.0, 60.0))], seed, mismatch)
     results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
     results[0].plot(out / "loop_J1_snn.png")
     plots.compare_figure(results, out / "compare_J1.png")
     write_json(out / "compare_J1.json", {r.controller: r.to_dict() for r in results})
     click.echo(f"J1, ascending 0,1,2,3 (C = F = 4, offset 1; chip seed {seed}, mismatch CV {mismatch:g}):")
     click.echo(metrics_table(results))
-    arm = [loop.JointTask(JOINTS[n], pts, 4, 4, 1, (-60.0, 60.0)) for n, pts in
-           (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]
+    arm = _tuned([loop.JointTask(JOINTS[n], pts, 4, 4, 1, (-60.0, 60.0)) for n, pts in
+                  (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))],
+                 seed, mismatch)
     multi = loop.run(arm, "snn", seed, mismatch)
     multi.plot(out / "loop_4joints.png")
     plots.arm_animation(multi, out / "arm.gif")
@@ -296,31 +310,31 @@ def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_thresho
 @click.option("--fine", type=int, default=4, show_default=True)
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits].")
+@click.option("--file", type=click.Path(dir_okay=False),
+              help="Trajectory file (TOML): tune its joints together, each on its own chip (their points are not used).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--mismatch", type=float, default=0.2, show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the scan (JSON) here.")
-def tune_cmd(joint, coarse, fine, offset, range_deg, seed, mismatch, json_path):
-    """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint."""
+def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path):
+    """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s)."""
     from .dynapse2.mismatch import check_cv
     from .experiments.tune import tune_comparator_shunt, tuning_trajectories
 
     check_cv(mismatch)
-    (task,) = _tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
-                     None, None)
+    tasks = _tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
+                   None, file)
     t = time.perf_counter()
-    result = tune_comparator_shunt(task, seed, mismatch, progress=True)
+    results = tune_comparator_shunt(tasks, seed, mismatch, progress=True)
     if json_path:
-        write_json(json_path, result.to_dict())
-    click.echo(f"DESC_IGAIN_P (0, fine), closed loop on {task.joint.name}, seed {seed}, CV {mismatch:g}: "
-               "+ every tuning trajectory completes")
-    click.echo("fine " + "".join(f"{f:>3d}" for f in result.fine_values))
-    click.echo("     " + "".join(f"{'+' if all(c) else '.':>3s}" for c in result.completed))
-    if result.chosen is None:
-        click.echo(f"no setting completes {[list(p) for p in result.trajectories]} on this instance "
-                   f"({time.perf_counter() - t:.1f} s)")
-    else:
-        click.echo(f"chosen: --comparator-shunt-gain {result.chosen[0]},{result.chosen[1]} "
-                   f"({time.perf_counter() - t:.1f} s)")
+        write_json(json_path, results[0].to_dict() if len(results) == 1 else [r.to_dict() for r in results])
+    click.echo(f"DESC_IGAIN_P (0, fine), closed loop, seed {seed}, CV {mismatch:g}: + every tuning trajectory completes")
+    click.echo("      fine " + "".join(f"{f:>3d}" for f in results[0].fine_values))
+    for r in results:
+        chosen = "none" if r.chosen is None else f"{r.chosen[0]},{r.chosen[1]}"
+        click.echo(f"{r.task.joint.name:>10s} " + "".join(f"{'+' if all(c) else '.':>3s}" for c in r.completed)
+                   + f"   chosen: {chosen}")
+    click.echo(f"({time.perf_counter() - t:.1f} s) run with --comparator-shunt-gain C,F, or in a trajectory file "
+               "comparator_shunt_gain = [C, F] per joint")
 
 
 def _interpolators(coarse, fine, offset, joints, repeat):

@@ -47,18 +47,32 @@ class TuneResult:
                 "chosen": None if self.chosen is None else list(self.chosen)}
 
 
-def tune_comparator_shunt(task: loop.JointTask, seed=0, mismatch_cv=0.2, fine_values=FINE_VALUES,
-                          progress=False) -> TuneResult:
-    """Scan the SHUNT gain of `task`'s comparator core on chip instance (`seed`, `mismatch_cv`)."""
-    trajectories = tuning_trajectories(task.coarse)
-    completed = []
+def tune_comparator_shunt(tasks, seed=0, mismatch_cv=0.2, fine_values=FINE_VALUES, progress=False) -> list:
+    """Scan the SHUNT gain of each task's comparator core on chip instance (`seed`, `mismatch_cv`).
+
+    `tasks` run together, as `loop.run` runs them (several joints: one composed network, each joint
+    on its own chip, so each gets its own result); per fine value every joint runs each of its
+    tuning trajectories. Returns one TuneResult per task."""
+    tasks = list(tasks)
+    plans = [tuning_trajectories(t.coarse) for t in tasks]
+    rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
     for f in tqdm(fine_values, desc="tune", unit="value", disable=not progress, leave=False):
-        runs = [replace(task, points=p, start_deg=None, comparator_shunt_gain=(0, f)) for p in trajectories]
-        completed.append(tuple(loop.run([t], "snn", seed, mismatch_cv).metrics[0]["completed"] for t in runs))
+        done = [[] for _ in tasks]
+        for k in range(3):
+            runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
+            for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv).metrics):
+                done[j].append(m["completed"])
+        for j in range(len(tasks)):
+            rows[j].append(tuple(done[j]))
+    return [TuneResult(t, seed, mismatch_cv, p, tuple(fine_values), tuple(r), _middle_of_longest_run(r, fine_values))
+            for t, p, r in zip(tasks, plans, rows)]
+
+
+def _middle_of_longest_run(rows, fine_values):
+    """(0, fine) at the middle of the longest run of values where every trajectory completed, or None."""
     best_len, best_start, run_len = 0, 0, 0
-    for i, row in enumerate(completed):
+    for i, row in enumerate(rows):
         run_len = run_len + 1 if all(row) else 0
         if run_len > best_len:
             best_len, best_start = run_len, i - run_len + 1
-    chosen = (0, fine_values[best_start + (best_len - 1) // 2]) if best_len else None
-    return TuneResult(task, seed, mismatch_cv, trajectories, tuple(fine_values), tuple(completed), chosen)
+    return (0, fine_values[best_start + (best_len - 1) // 2]) if best_len else None
