@@ -58,7 +58,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=0.2, fine_values=FINE_VALUE
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
     for f in tqdm(fine_values, desc="tune", unit="value", disable=not progress, leave=False):
         done = [[] for _ in tasks]
-        for k in range(3):
+        for k in range(len(plans[0])):
             runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
             for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv).metrics):
                 done[j].append(m["completed"])
