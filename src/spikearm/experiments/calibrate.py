@@ -5,8 +5,7 @@ median last-spike time, plus, for the populations in PER_CASE, the squared log-r
 neuron's count in every case (so off-target winners, missed or spurious AND outputs, and an
 inhibitor that answers one input weaker than the other cost smoothly) and, for the AND's relays,
 inhibitors and output (TIMED), of its last-spike time and its spikes in the onset window
-(recordings.EARLY_MS), on the chip model
-without mismatch (the factors describe the nominal chip).
+(recordings.EARLY_MS), on the chip model without mismatch (the factors describe the nominal chip).
 Minimised by differential evolution over the logarithms of the factors (seeded, reproducible).
 The per-neuron share of the device mismatch is fitted to how far the recorded units of one
 population spread (`fit_neuron_mismatch`).
@@ -52,9 +51,10 @@ units around the starting table, whether the paper's sweeps must also come out r
 fitted). Each stage fits only the factors its data constrain, holding the ones fitted before:
 core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
 inhibitors; then the per-neuron mismatch from the spread across units; then the AND's
-inhibition on core 2. The recording alone leaves that last stage loose (its AND fires 2 spikes),
-so it must also make the paper's comparator and full-network sweeps — run with the authors'
-full-network biases — right on the nominal chip and on MISMATCH_SEEDS."""
+inhibition on core 2, with core 2's AMPA again (it also drives the output AND's inhibitor).
+The recording alone leaves that last stage loose (its AND fires 2 spikes), so it must also make
+the paper's comparator and full-network sweeps — run with the authors' full-network biases —
+right on the nominal chip and on MISMATCH_SEEDS."""
 
 SWEEP_ERROR_COST = 1.0
 """Cost of one wrong case of the paper's sweeps (a 2-vs-3-spike miss on the recording costs ≈ 0.1)."""
