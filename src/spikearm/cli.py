@@ -18,11 +18,15 @@ def _settings(seed, mismatch, dt):
     return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt)
 
 
+SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+                    help="Mismatch seed (a frozen chip instance).")
+MISMATCH = click.option("--mismatch", type=float, default=0.2, show_default=True,
+                        help="Device mismatch coefficient of variation, in [0, 1).")
+
+
 def run_options(f):
-    f = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-                     help="Mismatch seed (a frozen chip instance).")(f)
-    f = click.option("--mismatch", "mismatch", type=float, default=0.2, show_default=True,
-                     help="Device mismatch coefficient of variation, in [0, 1).")(f)
+    f = SEED(f)
+    f = MISMATCH(f)
     f = click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="Time step (s).")(f)
     f = click.option("--plot", type=click.Path(dir_okay=False), help="Write the raster plot (PNG) here.")(f)
     f = click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results (JSON) here.")(f)
@@ -119,8 +123,8 @@ def _tuned(tasks, seed, mismatch):
 @cli.command()
 @click.option("--out", type=click.Path(file_okay=False), default="spikearm-demo", show_default=True,
               help="Folder for the figures and results.")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
-@click.option("--mismatch", type=float, default=0.2, show_default=True)
+@SEED
+@MISMATCH
 def demo(out, seed, mismatch):
     """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
     trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run
@@ -201,24 +205,38 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
                       comparator_shunt_gain=gain)]
 
 
-def loop_options(f):
-    for opt in reversed([
-        click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 (single-joint runs)."),
-        click.option("--trajectory", help="Points as coarse cells, e.g. 0,3,1,2."),
-        click.option("--coarse", type=int, default=4, show_default=True),
-        click.option("--fine", type=int, default=4, show_default=True),
-        click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0)."),
-        click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits]."),
-        click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
-        click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
-        click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True),
-        click.option("--mismatch", type=float, default=0.2, show_default=True),
-        click.option("--comparator-shunt-gain", "shunt_gain",
-                     help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
-                          "finds one for a chip instance."),
-    ]):
-        f = opt(f)
-    return f
+def _options(*options):
+    """One decorator applying `options` in the order given (as they appear in --help)."""
+    def apply(f):
+        for opt in reversed(options):
+            f = opt(f)
+        return f
+    return apply
+
+
+JOINT_OPTIONS = dict(
+    joint=click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 (single-joint runs)."),
+    coarse=click.option("--coarse", type=int, default=4, show_default=True),
+    fine=click.option("--fine", type=int, default=4, show_default=True),
+    offset=click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0)."),
+    range=click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits]."),
+    file=click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
+    seed=SEED,
+    mismatch=MISMATCH,
+)
+"""What says which joints run, and on which chip instance: shared by the loop commands and `tune`."""
+
+joint_options = _options(*JOINT_OPTIONS.values())
+loop_options = _options(
+    JOINT_OPTIONS["joint"],
+    click.option("--trajectory", help="Points as coarse cells, e.g. 0,3,1,2."),
+    JOINT_OPTIONS["coarse"], JOINT_OPTIONS["fine"], JOINT_OPTIONS["offset"], JOINT_OPTIONS["range"],
+    click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
+    JOINT_OPTIONS["file"], JOINT_OPTIONS["seed"], JOINT_OPTIONS["mismatch"],
+    click.option("--comparator-shunt-gain", "shunt_gain",
+                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
+                      "finds one for a chip instance."),
+)
 
 
 METRIC_COLUMNS = (("completed", "done"), ("completion_s", "time s"), ("stops", "stops"),
@@ -305,22 +323,17 @@ def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_thresho
 
 
 @cli.command("tune")
-@click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 the chip drives.")
-@click.option("--coarse", type=int, default=4, show_default=True)
-@click.option("--fine", type=int, default=4, show_default=True)
-@click.option("--offset", type=int, default=1, show_default=True)
-@click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits].")
-@click.option("--file", type=click.Path(dir_okay=False),
-              help="Trajectory file (TOML): tune its joints together, each on its own chip (their points are not used).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
-@click.option("--mismatch", type=float, default=0.2, show_default=True)
+@joint_options
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the scan (JSON) here.")
 def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path):
-    """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s)."""
+    """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s).
+
+    With --file its joints are tuned together, each on its own chip (their points are not used)."""
     from .dynapse2.mismatch import check_cv
     from .experiments.tune import tune_comparator_shunt, tuning_trajectories
 
     check_cv(mismatch)
+    # the tuner sets each joint's points itself: any valid trajectory builds the tasks
     tasks = _tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
                    None, file)
     t = time.perf_counter()
