@@ -1,4 +1,7 @@
-"""The chip model against the two shared real DYNAP-SE2 recordings (authors' biases, hardware protocol)."""
+"""The chip model against real DYNAP-SE2 recordings (authors' biases, hardware protocol): the two
+shared ones it is fitted to, and four held out."""
+
+from importlib import resources
 
 import pytest
 
@@ -11,7 +14,7 @@ TOLERANCE = 0.25
 
 @pytest.fixture(scope="module")
 def report():
-    return {name: recordings.compare(name, RunSettings(mismatch_cv=0.0)) for name in recordings.NAMES}
+    return {name: recordings.compare(name, RunSettings(mismatch_cv=0.0)) for name in recordings.RECORDINGS}
 
 
 SILENT_AND = pytest.mark.xfail(strict=True, reason="known defect (issue #2): with the recording's comparator "
@@ -84,3 +87,67 @@ def test_the_neuron_mismatch_share_is_where_model_and_chip_units_spread_alike():
     model = calibrate.unit_spread(calibrate.put(calibrate.CALIBRATION, calibrate.NEURON_MISMATCH, share), seeds=seeds)
     assert 0.05 < share < 0.6
     assert abs(model / calibrate.chip_unit_spread() - 1) < 0.15
+
+
+# --- held out: recordings the table never saw (other offsets and sizes, four joints on one core,
+# the full network at the paper's biases) — does the calibration generalise?
+
+_NMDA_TAIL = ("last spike too late (≈ 20 vs 15 ms): at the paper's NMDA gain (4,120) the model's NMDA-driven "
+              "units end in a slow tail that the chip's do not have — at the fitted (4,80) they end in time")
+HELD_OUT_GAPS = {
+    ("interpolator_4x4", "cmprobp"): _NMDA_TAIL,
+    ("interpolator_4x4", "cmprefp"): _NMDA_TAIL,
+    ("interpolator_4x4", "linh"): _NMDA_TAIL + " (here the robot's drive goes through NMDA)",
+    ("interpolator_4x4", "cmpout"): "the AND output fires 5 spikes over 5.6 ms where the chip's fires 1-7 (median "
+                                    "1.5) within 2.5 ms: the model's AND follows the NMDA gain more steeply than "
+                                    "the chip's (silent at the fitted (4,80), where the chip fires 2)",
+    ("interpolator_4x4", "out_inA"): "27 % fewer spikes: it relays the AND output above",
+    ("interpolator_4x4", "signal"): "the output AND fires 4 spikes over 6 ms, the chip's 2 within 2.5 ms (as cmpout)",
+    ("interpolator_4x4", "fine"): "core 1 answers an AMPA burst weaker on the chip (20 spikes) than core 0 (28); "
+                                  "no fitted recording holds a core-1 neuron, so the model has no core-1 factor",
+}
+"""(recording, population) → why the model misses the ±25 % there (known defects, issue #2)."""
+
+
+def _held_out_cases():
+    for name in recordings.HELD_OUT:
+        for pop in recordings.summary(recordings.load(name)):
+            gap = HELD_OUT_GAPS.get((name, pop))
+            yield pytest.param(name, pop, marks=pytest.mark.xfail(strict=True, reason=gap) if gap else ())
+
+
+@pytest.mark.parametrize("name", recordings.HELD_OUT)
+def test_held_out_recordings_have_the_same_responders(report, name):
+    same = report[name]["same_responders"]
+    print(f"\n{name}: same responders in {same:.0%} of {report[name]['cases']} cases")
+    if name == "interpolator_4x4":  # the chip's coarse AND units 2 and 3 fire once on one input in cases 10, 11
+        assert report[name]["mismatched_cases"] == [10, 11]
+    else:
+        assert same == 1.0, report[name]["mismatched_cases"]
+
+
+@pytest.mark.parametrize("name,population", list(_held_out_cases()))
+def test_held_out_counts_and_durations_within_25_percent(report, name, population):
+    chip, model = report[name]["recorded"][population], report[name]["simulated"].get(population)
+    assert model is not None, f"{population} stays silent in the model"
+    print(f"\n{name} {population}: count {chip['count']} vs {model['count']}, "
+          f"last spike {chip['duration_ms']} vs {model['duration_ms']:.1f} ms")
+    assert abs(model["count"] / chip["count"] - 1) <= TOLERANCE
+    assert abs(model["duration_ms"] / chip["duration_ms"] - 1) <= TOLERANCE
+
+
+def test_a_recording_of_ones_own_replays_like_the_shipped_one(tmp_path):
+    """`of_network` describes a file by its script's sizes; a wrong size is named, not mis-mapped."""
+    source = recordings.RECORDINGS["wta_ring16_offset3"]
+    own = tmp_path / "mine.txt"
+    own.write_text(resources.files("spikearm.data").joinpath(source.file).read_text())
+    settings = RunSettings(mismatch_cv=0.0)
+    mine = recordings.compare(recordings.of_network(own, "wta", positions=16, offsets=(3,)), settings)
+    shipped = recordings.compare("wta_ring16_offset3", settings)
+    assert mine["recorded"] == shipped["recorded"] and mine["simulated"] == shipped["simulated"]
+    assert mine["recording"] == "mine.txt"
+    with pytest.raises(ValueError, match=r"neuron ids \[37\] are not in the network.*positions"):
+        recordings.load(recordings.of_network(own, "wta", positions=8, offsets=(3,)))
+    own.write_text("{'events': []}")
+    with pytest.raises(ValueError, match="not a recording in the authors' format"):
+        recordings.load(recordings.of_network(own, "wta", positions=16, offsets=(3,)))

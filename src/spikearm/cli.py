@@ -433,26 +433,60 @@ def twin_cmd(broker, name, udp_ref_port, udp_feedback_port, home_s):
 @click.option("--fit", is_flag=True, help="Refit the factors (several minutes) and print the new table.")
 @click.option("--generations", type=click.IntRange(min=1), default=12, show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the comparison (JSON) here.")
-def calibrate(fit, generations, json_path):
-    """Compare the chip model with the real-chip recordings (and optionally refit the table)."""
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
+              help="Write one raster per recording here: the chip's above the model's replay of it.")
+@click.option("--recording", "own", type=click.Path(dir_okay=False),
+              help="Compare this recording of one's own instead (the authors' file format and numbering).")
+@click.option("--network", type=click.Choice(["wta", "comparator", "interpolator"]), default="wta",
+              show_default=True, help="--recording: which of the authors' scripts made it (their biases).")
+@click.option("--positions", type=int, default=4, show_default=True, help="--recording: WTA ring / comparator size.")
+@click.option("--offset", default="1", show_default=True,
+              help="--recording: shift, or one per joint (comma-separated) for several WTAs.")
+@click.option("--joints", type=int, default=1, show_default=True, help="--recording: WTAs sharing core 0.")
+@click.option("--coarse", type=int, default=4, show_default=True, help="--recording: interpolator C.")
+@click.option("--fine", type=int, default=4, show_default=True, help="--recording: interpolator F.")
+@click.option("--fine-threshold", type=int, default=None, help="--recording: interpolator f*.")
+def calibrate(fit, generations, json_path, plot_dir, own, network, positions, offset, joints, coarse, fine,
+              fine_threshold):
+    """Compare the chip model with the real-chip recordings: the two the table is fitted to and
+    the held-out ones (or one's own); optionally refit the table first."""
     from .dynapse2.calibration import CALIBRATION
     from .experiments import calibrate as cal
     from .experiments import recordings
     from .experiments.protocol import RunSettings
 
+    if own:
+        try:
+            offsets = tuple(int(v) for v in offset.split(","))
+        except ValueError:
+            raise ValueError(f"offset {offset!r} must be integers separated by commas, e.g. 3 or 3,2,2,4") from None
+        names = [recordings.of_network(own, network, positions, offsets, joints, coarse, fine, fine_threshold)]
+    else:
+        names = list(recordings.RECORDINGS)
     table = CALIBRATION
     if fit:
         table, final, stages = cal.fit(CALIBRATION, generations)
         click.echo(f"fitted (cost {final:.4f}; per stage {', '.join(f'{c:.4f}' for c in stages)}):\n{table}")
     settings = RunSettings(mismatch_cv=0.0, calibration=table)
-    report = [recordings.compare(name, settings) for name in recordings.NAMES]
-    for c in report:
-        click.echo(f"{c['recording']}: same responding neurons in {c['same_responders']:.0%} of {c['cases']} cases")
+    report = [recordings.compare(name, settings) for name in names]
+    for name, c in zip(names, report):
+        used = "fitted" if name in recordings.NAMES else "held out"
+        click.echo(f"{c['recording']} ({used}): same responding neurons in {c['same_responders']:.0%} of "
+                   f"{c['cases']} cases")
         for pop, rec in c["recorded"].items():
             sim = c["simulated"].get(pop, {"count": 0.0, "duration_ms": 0.0})
-            click.echo(f"  {pop:8s} count chip {rec['count']:5.1f} model {sim['count']:5.1f} "
+            click.echo(f"  {pop:10s} count chip {rec['count']:5.1f} model {sim['count']:5.1f} "
                        f"({sim['count'] / rec['count'] - 1:+.0%})   last spike chip {rec['duration_ms']:5.1f} ms "
-                       f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / rec['duration_ms'] - 1:+.0%})")
+                       f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / max(rec['duration_ms'], 1.0) - 1:+.0%})")
+        if plot_dir:
+            Path(plot_dir).mkdir(parents=True, exist_ok=True)
+            out = Path(plot_dir) / f"{Path(c['recording']).stem}.png"
+            recordings.plot(name, out, settings)
+            click.echo(f"  raster: {out}")
+    if own:
+        if json_path:
+            write_json(json_path, {"recordings": report})
+        return
     chip, model = cal.chip_unit_spread(), cal.unit_spread(table)
     click.echo(f"spike-count spread across the units of a population (CV 0.2, {len(cal.SPREAD_SEEDS)} instances): "
                f"chip {chip:.1%}, model {model:.1%}")

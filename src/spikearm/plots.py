@@ -81,6 +81,53 @@ def sweep_raster(result, path, window_ms=None):
     return _save(plt, fig, path, 130)
 
 
+def _short(population):
+    for long, short in (("reference", "ref"), ("robot_coarse", "rob c"), ("robot_fine", "rob f"), ("robot", "rob")):
+        population = population.replace(long, short)
+    return population
+
+
+def recording_raster(title, rows, chip_cases, model_cases, path):
+    """The chip's recording above the model's replay of it: one row per neuron (`rows`:
+    (population, size) in order), cases side by side, each from its first input spike.
+    `*_cases`: per case (stimulus, [(population, index, ms after the onset)])."""
+    plt = _pyplot()
+    row_of, ticks, labels, row = {}, [], [], 0
+    for name, size in rows:
+        row_of.update({(name, i): row + i for i in range(size)})
+        ticks.append(row + (size - 1) / 2)
+        labels.append(name)
+        row += size
+    last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
+    window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
+    n = len(chip_cases)
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)))
+    cmap = plt.get_cmap("tab20")
+    colour = {name: cmap(g % 20) for g, (name, _) in enumerate(rows)}
+    for ax, cases, who in zip(axes, (chip_cases, model_cases), ("chip (recorded)", "model (replayed)")):
+        for k, (stimulus, spikes) in enumerate(cases):
+            x0 = k * window_ms
+            if spikes:
+                pops, idx, t = zip(*spikes)
+                ax.scatter(x0 + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
+                           color=[colour[p] for p in pops], linewidths=0.8)
+            if k:
+                ax.axvline(x0, color="0.75", lw=0.6)
+            if who.startswith("chip"):
+                label = "\n".join(f"{_short(p)} {i}" for p, i in stimulus.items())
+                ax.text(x0 + window_ms / 2, row + 0.2, label, ha="center", va="bottom", fontsize=5)
+        for y in np.cumsum([size for _, size in rows])[:-1]:
+            ax.axhline(y - 0.5, color="0.9", lw=0.5)
+        ax.set_yticks(ticks, labels, fontsize=7)
+        ax.set_ylim(-0.8, row + (2.6 if who.startswith("chip") else 0.5))
+        ax.set_ylabel(who, fontsize=8)
+    axes[1].set_xlim(0, n * window_ms)
+    axes[1].set_xticks(np.arange(n) * window_ms + window_ms / 2, [str(k) for k in range(n)], fontsize=6)
+    axes[1].set_xlabel(f"case, then time from its first input spike (each case shows {window_ms:g} ms)")
+    axes[0].set_title(title, fontsize=9)
+    return _save(plt, fig, path, 130)
+
+
 def _save(plt, fig, path, dpi):
     """Lay out, write the PNG whole or not at all, close; returns `path`."""
     fig.tight_layout()

@@ -1,36 +1,94 @@
-"""The shared real-chip recordings, and the same statistics from the simulator for comparison.
+"""The real-chip recordings, and the same statistics from the simulator for comparison.
 
 Both sides are reduced to, per case, `{(population, index): (spike count, last spike − onset ms,
 spikes in the first EARLY_MS)}` so that the chip and the model are compared with one piece of code.
+Each case's stimulus is read from the recording itself (the input spikes it holds), so any
+recording of a network described here replays on the model.
 """
 
 import ast
 from dataclasses import dataclass, replace
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
-from ..network import parameters
-from .protocol import HARDWARE, RunSettings
-from .sweeps import sweep_comparator, sweep_wta
+from ..network import parameters, topologies
+from ..network.spec import compose
+from .protocol import HARDWARE, RunSettings, run_case
 
-# recording name → (neuron id → (population, index)), and the virtual (input) populations
-ID_MAPS = {
-    "wta_ring4_offset1": {**{1 + i: ("reference", i) for i in range(4)},
-                          **{6 + i: ("outR", i) for i in range(4)},
-                          **{10 + i: ("inR", i) for i in range(4)}},
-    "comparator_4pos": {**{1 + i: ("robot", i) for i in range(4)},
-                        **{5 + i: ("reference", i) for i in range(4)},
-                        **{10 + i: ("cmprobp", i) for i in range(4)},
-                        **{14 + i: ("cmprefp", i) for i in range(4)},
-                        **{18 + i: ("linh", i) for i in range(4)},
-                        **{22 + i: ("cmpout", i) for i in range(4)}},
-}
-INPUTS = {"reference", "robot"}
-NAMES = tuple(ID_MAPS)
 EARLY_MS = 2.0
 """The onset window in which an AND unit decides (before its delayed GABA arrives): the spikes a
 relay or inhibitor fires in it set the AND's balance. The recordings' stamps resolve 1 ms."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One recording: its file (in `spikearm.data`, or an absolute path) and the network it was made with, numbered as
+    the authors' scripts number neurons — virtual groups from id 1 (0 is their dummy input), then
+    real groups from the id after their dummy neuron on."""
+
+    file: str
+    network: object
+    virtual: tuple
+    """Virtual (input) populations in the order the script creates them."""
+    real: tuple
+    """Real populations in the order the script creates them."""
+    fitted: bool
+    """True: the calibration table is fitted to it; False: held out, a check that it generalises."""
+
+    def id_map(self) -> dict:
+        """Recorded neuron id → (population, index)."""
+        sizes = {p.name: p.size for p in self.network.populations}
+        out, next_id = {}, 1
+        for names in (self.virtual, self.real):
+            for name in names:
+                out.update({next_id + i: (name, i) for i in range(sizes[name])})
+                next_id += sizes[name]
+            next_id += 1  # the dummy neuron between the two
+        return out
+
+
+def _wta(file, positions, offsets, joints=1, fitted=False) -> Recording:
+    """`joints` shifted WTAs on core 0 (the authors' WTA script), joint k shifted by offsets[k % len]."""
+    if not isinstance(joints, int) or joints < 1:
+        raise ValueError(f"joints {joints!r} must be an integer ≥ 1")
+    if not offsets:
+        raise ValueError("give at least one offset")
+    nets = [topologies.shifted_wta(positions, offsets[k % len(offsets)]) for k in range(joints)]
+    if joints == 1:
+        return Recording(file, nets[0], ("reference",), ("outR", "inR"), fitted)
+    return Recording(file, compose({f"j{k}": net for k, net in enumerate(nets)}, core_stride=0),
+                     tuple(f"j{k}.reference" for k in range(joints)),
+                     tuple(f"j{k}.{p}" for k in range(joints) for p in ("outR", "inR")), fitted)
+
+
+def _comparator(file, positions, fitted=False) -> Recording:
+    """The authors' comparator script, with its biases."""
+    net = topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
+    return Recording(file, net, ("robot", "reference"), ("cmprobp", "cmprefp", "linh", "cmpout"), fitted)
+
+
+def _interpolator(file, coarse, fine, offset, fine_threshold=None, fitted=False) -> Recording:
+    """The authors' full network, with the paper's biases."""
+    return Recording(file, topologies.interpolator(coarse, fine, offset, fine_threshold=fine_threshold),
+                     ("robot_coarse", "robot_fine", "reference"),
+                     ("outR", "inR", "cmprobp", "cmprefp", "linh", "cmpout", "fine",
+                      "out_inA", "out_inB", "out_cmpA", "out_cmpB", "out_linh", "signal"), fitted)
+
+
+RECORDINGS = {
+    "wta_ring4_offset1": _wta("wta_ring4_offset1.txt", 4, (1,), fitted=True),
+    "comparator_4pos": _comparator("comparator_4pos.txt", 4, fitted=True),
+    "wta_ring4_offset3": _wta("wta_ring4_offset3.txt", 4, (3,)),
+    "wta_ring16_offset3": _wta("wta_ring16_offset3.txt", 16, (3,)),
+    "wta_4joints_ring4_offset1": _wta("wta_4joints_ring4_offset1.txt", 4, (1,), joints=4),
+    "interpolator_4x4": _interpolator("interpolator_4x4.txt", 4, 4, 1, fine_threshold=1),
+}
+"""The authors' published DYNAP-SE2 recordings (data/README.md): the two the table is fitted to,
+and four held out — another offset, a 16-ring, four joints sharing one core, the full network."""
+NAMES = tuple(name for name, r in RECORDINGS.items() if r.fitted)
+HELD_OUT = tuple(name for name, r in RECORDINGS.items() if not r.fitted)
 
 
 @dataclass(frozen=True)
@@ -44,49 +102,107 @@ class CaseStats:
         return {key for key, (count, _, _) in self.neurons.items() if count > 0}
 
 
-def _stats(pops, idx, times_ms, onset_ms) -> CaseStats:
+def _stats(spikes) -> CaseStats:
+    """`spikes`: (population, index, ms after the onset) of one case."""
     out = {}
-    for p, i, t in zip(pops, idx, times_ms):
+    for p, i, t in spikes:
         count, last, early = out.get((p, i), (0, -np.inf, 0))
-        out[(p, i)] = (count + 1, max(last, t - onset_ms), early + (t - onset_ms < EARLY_MS))
+        out[(p, i)] = (count + 1, max(last, t), early + (t < EARLY_MS))
     return CaseStats(out)
 
 
-def load(name: str) -> list:
-    """The recording `name` as a list of CaseStats (network neurons only; inputs give the onset)."""
-    if name not in ID_MAPS:
-        raise ValueError(f"unknown recording {name!r}; available: {', '.join(NAMES)}")
-    text = resources.files("spikearm.data").joinpath(f"{name}.txt").read_text()
-    data = ast.literal_eval(text)
-    id_map = ID_MAPS[name]
+def _recording(name) -> Recording:
+    if isinstance(name, Recording):
+        return name
+    if name not in RECORDINGS:
+        raise ValueError(f"unknown recording {name!r}; available: {', '.join(RECORDINGS)}")
+    return RECORDINGS[name]
+
+
+def _label(name) -> str:
+    return name if isinstance(name, str) else Path(name.file).name
+
+
+def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4, fine=4,
+               fine_threshold=None) -> Recording:
+    """A recording of one's own (file `path`, the authors' format and numbering) of one of their
+    scripts' networks, with that script's biases: "wta" (`joints` shifted WTAs of `positions` on
+    core 0, joint k shifted by offsets[k % len(offsets)]), "comparator" (`positions`) or
+    "interpolator" (the full network, C × F, offsets[0], f*)."""
+    if not Path(path).is_file():
+        raise ValueError(f"recording {path}: no such file")
+    path = str(Path(path).resolve())
+    if network == "wta":
+        return _wta(path, positions, tuple(offsets), joints)
+    if network == "comparator":
+        return _comparator(path, positions)
+    if network == "interpolator":
+        return _interpolator(path, coarse, fine, tuple(offsets)[0], fine_threshold)
+    raise ValueError(f"network {network!r} must be one of wta, comparator, interpolator")
+
+
+def read(name: str) -> list:
+    """Per case of the recording: (stimulus {virtual population: index}, the network's spikes as
+    (population, index, ms after the onset)); the onset is the case's first input spike."""
+    rec = _recording(name)
+    file = Path(rec.file)
+    text = file.read_text() if file.is_absolute() else resources.files("spikearm.data").joinpath(rec.file).read_text()
+    try:
+        data = ast.literal_eval(text)
+        events, stamps = data["global_events"], data["global_timestamps"]
+    except (ValueError, SyntaxError, TypeError, KeyError) as err:
+        raise ValueError(f"{rec.file}: not a recording in the authors' format (a Python literal with "
+                         f"'global_events' and 'global_timestamps'): {err}") from None
+    id_map, virtual = rec.id_map(), set(rec.virtual)
+    n_virtual = sum(1 for pop, _ in id_map.values() if pop in virtual)
+    dummies = {0, n_virtual + 1}
     cases = []
-    for ids, times in zip(data["global_events"], data["global_timestamps"]):
-        onset = min(t for i, t in zip(ids, times) if id_map.get(i, ("?",))[0] in INPUTS)
-        keep = [(id_map[i], t) for i, t in zip(ids, times) if i in id_map and id_map[i][0] not in INPUTS]
-        cases.append(_stats([k[0] for k, _ in keep], [k[1] for k, _ in keep], [t for _, t in keep], onset))
+    for ids, times in zip(events, stamps):
+        unknown = sorted(set(ids) - set(id_map) - dummies)
+        if unknown:
+            raise ValueError(f"{rec.file}: neuron ids {unknown[:5]} are not in the network described "
+                             f"(ids 1..{max(id_map)}); check its sizes (positions, joints, coarse, fine)")
+        inputs = [(id_map[i], t) for i, t in zip(ids, times) if id_map.get(i, ("?",))[0] in virtual]
+        stimulus = {}
+        for (pop, index), _ in inputs:
+            if stimulus.setdefault(pop, index) != index:
+                raise ValueError(f"{rec.file}: a case drives {pop} at {stimulus[pop]} and {index}; "
+                                 "one-hot inputs only")
+        if not inputs:
+            raise ValueError(f"{rec.file}: case {len(cases)} holds no input spike; every case starts with "
+                             f"the bursts it sends")
+        onset = min(t for _, t in inputs)
+        cases.append((stimulus, [(*id_map[i], float(t - onset)) for i, t in zip(ids, times)
+                                 if i in id_map and id_map[i][0] not in virtual]))
     return cases
 
 
-def simulate(name: str, settings: RunSettings = RunSettings()) -> list:
-    """The recording's experiment run on the chip model with the recorded stimulus timing, reduced like `load`."""
-    settings = replace(settings, protocol=HARDWARE)
-    if name == "wta_ring4_offset1":
-        result = sweep_wta(4, 1, "wrap", settings)
-    elif name == "comparator_4pos":
-        result = sweep_comparator(4, settings, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
-    else:
-        raise ValueError(f"unknown recording {name!r}; available: {', '.join(NAMES)}")
-    chip, rec = result.chip, result.record
+def replay(name: str, settings: RunSettings = RunSettings()) -> list:
+    """The recording's cases on the chip model — its stimuli, the hardware protocol — as `read` gives them."""
+    sim = replace(settings, protocol=HARDWARE).simulator(_recording(name).network)
+    chip = sim.chip
     names = np.empty(chip.n_neurons, dtype=object)
     index = np.empty(chip.n_neurons, dtype=np.int64)
     for pop, sl in chip.neuron_slices.items():
         names[sl] = pop
         index[sl] = np.arange(sl.stop - sl.start)
     cases = []
-    for start in result.case_starts_s:
-        w = rec.window(start, start + settings.protocol.case_s)
-        cases.append(_stats(names[w.ids], index[w.ids], w.times_s * 1e3, start * 1e3))
+    for stimulus, _ in read(name):
+        start = sim.time_s
+        record, _ = run_case(sim, stimulus, HARDWARE)
+        cases.append((stimulus, [(names[i], int(index[i]), (t - start) * 1e3)
+                                 for i, t in zip(record.ids, record.times_s)]))
     return cases
+
+
+def load(name: str) -> list:
+    """The recording `name` as a list of CaseStats."""
+    return [_stats(spikes) for _, spikes in read(name)]
+
+
+def simulate(name: str, settings: RunSettings = RunSettings()) -> list:
+    """The recording's cases replayed on the chip model, reduced like `load`."""
+    return [_stats(spikes) for _, spikes in replay(name, settings)]
 
 
 def summary(cases: list) -> dict:
@@ -125,6 +241,18 @@ def compare(name: str, settings: RunSettings = RunSettings()) -> dict:
     responding neurons is identical."""
     recorded, simulated = load(name), simulate(name, settings)
     same = [r.active() == s.active() for r, s in zip(recorded, simulated)]
-    return {"recording": name, "recorded": summary(recorded), "simulated": summary(simulated),
+    return {"recording": _label(name), "recorded": summary(recorded), "simulated": summary(simulated),
             "cases": len(recorded), "same_responders": float(np.mean(same)),
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
+
+
+def plot(name: str, path, settings: RunSettings = RunSettings()):
+    """Write the recording above the model's replay of it (PNG) to `path`."""
+    from .. import plots
+
+    rec = _recording(name)
+    sizes = {p.name: p.size for p in rec.network.populations}
+    rows = [(p, sizes[p]) for p in rec.real]
+    title = (f"{_label(name)} — {'fitted' if rec.fitted else 'held out'}; model seed {settings.seed}, "
+             f"mismatch CV {settings.mismatch_cv:g}")
+    return plots.recording_raster(title, rows, read(name), replay(name, settings), path)
