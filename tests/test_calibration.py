@@ -116,14 +116,15 @@ def _held_out_cases():
             yield pytest.param(name, pop, marks=pytest.mark.xfail(strict=True, reason=gap) if gap else ())
 
 
+HELD_OUT_OTHER_RESPONDERS = {"interpolator_4x4": [10, 11]}
+"""Cases where the chip's responders differ from the model's: in the full network's cases 10 and 11
+(reference 3, robot in coarse cell 2) the chip's AND units 2 and 3 fire once each on one input."""
+
+
 @pytest.mark.parametrize("name", recordings.HELD_OUT)
 def test_held_out_recordings_have_the_same_responders(report, name):
-    same = report[name]["same_responders"]
-    print(f"\n{name}: same responders in {same:.0%} of {report[name]['cases']} cases")
-    if name == "interpolator_4x4":  # the chip's coarse AND units 2 and 3 fire once on one input in cases 10, 11
-        assert report[name]["mismatched_cases"] == [10, 11]
-    else:
-        assert same == 1.0, report[name]["mismatched_cases"]
+    print(f"\n{name}: same responders in {report[name]['same_responders']:.0%} of {report[name]['cases']} cases")
+    assert report[name]["mismatched_cases"] == HELD_OUT_OTHER_RESPONDERS.get(name, [])
 
 
 @pytest.mark.parametrize("name,population", list(_held_out_cases()))
