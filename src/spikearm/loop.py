@@ -459,7 +459,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
             ch_ref, ch_rc, ch_rf, role, joint_of, index_of, points, modes, n_points,
             k_point, command, status, adv_step, adv_cell, n_adv, *rec, spk_step, spk_id, n_spk)
         from .engine import SpikeRecord
-        spikes = SpikeRecord((spk_step[:n_spk[0]] + 1) * dt_s, spk_id[:n_spk[0]], 0.0, steps * dt_s)
+        spikes = SpikeRecord((spk_step[:n_spk[0]] + 1).astype(np.int32), spk_id[:n_spk[0]], dt_s, 0.0, steps * dt_s)
         step_s, n_rec_used = dt_s, (steps - 1) // record_every + 1
     else:
         step_s = JOINT_DT_S

@@ -1,6 +1,7 @@
 """Simulator: holds a built chip instance's state and advances it in time with the compiled kernel."""
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -15,10 +16,13 @@ DEFAULT_DT_S = 25e-6
 
 @dataclass(frozen=True, eq=False)
 class SpikeRecord:
-    """Spikes of one run: `times_s[k]` of neuron `ids[k]`, sorted by time; optional state traces."""
+    """Spikes of one run: neuron `ids[k]` fired at `steps[k] · dt_s` (s), sorted by time; optional
+    state traces. Spikes are kept as int32 steps (8 bytes a spike with the id); `times_s` is
+    computed on first use."""
 
-    times_s: np.ndarray
+    steps: np.ndarray
     ids: np.ndarray
+    dt_s: float
     start_s: float
     stop_s: float
     trace_ids: np.ndarray | None = None
@@ -26,18 +30,31 @@ class SpikeRecord:
     imem_A: np.ndarray | None = None  # (steps, len(trace_ids))
     synapse_A: np.ndarray | None = None  # (steps, 4, len(trace_ids))
 
+    @cached_property
+    def times_s(self) -> np.ndarray:
+        """Spike times (s)."""
+        return self.steps * self.dt_s
+
     def counts(self, n_neurons: int) -> np.ndarray:
         """Spike count per neuron id (length n_neurons)."""
         return np.bincount(self.ids, minlength=n_neurons)
 
+    def _keep(self, keep, start_s, stop_s) -> "SpikeRecord":
+        return SpikeRecord(self.steps[keep], self.ids[keep], self.dt_s, start_s, stop_s)
+
     def of(self, ids) -> "SpikeRecord":
         """Only the spikes of neurons in `ids`."""
-        keep = np.isin(self.ids, np.asarray(ids))
-        return SpikeRecord(self.times_s[keep], self.ids[keep], self.start_s, self.stop_s)
+        return self._keep(np.isin(self.ids, np.asarray(ids)), self.start_s, self.stop_s)
 
     def window(self, start_s: float, stop_s: float) -> "SpikeRecord":
-        keep = (self.times_s >= start_s) & (self.times_s < stop_s)
-        return SpikeRecord(self.times_s[keep], self.ids[keep], start_s, stop_s)
+        """Only the spikes in [start_s, stop_s)."""
+        return self._keep((self.times_s >= start_s) & (self.times_s < stop_s), start_s, stop_s)
+
+    @staticmethod
+    def join(records) -> "SpikeRecord":
+        """Consecutive records of one simulator as one."""
+        return SpikeRecord(np.concatenate([r.steps for r in records]), np.concatenate([r.ids for r in records]),
+                           records[0].dt_s, records[0].start_s, records[-1].stop_s)
 
 
 class Simulator:
@@ -114,13 +131,13 @@ class Simulator:
             if k < n_steps - done + k and n_out[0] + chip.n_neurons > self._capacity:
                 self._capacity *= 2
         total = sum(len(c) for c in ids_out)
-        times, ids, k = np.empty(total), np.empty(total, np.int32), 0
+        steps, ids, k = np.empty(total, np.int32), np.empty(total, np.int32), 0
         while ids_out:  # fill the record chunk by chunk, freeing each (long runs hold many spikes)
             step_chunk, id_chunk = steps_out.pop(0), ids_out.pop(0)
-            times[k:k + len(id_chunk)] = (step_chunk + 1) * self.dt_s
+            steps[k:k + len(id_chunk)] = step_chunk + 1  # a spike of step s is stamped at its end
             ids[k:k + len(id_chunk)] = id_chunk
             k += len(id_chunk)
         trace_t = (start + self.dt_s * (1 + np.arange(n_steps))) if rec_ids.size else None
-        return SpikeRecord(times, ids, start, self.time_s,
+        return SpikeRecord(steps, ids, self.dt_s, start, self.time_s,
                            rec_ids if rec_ids.size else None, trace_t,
                            rec_imem if rec_ids.size else None, rec_syn if rec_ids.size else None)

@@ -37,9 +37,6 @@ def _progress(items, label, show):
     return tqdm(items, desc=label, unit="case", disable=not show, leave=False)
 
 
-def _join(records):
-    return SpikeRecord(np.concatenate([r.times_s for r in records]), np.concatenate([r.ids for r in records]),
-                       records[0].start_s, records[-1].stop_s)
 
 
 def _join_inputs(inputs):
@@ -61,7 +58,7 @@ def sweep_wta(positions=4, offset=1, boundary="wrap", settings=RunSettings(), pr
                       "inner_counts": population_counts(rec, sim.chip, "inR"),
                       "duration_ms": last_spike_ms(rec, np.arange(sim.chip.n_neurons), rec.start_s)})
     return SweepResult("wta", {"positions": positions, "offset": offset, "boundary": boundary},
-                       cases, _join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+                       cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
 
 
 def comparator_cases(positions):
@@ -84,7 +81,7 @@ def sweep_comparator(positions=4, settings=RunSettings(), progress=False, core_p
         inputs.append(sent)
         cases.append({"robot": robot, "reference": reference,
                       "output_counts": population_counts(rec, sim.chip, "cmpout")})
-    return SweepResult("comparator", {"positions": positions}, cases, _join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+    return SweepResult("comparator", {"positions": positions}, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
 
 
 def ascending_references(coarse, offset):
@@ -112,4 +109,4 @@ def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings
         if signal and k + 1 < len(refs):
             k += 1
     header = {"coarse": coarse, "fine": fine, "offset": offset, "fine_threshold": fine_threshold}
-    return SweepResult("interpolator", header, cases, _join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+    return SweepResult("interpolator", header, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)

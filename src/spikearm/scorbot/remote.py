@@ -145,7 +145,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
     rc_ch, rf_ch = chip.channels("robot_coarse"), chip.channels("robot_fine")
     modes, points = task.modes(), task.points
     max_s = max_s or coupling.stall_s * (len(points) + 1) + coupling.settle_s
-    t_s, angles, cmds, refs, spikes_t, spikes_id = [], [], [], [], [], []
+    t_s, angles, cmds, refs, records = [], [], [], [], []
     adv_t, adv_c = [], []
     k, status, reason = 0, "timeout", None
     sent_cell = sent_ref = -1
@@ -178,8 +178,7 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
             tick_in = InputSpikes(pending.times_s[due], pending.channels[due])
             pending = InputSpikes(pending.times_s[~due], pending.channels[~due])
             rec = sim.run(steps_per_tick * sim.dt_s, tick_in)
-            spikes_t.append(rec.times_s)
-            spikes_id.append(rec.ids)
+            records.append(rec)
             won = rec.ids[np.isin(rec.ids, inr)]
             if won.size:
                 command = int(won[-1] - inr[0])
@@ -215,8 +214,8 @@ def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, couplin
     if reason and not metrics["completed"]:
         metrics["reason"] = reason
     metrics["transport"] = transport.name
-    record = SpikeRecord(np.concatenate(spikes_t) if spikes_t else np.zeros(0),
-                         np.concatenate(spikes_id) if spikes_id else np.zeros(0, np.int64), 0.0, sim.time_s)
+    record = SpikeRecord.join(records) if records else SpikeRecord(
+        np.zeros(0, np.int32), np.zeros(0, np.int32), sim.dt_s, 0.0, sim.time_s)
     return loop.LoopResult((task,), "snn", t, angle[:, None], np.array(cmds)[:, None], np.array(refs)[:, None],
                            np.zeros((len(t), 1)), (advances,), (state,), (metrics,), record, chip,
                            {"seed": seed, "mismatch_cv": mismatch_cv, "transport": metrics["transport"]})
