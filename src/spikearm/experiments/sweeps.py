@@ -37,8 +37,6 @@ def _progress(items, label, show):
     return tqdm(items, desc=label, unit="case", disable=not show, leave=False)
 
 
-
-
 def _join_inputs(inputs):
     return sum(inputs, InputSpikes.empty())
 
