@@ -1,6 +1,7 @@
 """The chip model against real DYNAP-SE2 recordings (authors' biases, hardware protocol): the two
 shared ones it is fitted to, and four held out."""
 
+import json
 from importlib import resources
 
 import pytest
@@ -152,3 +153,21 @@ def test_a_recording_of_ones_own_replays_like_the_shipped_one(tmp_path):
     own.write_text("{'events': []}")
     with pytest.raises(ValueError, match="not a recording in the authors' format"):
         recordings.load(recordings.of_network(own, "wta", positions=16, offsets=(3,)))
+
+
+def test_cli_compares_ones_own_recording_and_draws_it(tmp_path, capsys):
+    from spikearm.cli import main
+
+    own = tmp_path / "four_rings.txt"
+    own.write_text(resources.files("spikearm.data").joinpath("wta_4joints_ring4_offset1.txt").read_text())
+    main(["calibrate", "--recording", str(own), "--joints", "4", "--offset", "1", "--plot", str(tmp_path / "png"),
+          "--json", str(tmp_path / "cmp.json")])
+    out = capsys.readouterr().out
+    assert "four_rings.txt (held out): same responding neurons in 100% of 16 cases" in out
+    assert (tmp_path / "png" / "four_rings.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "cmp.json").read_text())["recordings"][0]["cases"] == 16
+    with pytest.raises(SystemExit) as code:  # sizes that do not fit the file: one line, the fix named
+        main(["calibrate", "--recording", str(own), "--joints", "2"])
+    assert code.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "check its sizes" in err
