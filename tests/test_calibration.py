@@ -1,5 +1,5 @@
 """The chip model against real DYNAP-SE2 recordings (authors' biases, hardware protocol): the two
-shared ones it is fitted to, and four held out."""
+shared ones it is fitted to, and five held out."""
 
 import json
 from importlib import resources

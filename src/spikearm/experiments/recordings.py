@@ -83,10 +83,12 @@ RECORDINGS = {
     "wta_ring4_offset3": _wta("wta_ring4_offset3.txt", 4, (3,)),
     "wta_ring16_offset3": _wta("wta_ring16_offset3.txt", 16, (3,)),
     "wta_4joints_ring4_offset1": _wta("wta_4joints_ring4_offset1.txt", 4, (1,), joints=4),
+    "wta_4joints_ring8_offset3": _wta("wta_4joints_ring8_offset3.txt", 8, (3,), joints=4),
     "interpolator_4x4": _interpolator("interpolator_4x4.txt", 4, 4, 1, fine_threshold=1),
 }
 """The authors' published DYNAP-SE2 recordings (data/README.md): the two the table is fitted to,
-and four held out — another offset, a 16-ring, four joints sharing one core, the full network."""
+and five held out — another offset, a 16-ring, four rings of 4 and of 8 sharing one core, the
+full network."""
 NAMES = tuple(name for name, r in RECORDINGS.items() if r.fitted)
 HELD_OUT = tuple(name for name, r in RECORDINGS.items() if not r.fitted)
 
