@@ -3,7 +3,8 @@
 Both sides are reduced to, per case, `{(population, index): (spike count, last spike − onset ms,
 spikes in the first EARLY_MS)}` so that the chip and the model are compared with one piece of code.
 Each case's stimulus is read from the recording itself (the input spikes it holds), so any
-recording of a network described here replays on the model.
+recording of a network described here replays on the model. `name` below is a key of RECORDINGS
+or a Recording (e.g. from `of_network`).
 """
 
 import ast
@@ -143,7 +144,7 @@ def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4
     raise ValueError(f"network {network!r} must be one of wta, comparator, interpolator")
 
 
-def read(name: str) -> list:
+def read(name) -> list:
     """Per case of the recording: (stimulus {virtual population: index}, the network's spikes as
     (population, index, ms after the onset)); the onset is the case's first input spike."""
     rec = _recording(name)
@@ -179,7 +180,7 @@ def read(name: str) -> list:
     return cases
 
 
-def replay(name: str, settings: RunSettings = RunSettings()) -> list:
+def replay(name, settings: RunSettings = RunSettings()) -> list:
     """The recording's cases on the chip model — its stimuli, the hardware protocol — as `read` gives them."""
     sim = replace(settings, protocol=HARDWARE).simulator(_recording(name).network)
     chip = sim.chip
@@ -197,12 +198,12 @@ def replay(name: str, settings: RunSettings = RunSettings()) -> list:
     return cases
 
 
-def load(name: str) -> list:
+def load(name) -> list:
     """The recording `name` as a list of CaseStats."""
     return [_stats(spikes) for _, spikes in read(name)]
 
 
-def simulate(name: str, settings: RunSettings = RunSettings()) -> list:
+def simulate(name, settings: RunSettings = RunSettings()) -> list:
     """The recording's cases replayed on the chip model, reduced like `load`."""
     return [_stats(spikes) for _, spikes in replay(name, settings)]
 
@@ -238,7 +239,7 @@ def spread(cases: list) -> dict:
     return out
 
 
-def compare(name: str, settings: RunSettings = RunSettings()) -> dict:
+def compare(name, settings: RunSettings = RunSettings()) -> dict:
     """Recorded vs simulated: per-population summaries and the fraction of cases whose set of
     responding neurons is identical."""
     recorded, simulated = load(name), simulate(name, settings)
@@ -248,7 +249,7 @@ def compare(name: str, settings: RunSettings = RunSettings()) -> dict:
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
 
-def plot(name: str, path, settings: RunSettings = RunSettings()):
+def plot(name, path, settings: RunSettings = RunSettings()):
     """Write the recording above the model's replay of it (PNG) to `path`."""
     from .. import plots
 
