@@ -159,13 +159,16 @@ def demo(out, seed, mismatch):
     click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")
 
 
-def _bias_pair(text, what):
-    """'COARSE,FINE' → (coarse, fine), or a clear error."""
+def _comma_list(text, convert, fix, count=None):
+    """`text`'s comma-separated values as `convert` makes them (exactly `count` if given), or the
+    one-line error `fix`."""
     try:
-        coarse, fine = (int(v) for v in text.split(","))
+        values = tuple(convert(v) for v in text.split(","))
     except ValueError:
-        raise ValueError(f"{what} {text!r} must be a bias pair COARSE,FINE, e.g. 0,20") from None
-    return coarse, fine
+        values = None
+    if values is None or (count is not None and len(values) != count):
+        raise ValueError(fix)
+    return values
 
 
 def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None):
@@ -188,19 +191,12 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
         return tasks
     if not trajectory:
         raise ValueError("no trajectory: give --trajectory 0,3,1,2 (coarse cells) or --file TRAJECTORY.toml")
-    try:
-        points = tuple(int(p) for p in trajectory.split(","))
-    except ValueError:
-        raise ValueError(f"trajectory {trajectory!r} must be comma-separated coarse cell indices, e.g. 0,3,1,2") from None
-    rng = None
-    if range_deg:
-        try:
-            rng = tuple(float(v) for v in range_deg.split(","))
-        except ValueError:
-            rng = ()
-        if len(rng) != 2:
-            raise ValueError(f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60")
-    gain = _bias_pair(shunt_gain, "comparator SHUNT gain") if shunt_gain else None
+    points = _comma_list(trajectory, int,
+                         f"trajectory {trajectory!r} must be comma-separated coarse cell indices, e.g. 0,3,1,2")
+    rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
+                      count=2) if range_deg else None
+    gain = _comma_list(shunt_gain, int, f"comparator SHUNT gain {shunt_gain!r} must be a bias pair COARSE,FINE, "
+                                        "e.g. 0,20", count=2) if shunt_gain else None
     return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold,
                       comparator_shunt_gain=gain)]
 
@@ -456,10 +452,7 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
     from .experiments.protocol import RunSettings
 
     if own:
-        try:
-            offsets = tuple(int(v) for v in offset.split(","))
-        except ValueError:
-            raise ValueError(f"offset {offset!r} must be integers separated by commas, e.g. 3 or 3,2,2,4") from None
+        offsets = _comma_list(offset, int, f"offset {offset!r} must be integers separated by commas, e.g. 3 or 3,2,2,4")
         names = [recordings.of_network(own, network, positions, offsets, joints, coarse, fine, fine_threshold)]
     else:
         names = list(recordings.RECORDINGS)
