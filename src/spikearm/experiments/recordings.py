@@ -9,6 +9,7 @@ or a Recording (e.g. from `of_network`).
 
 import ast
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -144,18 +145,28 @@ def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4
     raise ValueError(f"network {network!r} must be one of wta, comparator, interpolator")
 
 
+def _parse(text: str, file: str) -> tuple:
+    """(events, timestamps) of a recording's text."""
+    try:
+        data = ast.literal_eval(text)
+        return data["global_events"], data["global_timestamps"]
+    except (ValueError, SyntaxError, TypeError, KeyError) as err:
+        raise ValueError(f"{file}: not a recording in the authors' format (a Python literal with "
+                         f"'global_events' and 'global_timestamps'): {err}") from None
+
+
+@lru_cache(maxsize=None)
+def _shipped(file: str) -> tuple:
+    """A recording shipped in `spikearm.data`, parsed once (a fit reads each one thousands of times)."""
+    return _parse(resources.files("spikearm.data").joinpath(file).read_text(), file)
+
+
 def read(name) -> list:
     """Per case of the recording: (stimulus {virtual population: index}, the network's spikes as
     (population, index, ms after the onset)); the onset is the case's first input spike."""
     rec = _recording(name)
     file = Path(rec.file)
-    text = file.read_text() if file.is_absolute() else resources.files("spikearm.data").joinpath(rec.file).read_text()
-    try:
-        data = ast.literal_eval(text)
-        events, stamps = data["global_events"], data["global_timestamps"]
-    except (ValueError, SyntaxError, TypeError, KeyError) as err:
-        raise ValueError(f"{rec.file}: not a recording in the authors' format (a Python literal with "
-                         f"'global_events' and 'global_timestamps'): {err}") from None
+    events, stamps = _parse(file.read_text(), rec.file) if file.is_absolute() else _shipped(rec.file)
     id_map, virtual = rec.id_map(), set(rec.virtual)
     n_virtual = sum(1 for pop, _ in id_map.values() if pop in virtual)
     dummies = {0, n_virtual + 1}
