@@ -99,6 +99,7 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
         labels.append(name)
         row += size
     last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
+    lead_ms = 1.0  # each case starts this long before its onset, so onset spikes clear the separator
     window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
     n = len(chip_cases)
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)))
@@ -109,7 +110,7 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
             x0 = k * window_ms
             if spikes:
                 pops, idx, t = zip(*spikes)
-                ax.scatter(x0 + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
+                ax.scatter(x0 + lead_ms + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
                            color=[colour[p] for p in pops], linewidths=0.8)
             if k:
                 ax.axvline(x0, color="0.75", lw=0.6)
@@ -123,7 +124,7 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
         ax.set_ylabel(who, fontsize=8)
     axes[1].set_xlim(0, n * window_ms)
     axes[1].set_xticks(np.arange(n) * window_ms + window_ms / 2, [str(k) for k in range(n)], fontsize=6)
-    axes[1].set_xlabel(f"case, then time from its first input spike (each case shows {window_ms:g} ms)")
+    axes[1].set_xlabel(f"case, then time from 1 ms before its first input spike (each case shows {window_ms:g} ms)")
     axes[0].set_title(title, fontsize=9)
     return _save(plt, fig, path, 130)
 
