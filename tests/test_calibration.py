@@ -18,12 +18,12 @@ def report():
     return {name: recordings.compare(name, RunSettings(mismatch_cv=0.0)) for name in recordings.RECORDINGS}
 
 
-SILENT_AND = pytest.mark.xfail(strict=True, reason="known defect (issue #2): with the recording's comparator "
-                               "biases (DENM_EGAIN_P (4,80)) the model's AND output stays silent where the chip "
-                               "fires 2-7 spikes; the table centres the AND for the paper's biases (4,120) instead")
+ONSET_SPIKE = pytest.mark.xfail(strict=True, reason="known defect (issue #2): the model's AND output answers a "
+                                "match with 1 spike at the onset where the chip's fires 2, stamped 1 ms later "
+                                "(its membrane reaches threshold in one step of the relays' first spikes)")
 
 
-@pytest.mark.parametrize("name", ["wta_ring4_offset1", pytest.param("comparator_4pos", marks=SILENT_AND)])
+@pytest.mark.parametrize("name", ["wta_ring4_offset1", "comparator_4pos"])
 def test_the_same_neurons_respond_to_the_same_inputs(report, name):
     assert report[name]["same_responders"] == 1.0, report[name]["mismatched_cases"]
 
@@ -31,6 +31,7 @@ def test_the_same_neurons_respond_to_the_same_inputs(report, name):
 @pytest.mark.parametrize("name,population", [
     ("wta_ring4_offset1", "outR"), ("wta_ring4_offset1", "inR"),
     ("comparator_4pos", "cmprobp"), ("comparator_4pos", "cmprefp"), ("comparator_4pos", "linh"),
+    pytest.param("comparator_4pos", "cmpout", marks=ONSET_SPIKE),
 ])
 def test_counts_and_durations_within_25_percent(report, name, population):
     chip, model = report[name]["recorded"][population], report[name]["simulated"][population]
@@ -40,10 +41,9 @@ def test_counts_and_durations_within_25_percent(report, name, population):
     assert abs(model["duration_ms"] / chip["duration_ms"] - 1) <= TOLERANCE
 
 
-@SILENT_AND
 def test_the_and_output_is_a_brief_onset_response_as_on_the_chip(report):
     """The chip's AND output fires 2 spikes stamped 1 ms after the onset (the stamps resolve 1 ms,
-    so within 2 ms); the model's 1 to 3 there."""
+    so within 2 ms), on every match and never otherwise; the model's 1 to 3 there."""
     chip = report["comparator_4pos"]["recorded"]["cmpout"]
     model = report["comparator_4pos"]["simulated"]["cmpout"]
     assert chip["count"] == 2 and 1 <= model["count"] <= 3
@@ -99,11 +99,11 @@ HELD_OUT_GAPS = {
     ("interpolator_4x4", "cmprobp"): _NMDA_TAIL,
     ("interpolator_4x4", "cmprefp"): _NMDA_TAIL,
     ("interpolator_4x4", "linh"): _NMDA_TAIL + " (here the robot's drive goes through NMDA)",
-    ("interpolator_4x4", "cmpout"): "the AND output fires 5 spikes over 5.6 ms where the chip's fires 1-7 (median "
-                                    "1.5) within 2.5 ms: the model's AND follows the NMDA gain more steeply than "
-                                    "the chip's (silent at the fitted (4,80), where the chip fires 2)",
-    ("interpolator_4x4", "out_inA"): "27 % fewer spikes: it relays the AND output above",
-    ("interpolator_4x4", "signal"): "the output AND fires 4 spikes over 6 ms, the chip's 2 within 2.5 ms (as cmpout)",
+    ("interpolator_4x4", "cmpout"): "the AND output answers a match with 1 spike at the onset, the chip's with "
+                                    "1-7 (median 1.5) within 2.5 ms (as in the fitted comparator recording)",
+    ("interpolator_4x4", "out_inA"): "half the chip's spikes (15 vs 30): it relays the single spike of the AND "
+                                     "output above",
+    ("interpolator_4x4", "signal"): "the output AND fires 1 spike at the onset, the chip's 2 within 2.5 ms (as cmpout)",
     ("interpolator_4x4", "fine"): "core 1 answers an AMPA burst weaker on the chip (20 spikes) than core 0 (28); "
                                   "no fitted recording holds a core-1 neuron, so the model has no core-1 factor",
 }

@@ -36,7 +36,8 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
     setting; with it the held-out runs complete as the paper claims — every point in order, none
     early, stops only at direction changes and the end, within one fine cell of the last point,
     faster and with fewer stops than `direct`, no limit touched — where the authors' setting
-    leaves about a third stalled. (On seeds 17-28: 54 of 72 complete, 39 untuned; docs/model.md.)"""
+    fails about a quarter (measured 37 of 48 complete). (On seeds 17-28: 72 of 72 complete, 57
+    untuned; docs/model.md.)"""
     direct = {(n, p): loop.run([task(n, p)], "direct").metrics[0] for n, p in HELD_OUT}
     tuned_done = untuned_done = 0
     for seed in range(1, 9):
@@ -61,31 +62,31 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
 
 
 def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
-    """Seed 0, CV 0.2, J1 and J2 in one composed network (each joint on its own chip): each gets its
-    own scan; J2's chip has a window, and with its setting J2 completes a trajectory it was not
-    tuned on, which it stalls on with the authors' setting (measured: J1's chip has no window)."""
+    """Seed 1, CV 0.2, J1 and J2 in one composed network (each joint on its own chip): each gets its
+    own scan (they differ: measured windows around fine 23 and 25); with its setting J2 completes a
+    trajectory it was not tuned on, which fails with the authors' setting (a point requested early)."""
     tasks = [task(n, (0, 1, 2, 3)) for n in ("J1", "J2")]
-    results = tune_comparator_shunt(tasks, 0, 0.2)
+    results = tune_comparator_shunt(tasks, 1, 0.2)
     assert [r.task.joint.name for r in results] == ["J1", "J2"] and results[0].completed != results[1].completed
     assert results[1].chosen is not None
     held = [task("J1", (3, 0, 2, 1)), task("J2", (1, 3, 0, 2))]
-    tuned = loop.run([r.tuned(t) for r, t in zip(results, held)], "snn", 0, 0.2).metrics
-    untuned = loop.run(held, "snn", 0, 0.2).metrics
+    tuned = loop.run([r.tuned(t) for r, t in zip(results, held)], "snn", 1, 0.2).metrics
+    untuned = loop.run(held, "snn", 1, 0.2).metrics
     assert tuned[1]["completed"] and not untuned[1]["completed"]
 
 
 def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
-    """Instance 3 stalls with the authors' setting; the tuned setting completes another joint."""
+    """Instance 1 fails another joint's run with the authors' setting; the tuned setting completes it."""
     out = tmp_path / "tune.json"
-    main(["tune", "--seed", "3", "--range", "-60,60", "--json", str(out)])
+    main(["tune", "--seed", "1", "--range", "-60,60", "--json", str(out)])
     scan = json.loads(out.read_text())
     assert scan["parameter"] == "DESC_IGAIN_P" and len(scan["scan"]) == 31
     coarse, fine = scan["chosen"]
     assert all(next(r for r in scan["scan"] if r["bias"] == [coarse, fine])["completed"])
     t = task("J3", (1, 3, 0, 2))
-    assert not loop.run([t], "snn", seed=3, mismatch_cv=0.2).metrics[0]["completed"]
+    assert not loop.run([t], "snn", seed=1, mismatch_cv=0.2).metrics[0]["completed"]
     run_json = tmp_path / "run.json"
-    main(["run", "--joint", "J3", "--trajectory", "1,3,0,2", "--range", "-60,60", "--seed", "3",
+    main(["run", "--joint", "J3", "--trajectory", "1,3,0,2", "--range", "-60,60", "--seed", "1",
           "--comparator-shunt-gain", f"{coarse},{fine}", "--json", str(run_json)])
     assert json.loads(run_json.read_text())["completed"]
 

@@ -43,11 +43,11 @@ class Calibration:
 NOMINAL = Calibration()
 
 CALIBRATION = Calibration(
-    efficacy={"AMPA": 0.0002466, "NMDA": 0.001266, "GABA": 0.1241, "SHUNT": 1.182},
+    efficacy={"AMPA": 0.0002466, "NMDA": 0.001266, "GABA": 0.2950, "SHUNT": 1.182},
     synapse_tau=0.4909, refractory=2.005, leak=0.4168,
-    delay_capacitance_F=1.987e-11,
-    core_efficacy={(2, "AMPA"): 4.518, (0, "SHUNT"): 1e-4, (2, "SHUNT"): 168.4},
-    core_synapse_tau={(2, "AMPA"): 0.5522, (2, "NMDA"): 0.6345, (2, "GABA"): 0.6532, (2, "SHUNT"): 0.2414},
+    delay_capacitance_F=2.528e-12,
+    core_efficacy={(2, "AMPA"): 6.611, (0, "SHUNT"): 1e-4, (2, "SHUNT"): 332.5},
+    core_synapse_tau={(2, "AMPA"): 0.5522, (2, "NMDA"): 0.6345, (2, "GABA"): 0.2562, (2, "SHUNT"): 1.854},
     core_refractory={2: 1.413},
     neuron_mismatch=0.233,
 )

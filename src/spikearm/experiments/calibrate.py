@@ -53,8 +53,8 @@ core 0's synapse, refractory and membrane factors from the WTA; then core 2's re
 inhibitors; then the per-neuron mismatch from the spread across units; then the AND's
 inhibition on core 2, with core 2's AMPA again (it also drives the output AND's inhibitor).
 The recording alone leaves that last stage loose (its AND fires 2 spikes), so it must also make
-the paper's comparator and full-network sweeps — run with the authors' full-network biases —
-right on the nominal chip and on MISMATCH_SEEDS."""
+the paper's comparator sweep (with the biases of their comparator experiment) and full-network
+sweep (the full network's) right on the nominal chip and on MISMATCH_SEEDS."""
 
 SWEEP_ERROR_COST = 1.0
 """Cost of one wrong case of the paper's sweeps (a 2-vs-3-spike miss on the recording costs ≈ 0.1)."""

@@ -6,7 +6,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..engine import InputSpikes, SpikeRecord
-from ..network import topologies
+from ..network import parameters, topologies
 from .protocol import RunSettings, last_spike_ms, population_counts, run_case
 
 
@@ -67,9 +67,11 @@ def comparator_cases(positions):
     return cases
 
 
-def sweep_comparator(positions=4, settings=RunSettings(), progress=False, core_parameters=None) -> SweepResult:
-    kwargs = {} if core_parameters is None else {"core_parameters": core_parameters}
-    net = topologies.comparator(positions, **kwargs)
+def sweep_comparator(positions=4, settings=RunSettings(), progress=False,
+                     core_parameters=parameters.COMPARATOR_RECORDING_CORE) -> SweepResult:
+    """Every robot/reference combination, with the biases of the paper's comparator experiment
+    (its Fig. of the comparator sweep is the shared comparator recording)."""
+    net = topologies.comparator(positions, core_parameters=core_parameters)
     sim = settings.simulator(net)
     records, inputs, cases, starts = [], [], [], []
     for robot, reference in _progress(comparator_cases(positions), "sweep comparator", progress):

@@ -26,4 +26,5 @@ COMPARATOR_CORE = WTA_CORE.with_values(
 """Core 2 in the paper: the coarse and output comparators."""
 
 COMPARATOR_RECORDING_CORE = COMPARATOR_CORE.with_values(DENM_EGAIN_P=(4, 80), DEGA_IGAIN_P=(2, 40))
-"""Core 2 as set for the shared comparator recording (data/README)."""
+"""Core 2 as the authors set it for their comparator experiment (the paper's comparator sweep, whose
+figure is the shared comparator recording; data/README)."""
