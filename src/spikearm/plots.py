@@ -27,6 +27,10 @@ def _case_label(kind, case):
     return f"c{case['robot_coarse']} f{case['robot_fine']}\nref {case['reference']}"
 
 
+CASE_LEAD_MS = 1.0
+"""Each case of a raster starts this long before its onset, so onset spikes clear the case separator."""
+
+
 def sweep_raster(result, path, window_ms=None):
     """Raster of a sweep in the paper's style: one row per neuron (inputs at the bottom), cases
     side by side, each shown for its first `window_ms` (the silent rest of the read-out is cut)."""
@@ -53,9 +57,10 @@ def sweep_raster(result, path, window_ms=None):
     fig, ax = plt.subplots(figsize=(min(4 + 0.9 * n_cases, 26), 2.5 + 0.18 * row))
     cmap = plt.get_cmap("tab20")
     for k, start in enumerate(result.case_starts_s):
-        x0 = k * window_ms
-        w = rec.window(start, start + window_ms / 1e3)
-        sent = (inputs.times_s >= start) & (inputs.times_s < start + window_ms / 1e3)
+        x0 = k * window_ms + CASE_LEAD_MS
+        stop = start + (window_ms - CASE_LEAD_MS) / 1e3
+        w = rec.window(start, stop)
+        sent = (inputs.times_s >= start) & (inputs.times_s < stop)
         for g, (name, kind, sl) in enumerate(groups):
             if kind == "input":
                 m = sent & (inputs.channels >= sl.start) & (inputs.channels < sl.stop)
@@ -65,15 +70,15 @@ def sweep_raster(result, path, window_ms=None):
                 t, r = w.times_s[m], row_of_neuron[w.ids[m]]
             ax.scatter(x0 + (t - start) * 1e3, r, s=6, marker="|", color=cmap(g % 20), linewidths=0.8)
         if k:
-            ax.axvline(x0, color="0.75", lw=0.6)
-        ax.text(x0 + window_ms / 2, row + 0.2, _case_label(result.kind, result.cases[k]),
+            ax.axvline(k * window_ms, color="0.75", lw=0.6)
+        ax.text(k * window_ms + window_ms / 2, row + 0.2, _case_label(result.kind, result.cases[k]),
                 ha="center", va="bottom", fontsize=6)
     for y in np.cumsum([sl.stop - sl.start for _, _, sl in groups])[:-1]:
         ax.axhline(y - 0.5, color="0.9", lw=0.5)
     ax.set_yticks(ticks, labels, fontsize=7)
     ax.set_ylim(-0.8, row + 1.6)
     ax.set_xlim(0, n_cases * window_ms)
-    ax.set_xlabel(f"case, then time from the burst (each case shows its first {window_ms:g} ms)")
+    ax.set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before its burst (each case shows {window_ms:g} ms)")
     s = result.settings
     ax.set_title(f"{TITLES[result.kind]} — {_header(result.header)}  (seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
                  fontsize=9, pad=22)
@@ -99,7 +104,6 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
         labels.append(name)
         row += size
     last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
-    lead_ms = 1.0  # each case starts this long before its onset, so onset spikes clear the separator
     window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
     n = len(chip_cases)
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)))
@@ -110,7 +114,7 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
             x0 = k * window_ms
             if spikes:
                 pops, idx, t = zip(*spikes)
-                ax.scatter(x0 + lead_ms + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
+                ax.scatter(x0 + CASE_LEAD_MS + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
                            color=[colour[p] for p in pops], linewidths=0.8)
             if k:
                 ax.axvline(x0, color="0.75", lw=0.6)
@@ -124,7 +128,8 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
         ax.set_ylabel(who, fontsize=8)
     axes[1].set_xlim(0, n * window_ms)
     axes[1].set_xticks(np.arange(n) * window_ms + window_ms / 2, [str(k) for k in range(n)], fontsize=6)
-    axes[1].set_xlabel(f"case, then time from 1 ms before its first input spike (each case shows {window_ms:g} ms)")
+    axes[1].set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before its first input spike "
+                       f"(each case shows {window_ms:g} ms)")
     axes[0].set_title(title, fontsize=9)
     return _save(plt, fig, path, 130)
 
