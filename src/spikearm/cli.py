@@ -85,7 +85,8 @@ def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_pa
 @click.option("--positions", type=int, default=4, show_default=True)
 @run_options
 def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path):
-    """Coarse comparator: every robot/reference combination."""
+    """Coarse comparator: every robot/reference combination, with the biases of the authors'
+    comparator experiment (core 2 with DENM_EGAIN_P (4,80), DEGA_IGAIN_P (2,40))."""
     from .experiments.sweeps import sweep_comparator
 
     t = time.perf_counter()

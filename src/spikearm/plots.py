@@ -33,7 +33,8 @@ CASE_LEAD_MS = 1.0
 
 def sweep_raster(result, path, window_ms=None):
     """Raster of a sweep in the paper's style: one row per neuron (inputs at the bottom), cases
-    side by side, each shown for its first `window_ms` (the silent rest of the read-out is cut)."""
+    side by side, each shown over `window_ms` from CASE_LEAD_MS before its burst (the silent rest
+    of the read-out is cut)."""
     plt = _pyplot()
     chip, rec, inputs = result.chip, result.record, result.inputs
     # rows: input channels first, then neurons, grouped by population
