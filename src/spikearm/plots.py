@@ -31,6 +31,30 @@ CASE_LEAD_MS = 1.0
 """Each case of a raster starts this long before its onset, so onset spikes clear the case separator."""
 
 
+def _stack(sizes):
+    """Populations of `sizes` stacked into rows in order: each one's first row, the row of its
+    label (its middle), and the number of rows."""
+    sizes = np.asarray(sizes, int)
+    starts = np.cumsum(sizes) - sizes
+    return starts, starts + (sizes - 1) / 2, int(sizes.sum())
+
+
+def _grid(ax, n_cases, window_ms, sizes, ticks, labels):
+    """Lines between the cases and between the populations, and the populations' labels."""
+    for k in range(1, n_cases):
+        ax.axvline(k * window_ms, color="0.75", lw=0.6)
+    for y in np.cumsum(sizes)[:-1]:
+        ax.axhline(y - 0.5, color="0.9", lw=0.5)
+    ax.set_yticks(ticks, labels, fontsize=7)
+
+
+def _case_axis(ax, n_cases, window_ms, onset):
+    """The time axis: cases side by side, each `window_ms` from CASE_LEAD_MS before its `onset`."""
+    ax.set_xlim(0, n_cases * window_ms)
+    ax.set_xticks(np.arange(n_cases) * window_ms + window_ms / 2, [str(k) for k in range(n_cases)], fontsize=6)
+    ax.set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before {onset} (each case shows {window_ms:g} ms)")
+
+
 def sweep_raster(result, path, window_ms=None):
     """Raster of a sweep in the paper's style: one row per neuron (inputs at the bottom), cases
     side by side, each shown over `window_ms` from CASE_LEAD_MS before its burst (the silent rest
@@ -40,15 +64,12 @@ def sweep_raster(result, path, window_ms=None):
     # rows: input channels first, then neurons, grouped by population
     groups = [(name, "input", sl) for name, sl in chip.input_slices.items()]
     groups += [(name, "neuron", sl) for name, sl in chip.neuron_slices.items()]
+    sizes = [sl.stop - sl.start for _, _, sl in groups]
+    starts, ticks, row = _stack(sizes)
     row_of_input = np.empty(chip.n_inputs, int)
     row_of_neuron = np.empty(chip.n_neurons, int)
-    row, ticks, labels = 0, [], []
-    for name, kind, sl in groups:
-        size = sl.stop - sl.start
-        (row_of_input if kind == "input" else row_of_neuron)[sl] = row + np.arange(size)
-        ticks.append(row + (size - 1) / 2)
-        labels.append(name)
-        row += size
+    for (_, kind, sl), first in zip(groups, starts):
+        (row_of_input if kind == "input" else row_of_neuron)[sl] = first + np.arange(sl.stop - sl.start)
     if window_ms is None:
         case_s = result.settings.protocol.case_s
         case_spikes = [(s, rec.window(s, s + case_s).times_s) for s in result.case_starts_s]
@@ -70,20 +91,14 @@ def sweep_raster(result, path, window_ms=None):
                 m = (w.ids >= sl.start) & (w.ids < sl.stop)
                 t, r = w.times_s[m], row_of_neuron[w.ids[m]]
             ax.scatter(x0 + (t - start) * 1e3, r, s=6, marker="|", color=cmap(g % 20), linewidths=0.8)
-        if k:
-            ax.axvline(k * window_ms, color="0.75", lw=0.6)
         ax.text(k * window_ms + window_ms / 2, row + 0.2, _case_label(result.kind, result.cases[k]),
                 ha="center", va="bottom", fontsize=6)
-    for y in np.cumsum([sl.stop - sl.start for _, _, sl in groups])[:-1]:
-        ax.axhline(y - 0.5, color="0.9", lw=0.5)
-    ax.set_yticks(ticks, labels, fontsize=7)
+    _grid(ax, n_cases, window_ms, sizes, ticks, [name for name, _, _ in groups])
     ax.set_ylim(-0.8, row + 1.6)
-    ax.set_xlim(0, n_cases * window_ms)
-    ax.set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before its burst (each case shows {window_ms:g} ms)")
+    _case_axis(ax, n_cases, window_ms, "its burst")
     s = result.settings
     ax.set_title(f"{TITLES[result.kind]} — {_header(result.header)}  (seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
                  fontsize=9, pad=22)
-    ax.set_xticks(np.arange(n_cases) * window_ms + window_ms / 2, [str(k) for k in range(n_cases)], fontsize=6)
     return _save(plt, fig, path, 130)
 
 
@@ -95,15 +110,13 @@ def _short(population):
 
 def recording_raster(title, rows, chip_cases, model_cases, path):
     """The chip's recording above the model's replay of it: one row per neuron (`rows`:
-    (population, size) in order), cases side by side, each from its first input spike.
+    (population, size) in order), cases side by side, each from CASE_LEAD_MS before its first
+    input spike.
     `*_cases`: per case (stimulus, [(population, index, ms after the onset)])."""
     plt = _pyplot()
-    row_of, ticks, labels, row = {}, [], [], 0
-    for name, size in rows:
-        row_of.update({(name, i): row + i for i in range(size)})
-        ticks.append(row + (size - 1) / 2)
-        labels.append(name)
-        row += size
+    sizes = [size for _, size in rows]
+    starts, ticks, row = _stack(sizes)
+    row_of = {(name, i): first + i for (name, size), first in zip(rows, starts) for i in range(size)}
     last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
     window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
     n = len(chip_cases)
@@ -117,20 +130,13 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
                 pops, idx, t = zip(*spikes)
                 ax.scatter(x0 + CASE_LEAD_MS + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)], s=6, marker="|",
                            color=[colour[p] for p in pops], linewidths=0.8)
-            if k:
-                ax.axvline(x0, color="0.75", lw=0.6)
             if who.startswith("chip"):
                 label = "\n".join(f"{_short(p)} {i}" for p, i in stimulus.items())
                 ax.text(x0 + window_ms / 2, row + 0.2, label, ha="center", va="bottom", fontsize=5)
-        for y in np.cumsum([size for _, size in rows])[:-1]:
-            ax.axhline(y - 0.5, color="0.9", lw=0.5)
-        ax.set_yticks(ticks, labels, fontsize=7)
+        _grid(ax, n, window_ms, sizes, ticks, [name for name, _ in rows])
         ax.set_ylim(-0.8, row + (2.6 if who.startswith("chip") else 0.5))
         ax.set_ylabel(who, fontsize=8)
-    axes[1].set_xlim(0, n * window_ms)
-    axes[1].set_xticks(np.arange(n) * window_ms + window_ms / 2, [str(k) for k in range(n)], fontsize=6)
-    axes[1].set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before its first input spike "
-                       f"(each case shows {window_ms:g} ms)")
+    _case_axis(axes[1], n, window_ms, "its first input spike")
     axes[0].set_title(title, fontsize=9)
     return _save(plt, fig, path, 130)
 
