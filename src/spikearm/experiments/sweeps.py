@@ -67,11 +67,10 @@ def comparator_cases(positions):
     return cases
 
 
-def sweep_comparator(positions=4, settings=RunSettings(), progress=False,
-                     core_parameters=parameters.COMPARATOR_RECORDING_CORE) -> SweepResult:
+def sweep_comparator(positions=4, settings=RunSettings(), progress=False) -> SweepResult:
     """Every robot/reference combination, with the biases of the paper's comparator experiment
     (its Fig. of the comparator sweep is the shared comparator recording)."""
-    net = topologies.comparator(positions, core_parameters=core_parameters)
+    net = topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
     sim = settings.simulator(net)
     records, inputs, cases, starts = [], [], [], []
     for robot, reference in _progress(comparator_cases(positions), "sweep comparator", progress):
