@@ -462,6 +462,8 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
         table, final, stages = cal.fit(CALIBRATION, generations)
         click.echo(f"fitted (cost {final:.4f}; per stage {', '.join(f'{c:.4f}' for c in stages)}):\n{table}")
     settings = RunSettings(mismatch_cv=0.0, calibration=table)
+    if plot_dir:
+        Path(plot_dir).mkdir(parents=True, exist_ok=True)
     report = [recordings.compare(name, settings) for name in names]
     for name, c in zip(names, report):
         used = "fitted" if name in recordings.NAMES else "held out"
@@ -473,7 +475,6 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
                        f"({sim['count'] / rec['count'] - 1:+.0%})   last spike chip {rec['duration_ms']:5.1f} ms "
                        f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / max(rec['duration_ms'], 1.0) - 1:+.0%})")
         if plot_dir:
-            Path(plot_dir).mkdir(parents=True, exist_ok=True)
             out = Path(plot_dir) / f"{Path(c['recording']).stem}.png"
             recordings.plot(name, out, settings)
             click.echo(f"  raster: {out}")

@@ -169,10 +169,10 @@ def read(name) -> list:
     events, stamps = _parse(file.read_text(), rec.file) if file.is_absolute() else _shipped(rec.file)
     id_map, virtual = rec.id_map(), set(rec.virtual)
     n_virtual = sum(1 for pop, _ in id_map.values() if pop in virtual)
-    dummies = {0, n_virtual + 1}
+    known = set(id_map) | {0, n_virtual + 1}  # with the two dummies
     cases = []
     for ids, times in zip(events, stamps):
-        unknown = sorted(set(ids) - set(id_map) - dummies)
+        unknown = sorted(set(ids) - known)
         if unknown:
             raise ValueError(f"{rec.file}: neuron ids {unknown[:5]} are not in the network described "
                              f"(ids 1..{max(id_map)}); check its sizes (positions, joints, coarse, fine)")
