@@ -2,13 +2,15 @@
 
 Equations are those of spikearm's engine (docs/model.md): u = ln(I_mem) advanced by the same
 linearly implicit Euler step, never past the membrane's equilibrium (a per-step code block, as
-Brian2's built-in integrators are all explicit), four exponentially decaying DPI currents (exact) with per-synapse jumps and delays,
+Brian2's built-in integrators are all explicit), four exponentially decaying DPI currents (exact) charged by per-synapse pulses after their delays,
 NMDA gating, subtractive GABA, shunting SHUNT, adaptation, refractory period, I_mem ≥ I_0.
 """
 
 import time
 
 import numpy as np
+
+from spikearm.engine.simulator import synapse_steps
 
 MEMBRANE_STEP = """
 shunt = 1 + I_shunt / leak
@@ -83,6 +85,7 @@ def run(chip, inputs, duration_s, dt_s, target, workdir=None):
     # spikearm adds a jump after the step's decay and uses it in the same step; Brian2 applies
     # it, then decays once before use: scale the jumps by 1/decay and send inputs a step early
     decay = np.exp(-dt_s / chip.synapse_tau_s.astype(float))
+    delay, pulse, step_jump = synapse_steps(chip, dt_s, decay.astype(np.float32))
     steps = np.maximum(np.floor(inputs.times_s / dt_s + 1e-6).astype(np.int64) - 1, 0)
     pre = np.repeat(np.arange(n + m), np.diff(chip.syn_ptr))
     groups = [g]
@@ -105,10 +108,13 @@ def run(chip, inputs, duration_s, dt_s, target, workdir=None):
             if not sel.any():
                 continue
             s = b2.Synapses(source, g, "w : 1", on_pre=f"{var}_post += w")
-            post = chip.syn_post[sel].astype(int)
-            s.connect(i=pre[sel] - offset, j=post)
-            s.w = chip.syn_jump_A[sel].astype(float) * PA / decay[d, post]
-            s.delay = np.rint(chip.syn_delay_s[sel].astype(float) / dt_s) * dt_s * b2.second
+            # a pulse of k steps is k synapses, one for each of its steps
+            k = pulse[sel]
+            post = np.repeat(chip.syn_post[sel].astype(int), k)
+            s.connect(i=np.repeat(pre[sel] - offset, k), j=post)
+            s.w = np.repeat(step_jump[sel].astype(float), k) * PA / decay[d, post]
+            part = np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)
+            s.delay = (np.repeat(delay[sel], k) + part) * dt_s * b2.second
             groups.append(s)
     mon = b2.SpikeMonitor(g)
     net = b2.Network(*groups, mon)

@@ -14,7 +14,7 @@ F64 = np.float64
 def run(sim, duration_s, inputs):
     """Spikes (step, neuron) of `sim`'s network from rest, stepped plainly; `sim` is not advanced."""
     (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
-     syn_ptr, syn_post, syn_dend, syn_jump, syn_delay) = sim.net
+     syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse) = sim.net
     n = len(leak)
     i0 = F64(0.5e-12)
     imem = np.full(n, np.float32(i0), np.float32)
@@ -29,8 +29,9 @@ def run(sim, duration_s, inputs):
 
     def deliver(pre, t):
         for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
-            slot = (t + syn_delay[e]) % ring
-            pending[slot, syn_dend[e], syn_post[e]] = pending[slot, syn_dend[e], syn_post[e]] + syn_jump[e]
+            for k in range(syn_pulse[e]):
+                slot = (t + syn_delay[e] + k) % ring
+                pending[slot, syn_dend[e], syn_post[e]] = pending[slot, syn_dend[e], syn_post[e]] + syn_jump[e]
 
     e = 0
     for t in range(int(round(duration_s / sim.dt_s))):

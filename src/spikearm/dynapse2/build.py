@@ -34,6 +34,7 @@ class ChipArrays:
     synapse_tau_s: np.ndarray  # (4, n_neurons), dendrites in limits.DENDRITES order
     ahp_tau_s: np.ndarray
     ahp_jump_A: np.ndarray
+    pulse_s: np.ndarray  # how long an event's pulse charges this neuron's synapses (nominal width of its core)
     syn_ptr: np.ndarray  # (n_neurons + n_inputs + 1,) CSR row pointers by presynaptic id
     syn_post: np.ndarray
     syn_dendrite: np.ndarray
@@ -202,7 +203,7 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
     refr = (calibration.refractory * per_core(calibration.core_refractory)
             * _pulse_s(limits.C_REF_F, per_neuron("SOIF_REFR_N") * draw(n)))
     nmda_thr = per_neuron("DENM_NMREV_N") * draw(n)
-    pulse = _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N"))  # nominal; each CAM entry's own below
+    pulse = calibration.pulse_extension * _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N"))  # each CAM entry's own charge below
 
     syn_tau = np.empty((N_DENDRITES, n))
     syn_gain_ratio = np.empty((N_DENDRITES, n))
@@ -285,7 +286,7 @@ def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibra
         leak_A=f32(leak), gain_A=f32(gain), threshold_A=f32(threshold), dc_A=f32(dc),
         tau_mem_s=f32(_tau_s(limits.C_MEM_F, limits.KAPPA_N, leak)), refractory_s=f32(refr),
         nmda_threshold_A=f32(nmda_thr), synapse_tau_s=f32(syn_tau),
-        ahp_tau_s=f32(ahp_tau), ahp_jump_A=f32(ahp_jump),
+        ahp_tau_s=f32(ahp_tau), ahp_jump_A=f32(ahp_jump), pulse_s=f32(pulse),
         syn_ptr=np.cumsum(ptr), syn_post=post.astype(np.int32), syn_dendrite=dend.astype(np.int8),
         syn_jump_A=f32(merged_jump), syn_delay_s=f32(delay_s),
     )

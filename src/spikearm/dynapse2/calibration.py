@@ -21,6 +21,9 @@ class Calibration:
     """Multiplies the membrane leak current I_leak (sets τ_mem and the rheobase)."""
     delay_capacitance_F: float = 1e-12
     """Capacitance of the synaptic delay circuit: delay = V_th·C/I_dly."""
+    pulse_extension: float = 1.0
+    """Multiplies the pulse extender's pulse width V_th·C_pulse/I_ext: how long one event's pulse
+    charges its DPI (and so how much charge it brings)."""
     core_efficacy: dict = field(default_factory=dict)
     """Per (core index in its chip 0..3, dendrite) — the recorded chip's bias generators, one
     per core: multiplies that dendrite's jumps on that core of every chip (default 1)."""

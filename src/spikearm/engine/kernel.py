@@ -1,6 +1,6 @@
 """The compiled network step. All arrays are prepared once by Simulator; nothing is allocated per step.
 
-Per step dt (docs/model.md): synaptic DPI currents decay exactly, delayed jumps arrive, the
+Per step dt (docs/model.md): synaptic DPI currents decay exactly, delayed pulses charge them, the
 membrane DPI current advances in the log domain (linearly implicit Euler on u = ln I_mem, which
 stays stable when SHUNT makes the membrane stiff, and never steps past the equilibrium
 drive/shunt that the exact flow approaches but cannot cross — a large synaptic jump would
@@ -8,7 +8,8 @@ otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
 `net` = (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
-syn_ptr, syn_post, syn_dend, syn_jump, syn_delay); `state` = (imem, syn, ahp, refr_left,
+syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse) — per synapse the current its pulse adds
+in each of its `syn_pulse` steps, from `syn_delay` steps on (Simulator); `state` = (imem, syn, ahp, refr_left,
 pending, spiked, n_spiked). `spiked[:n_spiked[0]]` holds the neurons that fired in the last step.
 """
 
@@ -23,12 +24,13 @@ SYN_FLOOR_A = 1e-21
 
 @njit(cache=True, nogil=True, inline="always")
 def deliver(pre, t, net, state):
-    """Queue the jumps of presynaptic id `pre` firing at step t (after each entry's delay)."""
-    syn_ptr, syn_post, syn_dend, syn_jump, syn_delay = net[10], net[11], net[12], net[13], net[14]
+    """Queue the pulses of presynaptic id `pre` firing at step t (after each entry's delay)."""
+    syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = net[10], net[11], net[12], net[13], net[14], net[15]
     pending = state[4]
     ring = pending.shape[0]
     for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
-        pending[(t + syn_delay[e]) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
+        for k in range(syn_pulse[e]):  # the pulse charges the DPI over its steps
+            pending[(t + syn_delay[e] + k) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
 
 
 @njit(cache=True, nogil=True)

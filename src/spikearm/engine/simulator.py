@@ -57,6 +57,22 @@ class SpikeRecord:
                            records[0].dt_s, records[0].start_s, records[-1].stop_s)
 
 
+def synapse_steps(chip: ChipArrays, dt_s: float, syn_decay: np.ndarray) -> tuple:
+    """Per synapse: (delay in steps, pulse in steps ≥ 1, current added in each pulse step (A)).
+
+    A pulse charges the DPI for its width: τ dI/dt = −I + I_p, which per step is I ← I·decay +
+    I_p·(1 − decay). I_p is set so that the pulse, over its whole steps, brings the synapse's jump
+    ΔI (build.py): a pulse shorter than a step is one jump in the step it arrives."""
+    delay = np.rint(chip.syn_delay_s.astype(float) / dt_s).astype(np.int64)
+    width = chip.pulse_s.astype(float)[chip.syn_post]
+    with np.errstate(invalid="ignore"):
+        pulse = np.where(np.isfinite(width), np.maximum(np.rint(width / dt_s), 1), 1).astype(np.int64)
+    decay = syn_decay[chip.syn_dendrite, chip.syn_post].astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(decay < 1.0, (1.0 - decay) / (1.0 - decay ** pulse), 1.0 / pulse)
+    return delay, pulse, (chip.syn_jump_A.astype(float) * share).astype(np.float32)
+
+
 class Simulator:
     """Steps one chip instance; state persists across `run` calls until `reset`."""
 
@@ -70,14 +86,14 @@ class Simulator:
             self._syn_decay = np.exp(-self.dt_s / chip.synapse_tau_s.astype(float)).astype(f32)
             self._ahp_decay = np.exp(-self.dt_s / chip.ahp_tau_s.astype(float)).astype(f32)
         self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
-        self._syn_delay = np.rint(chip.syn_delay_s.astype(float) / self.dt_s).astype(np.int64)
-        ring = int(self._syn_delay.max(initial=0)) + 1
+        self._syn_delay, self._syn_pulse, self._syn_step_jump = synapse_steps(chip, self.dt_s, self._syn_decay)
+        ring = int((self._syn_delay + self._syn_pulse).max(initial=1))
         self.state = (np.zeros(n, f32), np.zeros((4, n), f32), np.zeros(n, f32), np.zeros(n, np.int64),
                       np.zeros((ring, 4, n), f32), np.zeros(n, np.int64), np.zeros(1, np.int64))
         """(imem, syn, ahp, refr_left, pending, spiked, n_spiked): see engine/kernel.py."""
         self.net = (chip.leak_A, chip.gain_A, chip.threshold_A, chip.dc_A, chip.tau_mem_s, self._refr_steps,
                     chip.nmda_threshold_A, self._syn_decay, self._ahp_decay, chip.ahp_jump_A,
-                    chip.syn_ptr, chip.syn_post, chip.syn_dendrite, chip.syn_jump_A, self._syn_delay)
+                    chip.syn_ptr, chip.syn_post, chip.syn_dendrite, self._syn_step_jump, self._syn_delay, self._syn_pulse)
         self._capacity = max(4096, 8 * n)
         self.reset()
 
