@@ -18,11 +18,6 @@ def report():
     return {name: recordings.compare(name, RunSettings(mismatch_cv=0.0)) for name in recordings.RECORDINGS}
 
 
-ONSET_SPIKE = pytest.mark.xfail(strict=True, reason="known defect (issue #2): the model's AND output answers a "
-                                "match with 1 spike at the onset where the chip's fires 2, stamped 1 ms later "
-                                "(its membrane reaches threshold in one step of the relays' first spikes)")
-
-
 @pytest.mark.parametrize("name", ["wta_ring4_offset1", "comparator_4pos"])
 def test_the_same_neurons_respond_to_the_same_inputs(report, name):
     assert report[name]["same_responders"] == 1.0, report[name]["mismatched_cases"]
@@ -31,7 +26,7 @@ def test_the_same_neurons_respond_to_the_same_inputs(report, name):
 @pytest.mark.parametrize("name,population", [
     ("wta_ring4_offset1", "outR"), ("wta_ring4_offset1", "inR"),
     ("comparator_4pos", "cmprobp"), ("comparator_4pos", "cmprefp"), ("comparator_4pos", "linh"),
-    pytest.param("comparator_4pos", "cmpout", marks=ONSET_SPIKE),
+    ("comparator_4pos", "cmpout"),
 ])
 def test_counts_and_durations_within_25_percent(report, name, population):
     chip, model = report[name]["recorded"][population], report[name]["simulated"][population]
@@ -43,10 +38,10 @@ def test_counts_and_durations_within_25_percent(report, name, population):
 
 def test_the_and_output_is_a_brief_onset_response_as_on_the_chip(report):
     """The chip's AND output fires 2 spikes stamped 1 ms after the onset (the stamps resolve 1 ms,
-    so within 2 ms), on every match and never otherwise; the model's 1 to 3 there."""
+    so within 2 ms), on every match and never otherwise; the model's 2 within 1 ms."""
     chip = report["comparator_4pos"]["recorded"]["cmpout"]
     model = report["comparator_4pos"]["simulated"]["cmpout"]
-    assert chip["count"] == 2 and 1 <= model["count"] <= 3
+    assert chip["count"] == model["count"] == 2
     assert model["duration_ms"] < 2.0 and model["responses"] == chip["responses"] == 4
 
 
@@ -93,17 +88,18 @@ def test_the_neuron_mismatch_share_is_where_model_and_chip_units_spread_alike():
 # --- held out: recordings the table never saw (other offsets and sizes, four joints on one core,
 # the full network at the paper's biases) — does the calibration generalise?
 
-_NMDA_TAIL = ("last spike too late (≈ 20 vs 15 ms): at the paper's NMDA gain (4,120) the model's NMDA-driven "
+_NMDA_TAIL = ("last spike too late (≈ 22 vs 15 ms): at the paper's NMDA gain (4,120) the model's NMDA-driven "
               "units end in a slow tail that the chip's do not have — at the fitted (4,80) they end in time")
 HELD_OUT_GAPS = {
     ("interpolator_4x4", "cmprobp"): _NMDA_TAIL,
     ("interpolator_4x4", "cmprefp"): _NMDA_TAIL,
     ("interpolator_4x4", "linh"): _NMDA_TAIL + " (here the robot's drive goes through NMDA)",
-    ("interpolator_4x4", "cmpout"): "the AND output answers a match with 1 spike at the onset, the chip's with "
-                                    "1-7 (median 1.5) within 2.5 ms (as in the fitted comparator recording)",
-    ("interpolator_4x4", "out_inA"): "half the chip's spikes (15 vs 30): it relays the single spike of the AND "
-                                     "output above",
-    ("interpolator_4x4", "signal"): "the output AND fires 1 spike at the onset, the chip's 2 within 2.5 ms (as cmpout)",
+    ("interpolator_4x4", "cmpout"): "the AND output answers a match with 2 spikes within 1 ms, the chip's with "
+                                    "1-7 (median 1.5) within 2.5 ms",
+    ("interpolator_4x4", "out_inA"): "18 vs 30 spikes: it relays the AND output's spikes, within 1 ms in the "
+                                     "model, over 2.5 ms on the chip",
+    ("interpolator_4x4", "signal"): "the output AND fires 2 spikes as the chip's, but within 1 ms, the chip's "
+                                    "within 2.5 ms (as cmpout)",
     ("interpolator_4x4", "fine"): "core 1 answers an AMPA burst weaker on the chip (20 spikes) than core 0 (28); "
                                   "no fitted recording holds a core-1 neuron, so the model has no core-1 factor",
 }

@@ -39,6 +39,20 @@ def test_synaptic_current_decays_with_the_dpi_time_constant():
     assert ampa[k1] / ampa[k0] == pytest.approx(np.exp(-1), rel=0.01)
 
 
+@pytest.mark.parametrize("dt_s", [25e-6, 12.5e-6])
+def test_an_event_charges_its_synapse_for_the_pulse_width_then_the_current_decays(dt_s):
+    chip = single_neuron()
+    width = float(chip.pulse_s[0])
+    assert width == pytest.approx(CALIBRATION.pulse_extension * limits.V_TH_V * limits.C_PULSE_F
+                                  / parameters.WTA_CORE.current_A("SYPD_EXT_N"))
+    rec = Simulator(chip, dt_s=dt_s).run(0.005, InputSpikes([0.0], [0]), trace_ids=[0])
+    ampa = rec.synapse_A[:, 0, 0].astype(float)
+    rising = int(np.argmax(ampa)) + 1  # steps with the current growing, from the event's step
+    assert rising == round(width / dt_s) > 4
+    assert np.all(np.diff(ampa[:rising]) > 0) and np.all(np.diff(ampa[rising:rising + 40]) < 0)
+    assert ampa.max() == pytest.approx(float(chip.syn_jump_A[0]), rel=1e-5)  # the pulse brings ΔI
+
+
 def test_refractory_period_bounds_the_firing_rate():
     chip = single_neuron(repeat=16, mask=0b1111)
     sim = Simulator(chip, dt_s=1e-5)

@@ -116,10 +116,9 @@ def test_halving_the_time_step_changes_spike_counts_by_less_than_5_percent(run):
         assert abs(total_a - total_b) / total_b < 0.05
     # on the nominal chip, per population and per case too (under mismatch an AND unit sitting
     # right at its threshold may gain or lose its one or two spikes, and the full-network sweep
-    # then takes another path through its cases). An AND output answers a match with a single
-    # spike; the relays after it (out_inA, then out_cmpA and out_linh) answer that one spike
-    # with a train whose slow tail the time grid moves, so such a population may move by up to
-    # 15 % (measured: out_cmpA 336 vs 296 spikes, the converged count at 6.25 and 3.125 µs too)
+    # then takes another path through its cases). An AND output answers a match with two
+    # spikes; the relays after it (out_inA, then out_cmpA and out_linh) answer them with a
+    # train whose slow tail the time grid moves, so such a population may move by up to 15 %
     # while the sweep's total stays within 5 %.
     for name in coarse:
         if fine[name] >= 40:  # enough spikes for a percentage to mean something

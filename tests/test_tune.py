@@ -36,8 +36,7 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
     setting; with it the held-out runs complete as the paper claims — every point in order, none
     early, stops only at direction changes and the end, within one fine cell of the last point,
     faster and with fewer stops than `direct`, no limit touched — where the authors' setting
-    fails about a quarter (measured 37 of 48 complete). (On seeds 17-28: 72 of 72 complete, 57
-    untuned; docs/model.md.)"""
+    fails about a quarter (measured 35 of 48 complete; docs/model.md)."""
     direct = {(n, p): loop.run([task(n, p)], "direct").metrics[0] for n, p in HELD_OUT}
     tuned_done = untuned_done = 0
     for seed in range(1, 9):
