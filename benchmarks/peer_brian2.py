@@ -2,8 +2,9 @@
 
 Equations are those of spikearm's engine (docs/model.md): u = ln(I_mem) advanced by the same
 linearly implicit Euler step, never past the membrane's equilibrium (a per-step code block, as
-Brian2's built-in integrators are all explicit), four exponentially decaying DPI currents (exact) charged by per-synapse pulses after their delays,
-NMDA gating, subtractive GABA, shunting SHUNT, adaptation, refractory period, I_mem ≥ I_0.
+Brian2's built-in integrators are all explicit), four exponentially decaying DPI currents (exact)
+charged by per-synapse pulses after their delays, NMDA gating, subtractive GABA, shunting SHUNT,
+adaptation, refractory period, I_mem ≥ I_0.
 """
 
 import time
