@@ -62,7 +62,7 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
 
 def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
     """Seed 1, CV 0.2, J1 and J2 in one composed network (each joint on its own chip): each gets its
-    own scan (they differ: measured windows around fine 23 and 25); with its setting J2 completes a
+    own scan (they differ); with its setting J2 completes a
     trajectory it was not tuned on, which fails with the authors' setting (a point requested early)."""
     tasks = [task(n, (0, 1, 2, 3)) for n in ("J1", "J2")]
     results = tune_comparator_shunt(tasks, 1, 0.2)

@@ -464,8 +464,11 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
     settings = RunSettings(mismatch_cv=0.0, calibration=table)
     if plot_dir:
         Path(plot_dir).mkdir(parents=True, exist_ok=True)
-    report = [recordings.compare(name, settings) for name in names]
-    for name, c in zip(names, report):
+    report = []
+    for name in names:
+        replayed = recordings.replay(name, settings)  # once, for the comparison and the figure
+        c = recordings.compare(name, settings, replayed)
+        report.append(c)
         used = "fitted" if name in recordings.NAMES else "held out"
         click.echo(f"{c['recording']} ({used}): same responding neurons in {c['same_responders']:.0%} of "
                    f"{c['cases']} cases")
@@ -476,7 +479,7 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
                        f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / max(rec['duration_ms'], 1.0) - 1:+.0%})")
         if plot_dir:
             out = Path(plot_dir) / f"{Path(c['recording']).stem}.png"
-            recordings.plot(name, out, settings)
+            recordings.plot(name, out, settings, replayed)
             click.echo(f"  raster: {out}")
     if own:
         if json_path:

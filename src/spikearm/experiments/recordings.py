@@ -115,6 +115,11 @@ def _stats(spikes) -> CaseStats:
     return CaseStats(out)
 
 
+def _reduced(cases) -> list:
+    """Cases as `read` or `replay` give them → a list of CaseStats."""
+    return [_stats(spikes) for _, spikes in cases]
+
+
 def _recording(name) -> Recording:
     if isinstance(name, Recording):
         return name
@@ -211,12 +216,12 @@ def replay(name, settings: RunSettings = RunSettings()) -> list:
 
 def load(name) -> list:
     """The recording `name` as a list of CaseStats."""
-    return [_stats(spikes) for _, spikes in read(name)]
+    return _reduced(read(name))
 
 
 def simulate(name, settings: RunSettings = RunSettings()) -> list:
     """The recording's cases replayed on the chip model, reduced like `load`."""
-    return [_stats(spikes) for _, spikes in replay(name, settings)]
+    return _reduced(replay(name, settings))
 
 
 def summary(cases: list) -> dict:
@@ -250,18 +255,20 @@ def spread(cases: list) -> dict:
     return out
 
 
-def compare(name, settings: RunSettings = RunSettings()) -> dict:
+def compare(name, settings: RunSettings = RunSettings(), replayed=None) -> dict:
     """Recorded vs simulated: per-population summaries and the fraction of cases whose set of
-    responding neurons is identical."""
-    recorded, simulated = load(name), simulate(name, settings)
+    responding neurons is identical. `replayed`: `replay(name, settings)`, if already run."""
+    replayed = replay(name, settings) if replayed is None else replayed
+    recorded, simulated = load(name), _reduced(replayed)
     same = [r.active() == s.active() for r, s in zip(recorded, simulated)]
     return {"recording": _label(name), "recorded": summary(recorded), "simulated": summary(simulated),
             "cases": len(recorded), "same_responders": float(np.mean(same)),
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
 
-def plot(name, path, settings: RunSettings = RunSettings()):
-    """Write the recording above the model's replay of it (PNG) to `path`."""
+def plot(name, path, settings: RunSettings = RunSettings(), replayed=None):
+    """Write the recording above the model's replay of it (PNG) to `path`. `replayed`:
+    `replay(name, settings)`, if already run."""
     from .. import plots
 
     rec = _recording(name)
@@ -269,4 +276,5 @@ def plot(name, path, settings: RunSettings = RunSettings()):
     rows = [(p, sizes[p]) for p in rec.real]
     title = (f"{_label(name)} — {'fitted' if rec.fitted else 'held out'}; model seed {settings.seed}, "
              f"mismatch CV {settings.mismatch_cv:g}")
-    return plots.recording_raster(title, rows, read(name), replay(name, settings), path)
+    replayed = replay(name, settings) if replayed is None else replayed
+    return plots.recording_raster(title, rows, read(name), replayed, path)

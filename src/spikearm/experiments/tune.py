@@ -1,8 +1,8 @@
 """Tune a chip instance in closed loop: the comparator core's SHUNT gain at which its AND units work.
 
-The AND units of one instance work in a window of SHUNT gain 1.2× to 1.7× wide (their
-mismatch spreads them; docs/model.md, "Device mismatch"), and the authors' setting misses it on
-some instances. As one tunes a real chip against the joint's twin, `tune_comparator_shunt` runs
+The AND units of one instance work in a window of SHUNT gain (seed 1: fine 17–30; their
+mismatch places it differently on each instance; docs/model.md, "Device mismatch"), and the
+authors' setting misses it on some instances. As one tunes a real chip against the joint's twin, `tune_comparator_shunt` runs
 the closed loop on the simulated joint for each fine value of `DESC_IGAIN_P` (coarse 0) and takes
 the middle of the longest run of values at which every tuning trajectory completes.
 """
