@@ -259,14 +259,14 @@ def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
 
 
 def test_robot_address_must_be_udp():
-    from spikearm.scorbot import remote
+    from spikearm.scorbot import transports
 
     with pytest.raises(ValueError, match="use udp://HOST"):
-        remote.parse_robot("tcp://robot")
-    assert remote.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)
-    assert remote.parse_robot("mqtt://broker:1884/EDScorbot") == ("mqtt", "broker", 1884, "EDScorbot")
+        transports.parse_robot("tcp://robot")
+    assert transports.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)
+    assert transports.parse_robot("mqtt://broker:1884/EDScorbot") == ("mqtt", "broker", 1884, "EDScorbot")
     with pytest.raises(ValueError, match="mqtt://HOST"):
-        remote.parse_robot("mqtt://broker")  # no robot name
+        transports.parse_robot("mqtt://broker")  # no robot name
 
 
 def test_spiking_loop_drives_the_twin_through_the_controller_protocol(broker):

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
 
@@ -20,7 +21,7 @@ def _settings(seed, mismatch, dt):
 
 SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
                     help="Mismatch seed (a frozen chip instance).")
-MISMATCH = click.option("--mismatch", type=float, default=0.2, show_default=True,
+MISMATCH = click.option("--mismatch", type=float, default=DEFAULT_CV, show_default=True,
                         help="Device mismatch coefficient of variation, in [0, 1).")
 
 
@@ -276,9 +277,9 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
     tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain)
     t = time.perf_counter()
     if robot:
-        from .scorbot import remote
+        from .scorbot import remote, transports
 
-        kind, host, port, *name = remote.parse_robot(robot)
+        kind, host, port, *name = transports.parse_robot(robot)
         if controller != "snn" or len(tasks) != 1:
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if kind == "udp":

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .dynapse2 import limits
+from .dynapse2 import limits, mismatch
 from .dynapse2.biases import BiasPair
 from .dynapse2.build import build
 from .engine import Simulator
@@ -24,14 +24,10 @@ from .robot import model as M
 
 CONTROLLERS = ("snn", "direct", "stepped")
 RUNNING, COMPLETED, STALLED = 0, 1, 2
-JOINT_DT_S = 1e-4
-"""Joint physics and SPID step (10 kHz; the electrical pole is integrated exactly)."""
 RECORD_DT_S = 1e-3
 """Sampling interval of the recorded traces."""
-STOP_SPEED_DEG_S = 2.0
-"""A joint counts as stopped when slower than this ..."""
 STOP_MIN_S = 0.05
-"""... for at least this long."""
+"""A joint slower than J.STOP_SPEED_DEG_S for at least this long has stopped."""
 STEPPED_PERIOD_S = 0.25
 """The stock host tool's wait between trajectory points (open loop)."""
 MODE_INPUTS = {1: topologies.DIRECTION_INPUTS["up"], -1: topologies.DIRECTION_INPUTS["down"],
@@ -318,7 +314,7 @@ def _baseline_loop(stepped, n_steps, dt_s, jp, js, targets_deg, dsr_per_deg, n_p
             if status[j] != RUNNING:
                 continue
             near = abs(np.rad2deg(js[j, M.S_THETA]) - target) < tol_deg
-            slow = abs(np.rad2deg(js[j, M.S_OMEGA])) < STOP_SPEED_DEG_S
+            slow = abs(np.rad2deg(js[j, M.S_OMEGA])) < J.STOP_SPEED_DEG_S
             calm[j] = calm[j] + 1 if near and slow else 0
             settled = calm[j] >= settle_steps
             last = k + 1 >= n_points[j]
@@ -399,7 +395,7 @@ def _prepare(tasks):
     return tasks, jp, js, points, modes, n_points
 
 
-def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), dt_s=DEFAULT_DT_S,
+def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
         max_s=None) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (snn, direct, stepped)."""
     if controller not in CONTROLLERS:
@@ -421,7 +417,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
         net = topologies.joints([t.network() for t in tasks]) if n_j > 1 else tasks[0].network()
         chip = build(net, seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
-        joint_every = max(1, int(round(JOINT_DT_S / dt_s)))
+        joint_every = max(1, int(round(M.PHYSICS_DT_S / dt_s)))
         record_every = max(1, int(round(RECORD_DT_S / dt_s)))
         n_steps = int(round(max_s / dt_s))
         prefixes = [f"j{j}." if n_j > 1 else "" for j in range(n_j)]
@@ -462,7 +458,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=0.2, coupling=Coupling(), d
         spikes = SpikeRecord((spk_step[:n_spk[0]] + 1).astype(np.int32), spk_id[:n_spk[0]], dt_s, 0.0, steps * dt_s)
         step_s, n_rec_used = dt_s, (steps - 1) // record_every + 1
     else:
-        step_s = JOINT_DT_S
+        step_s = M.PHYSICS_DT_S
         record_every = max(1, int(round(RECORD_DT_S / step_s)))
         n_steps = int(round(max_s / step_s))
         n_rec = n_steps // record_every + 1
@@ -495,11 +491,11 @@ START_MOVE_DEG = 1.0
 
 
 def count_stops(t_s, angle_deg):
-    """Intervals slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting the start."""
+    """Intervals slower than J.STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting the start."""
     if len(t_s) < 3:
         return 0
     speed = np.abs(np.gradient(angle_deg, t_s))
-    slow = speed < STOP_SPEED_DEG_S
+    slow = speed < J.STOP_SPEED_DEG_S
     edges = np.flatnonzero(np.diff(np.concatenate([[0], slow.astype(int), [0]])))
     starts, ends = edges[::2], edges[1::2]
     long_enough = (t_s[np.minimum(ends, len(t_s)) - 1] - t_s[starts]) >= STOP_MIN_S
@@ -517,7 +513,7 @@ def _metrics(task, controller, t_s, angle, command, advances, status, limit_hits
     k_before = n - 1 if controller == "stepped" else n - 2
     t_last_active = adv_t[k_before] if 0 <= k_before < len(adv_t) else 0.0
     speed = np.abs(np.gradient(angle, t_s)) if len(t_s) > 2 else np.zeros_like(angle)
-    settled = (t_s >= t_last_active) & (np.abs(angle - last) < tol) & (speed < STOP_SPEED_DEG_S)
+    settled = (t_s >= t_last_active) & (np.abs(angle - last) < tol) & (speed < J.STOP_SPEED_DEG_S)
     # an advance counts only if the joint was there: inside the point's coarse cell (± a fine cell)
     at = np.clip(np.searchsorted(t_s, adv_t), 0, max(len(t_s) - 1, 0))
     lo_edge = task.range_deg[0] + np.asarray(adv_cells) * task.coarse_width_deg - tol

@@ -167,7 +167,7 @@ DELAY_PARAMETERS = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", 
 """The delay current an entry uses, by its (precise, mismatched) delay flags."""
 
 
-def build(network, seed: int = 0, mismatch_cv: float = 0.2, calibration: Calibration = CALIBRATION) -> ChipArrays:
+def build(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV, calibration: Calibration = CALIBRATION) -> ChipArrays:
     """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
 
     Draws (so that a spec and its exported configuration give the same instance): each per-neuron

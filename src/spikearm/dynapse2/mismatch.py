@@ -2,6 +2,9 @@
 
 import numpy as np
 
+DEFAULT_CV = 0.2
+"""Mismatch coefficient of variation of a simulated chip unless told otherwise (DYNAP-SE2's circuits show about 0.2)."""
+
 
 def check_cv(cv):
     if not (isinstance(cv, (int, float)) and np.isfinite(cv) and 0 <= cv < 1):

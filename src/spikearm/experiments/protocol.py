@@ -3,6 +3,7 @@
 from dataclasses import dataclass
 
 from ..dynapse2.build import ChipArrays, build
+from ..dynapse2 import mismatch
 from ..dynapse2.calibration import CALIBRATION
 from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
@@ -39,7 +40,7 @@ class RunSettings:
     """What every experiment takes: mismatch seed and CV, time step, calibration table."""
 
     seed: int = 0
-    mismatch_cv: float = 0.2
+    mismatch_cv: float = mismatch.DEFAULT_CV
     dt_s: float = DEFAULT_DT_S
     calibration: object = CALIBRATION
     protocol: Protocol = HARDWARE

@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from tqdm import tqdm
 
 from .. import loop
+from ..dynapse2 import mismatch
 
 FINE_VALUES = tuple(range(10, 41))
 """`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting is (0, 20))."""
@@ -47,7 +48,7 @@ class TuneResult:
                 "chosen": None if self.chosen is None else list(self.chosen)}
 
 
-def tune_comparator_shunt(tasks, seed=0, mismatch_cv=0.2, fine_values=FINE_VALUES, progress=False) -> list:
+def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_values=FINE_VALUES, progress=False) -> list:
     """Scan the SHUNT gain of each task's comparator core on chip instance (`seed`, `mismatch_cv`).
 
     `tasks` run together, as `loop.run` runs them (several joints: one composed network, each joint

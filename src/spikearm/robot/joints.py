@@ -19,6 +19,8 @@ SUPPLY_V = 12.0
 """PFM motor drive pulse amplitude."""
 D_FD = 512
 """Derivative divider of the tuned SPIDs."""
+STOP_SPEED_DEG_S = 2.0
+"""A joint slower than this counts as stopped (°/s)."""
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ INTEGRATOR_LIMIT = 2.0**17
 """18-bit signed integrator of the I block (spikes)."""
 FEEDBACK_BITS = 17
 """The encoder-spike integrator generates spikes at count · f_clk / ((EI_FD+1) · 2^17)."""
+PHYSICS_DT_S = 1e-4
+"""Joint physics and SPID step (10 kHz; the electrical pole is integrated exactly)."""
 J_ENCODER_CENTRE = float(J.ENCODER_CENTRE)
 SUPPLY_V = J.SUPPLY_V
 

@@ -4,104 +4,22 @@ controller protocol."""
 
 import time
 from dataclasses import replace
-from urllib.parse import urlparse
 
 import numpy as np
 
 from .. import loop
+from ..dynapse2 import mismatch
 from ..dynapse2.build import build
 from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
 from ..robot import joints as J
-from .client import ArmClient, NoAnswer, UdpLink
-from .twin import UDP_JOINTS
+from .client import NoAnswer
+from .transports import MqttTransport, UdpTransport
 
 TICK_S = 0.01
 """The loop's wall-clock period: read feedback, step the network 10 ms, send the reference."""
 FEEDBACK_GAP_S = 0.5
 """Longer without feedback ends the run: the last reference is held."""
-
-
-def parse_robot(url: str) -> tuple:
-    """`udp://HOST[:PORT]` → ("udp", host, port); `mqtt://HOST[:PORT]/NAME` → ("mqtt", host, port, name)."""
-    u = urlparse(url)
-    if u.scheme == "udp" and u.hostname:
-        return "udp", u.hostname, u.port or 25000
-    if u.scheme == "mqtt" and u.hostname and u.path.strip("/"):
-        return "mqtt", u.hostname, u.port or 1883, u.path.strip("/")
-    raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default 25000) "
-                     f"or mqtt://HOST[:PORT]/NAME (broker, robot name)")
-
-
-class UdpTransport:
-    """The UDP link: counters in, references (DSR, J1..J4) out on every tick."""
-
-    def __init__(self, task, host, ref_port=25000, feedback_port=26000):
-        if task.joint.name not in UDP_JOINTS:
-            raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
-        self.j, self.joint = UDP_JOINTS.index(task.joint.name), task.joint
-        self.joints = [J.JOINTS[n] for n in UDP_JOINTS]
-        self.limits = [(jt.dsr_min, jt.dsr_max) for jt in self.joints]
-        self.name = f"udp://{host}:{ref_port}"
-        self.link = UdpLink(host, ref_port, feedback_port, self.limits)
-        counts = self.link.receive(2.0)
-        self.hold = [(c - J.ENCODER_CENTRE) / jt.counts_per_dsr for c, jt in zip(counts, self.joints)]
-
-    def angle_deg(self, timeout_s):
-        return (self.link.receive(timeout_s)[self.j] - J.ENCODER_CENTRE) / self.joint.counts_per_deg
-
-    def command(self, dsr):
-        target = list(self.hold)
-        target[self.j] = float(np.clip(dsr, *self.limits[self.j]))
-        self.link.send(target)
-
-    def close(self):
-        self.link.close()
-
-
-class MqttTransport:
-    """The controller protocol: takes the arm (home search first), positions from `moved`,
-    references as ARM_MOVE_TO_POINT whenever the commanded cell changes."""
-
-    def __init__(self, task, host, port, robot, home_timeout_s=180.0):
-        self.joint, self.name = task.joint, f"mqtt://{host}:{port}/{robot}"
-        self.client = ArmClient((host, port), robot).open()
-        info = self.client.metainfo()
-        self.limits = [(jt["minimum"], jt["maximum"]) for jt in info["joints"]]
-        self.j = list(J.JOINTS).index(task.joint.name)
-        if self.j >= len(self.limits):
-            raise ValueError(f"{robot} has {len(self.limits)} joints; {task.joint.name} is not one of them")
-        self.client.connect(wait_home_s=home_timeout_s)
-        self.hold = [0.0] * len(self.limits)
-        self.sent = None
-
-    def angle_deg(self, timeout_s):
-        refused = [m for m in iter_queue(self.client.moved) if m["error"]]
-        if refused:
-            raise RuntimeError(f"{self.name} refused a move: {refused[-1].get('reason')}")
-        position = self.client.latest_position(timeout_s)
-        return position[self.j] * self.joint.counts_per_dsr / self.joint.counts_per_deg
-
-    def command(self, dsr):
-        dsr = float(np.clip(round(dsr), *self.limits[self.j]))
-        if dsr != self.sent:
-            point = list(self.hold)
-            point[self.j] = dsr
-            self.client.move(point + [0.0])
-            self.sent = dsr
-
-    def close(self):
-        try:
-            self.client.disconnect()
-        except NoAnswer:
-            pass
-        self.client.close()
-
-
-def iter_queue(q):
-    """Everything waiting in queue `q`, without blocking."""
-    while not q.empty():
-        yield q.get_nowait()
 
 
 def _go_to_start(transport, task, timeout_s=30.0):
@@ -132,7 +50,7 @@ def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> loop.LoopResult:
     return run_remote(task, MqttTransport(task, host, port, robot), **kw)
 
 
-def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=0.2, coupling=loop.Coupling(),
+def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=loop.Coupling(),
                max_s=None) -> loop.LoopResult:
     """The `snn` closed loop in real time over `transport` (positions in, DSR references out)."""
     chip = build(task.network(), seed, mismatch_cv)

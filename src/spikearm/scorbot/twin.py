@@ -25,7 +25,6 @@ from .protocol import Signal
 UDP_JOINTS = ("J1", "J2", "J3", "J4")
 """The joints the UDP link carries (4 × float32 each way)."""
 UDP_FORMAT = "<4f"
-PHYSICS_DT_S = 1e-4
 TICK_S = 0.01
 """Wall-clock pacing: the arm advances in 10 ms ticks of 0.1 ms steps."""
 ARRIVED_DSR = 3.0
@@ -253,21 +252,21 @@ class Twin:
                 return False
             with self._lock:
                 omega = np.abs(np.rad2deg(self._s[:, M.S_OMEGA]))
-            near = np.all(np.abs(self.positions_dsr() - target) <= ARRIVED_DSR) and np.all(omega < 2.0)
+            near = np.all(np.abs(self.positions_dsr() - target) <= ARRIVED_DSR) and np.all(omega < J.STOP_SPEED_DEG_S)
             if near and now - start >= at_least_s:
                 return True
             time.sleep(0.005)
         return False
 
     def _physics(self):
-        n = int(round(TICK_S / PHYSICS_DT_S))
+        n = int(round(TICK_S / M.PHYSICS_DT_S))
         k = len(self.joints)
         th, vo, ds = np.zeros((n, k)), np.zeros((n, k)), np.zeros((n, k))
         next_t = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
                 refs = np.tile(self._refs, (n, 1))
-                M.advance(self._p, self._s, refs, n, PHYSICS_DT_S, th, vo, ds)
+                M.advance(self._p, self._s, refs, n, M.PHYSICS_DT_S, th, vo, ds)
             self._stream()
             self._ticks += 1
             if self._ticks % 5 == 0:
