@@ -42,8 +42,7 @@ def sweeps():
 
 
 def loop_metrics(result) -> list:
-    m = result.to_dict()
-    return m["joints"] if "joints" in m else [m]
+    return [m if isinstance(m, dict) else m.to_dict() for m in result.metrics]
 
 
 def loops():
@@ -74,7 +73,7 @@ def remote():
     from spikearm.scorbot.remote import run_remote
 
     task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
-    r = run_remote(task, LockstepRobot(JOINTS["J1"]), seed=0, mismatch_cv=0.0)
+    r = run_remote(task, LockstepRobot(JOINTS["J1"]), seed=0, mismatch_cv=0.0, paced=False)
     return {"remote_lockstep_J1_0123": {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
                                         "spikes": spikes_digest(r.spikes)}}
 

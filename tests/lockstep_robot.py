@@ -17,7 +17,7 @@ class LockstepRobot:
 
     def __init__(self, joint, start_deg=0.0, silent_after=None):
         self.joint, self.name = joint, f"lockstep://{joint.name}"
-        self.p = M.parameters(joint)[None, :]
+        self.p = M.parameters([joint])
         self.s = M.initial_state(1, start_deg)
         self.dsr = round(start_deg * joint.dsr_per_deg)
         self.reads, self.silent_after = 0, silent_after

@@ -21,7 +21,7 @@ def run(sim, duration_s, inputs):
     syn = np.zeros((4, n), np.float32)
     ahp = np.zeros(n, np.float32)
     refr_left = np.zeros(n, np.int64)
-    ring = sim.state[4].shape[0]
+    ring = sim.state.pending.shape[0]
     pending = np.zeros((ring, 4, n), np.float32)
     ev_step = np.floor(inputs.times_s / sim.dt_s + 1e-6).astype(np.int64)
     spiked, out = [], []

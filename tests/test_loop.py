@@ -36,13 +36,13 @@ def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
     t = task(name)
     snn = loop.run([t], "snn", seed=seed, mismatch_cv=cv).metrics[0]
     direct = loop.run([t], "direct").metrics[0]
-    assert snn["completed"] and snn["premature_advances"] == 0, snn
-    assert snn["reached"] == [0, 1, 2, 3]
-    assert snn["final_error_deg"] < fine_cell_deg(t)
-    assert snn["limit_violations"] == 0
+    assert snn.completed and snn.premature_advances == 0, snn
+    assert snn.reached == [0, 1, 2, 3]
+    assert snn.final_error_deg < fine_cell_deg(t)
+    assert snn.limit_violations == 0
     # moving on before arriving: faster than point-to-point control, and stopping only at the end
-    assert snn["completion_s"] < direct["completion_s"]
-    assert snn["stops"] < direct["stops"]
+    assert snn.completion_s < direct.completion_s
+    assert snn.stops < direct.stops
 
 
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
@@ -51,11 +51,11 @@ def test_snn_stops_only_where_the_direction_changes(name):
     snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
     direct = loop.run([t], "direct").metrics[0]
     m = snn.metrics[0]
-    assert m["premature_advances"] == 0, m
-    assert m["completed"] and m["reached"] == [0, 3, 1, 2]
-    assert m["stops"] <= STOPS_ALLOWED[(0, 3, 1, 2)]
-    assert m["final_error_deg"] < fine_cell_deg(t)
-    assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"]
+    assert m.premature_advances == 0, m
+    assert m.completed and m.reached == [0, 3, 1, 2]
+    assert m.stops <= STOPS_ALLOWED[(0, 3, 1, 2)]
+    assert m.final_error_deg < fine_cell_deg(t)
+    assert m.completion_s < direct.completion_s and m.stops < direct.stops
     # the commanded cell never leaves the range
     assert snn.command_cell.min() >= 0 and snn.command_cell.max() <= 3
 
@@ -65,9 +65,9 @@ def test_a_loop_that_stops_advancing_ends_cleanly_inside_the_range():
     t = task("J1", (0, 3), start_deg=-50.0)
     result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stall_s=0.3))
     m = result.metrics[0]
-    assert not m["completed"] and m["status"] == "stalled"
-    assert "no signal for 0.3 s" in m["reason"]
-    assert m["limit_violations"] == 0
+    assert not m.completed and m.status == "stalled"
+    assert "no signal for 0.3 s" in m.reason
+    assert m.limit_violations == 0
     assert result.t_s[-1] < 3.0  # ended, did not run on
 
 
@@ -77,9 +77,9 @@ def test_four_joints_at_once_each_on_its_own_network():
     result = loop.run(tasks, "snn", seed=0, mismatch_cv=0.0)
     assert result.chip.n_neurons == 4 * 39  # four bidirectional interpolators
     for t, m in zip(tasks, result.metrics):
-        assert m["completed"] and m["premature_advances"] == 0, m
-        assert m["reached"] == list(t.points)
-        assert m["final_error_deg"] < fine_cell_deg(t)
+        assert m.completed and m.premature_advances == 0, m
+        assert m.reached == list(t.points)
+        assert m.final_error_deg < fine_cell_deg(t)
 
 
 def test_stepped_baseline_issues_a_point_every_250_ms():
@@ -129,6 +129,8 @@ def test_cli_run_writes_the_documented_json(tmp_path, capsys):
     main(["run", "--joint", "J1", "--trajectory", "0,1,2,3", "--range", "-60,60", "--controller", "direct",
           "--json", str(out)])
     data = json.loads(out.read_text())
+    assert data["controller"] == "direct" and data["settings"]["seed"] == 0
+    (data,) = data["joints"]
     for key in ("joint", "trajectory", "controller", "completed", "reached", "completion_s", "stops",
                 "final_error_deg", "max_overshoot_deg", "rms_jerk_deg_s3", "limit_violations"):
         assert key in data
@@ -158,15 +160,15 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
     outcomes = []
     for seed in range(1, 9):
         m = loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
-        assert m["limit_violations"] == 0, (seed, m)
-        assert m["reached"] == list(points[:len(m["reached"])]), (seed, m)
-        if m["completed"]:
-            assert m["premature_advances"] == 0 and m["final_error_deg"] < fine_cell_deg(t), (seed, m)
-            assert m["stops"] <= STOPS_ALLOWED[points], (seed, m)
-            assert m["completion_s"] < direct["completion_s"] and m["stops"] < direct["stops"], (seed, m)
+        assert m.limit_violations == 0, (seed, m)
+        assert m.reached == list(points[:len(m.reached)]), (seed, m)
+        if m.completed:
+            assert m.premature_advances == 0 and m.final_error_deg < fine_cell_deg(t), (seed, m)
+            assert m.stops <= STOPS_ALLOWED[points], (seed, m)
+            assert m.completion_s < direct.completion_s and m.stops < direct.stops, (seed, m)
             outcomes.append("completed")
         else:
-            assert m["reason"], (seed, m)
-            outcomes.append("early" if m["premature_advances"] else "stalled")
+            assert m.reason, (seed, m)
+            outcomes.append("early" if m.premature_advances else "stalled")
     print(f"\nCV 0.2, {name} {points}, seeds 1-8: " + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
     assert outcomes.count("completed") >= 4

@@ -11,7 +11,7 @@ DT_S = 1e-4
 
 
 def step_response(joint, target_deg, duration_s=1.5, start_deg=0.0):
-    p = M.parameters(joint)[None]
+    p = M.parameters([joint])
     s = M.initial_state(1, start_deg)
     n = int(duration_s / DT_S)
     refs = np.full((n, 1), np.round(target_deg * joint.dsr_per_deg))

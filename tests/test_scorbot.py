@@ -236,26 +236,43 @@ def test_spiking_loop_drives_the_twin_over_udp_in_real_time(broker):
         t0 = time.monotonic()
         wire = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
         wall = time.monotonic() - t0
-    assert wire["completed"] and wire["reached"] == simulated["reached"] == [0, 1, 2, 3]
+    assert wire.completed and wire.reached == simulated.reached == [0, 1, 2, 3]
     # paced by the wall clock over loopback UDP: on a loaded 2-core machine a late tick can let the
     # joint pause once more than in simulation (seen once in a CI run: 2 stops vs 1)
-    assert wire["stops"] <= simulated["stops"] + 1
-    assert wire["limit_violations"] == 0
-    assert wall > wire["completion_s"]  # paced to wall-clock time, not faster
+    assert wire.stops <= simulated.stops + 1
+    assert wire.limit_violations == 0
+    assert wall > wire.completion_s  # paced to wall-clock time, not faster
 
 
-def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
-    import threading
+@pytest.mark.parametrize("silent_after", [0, 150, 300], ids=["never", "on-the-way", "mid-trajectory"])
+def test_a_silent_robot_ends_the_run_with_the_reason(silent_after):
+    # the robot falls silent after a given number of position reads: before the first, while the
+    # joint is brought to its first point, or during the trajectory
+    from lockstep_robot import LockstepRobot
 
     from spikearm import loop
     from spikearm.scorbot import remote
 
-    ref, fb = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
-    twin = Twin(broker.address, udp_ref_port=ref, udp_feedback_port=fb).start()
-    threading.Timer(3.0, twin.stop).start()
     task = loop.JointTask(JOINTS["J1"], (0, 3), range_deg=(-60.0, 60.0))
-    m = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
-    assert not m["completed"] and "no feedback for 0.5 s" in m["reason"]
+    robot = LockstepRobot(JOINTS["J1"], silent_after=silent_after)
+    result = remote.run_remote(task, robot, seed=0, mismatch_cv=0.0, paced=False)
+    m = result.metrics[0]
+    assert result.status == ("no feedback",) and not m.completed
+    assert "no feedback" in m.reason and "0.5 s" in m.reason
+    assert robot.reads == silent_after  # it ended at the first read that got no answer
+    assert len(result.t_s) <= max(0, silent_after - 20)  # no sample after the silence (20+ reads reach the start)
+
+
+def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(JOINTS["J1"], (0, 3), range_deg=(-60.0, 60.0))
+    result = remote.run_udp(task, "127.0.0.1", free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM),
+                            seed=0, mismatch_cv=0.0)
+    m = result.metrics[0]
+    assert result.status == ("no feedback",) and not m.completed and m.reached == []
+    assert "no feedback from 127.0.0.1" in m.reason
 
 
 def test_robot_address_must_be_udp():
@@ -277,8 +294,9 @@ def test_spiking_loop_drives_the_twin_through_the_controller_protocol(broker):
     simulated = loop.run([task], "snn", seed=0, mismatch_cv=0.0).metrics[0]
     with Twin(broker.address, udp_ref_port=free_port(socket.SOCK_DGRAM),
               udp_feedback_port=free_port(socket.SOCK_DGRAM), home_s=0.3) as twin:
-        wire = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0).metrics[0]
+        result = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0)
         assert twin.owner is None  # the loop gave the arm back
-    assert wire["completed"] and wire["reached"] == simulated["reached"]
-    assert wire["transport"].startswith("mqtt://127.0.0.1")
-    assert wire["limit_violations"] == 0
+    wire = result.metrics[0]
+    assert wire.completed and wire.reached == simulated.reached
+    assert result.settings["transport"].startswith("mqtt://127.0.0.1")
+    assert wire.limit_violations == 0

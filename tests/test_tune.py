@@ -46,14 +46,14 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
         for name, points in HELD_OUT:
             t = task(name, points)
             m = loop.run([result.tuned(t)], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
-            assert m["limit_violations"] == 0 and m["reached"] == list(points[:len(m["reached"])]), (seed, m)
-            if m["completed"]:
-                assert m["premature_advances"] == 0 and m["final_error_deg"] < t.fine_width_deg, (seed, m)
-                assert m["stops"] <= stops_allowed(points), (seed, m)
+            assert m.limit_violations == 0 and m.reached == list(points[:len(m.reached)]), (seed, m)
+            if m.completed:
+                assert m.premature_advances == 0 and m.final_error_deg < t.fine_width_deg, (seed, m)
+                assert m.stops <= stops_allowed(points), (seed, m)
                 d = direct[name, points]
-                assert m["completion_s"] < d["completion_s"] and m["stops"] < d["stops"], (seed, m, d)
-            tuned_done += m["completed"]
-            untuned_done += loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]["completed"]
+                assert m.completion_s < d.completion_s and m.stops < d.stops, (seed, m, d)
+            tuned_done += m.completed
+            untuned_done += loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0].completed
     runs = 8 * len(HELD_OUT)
     print(f"\nheld-out runs that complete, CV 0.2, seeds 1-8: tuned {tuned_done}/{runs}, "
           f"authors' setting {untuned_done}/{runs}")
@@ -71,7 +71,7 @@ def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
     held = [task("J1", (3, 0, 2, 1)), task("J2", (1, 3, 0, 2))]
     tuned = loop.run([r.tuned(t) for r, t in zip(results, held)], "snn", 1, 0.2).metrics
     untuned = loop.run(held, "snn", 1, 0.2).metrics
-    assert tuned[1]["completed"] and not untuned[1]["completed"]
+    assert tuned[1].completed and not untuned[1].completed
 
 
 def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
@@ -83,11 +83,11 @@ def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
     coarse, fine = scan["chosen"]
     assert all(next(r for r in scan["scan"] if r["bias"] == [coarse, fine])["completed"])
     t = task("J3", (1, 3, 0, 2))
-    assert not loop.run([t], "snn", seed=1, mismatch_cv=0.2).metrics[0]["completed"]
+    assert not loop.run([t], "snn", seed=1, mismatch_cv=0.2).metrics[0].completed
     run_json = tmp_path / "run.json"
     main(["run", "--joint", "J3", "--trajectory", "1,3,0,2", "--range", "-60,60", "--seed", "1",
           "--comparator-shunt-gain", f"{coarse},{fine}", "--json", str(run_json)])
-    assert json.loads(run_json.read_text())["completed"]
+    assert json.loads(run_json.read_text())["joints"][0]["completed"]
 
 
 @pytest.mark.parametrize("value,message", [("0,x", "must be a bias pair COARSE,FINE"),

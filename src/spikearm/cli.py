@@ -8,6 +8,7 @@ import click
 
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
+from .loop.controllers import CONTROLLERS
 from .io import write_json
 
 
@@ -250,16 +251,16 @@ def metrics_table(results) -> str:
         for m in r.metrics:
             cells = []
             for key, _ in METRIC_COLUMNS:
-                v = m[key]
+                v = getattr(m, key)
                 cells.append(f"{'-' if v is None else (f'{v:.3g}' if isinstance(v, float) else str(v)):>13s}")
-            rows.append(f"{r.controller:10s} {m['joint']:5s} " + " ".join(cells) + f"  {m['reached']}"
-                        + (f"  ({m['reason']})" if not m["completed"] and m.get("reason") else ""))
+            rows.append(f"{r.controller:10s} {m.joint:5s} " + " ".join(cells) + f"  {m.reached}"
+                        + (f"  ({m.reason})" if not m.completed and m.reason else ""))
     return "\n".join(rows)
 
 
 @cli.command("run")
 @loop_options
-@click.option("--controller", type=click.Choice(["snn", "direct", "stepped"]), default="snn", show_default=True)
+@click.option("--controller", type=click.Choice(CONTROLLERS), default="snn", show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the metrics (JSON) here.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Write the run's figure (PNG) here.")
 @click.option("--gif", type=click.Path(dir_okay=False), help="Write an animation of the arm (GIF) here.")

@@ -183,10 +183,10 @@ def loop_figure(result, path):
         adv_t, adv_c = result.advances[j]
         ax.plot(adv_t, task.cell_centre_deg(adv_c), "v", color="tab:red", ms=5, label="next point requested")
         m = result.metrics[j]
-        done = f"done in {m['completion_s']:.2f} s" if m["completed"] else f"not completed: {m.get('reason') or m['status']}"
+        done = f"done in {m.completion_s:.2f} s" if m.completed else f"not completed: {m.reason or m.status}"
         ax.set_ylabel(f"{task.joint.name} (deg)")
         ax.set_title(f"{task.joint.name} {result.controller}: points {list(task.points)}, C={task.coarse} F={task.fine} "
-                     f"offset {task.offset} — {done}, {m['stops']} stops, final error {m['final_error_deg']:.2f}°",
+                     f"offset {task.offset} — {done}, {m.stops} stops, final error {m.final_error_deg:.2f}°",
                      fontsize=8, loc="left")
         ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
     axes[0].legend(fontsize=7, loc="upper left", ncol=4)
@@ -233,9 +233,9 @@ def compare_figure(results, path):
     for j, (task, ax) in enumerate(zip(tasks, axes[:, 0])):
         for r in results:
             m = r.metrics[j]
-            end = f"{m['completion_s']:.2f} s" if m["completed"] else m["status"]
+            end = f"{m.completion_s:.2f} s" if m.completed else m.status
             ax.plot(r.t_s, r.angle_deg[:, j], color=colours.get(r.controller), lw=1.3,
-                    label=f"{r.controller}: {end}, {m['stops']} stops")
+                    label=f"{r.controller}: {end}, {m.stops} stops")
         for p in task.cell_centre_deg(task.points):
             ax.axhline(p, color="tab:blue", lw=0.6, ls=":")
         ax.set_ylabel(f"{task.joint.name} (deg)")

@@ -7,14 +7,16 @@ drive/shunt that the exact flow approaches but cannot cross — a large synaptic
 otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
-`net` = (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
-syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse) — per synapse the current its pulse adds
-in each of its `syn_pulse` steps, from `syn_delay` steps on (Simulator); `state` = (imem, syn, ahp, refr_left,
-pending, spiked, n_spiked). `spiked[:n_spiked[0]]` holds the neurons that fired in the last step.
+`Net` holds a chip instance's arrays as the kernel uses them (per synapse the current its pulse
+adds in each of its `syn_pulse` steps, from `syn_delay` steps on); `State` what changes in time.
+`state.spiked[:state.n_spiked[0]]` holds the neurons that fired in the last step.
 """
 
+from typing import NamedTuple
+
 import numpy as np
-from numba import njit
+
+from .._jit import jit, jit_inline
 
 AMPA, NMDA, GABA, SHUNT = 0, 1, 2, 3
 MAX_LOG_STEP = 30.0
@@ -22,21 +24,80 @@ SYN_FLOOR_A = 1e-21
 """Synaptic currents below this (far under I_0) are zero."""
 
 
-@njit(cache=True, nogil=True, inline="always")
+class Net(NamedTuple):
+    """A chip instance's arrays for the kernel: per neuron (A, s, steps), per dendrite and neuron,
+    and the synapse table in CSR order by presynaptic id (inputs after the neurons)."""
+
+    leak: np.ndarray
+    gain: np.ndarray
+    thr: np.ndarray
+    dc: np.ndarray
+    tau_mem: np.ndarray
+    refr_steps: np.ndarray
+    nmda_thr: np.ndarray
+    syn_decay: np.ndarray  # (4, n) per-step decay factor of each dendrite's DPI
+    ahp_decay: np.ndarray
+    ahp_jump: np.ndarray
+    syn_ptr: np.ndarray
+    syn_post: np.ndarray
+    syn_dend: np.ndarray
+    syn_jump: np.ndarray  # current added in each pulse step (A)
+    syn_delay: np.ndarray  # steps
+    syn_pulse: np.ndarray  # steps
+
+
+class State(NamedTuple):
+    """What the kernel advances: membrane and synaptic currents (A), refractory steps left, the
+    ring of pending synaptic pulses (slot, dendrite, neuron) and the last step's spikes."""
+
+    imem: np.ndarray
+    syn: np.ndarray
+    ahp: np.ndarray
+    refr_left: np.ndarray
+    pending: np.ndarray
+    spiked: np.ndarray
+    n_spiked: np.ndarray
+
+
+class Events(NamedTuple):
+    """Input events sorted by step: step, input channel, and the next one to deliver."""
+
+    step: np.ndarray
+    channel: np.ndarray
+    next: np.ndarray  # (1,)
+
+
+class Spikes(NamedTuple):
+    """A spike buffer: step and neuron of each spike, and how many are held."""
+
+    step: np.ndarray
+    id: np.ndarray
+    n: np.ndarray  # (1,)
+
+
+class Probe(NamedTuple):
+    """Neurons whose membrane (steps, neurons) and synaptic currents (steps, 4, neurons) are traced."""
+
+    ids: np.ndarray
+    imem: np.ndarray
+    syn: np.ndarray
+
+
+@jit_inline
 def deliver(pre, t, net, state):
     """Queue the pulses of presynaptic id `pre` firing at step t (after each entry's delay)."""
-    syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = net[10], net[11], net[12], net[13], net[14], net[15]
-    pending = state[4]
+    pending = state.pending
     ring = pending.shape[0]
-    for e in range(syn_ptr[pre], syn_ptr[pre + 1]):
-        for k in range(syn_pulse[e]):  # the pulse charges the DPI over its steps
-            pending[(t + syn_delay[e] + k) % ring, syn_dend[e], syn_post[e]] += syn_jump[e]
+    for e in range(net.syn_ptr[pre], net.syn_ptr[pre + 1]):
+        for k in range(net.syn_pulse[e]):  # the pulse charges the DPI over its steps
+            pending[(t + net.syn_delay[e] + k) % ring, net.syn_dend[e], net.syn_post[e]] += net.syn_jump[e]
 
 
-@njit(cache=True, nogil=True)
+@jit
 def network_step(t, dt_s, i0_A, net, state):
     """Advance every neuron by one step t; afterwards `spiked` holds this step's spikes."""
-    leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump = net[:10]
+    leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
+    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
     imem, syn, ahp, refr_left, pending, spiked, n_spiked = state
     for s in range(n_spiked[0]):
         deliver(spiked[s], t, net, state)
@@ -84,32 +145,32 @@ def network_step(t, dt_s, i0_A, net, state):
         imem[i] = x
 
 
-@njit(cache=True, nogil=True)
-def run_steps(t0, n_steps, dt_s, i0_A, net, state, ev_step, ev_src, ev_pos,
-              out_step, out_id, n_out, rec_ids, rec_imem, rec_syn):
-    """Advance `n_steps` from absolute step `t0` with input events; return the steps done.
+@jit
+def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe):
+    """Advance `n_steps` from absolute step `t0` with input `events`, spikes into `out`, traces
+    into `probe`; return the steps done.
 
     Stops early (returning fewer steps) when the spike buffer could overflow in the next step.
     """
-    n = state[0].shape[0]
-    cap = out_step.shape[0]
-    n_ev = ev_step.shape[0]
-    spiked, n_spiked = state[5], state[6]
-    syn, imem = state[1], state[0]
+    n = state.imem.shape[0]
+    cap = out.step.shape[0]
+    n_ev = events.step.shape[0]
+    spiked, n_spiked = state.spiked, state.n_spiked
+    syn, imem = state.syn, state.imem
     for k in range(n_steps):
-        if n_out[0] + n > cap:
+        if out.n[0] + n > cap:
             return k
         t = t0 + k
-        while ev_pos[0] < n_ev and ev_step[ev_pos[0]] <= t:
-            deliver(n + ev_src[ev_pos[0]], t, net, state)
-            ev_pos[0] += 1
+        while events.next[0] < n_ev and events.step[events.next[0]] <= t:
+            deliver(n + events.channel[events.next[0]], t, net, state)
+            events.next[0] += 1
         network_step(t, dt_s, i0_A, net, state)
         for s in range(n_spiked[0]):
-            out_step[n_out[0]] = t
-            out_id[n_out[0]] = spiked[s]
-            n_out[0] += 1
-        for r in range(rec_ids.shape[0]):
-            rec_imem[k, r] = imem[rec_ids[r]]
+            out.step[out.n[0]] = t
+            out.id[out.n[0]] = spiked[s]
+            out.n[0] += 1
+        for r in range(probe.ids.shape[0]):
+            probe.imem[k, r] = imem[probe.ids[r]]
             for d in range(4):
-                rec_syn[k, d, r] = syn[d, rec_ids[r]]
+                probe.syn[k, d, r] = syn[d, probe.ids[r]]
     return n_steps

@@ -88,12 +88,15 @@ class Simulator:
         self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
         self._syn_delay, self._syn_pulse, self._syn_step_jump = synapse_steps(chip, self.dt_s, self._syn_decay)
         ring = int((self._syn_delay + self._syn_pulse).max(initial=1))
-        self.state = (np.zeros(n, f32), np.zeros((4, n), f32), np.zeros(n, f32), np.zeros(n, np.int64),
-                      np.zeros((ring, 4, n), f32), np.zeros(n, np.int64), np.zeros(1, np.int64))
-        """(imem, syn, ahp, refr_left, pending, spiked, n_spiked): see engine/kernel.py."""
-        self.net = (chip.leak_A, chip.gain_A, chip.threshold_A, chip.dc_A, chip.tau_mem_s, self._refr_steps,
-                    chip.nmda_threshold_A, self._syn_decay, self._ahp_decay, chip.ahp_jump_A,
-                    chip.syn_ptr, chip.syn_post, chip.syn_dendrite, self._syn_step_jump, self._syn_delay, self._syn_pulse)
+        self.state = kernel.State(
+            imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32), refr_left=np.zeros(n, np.int64),
+            pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64))
+        self.net = kernel.Net(
+            leak=chip.leak_A, gain=chip.gain_A, thr=chip.threshold_A, dc=chip.dc_A, tau_mem=chip.tau_mem_s,
+            refr_steps=self._refr_steps, nmda_thr=chip.nmda_threshold_A, syn_decay=self._syn_decay,
+            ahp_decay=self._ahp_decay, ahp_jump=chip.ahp_jump_A, syn_ptr=chip.syn_ptr, syn_post=chip.syn_post,
+            syn_dend=chip.syn_dendrite, syn_jump=self._syn_step_jump, syn_delay=self._syn_delay,
+            syn_pulse=self._syn_pulse)
         self._capacity = max(4096, 8 * n)
         self.reset()
 
@@ -105,7 +108,7 @@ class Simulator:
         """Back to rest at t = 0: membranes at I_0, synapses empty."""
         for a in self.state:
             a[...] = 0
-        self.state[0][...] = limits.I0_A
+        self.state.imem[...] = limits.I0_A
         self._step = 0
 
     def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
@@ -124,27 +127,23 @@ class Simulator:
                 raise ValueError(f"input channel {inputs.channels[bad][0]} does not exist: "
                                  f"this network has {chip.n_inputs} input channels (0..{chip.n_inputs - 1})")
         n_steps = int(round(duration_s / self.dt_s))
-        ev_step = np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64)
-        ev_src = inputs.channels.astype(np.int64)
-        ev_pos = np.zeros(1, np.int64)
+        events = kernel.Events(np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64),
+                               inputs.channels.astype(np.int64), np.zeros(1, np.int64))
         rec_ids = np.asarray([] if trace_ids is None else trace_ids, dtype=np.int64)
         rec_imem = np.zeros((n_steps if rec_ids.size else 0, rec_ids.size), np.float32)
         rec_syn = np.zeros((n_steps if rec_ids.size else 0, 4, rec_ids.size), np.float32)
         steps_out, ids_out = [], []
         done = 0
         while done < n_steps:
-            out_step = np.empty(self._capacity, np.int32)
-            out_id = np.empty(self._capacity, np.int32)
-            n_out = np.zeros(1, np.int64)
-            k = kernel.run_steps(
-                self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state,
-                ev_step, ev_src, ev_pos, out_step, out_id, n_out, rec_ids, rec_imem[done:], rec_syn[done:],
-            )
-            steps_out.append(out_step[: n_out[0]].copy())
-            ids_out.append(out_id[: n_out[0]].copy())
+            out = kernel.Spikes(np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32),
+                                np.zeros(1, np.int64))
+            k = kernel.run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
+                                 out, kernel.Probe(rec_ids, rec_imem[done:], rec_syn[done:]))
+            steps_out.append(out.step[: out.n[0]].copy())
+            ids_out.append(out.id[: out.n[0]].copy())
             done += k
             self._step += k
-            if k < n_steps - done + k and n_out[0] + chip.n_neurons > self._capacity:
+            if k < n_steps - done + k and out.n[0] + chip.n_neurons > self._capacity:
                 self._capacity *= 2
         total = sum(len(c) for c in ids_out)
         steps, ids, k = np.empty(total, np.int32), np.empty(total, np.int32), 0

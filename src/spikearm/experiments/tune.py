@@ -62,7 +62,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
         for k in range(len(plans[0])):
             runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
             for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv).metrics):
-                done[j].append(m["completed"])
+                done[j].append(m.completed)
         for j in range(len(tasks)):
             rows[j].append(tuple(done[j]))
     return [TuneResult(t, seed, mismatch_cv, p, tuple(fine_values), tuple(r), _middle_of_longest_run(r, fine_values))

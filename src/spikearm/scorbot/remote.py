@@ -1,139 +1,147 @@
 """The spiking closed loop on a robot over the wire: the chip model fed by the robot's measured
-positions, its interpolated references sent back, in real time — over the UDP link or the MQTT
-controller protocol."""
+positions, its interpolated references sent back — over the UDP link or the MQTT controller
+protocol. Per 10 ms tick: read the position, run the same coupled network steps as the simulated
+loop (loop.coupling), send the commanded cell's centre as the reference."""
 
 import time
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 
-from .. import loop
 from ..dynapse2 import mismatch
 from ..dynapse2.build import build
-from ..engine import InputSpikes, Simulator, SpikeRecord
-from ..engine.inputs import burst
+from ..engine import Simulator, SpikeRecord
+from ..loop import coupling as C
+from ..loop.controllers import Clock, Traces, result
+from ..loop.coupling import Coupling, Status
+from ..loop.results import LoopResult
+from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
 from .client import NoAnswer
 from .transports import MqttTransport, UdpTransport
 
 TICK_S = 0.01
-"""The loop's wall-clock period: read feedback, step the network 10 ms, send the reference."""
-FEEDBACK_GAP_S = 0.5
-"""Longer without feedback ends the run: the last reference is held."""
+"""The loop's period: read the position, step the network 10 ms, send the reference."""
+START_TIMEOUT_S = 30.0
+"""The longest the joint may take to reach the trajectory's first point (s)."""
 
 
-def _go_to_start(transport, task, timeout_s=30.0):
+class _State(NamedTuple):
+    """The remote loop's arrays, as the coupling steps take them."""
+
+    geo: object
+    wiring: C.Wiring
+    traj: object
+    cs: C.CouplingSteps
+    flow: C.Flow
+    spikes: C.SpikeBuffer
+    traces: Traces
+
+
+class Pacer:
+    """Keeps a loop to the wall clock (or not, `paced=False`, for a robot stepped in lock step)."""
+
+    def __init__(self, paced: bool):
+        self.paced, self._start = paced, time.monotonic()
+
+    def start(self):
+        self._start = time.monotonic()
+
+    def wait(self, t_s: float):
+        """Return once `t_s` has passed since `start()`."""
+        delay = self._start + t_s - time.monotonic()
+        if self.paced and delay > 0:
+            time.sleep(delay)
+
+
+def _go_to_start(transport, task, coupling, pacer):
     """Bring the joint to its first point's cell centre (as a simulated run starts), then return."""
     centre = task.cell_centre_deg(task.points[0])
     tol = task.fine_width_deg / 2
-    deadline, previous, calm = time.monotonic() + timeout_s, None, 0
-    while time.monotonic() < deadline:
+    previous, calm = None, 0
+    pacer.start()
+    for tick in range(int(round(START_TIMEOUT_S / TICK_S))):
         transport.command(round(centre * task.joint.dsr_per_deg))
-        angle = transport.angle_deg(FEEDBACK_GAP_S)
+        angle = transport.angle_deg(coupling.feedback_gap_s)
         still = previous is not None and abs(angle - previous) < 0.02
         calm = calm + 1 if still and abs(angle - centre) < tol else 0
         if calm >= 20:
             return
         previous = angle
-        time.sleep(TICK_S)
-    raise TimeoutError(f"{task.joint.name} did not reach its first point ({centre:g}°) within {timeout_s:g} s; "
+        pacer.wait((tick + 1) * TICK_S)
+    raise TimeoutError(f"{task.joint.name} did not reach its first point ({centre:g}°) within {START_TIMEOUT_S:g} s; "
                        f"check the robot and its limits")
 
 
-def run_udp(task, host, ref_port=25000, feedback_port=26000, **kw) -> loop.LoopResult:
+def run_udp(task, host, ref_port=25000, feedback_port=26000, **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link."""
-    return run_remote(task, UdpTransport(task, host, ref_port, feedback_port), **kw)
+    return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port), **kw)
 
 
-def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> loop.LoopResult:
+def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint through the controller protocol on a broker."""
-    return run_remote(task, MqttTransport(task, host, port, robot), **kw)
+    return run_remote(task, lambda: MqttTransport(task, host, port, robot), **kw)
 
 
-def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=loop.Coupling(),
-               max_s=None) -> loop.LoopResult:
-    """The `snn` closed loop in real time over `transport` (positions in, DSR references out)."""
-    chip = build(task.network(), seed, mismatch_cv)
+def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),
+               max_s=None, paced=True) -> LoopResult:
+    """The `snn` closed loop over `transport` (positions in, DSR references out; or a function that
+    opens one), paced to the wall clock. A robot that never answers, or falls silent, ends the run
+    with status "no feedback" and the reason."""
+    tasks = (task,)
+    chip = build(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
-    sim.run(sim.dt_s)  # compile (or load) the kernel now, not inside the real-time loop
-    sim.reset()
     steps_per_tick = int(round(TICK_S / sim.dt_s))
-    inr, signal = chip.ids("inR"), chip.ids("signal")[0]
-    ch = {m: chip.channels(name) for m, name in loop.MODE_INPUTS.items()}
-    rc_ch, rf_ch = chip.channels("robot_coarse"), chip.channels("robot_fine")
-    modes, points = task.modes(), task.points
-    max_s = max_s or coupling.stall_s * (len(points) + 1) + coupling.settle_s
-    t_s, angles, cmds, refs, records = [], [], [], [], []
-    adv_t, adv_c = [], []
-    k, status, reason = 0, "timeout", None
-    sent_cell = sent_ref = -1
-    burst_at, last_adv, done_at = -1e9, -1e9, None
-    command = task.start_cell
-    pending = InputSpikes.empty()
+    max_s = max_s or coupling.max_s(len(task.points))
+    clock = Clock(int(round(max_s / sim.dt_s)), sim.dt_s, steps_per_tick, steps_per_tick)
+    cs = coupling.steps(sim.dt_s)
+    st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
+                C.new_flow([task.start_cell], len(task.points), cs), C.SpikeBuffer.empty(),
+                Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
+    C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, cs, st.flow, st.spikes, -1)  # compile now
+    pacer = Pacer(paced)
+    t, reason, name = 0, None, "?"
     try:
-        _go_to_start(transport, task)
-        task = replace(task, start_deg=task.cell_centre_deg(points[0]))
-        start = time.monotonic()
-        while True:
-            now = sim.time_s
-            try:
-                angle_now = transport.angle_deg(FEEDBACK_GAP_S)
-            except NoAnswer:
-                status, reason = "feedback lost", f"no feedback for {FEEDBACK_GAP_S:g} s: held the last reference"
-                break
-            count = J.ENCODER_CENTRE + np.floor(angle_now * task.joint.counts_per_deg + 1e-6)
-            cell = loop.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0],
-                                  task.fine_width_deg, task.coarse * task.fine)
-            kk = min(k, len(points) - 1)
-            ref = int(ch[modes[kk]][points[kk]])
-            since = round((now - burst_at) / sim.dt_s)
-            if now - burst_at >= coupling.min_gap_s and loop.burst_due(cell, ref, sent_cell, sent_ref, since,
-                                                                      round(coupling.refresh_s / sim.dt_s)):
-                sent_cell, sent_ref, burst_at = cell, ref, now
-                for channel in (rc_ch[cell // task.fine], rf_ch[cell % task.fine], ref):
-                    pending = pending + burst(int(channel), now, coupling.burst_spikes, coupling.burst_interval_s)
-            due = pending.times_s < now + TICK_S
-            tick_in = InputSpikes(pending.times_s[due], pending.channels[due])
-            pending = InputSpikes(pending.times_s[~due], pending.channels[~due])
-            rec = sim.run(steps_per_tick * sim.dt_s, tick_in)
-            records.append(rec)
-            won = rec.ids[np.isin(rec.ids, inr)]
-            if won.size:
-                command = int(won[-1] - inr[0])
-            counted = False
-            if np.any(rec.ids == signal) and status == "timeout":
-                k_was = k
-                counted, k, completed = loop.on_signal(k, len(points), now, last_adv, coupling.holdoff_s)
-                if counted:
-                    adv_t.append(now)
-                    adv_c.append(points[k_was])
-                    last_adv = now
-                if completed:
-                    status, done_at = "completed", now
-            if not counted and status == "timeout" and now - max(last_adv, 0.0) > coupling.stall_s:
-                status, done_at = "stalled", now  # the metrics give the reason
-            transport.command(round(task.cell_centre_deg(command) * task.joint.dsr_per_deg))
-            t_s.append(now)
-            angles.append(angle_now)
-            cmds.append(command)
-            refs.append(points[min(k, len(points) - 1)])
-            if (done_at is not None and now - done_at >= coupling.settle_s) or now >= max_s:
-                break
-            delay = start + sim.time_s - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-    finally:
-        transport.close()
-    t = np.array(t_s)
-    angle = np.array(angles)
-    advances = (np.array(adv_t), np.array(adv_c, dtype=np.int64))
-    state = status if status in ("completed", "stalled") else ("stalled" if status == "feedback lost" else status)
-    metrics = loop._metrics(task, "snn", t, angle, np.array(cmds), advances, state, 0, coupling)
-    if reason and not metrics["completed"]:
-        metrics["reason"] = reason
-    metrics["transport"] = transport.name
-    record = SpikeRecord.join(records) if records else SpikeRecord(
-        np.zeros(0, np.int32), np.zeros(0, np.int32), sim.dt_s, 0.0, sim.time_s)
-    return loop.LoopResult((task,), "snn", t, angle[:, None], np.array(cmds)[:, None], np.array(refs)[:, None],
-                           np.zeros((len(t), 1)), (advances,), (state,), (metrics,), record, chip,
-                           {"seed": seed, "mismatch_cv": mismatch_cv, "transport": metrics["transport"]})
+        link = transport() if callable(transport) else transport
+        name = link.name
+        try:
+            _go_to_start(link, task, coupling, pacer)
+            task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
+            t = _ticks(link, task, coupling, clock, sim, st, pacer)
+        finally:
+            link.close()
+    except NoAnswer as err:  # silent from the start
+        st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
+    n = st.spikes.n[0]
+    record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
+    return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling,
+                  dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name), record, chip, reason)
+
+
+def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
+    """The loop itself, tick by tick, until the run is over, its time is up or feedback stops;
+    returns the network steps run."""
+    geo, wiring, traj, cs, flow, spikes, traces = st
+    t, finished_at, over = 0, -1, False
+    pacer.start()
+    while not over and t < clock.n_steps:
+        try:
+            angle = link.angle_deg(coupling.feedback_gap_s)
+        except NoAnswer:
+            if flow.status[0] == Status.RUNNING:
+                flow.status[0] = Status.NO_FEEDBACK
+            break
+        count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
+        cell = C.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
+                           task.coarse * task.fine)
+        C.observe(0, t, cell, geo, wiring, traj, cs, flow)
+        done, finished_at, over = C.coupled_steps(t, clock.joint_every, sim.dt_s, sim.net, sim.state, wiring, traj,
+                                                  cs, flow, spikes, finished_at)
+        link.command(round(task.cell_centre_deg(flow.command[0]) * task.joint.dsr_per_deg))
+        r = t // clock.record_every
+        traces.theta_deg[r, 0], traces.command[r, 0] = angle, flow.command[0]
+        traces.reference[r, 0] = traj.points[0, min(flow.k_point[0], traj.n_points[0] - 1)]
+        t += done
+        pacer.wait(t * sim.dt_s)
+    return t

@@ -43,7 +43,7 @@ class Twin:
         self.limits = [(j.dsr_min, j.dsr_max) for j in self.joints]
         self.home_s = float(home_s)
         self.udp_ref_port, self.udp_feedback_port, self.udp_host = udp_ref_port, udp_feedback_port, udp_host
-        self._p = np.stack([M.parameters(j) for j in self.joints])
+        self._p = M.parameters(self.joints)
         self._s = M.initial_state(len(self.joints))
         self._refs = np.zeros(len(self.joints))
         self._lock = threading.Lock()
@@ -251,7 +251,7 @@ class Twin:
             if now - start > timeout_s:
                 return False
             with self._lock:
-                omega = np.abs(np.rad2deg(self._s[:, M.S_OMEGA]))
+                omega = np.abs(np.rad2deg(self._s.omega_rad_s))
             near = np.all(np.abs(self.positions_dsr() - target) <= ARRIVED_DSR) and np.all(omega < J.STOP_SPEED_DEG_S)
             if near and now - start >= at_least_s:
                 return True

@@ -1,0 +1,61 @@
+"""Compiled functions: Numba's `njit`, cached on disk, the cache keyed on every compiled file.
+
+Numba checks a cached function against its own file only, but spikearm's compiled functions
+inline each other across files (the closed loop inlines the chip kernel and the joint model). The
+cache locators below stamp every cached function of the package with one digest of all the
+package's files that compile anything, so editing any of them recompiles whatever depends on it.
+"""
+
+import functools
+import hashlib
+from pathlib import Path
+
+from numba import njit
+from numba.core import caching
+
+PACKAGE = Path(__file__).resolve().parent
+MARKER = "@jit"
+
+
+@functools.cache
+def compiled_sources_digest() -> str:
+    """SHA-256 of every package file that defines a compiled function (hex)."""
+    h = hashlib.sha256()
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_bytes()
+        if MARKER.encode() in text:
+            h.update(str(path.relative_to(PACKAGE)).encode())
+            h.update(text)
+    return h.hexdigest()
+
+
+class _PackageStamp:
+    """Mixin for a Numba cache locator: the package digest as the source stamp, for package files only."""
+
+    def get_source_stamp(self):
+        return compiled_sources_digest()
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not Path(py_file).resolve().is_relative_to(PACKAGE):
+            return None
+        return super().from_function(py_func, py_file)
+
+
+def _locator(base):
+    return type(f"Package{base.__name__.lstrip('_')}", (_PackageStamp, base), {})
+
+
+def _numba(name):
+    """A class of numba.core.caching, by its public name or (older Numba) its private one."""
+    return getattr(caching, name, None) or getattr(caching, "_" + name)
+
+
+_numba("CacheImpl")._locator_classes[:0] = [
+    _locator(_numba(name)) for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
+
+jit = njit(cache=True, nogil=True)
+"""The decorator of every compiled function in spikearm."""
+
+jit_inline = njit(cache=True, nogil=True, inline="always")
+"""As `jit`, inlined into its callers."""

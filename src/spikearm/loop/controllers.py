@@ -1,0 +1,238 @@
+"""The controllers of a simulated closed loop, all driving the same joint model (SPID + motor):
+
+- `snn`: the spiking interpolator on the chip model, through the coupling (coupling.py);
+- `direct`: each point as the reference until the joint has settled on it, then the next;
+- `stepped`: the stock host tool — the next point every 250 ms, open loop.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import jit
+from ..dynapse2 import mismatch
+from ..dynapse2.build import build
+from ..engine import Simulator, SpikeRecord
+from ..engine.simulator import DEFAULT_DT_S
+from ..robot import joints as J
+from ..robot import model as M
+from . import coupling as C
+from .coupling import Coupling, Status
+from .metrics import RECORD_DT_S, STOP_MIN_S, measure
+from .results import LoopResult
+from .task import geometry, network, trajectory
+
+CONTROLLERS = ("snn", "direct", "stepped")
+STEPPED_PERIOD_S = 0.25
+"""The stock host tool's wait between trajectory points (open loop)."""
+
+
+class Clock(NamedTuple):
+    """Steps of a run: how many at most, their length (s), and how often the joints advance and are sampled."""
+
+    n_steps: int
+    dt_s: float
+    joint_every: int
+    record_every: int
+
+
+class Joints(NamedTuple):
+    """The joint models of a run: parameters and state (robot.model)."""
+
+    params: M.JointParams
+    state: M.JointState
+
+
+class Traces(NamedTuple):
+    """Sampled traces, (samples, joints): angle (deg), commanded and reference cell, drive (V)."""
+
+    theta_deg: np.ndarray
+    command: np.ndarray
+    reference: np.ndarray
+    drive_V: np.ndarray
+
+    @staticmethod
+    def empty(n_samples, n_joints) -> "Traces":
+        return Traces(*(np.zeros((n_samples, n_joints)) for _ in range(4)))
+
+
+class BaselineRule(NamedTuple):
+    """`direct` / `stepped` in steps: targets (deg) per point, the settle test, the stepped period."""
+
+    stepped: bool
+    targets_deg: np.ndarray
+    tol_deg: float
+    settle_steps: int
+    period_steps: int
+
+
+@jit
+def _joint_physics(t, clock, joints, geo, flow, traces):
+    """Every joint one physics step under the reference of its commanded cell's centre, at step t."""
+    p, s = joints
+    dt = clock.dt_s * clock.joint_every
+    for j in range(p.gear_ratio.shape[0]):
+        centre = geo.lo_deg[j] + (flow.command[j] + 0.5) * geo.coarse_w_deg[j]
+        v = M.spid_step(p, s, j, centre * geo.dsr_per_deg[j], M.encoder_count(p, s, j), dt)
+        M.joint_step(p, s, j, v, dt)
+        traces.drive_V[t // clock.record_every, j] += v * clock.joint_every / clock.record_every
+
+
+@jit
+def _record(t, clock, joints, traj, flow, traces):
+    if t % clock.record_every == 0:
+        r = t // clock.record_every
+        for j in range(flow.k_point.shape[0]):
+            traces.theta_deg[r, j] = np.rad2deg(joints.state.theta_rad[j])
+            traces.command[r, j] = flow.command[j]
+            traces.reference[r, j] = traj.points[j, min(flow.k_point[j], traj.n_points[j] - 1)]
+
+
+@jit
+def _snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spikes):
+    """Until every joint has completed or stalled (+ settle), or clock.n_steps pass; returns steps run.
+
+    Per joint step: each joint's fine cell to the coupling, one coupled network step, the joint
+    physics; then coupled network steps until the next joint step."""
+    p, s = joints
+    finished_at = -1
+    for t in range(0, clock.n_steps, clock.joint_every):
+        for j in range(flow.k_point.shape[0]):
+            cell = C.fine_cell(M.encoder_count(p, s, j), p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
+                               geo.n_coarse[j] * geo.n_fine[j])
+            C.observe(j, t, cell, geo, wiring, traj, cs, flow)
+        _, finished_at, over = C.coupled_steps(t, 1, clock.dt_s, net, state, wiring, traj, cs, flow, spikes,
+                                               finished_at)
+        _joint_physics(t, clock, joints, geo, flow, traces)
+        _record(t, clock, joints, traj, flow, traces)
+        if over:
+            return t + 1
+        rest = min(clock.joint_every - 1, clock.n_steps - t - 1)
+        done, finished_at, over = C.coupled_steps(t + 1, rest, clock.dt_s, net, state, wiring, traj, cs, flow,
+                                                  spikes, finished_at)
+        if over:
+            return t + 1 + done
+    return clock.n_steps
+
+
+@jit
+def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
+    """`direct`: next point once settled within rule.tol_deg (records what it reached); `stepped`:
+    next point every period, open loop (records what it issued; the first point at t = 0). Both
+    complete once settled on the last point."""
+    p, s = joints
+    n_joints = flow.k_point.shape[0]
+    calm = np.zeros(n_joints, np.int64)
+    last_adv = np.zeros(n_joints, np.int64)
+    finished_at = -1
+    for t in range(clock.n_steps):
+        for j in range(n_joints):
+            k = flow.k_point[j]
+            target = rule.targets_deg[j, k]
+            v = M.spid_step(p, s, j, target * geo.dsr_per_deg[j], M.encoder_count(p, s, j), clock.dt_s)
+            M.joint_step(p, s, j, v, clock.dt_s)
+            traces.drive_V[t // clock.record_every, j] += v / clock.record_every
+            if flow.status[j] != Status.RUNNING:
+                continue
+            near = abs(np.rad2deg(s.theta_rad[j]) - target) < rule.tol_deg
+            slow = abs(np.rad2deg(s.omega_rad_s[j])) < J.STOP_SPEED_DEG_S
+            calm[j] = calm[j] + 1 if near and slow else 0
+            settled = calm[j] >= rule.settle_steps
+            last = k + 1 >= traj.n_points[j]
+            if rule.stepped and not last and t - last_adv[j] >= rule.period_steps:
+                flow.k_point[j] = k + 1
+                flow.advance_step[j, flow.n_adv[j]], flow.advance_cell[j, flow.n_adv[j]] = t, traj.points[j, k + 1]
+                flow.n_adv[j] += 1
+                last_adv[j], calm[j] = t, 0
+            elif settled and (last or not rule.stepped):
+                if not rule.stepped:
+                    flow.advance_step[j, flow.n_adv[j]], flow.advance_cell[j, flow.n_adv[j]] = t, traj.points[j, k]
+                    flow.n_adv[j] += 1
+                if last:
+                    flow.status[j] = Status.COMPLETED
+                else:
+                    flow.k_point[j] = k + 1
+                last_adv[j], calm[j] = t, 0
+            elif t - last_adv[j] > cs.stall:
+                flow.status[j] = Status.STALLED
+        if t % clock.record_every == 0:
+            r = t // clock.record_every
+            for j in range(n_joints):
+                traces.theta_deg[r, j] = np.rad2deg(s.theta_rad[j])
+                traces.command[r, j] = traj.points[j, flow.k_point[j]]
+                traces.reference[r, j] = traj.points[j, flow.k_point[j]]
+        all_done = True
+        for j in range(n_joints):
+            all_done = all_done and flow.status[j] != Status.RUNNING
+        finished_at, over = C.run_over(all_done, t, finished_at, cs.settle)
+        if over:
+            return t + 1
+    return clock.n_steps
+
+
+def _checked(tasks) -> tuple:
+    tasks = tuple(tasks)
+    if not tasks:
+        raise ValueError("a run needs at least one joint task")
+    names = [t.joint.name for t in tasks]
+    if len(set(names)) != len(names):
+        raise ValueError(f"joint listed twice in one run: {names}; give each joint once")
+    return tasks
+
+
+def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
+        max_s=None) -> LoopResult:
+    """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
+    `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s)."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
+    tasks = _checked(tasks)
+    traj = trajectory(tasks)
+    if max_s is None:
+        max_s = coupling.max_s(int(traj.n_points.max()))
+    if not (np.isfinite(max_s) and max_s > 0):
+        raise ValueError(f"max_s {max_s!r} must be a finite duration > 0 (s)")
+    joints = Joints(M.parameters([t.joint for t in tasks]), M.initial_state(len(tasks), [t.start_deg for t in tasks]))
+    geo = geometry(tasks)
+    spikes = chip = None
+    step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
+    clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),
+                  max(1, int(round(RECORD_DT_S / step_s))))
+    cs = coupling.steps(step_s)
+    flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
+    traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
+    if controller == "snn":
+        chip = build(network(tasks), seed, mismatch_cv)
+        sim = Simulator(chip, dt_s)
+        buffer = C.SpikeBuffer.empty()
+        steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
+                          buffer)
+        n = buffer.n[0]
+        spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
+    else:
+        targets = np.zeros(traj.points.shape)
+        for j, t in enumerate(tasks):
+            targets[j, :len(t.points)] = [t.cell_centre_deg(p) for p in t.points]
+        tol = np.min([t.fine_width_deg for t in tasks])  # within one fine cell, as the metrics
+        if controller == "stepped":  # the first point is issued at t = 0
+            flow.advance_step[:, 0], flow.advance_cell[:, 0], flow.n_adv[:] = 0, traj.points[:, 0], 1
+        rule = BaselineRule(controller == "stepped", targets, float(tol), int(round(STOP_MIN_S / step_s)),
+                            int(round(STEPPED_PERIOD_S / step_s)))
+        steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
+    return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling,
+                  dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s), spikes, chip)
+
+
+def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,
+           reason=None) -> LoopResult:
+    """The LoopResult of a run that took `steps` steps of `clock` (`reason`: why it ended early, if known)."""
+    n_rec = (steps - 1) // clock.record_every + 1
+    theta, cmd, ref, volt = (a[:n_rec] for a in traces)
+    t_s = np.arange(n_rec) * clock.record_every * clock.dt_s
+    advances = tuple((flow.advance_step[j, :flow.n_adv[j]] * clock.dt_s, flow.advance_cell[j, :flow.n_adv[j]].copy())
+                     for j in range(len(tasks)))
+    status = tuple(Status(int(s)) for s in flow.status)
+    metrics = tuple(measure(t, controller, t_s, theta[:, j], cmd[:, j], advances[j], status[j], limit_hits[j],
+                            coupling, reason) for j, t in enumerate(tasks))
+    return LoopResult(tasks, controller, t_s, theta, cmd, ref, volt, advances, tuple(s.label for s in status),
+                      metrics, spikes, chip, settings)

@@ -1,0 +1,281 @@
+"""How the robot and the trajectory source talk to the chip, as compiled steps shared by every loop.
+
+Per joint, the coupling sends the robot's one-hot position (coarse and fine cell) and the current
+reference as AER bursts whenever the robot enters another fine cell or the reference changes (and
+at least every `refresh_s`); it reads the inner ring's winner as the commanded cell and each
+`signal` spike as "reference reached, send the next point". `coupled_step` is one network step of
+that; the simulated loop interleaves it with the joint physics, the remote loop with the wire.
+"""
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import jit
+from ..dynapse2 import limits
+from ..engine.kernel import deliver, network_step
+from ..robot import model as M
+from .task import MODE_INPUTS
+
+
+class Status(IntEnum):
+    """Where a joint's run stands; a run ends when no joint is RUNNING (or its time is up)."""
+
+    RUNNING = 0
+    COMPLETED = 1
+    STALLED = 2
+    NO_FEEDBACK = 3
+
+    @property
+    def label(self) -> str:
+        """The status as results report it (a run still RUNNING at its end timed out)."""
+        return ("timeout", "completed", "stalled", "no feedback")[self]
+
+
+class Role(IntEnum):
+    """What a neuron's spike means to the coupling."""
+
+    OTHER = 0
+    WINNER = 1  # an inner-ring neuron: its index is the commanded cell
+    SIGNAL = 2  # the comparator's output: send the next point
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """Timing of the coupling: each active one-hot input sends `burst_spikes` spikes
+    `burst_interval_s` apart, bursts start at least `min_gap_s` apart (the network's settling
+    time) and at least every `refresh_s`."""
+
+    burst_spikes: int = 10
+    burst_interval_s: float = 0.0
+    """As the chip receives the hardware protocol's bursts (see experiments.protocol.HARDWARE)."""
+    min_gap_s: float = 0.08
+    refresh_s: float = 0.3
+    """Longest time without a burst: the input rate while nothing changes is 1/refresh_s bursts/s."""
+    holdoff_s: float = 0.1
+    """After an advance, further `signal` spikes are ignored for this long."""
+    stall_s: float = 5.0
+    """No advance for this long ends the run: `completed: false`, joint held where it is commanded."""
+    settle_s: float = 2.0
+    """Simulated after the last point is reached, to measure the final error."""
+    feedback_gap_s: float = 0.5
+    """On a robot: longer without feedback ends the run, holding the last reference."""
+
+    def __post_init__(self):
+        for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "stall_s", "settle_s",
+                     "feedback_gap_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
+                raise ValueError(f"coupling {name} = {v!r} must be a finite time > 0 (s)")
+        if not isinstance(self.burst_spikes, int) or self.burst_spikes < 1:
+            raise ValueError(f"coupling burst_spikes = {self.burst_spikes!r} must be an integer ≥ 1")
+        if self.burst_spikes * self.burst_interval_s >= self.min_gap_s:
+            raise ValueError(f"a burst of {self.burst_spikes} spikes {self.burst_interval_s * 1e3:g} ms apart does not "
+                             f"fit in min_gap_s = {self.min_gap_s * 1e3:g} ms; lengthen min_gap_s or shorten the burst")
+        if self.refresh_s < self.min_gap_s:
+            raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
+
+    def max_s(self, n_points: int) -> float:
+        """The longest a run of `n_points` may take: a stall's time per point, plus settling (s)."""
+        return self.stall_s * (n_points + 1) + self.settle_s
+
+    def steps(self, dt_s: float) -> "CouplingSteps":
+        """This timing in steps of `dt_s`."""
+        def n(v):
+            return int(round(v / dt_s))
+        return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
+                             n(self.holdoff_s), n(self.stall_s), n(self.settle_s))
+
+
+class CouplingSteps(NamedTuple):
+    """Coupling timing in steps (see Coupling); `burst_every` 0 sends a whole burst in one step."""
+
+    gap: int
+    refresh: int
+    burst_spikes: int
+    burst_every: int
+    holdoff: int
+    stall: int
+    settle: int
+
+
+class Wiring(NamedTuple):
+    """Per joint: input channels of the reference (by mode + 1, cell), robot coarse and fine cells;
+    per neuron: its Role, its joint and its index in its population."""
+
+    ch_ref: np.ndarray
+    ch_rc: np.ndarray
+    ch_rf: np.ndarray
+    role: np.ndarray
+    joint_of: np.ndarray
+    index_of: np.ndarray
+
+
+class Flow(NamedTuple):
+    """Per joint, what the coupling and the trajectory source know: point index, commanded cell,
+    Status, what the last burst sent and when, the last advance, and the advances so far
+    (step and point, (joints, points + 1))."""
+
+    k_point: np.ndarray
+    command: np.ndarray
+    status: np.ndarray
+    sent_cell: np.ndarray
+    sent_ref: np.ndarray
+    burst_at: np.ndarray
+    last_adv: np.ndarray
+    rc: np.ndarray
+    rf: np.ndarray
+    ref_ch: np.ndarray
+    n_adv: np.ndarray
+    advance_step: np.ndarray
+    advance_cell: np.ndarray
+
+
+def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
+    """The flow before the first step: nothing sent, the first signal counts at once."""
+    n = len(start_cells)
+    full = lambda v: np.full(n, v, np.int64)  # noqa: E731
+    return Flow(k_point=full(0), command=np.array(start_cells, np.int64), status=full(Status.RUNNING),
+                sent_cell=full(-1), sent_ref=full(-1), burst_at=full(-cs.refresh), last_adv=full(-cs.holdoff),
+                rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
+                advance_step=np.full((n, max_points + 1), -1, np.int64),
+                advance_cell=np.full((n, max_points + 1), -1, np.int64))
+
+
+class SpikeBuffer(NamedTuple):
+    """The network's spikes as step and neuron, up to the buffer's length; `n[0]` held."""
+
+    step: np.ndarray
+    id: np.ndarray
+    n: np.ndarray
+
+    @staticmethod
+    def empty(capacity: int = 4_000_000) -> "SpikeBuffer":
+        return SpikeBuffer(np.zeros(capacity, np.int64), np.zeros(capacity, np.int64), np.zeros(1, np.int64))
+
+
+@jit
+def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
+    """The fine cell (0 .. C·F−1) an encoder count lies in, clamped to the range."""
+    theta = (count - M.J_ENCODER_CENTRE) / counts_per_deg
+    return min(max(int(np.floor((theta - lo_deg) / fine_w_deg)), 0), n_cells - 1)
+
+
+@jit
+def observe(j, t, cell, geo, wiring, traj, cs, flow):
+    """Joint j is in fine cell `cell` at step t: start a burst if one is due — once the minimum gap
+    has passed, on a new cell or reference, or to refresh."""
+    since = t - flow.burst_at[j]
+    if since < cs.gap:
+        return
+    k = min(flow.k_point[j], traj.n_points[j] - 1)
+    ref = wiring.ch_ref[j, traj.modes[j, k] + 1, traj.points[j, k]]
+    if cell != flow.sent_cell[j] or ref != flow.sent_ref[j] or since >= cs.refresh:
+        n_fine = geo.n_fine[j]
+        flow.rc[j], flow.rf[j], flow.ref_ch[j] = cell // n_fine, cell % n_fine, ref
+        flow.sent_cell[j], flow.sent_ref[j], flow.burst_at[j] = cell, ref, t
+
+
+@jit
+def on_signal(j, t, traj, cs, flow):
+    """A `signal` spike of joint j at step t: the next point — unless it comes within the hold-off
+    of the last advance (the same request again); the last point's completes the joint's run."""
+    if t - flow.last_adv[j] < cs.holdoff:
+        return
+    k = flow.k_point[j]
+    flow.advance_step[j, flow.n_adv[j]] = t
+    flow.advance_cell[j, flow.n_adv[j]] = traj.points[j, k]
+    flow.n_adv[j] += 1
+    flow.last_adv[j] = t
+    if k + 1 >= traj.n_points[j]:
+        flow.status[j] = Status.COMPLETED
+    else:
+        flow.k_point[j] = k + 1
+
+
+@jit
+def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
+    """One network step t: the burst spikes due, the chip, then each spike read (a winner sets its
+    joint's command, a signal advances its trajectory); spikes kept while `spikes` has room."""
+    n_neur = state.imem.shape[0]
+    for j in range(flow.k_point.shape[0]):
+        since = t - flow.burst_at[j]
+        if cs.burst_every == 0:  # the whole burst at once
+            n_now = cs.burst_spikes if since == 0 else 0
+        else:
+            n_now = 1 if since % cs.burst_every == 0 and since // cs.burst_every < cs.burst_spikes else 0
+        for _ in range(n_now):
+            deliver(n_neur + wiring.ch_rc[j, flow.rc[j]], t, net, state)
+            deliver(n_neur + wiring.ch_rf[j, flow.rf[j]], t, net, state)
+            deliver(n_neur + flow.ref_ch[j], t, net, state)
+    network_step(t, dt_s, limits.I0_A, net, state)
+    for s in range(state.n_spiked[0]):
+        i = state.spiked[s]
+        if spikes.n[0] < spikes.step.shape[0]:
+            spikes.step[spikes.n[0]] = t
+            spikes.id[spikes.n[0]] = i
+            spikes.n[0] += 1
+        j = wiring.joint_of[i]
+        if wiring.role[i] == Role.WINNER:
+            flow.command[j] = wiring.index_of[i]
+        elif wiring.role[i] == Role.SIGNAL and flow.status[j] == Status.RUNNING:
+            on_signal(j, t, traj, cs, flow)
+
+
+@jit
+def run_over(all_done, t, finished_at, after_steps):
+    """(finished_at, stop?): a run stops `after_steps` after the step every joint was done."""
+    if not all_done:
+        return finished_at, False
+    if finished_at < 0:
+        return t, False
+    return finished_at, t - finished_at >= after_steps
+
+
+@jit
+def end_of_step(t, cs, flow, finished_at):
+    """After step t: a running joint without an advance for `cs.stall` steps has STALLED;
+    returns run_over's (finished_at, stop?)."""
+    all_done = True
+    for j in range(flow.status.shape[0]):
+        if flow.status[j] == Status.RUNNING:
+            if t - flow.last_adv[j] > cs.stall:
+                flow.status[j] = Status.STALLED
+            else:
+                all_done = False
+    return run_over(all_done, t, finished_at, cs.settle)
+
+
+@jit
+def coupled_steps(t0, n_steps, dt_s, net, state, wiring, traj, cs, flow, spikes, finished_at):
+    """`coupled_step` for steps t0 … t0 + n_steps − 1, each followed by `end_of_step`; stops early
+    once the run is over. Returns (steps done, finished_at, over)."""
+    for k in range(n_steps):
+        coupled_step(t0 + k, dt_s, net, state, wiring, traj, cs, flow, spikes)
+        finished_at, over = end_of_step(t0 + k, cs, flow, finished_at)
+        if over:
+            return k + 1, finished_at, True
+    return n_steps, finished_at, False
+
+
+def wiring(chip, tasks) -> Wiring:
+    """The channels and neuron roles of `tasks`' network on `chip` (joint j's populations named
+    `j{j}.…` when there are several)."""
+    n_j = len(tasks)
+    max_c, max_f = max(t.coarse for t in tasks), max(t.fine for t in tasks)
+    w = Wiring(ch_ref=np.zeros((n_j, 3, max_c), np.int64), ch_rc=np.zeros((n_j, max_c), np.int64),
+               ch_rf=np.zeros((n_j, max_f), np.int64), role=np.full(chip.n_neurons, Role.OTHER, np.int64),
+               joint_of=np.zeros(chip.n_neurons, np.int64), index_of=np.zeros(chip.n_neurons, np.int64))
+    for j, t in enumerate(tasks):
+        pre = f"j{j}." if n_j > 1 else ""
+        for m, name in MODE_INPUTS.items():
+            w.ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name)
+        w.ch_rc[j, :t.coarse] = chip.channels(pre + "robot_coarse")
+        w.ch_rf[j, :t.fine] = chip.channels(pre + "robot_fine")
+        ids = chip.ids(pre + "inR")
+        w.role[ids], w.joint_of[ids], w.index_of[ids] = Role.WINNER, j, np.arange(t.coarse)
+        sid = chip.ids(pre + "signal")
+        w.role[sid], w.joint_of[sid] = Role.SIGNAL, j
+    return w

@@ -1,0 +1,126 @@
+"""What a closed-loop run achieved for one joint: completion, stops, error, overshoot, jerk, limits."""
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..robot import joints as J
+from .coupling import Coupling, Status
+
+RECORD_DT_S = 1e-3
+"""Sampling interval of the recorded traces."""
+STOP_MIN_S = 0.05
+"""A joint slower than STOP_SPEED_DEG_S for at least this long has stopped."""
+START_MOVE_DEG = 1.0
+"""The start of a run lasts until the joint has moved this far; slow spells before don't count."""
+STOP_TAIL_S = 0.2
+"""Stops are counted up to this long after completion (a stop on the last point ends inside it)."""
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """One joint's run. Angles in degrees, times in seconds; `reached` the points whose arrival was
+    signalled (stepped: issued), `segment_s` the time between advances."""
+
+    joint: str
+    trajectory: list
+    controller: str
+    completed: bool
+    status: str
+    reason: str | None
+    reached: list
+    premature_advances: int
+    completion_s: float | None
+    stops: int
+    final_error_deg: float | None
+    max_overshoot_deg: float
+    rms_jerk_deg_s3: float
+    limit_violations: int
+    segment_s: list
+    range_deg: list
+    coarse: int
+    fine: int
+    offset: int
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return asdict(self)
+
+
+def count_stops(t_s, angle_deg):
+    """Intervals slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting the start."""
+    if len(t_s) < 3:
+        return 0
+    speed = np.abs(np.gradient(angle_deg, t_s))
+    slow = speed < J.STOP_SPEED_DEG_S
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], slow.astype(int), [0]])))
+    starts, ends = edges[::2], edges[1::2]
+    long_enough = (t_s[np.minimum(ends, len(t_s)) - 1] - t_s[starts]) >= STOP_MIN_S
+    moved = np.flatnonzero(np.abs(angle_deg - angle_deg[0]) > START_MOVE_DEG)
+    first_move = moved[0] if moved.size else len(t_s)
+    return int(np.sum(long_enough & (ends > first_move) & (starts > 0)))
+
+
+def _reason(status: Status, coupling: Coupling, early: int) -> str:
+    if status == Status.STALLED:
+        return f"no signal for {coupling.stall_s:g} s: held at its last reference"
+    if status == Status.NO_FEEDBACK:
+        return f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference"
+    if early:
+        return f"{early} point(s) requested before the joint was there"
+    return "did not settle on the last point"
+
+
+def _max_overshoot_deg(task, t_s, angle, adv_t, settle_s) -> float:
+    """The largest excursion past a point the joint must stop at (turns and the end), deg ≥ 0."""
+    overshoot = 0.0
+    modes = task.modes()
+    prev = task.start_deg
+    times = list(adv_t) + [t_s[-1] if len(t_s) else 0.0]
+    for k, p in enumerate(task.points):
+        centre = task.cell_centre_deg(p)
+        d = np.sign(centre - prev)
+        if modes[k] == 0 and d != 0 and k < len(times):
+            t0 = adv_t[k - 1] if k >= 1 and k - 1 < len(adv_t) else 0.0
+            window = (t_s >= t0) & (t_s <= times[k] + settle_s)
+            if window.any():
+                overshoot = max(overshoot, float(np.max((angle[window] - centre) * d)))
+        prev = centre
+    return max(0.0, overshoot)
+
+
+def measure(task, controller, t_s, angle, command, advances, status: Status, limit_hits, coupling,
+            reason=None) -> Metrics:
+    """The metrics of `task`'s joint from its traces (time s, angle deg, commanded cell), its
+    advances (times s, cells), final status, end-stop hits and (if known) why it ended early."""
+    last = task.cell_centre_deg(task.points[-1])
+    tol = task.fine_width_deg  # "ends within one fine cell of the last point"
+    adv_t, adv_cells = advances
+    # when the last point became the active reference: stepped records issues, the others arrivals
+    n = len(task.points)
+    k_before = n - 1 if controller == "stepped" else n - 2
+    t_last_active = adv_t[k_before] if 0 <= k_before < len(adv_t) else 0.0
+    speed = np.abs(np.gradient(angle, t_s)) if len(t_s) > 2 else np.zeros_like(angle)
+    settled = (t_s >= t_last_active) & (np.abs(angle - last) < tol) & (speed < J.STOP_SPEED_DEG_S)
+    # an advance counts only if the joint was there: inside the point's coarse cell (± a fine cell)
+    at = np.clip(np.searchsorted(t_s, adv_t), 0, max(len(t_s) - 1, 0))
+    lo_edge = task.range_deg[0] + np.asarray(adv_cells) * task.coarse_width_deg - tol
+    early = int(np.sum((angle[at] < lo_edge) | (angle[at] > lo_edge + task.coarse_width_deg + 2 * tol))) \
+        if len(t_s) and controller != "stepped" else 0  # stepped issues points blind: it claims no arrivals
+    completed = status == Status.COMPLETED and bool(settled.any()) and early == 0
+    completion = float(t_s[np.argmax(settled)]) if completed else None
+    end = np.searchsorted(t_s, completion) + 1 if completion is not None else len(t_s)
+    jerk = np.gradient(np.gradient(np.gradient(angle[:end], t_s[:end]), t_s[:end]), t_s[:end]) if end > 3 else np.zeros(1)
+    tail = end + int(STOP_TAIL_S / RECORD_DT_S)
+    lo, hi = task.range_deg
+    outside = int(np.sum((command < 0) | (command >= task.coarse))) + int(limit_hits)
+    return Metrics(
+        joint=task.joint.name, trajectory=list(task.points), controller=controller,
+        completed=completed, status=status.label, reason=None if completed else (reason or _reason(status, coupling, early)),
+        reached=[int(c) for c in adv_cells], premature_advances=early, completion_s=completion,
+        stops=count_stops(t_s[:tail], angle[:tail]),
+        final_error_deg=float(abs(angle[-1] - last)) if len(angle) else None,
+        max_overshoot_deg=_max_overshoot_deg(task, t_s, angle, adv_t, coupling.settle_s),
+        rms_jerk_deg_s3=float(np.sqrt(np.mean(jerk**2))), limit_violations=outside,
+        segment_s=np.diff(np.concatenate([[0.0], adv_t])).round(4).tolist(),
+        range_deg=[lo, hi], coarse=task.coarse, fine=task.fine, offset=task.offset)
