@@ -7,14 +7,26 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def _umask() -> int:
+    """The process's file-creation mask (read, then put back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_path(path):
     """Yield a temporary path in `path`'s folder; on success it replaces `path` atomically."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"output path {str(path)!r} is a folder; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    except OSError as err:
+        raise ValueError(f"cannot write {str(path)!r}: {err.strerror} ({err.filename}); "
+                         "choose a folder one can write to") from None
+    os.fchmod(fd, 0o666 & ~_umask())  # as a plain open() would create it (mkstemp makes it private)
     os.close(fd)
     try:
         yield Path(tmp)
