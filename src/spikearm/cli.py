@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
@@ -25,11 +26,17 @@ MISMATCH = click.option("--mismatch", type=float, default=DEFAULT_CV, show_defau
                         help="Device mismatch coefficient of variation, in [0, 1).")
 
 
+def _saved_as(kind):
+    """A click callback refusing, before anything runs, a path `plots.save` would refuse for a `kind`."""
+    return lambda ctx, param, path: path and plots.check_path(path, kind)
+
+
 def run_options(f):
     f = SEED(f)
     f = MISMATCH(f)
     f = click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="Time step (s).")(f)
-    f = click.option("--plot", type=click.Path(dir_okay=False), help="Write the raster plot (PNG) here.")(f)
+    f = click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+                     help="Write the raster plot (PNG) here.")(f)
     f = click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results (JSON) here.")(f)
     return f
 
@@ -38,7 +45,7 @@ def _finish(result, plot, json_path, elapsed_s):
     if json_path:
         write_json(json_path, result.to_dict())
     if plot:
-        result.plot(plot)
+        plots.save(result.plot(), plot)
     click.echo(summarise(result))
     click.echo(f"simulated {result.record.stop_s:.1f} s in {elapsed_s:.2f} s wall time")
 
@@ -131,7 +138,7 @@ def demo(out, seed, mismatch):
     """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
     trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run
     (each mismatched chip's comparator tuned first, as `spikearm tune` does)."""
-    from . import loop, plots
+    from . import loop
     from .experiments.sweeps import sweep_interpolator
     from .robot.joints import JOINTS
 
@@ -139,13 +146,13 @@ def demo(out, seed, mismatch):
     t = time.perf_counter()
     sweep = sweep_interpolator(4, 4, 1, None, _settings(seed, mismatch, DEFAULT_DT_S), progress=True)
     write_json(out / "interpolator.json", sweep.to_dict())
-    sweep.plot(out / "interpolator.png")
+    plots.save(sweep.plot(), out / "interpolator.png")
     reached = [c["reference"] for c in sweep.cases if c["signal_count"]]
     click.echo(f"full-network sweep: signal for references {reached} in {len(reached)} of {len(sweep.cases)} cases")
     tasks = _tuned([loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), 4, 4, 1, (-60.0, 60.0))], seed, mismatch)
     results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
-    results[0].plot(out / "loop_J1_snn.png")
-    plots.compare_figure(results, out / "compare_J1.png")
+    plots.save(results[0].plot(), out / "loop_J1_snn.png")
+    plots.save(plots.side_by_side(results), out / "compare_J1.png")
     write_json(out / "compare_J1.json", {r.controller: r.to_dict() for r in results})
     click.echo(f"J1, ascending 0,1,2,3 (C = F = 4, offset 1; chip seed {seed}, mismatch CV {mismatch:g}):")
     click.echo(metrics_table(results))
@@ -153,8 +160,8 @@ def demo(out, seed, mismatch):
                   (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))],
                  seed, mismatch)
     multi = loop.run(arm, "snn", seed, mismatch)
-    multi.plot(out / "loop_4joints.png")
-    plots.arm_animation(multi, out / "arm.gif")
+    plots.save(multi.plot(), out / "loop_4joints.png")
+    plots.save(plots.arm_animation(multi), out / "arm.gif")
     write_json(out / "loop_4joints.json", multi.to_dict())
     click.echo(f"four joints at once (snn; mismatch CV {mismatch:g} — `--mismatch 0` for the nominal chip):")
     click.echo(metrics_table([multi]))
@@ -261,8 +268,10 @@ def metrics_table(results) -> str:
 @loop_options
 @click.option("--controller", type=click.Choice(["snn", "direct", "stepped"]), default="snn", show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the metrics (JSON) here.")
-@click.option("--plot", type=click.Path(dir_okay=False), help="Write the run's figure (PNG) here.")
-@click.option("--gif", type=click.Path(dir_okay=False), help="Write an animation of the arm (GIF) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the run's figure (PNG) here.")
+@click.option("--gif", type=click.Path(dir_okay=False), callback=_saved_as("animation"),
+              help="Write an animation of the arm (GIF) here.")
 @click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
                                "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True,
@@ -292,10 +301,9 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
     if json_path:
         write_json(json_path, result.to_dict())
     if plot:
-        result.plot(plot)
+        plots.save(result.plot(), plot)
     if gif:
-        from . import plots
-        plots.arm_animation(result, gif)
+        plots.save(plots.arm_animation(result), gif)
     click.echo(metrics_table([result]))
     click.echo(f"simulated {result.t_s[-1]:.2f} s in {elapsed:.2f} s wall time")
 
@@ -303,11 +311,12 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
 @cli.command("compare")
 @loop_options
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write every controller's metrics (JSON).")
-@click.option("--plot", type=click.Path(dir_okay=False), help="Write the side-by-side figure (PNG) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the side-by-side figure (PNG) here.")
 def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
                 json_path, plot):
     """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
-    from . import loop, plots
+    from . import loop
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
@@ -316,7 +325,7 @@ def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_thresho
     if json_path:
         write_json(json_path, {r.controller: r.to_dict() for r in results})
     if plot:
-        plots.compare_figure(results, plot)
+        plots.save(plots.side_by_side(results), plot)
     click.echo(metrics_table(results))
 
 
@@ -480,7 +489,7 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
                        f"model {sim['duration_ms']:5.1f} ms ({sim['duration_ms'] / max(rec['duration_ms'], 1.0) - 1:+.0%})")
         if plot_dir:
             out = Path(plot_dir) / f"{Path(c['recording']).stem}.png"
-            recordings.plot(name, out, settings, replayed)
+            plots.save(recordings.plot(name, settings, replayed), out)
             click.echo(f"  raster: {out}")
     if own:
         if json_path:

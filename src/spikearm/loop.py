@@ -371,9 +371,10 @@ class LoopResult:
         rows = list(self.metrics)
         return rows[0] if len(rows) == 1 else {"controller": self.controller, "joints": rows}
 
-    def plot(self, path):
+    def plot(self, ax=None):
+        """The run's figure (`plots.loop_figure`), drawn on `ax` or a new figure; returns the figure."""
         from . import plots
-        return plots.loop_figure(self, path)
+        return plots.loop_figure(self, ax)
 
 
 def _prepare(tasks):

@@ -1,4 +1,8 @@
-"""All figures. The only module that imports matplotlib (lazily, with the Agg backend)."""
+"""All figures, drawn as python-control draws them: each function takes the data and, optionally,
+the axes (or an empty figure) to draw on, and returns the figure; `save` writes it. The only
+module that imports matplotlib, and only when a figure is drawn."""
+
+from pathlib import Path
 
 import numpy as np
 
@@ -9,12 +13,69 @@ TITLES = {"wta": "Shifted WTA sweep", "comparator": "Coarse comparator sweep",
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _figure(ax, shape, what, figsize, dpi, layout="tight", **subplots):
+    """The figure and its axes (`shape` = (rows, columns), flattened) to draw `what` on: a new
+    figure when `ax` is None, new axes in `ax` when it is an empty Figure, else `ax` itself."""
+    plt = _pyplot()
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    n = shape[0] * shape[1]
+    if isinstance(ax, Figure) and ax.axes:
+        raise ValueError(f"the figure given already holds {len(ax.axes)} axes; pass an empty figure, "
+                         f"or the {n} axes to draw {what} on")
+    if ax is not None and not isinstance(ax, Figure):
+        axes = np.ravel(np.array(ax, dtype=object))
+        if axes.size != n or not all(isinstance(a, Axes) for a in axes):
+            given = f"{axes.size} axes" if all(isinstance(a, Axes) for a in axes) else f"a {type(ax).__name__}"
+            raise ValueError(f"{what} draws on {n} axes, not on {given}: pass {n} matplotlib axes, "
+                             "an empty figure or ax=None")
+        return axes[0].figure, axes
+    fig = plt.figure(figsize=figsize, dpi=dpi, layout=layout) if ax is None else ax
+    if fig.get_layout_engine() is None:
+        fig.set_layout_engine(layout)
+    return fig, np.ravel(fig.subplots(*shape, squeeze=False, **subplots))
+
+
+SAVED_AS = {"figure": ".png", "animation": ".gif"}
+"""The file type each kind of drawing is written as."""
+
+
+def check_path(path, kind):
+    """`path`, if `save` writes a `kind` ("figure" or "animation") there; else a ValueError."""
+    suffix = SAVED_AS[kind]
+    if Path(path).suffix.lower() != suffix:
+        raise ValueError(f"cannot save a {kind} as {str(path)!r}: a {kind} is written as {suffix}; "
+                         f"name the file *{suffix}")
+    return path
+
+
+def save(drawing, path):
+    """Write `drawing` (a Figure as PNG, an animation as GIF) to `path` whole or not at all, then
+    close its figure (left open if the write fails, to be saved elsewhere); returns `path`."""
+    plt = _pyplot()
+    from matplotlib.animation import Animation
+    from matplotlib.figure import Figure
+
+    if isinstance(drawing, Animation):
+        kind, fig = "animation", drawing._fig  # matplotlib keeps an animation's figure there, no public name
+    elif isinstance(drawing, Figure):
+        kind, fig = "figure", drawing
+    else:
+        raise ValueError(f"save takes a matplotlib Figure or animation, not {type(drawing).__name__}")
+    check_path(path, kind)
+    with atomic_path(path) as tmp:
+        if kind == "animation":
+            drawing.save(tmp, writer="pillow")
+        else:
+            fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
 
 
 def _case_label(kind, case):
@@ -55,11 +116,10 @@ def _case_axis(ax, n_cases, window_ms, onset):
     ax.set_xlabel(f"case, then time from {CASE_LEAD_MS:g} ms before {onset} (each case shows {window_ms:g} ms)")
 
 
-def sweep_raster(result, path, window_ms=None):
+def sweep_raster(result, ax=None, window_ms=None):
     """Raster of a sweep in the paper's style: one row per neuron (inputs at the bottom), cases
     side by side, each shown over `window_ms` from CASE_LEAD_MS before its burst (the silent rest
-    of the read-out is cut)."""
-    plt = _pyplot()
+    of the read-out is cut). Drawn on `ax` (one axes), or a new figure; returns the figure."""
     chip, rec, inputs = result.chip, result.record, result.inputs
     # rows: input channels first, then neurons, grouped by population
     groups = [(name, "input", sl) for name, sl in chip.input_slices.items()]
@@ -76,8 +136,8 @@ def sweep_raster(result, path, window_ms=None):
         last = max([0.0] + [float(t.max() - s) * 1e3 for s, t in case_spikes if t.size])
         window_ms = max(20.0, np.ceil(last / 10) * 10 + 10)
     n_cases = len(result.cases)
-    fig, ax = plt.subplots(figsize=(min(4 + 0.9 * n_cases, 26), 2.5 + 0.18 * row))
-    cmap = plt.get_cmap("tab20")
+    fig, (ax,) = _figure(ax, (1, 1), "a sweep raster", (min(4 + 0.9 * n_cases, 26), 2.5 + 0.18 * row), 130)
+    cmap = _pyplot().get_cmap("tab20")
     for k, start in enumerate(result.case_starts_s):
         x0 = k * window_ms + CASE_LEAD_MS
         stop = start + (window_ms - CASE_LEAD_MS) / 1e3
@@ -99,7 +159,7 @@ def sweep_raster(result, path, window_ms=None):
     s = result.settings
     ax.set_title(f"{TITLES[result.kind]} — {_header(result.header)}  (seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
                  fontsize=9, pad=22)
-    return _save(plt, fig, path, 130)
+    return fig
 
 
 def _short(population):
@@ -108,20 +168,20 @@ def _short(population):
     return population
 
 
-def recording_raster(title, rows, chip_cases, model_cases, path):
+def recording_raster(title, rows, chip_cases, model_cases, ax=None):
     """The chip's recording above the model's replay of it: one row per neuron (`rows`:
     (population, size) in order), cases side by side, each from CASE_LEAD_MS before its first
-    input spike.
-    `*_cases`: per case (stimulus, [(population, index, ms after the onset)])."""
-    plt = _pyplot()
+    input spike. `*_cases`: per case (stimulus, [(population, index, ms after the onset)]).
+    Drawn on `ax` (two axes: chip, model), or a new figure; returns the figure."""
     sizes = [size for _, size in rows]
     starts, ticks, row = _stack(sizes)
     row_of = {(name, i): first + i for (name, size), first in zip(rows, starts) for i in range(size)}
     last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
     window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
     n = len(chip_cases)
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)))
-    cmap = plt.get_cmap("tab20")
+    fig, axes = _figure(ax, (2, 1), "a recording raster", (min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)), 130,
+                        sharex=True)
+    cmap = _pyplot().get_cmap("tab20")
     colour = {name: cmap(g % 20) for g, (name, _) in enumerate(rows)}
     for ax, cases, who in zip(axes, (chip_cases, model_cases), ("chip (recorded)", "model (replayed)")):
         for k, (stimulus, spikes) in enumerate(cases):
@@ -138,36 +198,22 @@ def recording_raster(title, rows, chip_cases, model_cases, path):
         ax.set_ylabel(who, fontsize=8)
     _case_axis(axes[1], n, window_ms, "its first input spike")
     axes[0].set_title(title, fontsize=9)
-    return _save(plt, fig, path, 130)
-
-
-def _save(plt, fig, path, dpi):
-    """Lay out, write the PNG whole or not at all, close; returns `path`."""
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _header(header):
     return ", ".join(f"{k} {v}" for k, v in header.items())
 
 
-def _loop_axes(plt, result, with_raster):
-    n_j = len(result.tasks)
-    heights = [2.2] * n_j + ([2.6] if with_raster else []) + [1.4]
-    fig, axes = plt.subplots(len(heights), 1, sharex=True, figsize=(10, sum(heights) + 0.8),
-                             gridspec_kw={"height_ratios": heights})
-    return fig, np.atleast_1d(axes)
-
-
-def loop_figure(result, path):
+def loop_figure(result, ax=None):
     """A closed-loop run on one time axis: per joint the reference cell, the commanded
-    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V)."""
-    plt = _pyplot()
+    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V).
+    Drawn on `ax` (one axes per panel), or a new figure; returns the figure."""
     with_raster = result.spikes is not None
-    fig, axes = _loop_axes(plt, result, with_raster)
+    heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + [1.4]
+    fig, axes = _figure(ax, (len(heights), 1), "the loop figure (a panel per joint, "
+                        f"{'the raster, ' if with_raster else ''}the drive)", (10, sum(heights) + 0.8), 110,
+                        sharex=True, gridspec_kw={"height_ratios": heights})
     t = result.t_s
     for j, (task, ax) in enumerate(zip(result.tasks, axes)):
         lo, hi = task.range_deg
@@ -194,7 +240,7 @@ def loop_figure(result, path):
     if with_raster:
         ax, chip, spikes = axes[k], result.chip, result.spikes
         row, ticks, labels = 0, [], []
-        cmap = plt.get_cmap("tab20")
+        cmap = _pyplot().get_cmap("tab20")
         many = len(result.tasks) > 1  # several joints: one label per joint's network
         for g, (name, sl) in enumerate(chip.neuron_slices.items()):
             m = (spikes.ids >= sl.start) & (spikes.ids < sl.stop)
@@ -221,16 +267,22 @@ def loop_figure(result, path):
     ax.set_xlabel("time (s)")
     if len(result.tasks) > 1:
         ax.legend(fontsize=7, ncol=len(result.tasks), loc="upper right")
-    return _save(plt, fig, path, 110)
+    return fig
 
 
-def compare_figure(results, path):
-    """The same trajectory under several controllers: joint angle against the points, one panel per joint."""
-    plt = _pyplot()
+def side_by_side(results, ax=None):
+    """Runs of one trajectory under several controllers: each run's joint angle against the
+    points, one panel per joint. Drawn on `ax` (one axes per joint), or a new figure; returns the figure."""
+    if not results:
+        raise ValueError("no results to compare: pass the runs of one trajectory, e.g. one per controller")
     tasks = results[0].tasks
-    fig, axes = plt.subplots(len(tasks), 1, figsize=(10, 2.6 * len(tasks) + 0.6), squeeze=False)
+    other = [r.controller for r in results if r.tasks != tasks]
+    if other:
+        raise ValueError(f"the {', '.join(other)} run(s) followed other tasks than the {results[0].controller} run; "
+                         "side by side compares runs of the same tasks")
+    fig, axes = _figure(ax, (len(tasks), 1), "the comparison (a panel per joint)", (10, 2.6 * len(tasks) + 0.6), 110)
     colours = {"snn": "tab:green", "direct": "tab:purple", "stepped": "tab:gray"}
-    for j, (task, ax) in enumerate(zip(tasks, axes[:, 0])):
+    for j, (task, ax) in enumerate(zip(tasks, axes)):
         for r in results:
             m = r.metrics[j]
             end = f"{m['completion_s']:.2f} s" if m["completed"] else m["status"]
@@ -241,17 +293,20 @@ def compare_figure(results, path):
         ax.set_ylabel(f"{task.joint.name} (deg)")
         ax.legend(fontsize=7, loc="best")
         ax.set_title(f"{task.joint.name}: points {list(task.points)} (dotted: cell centres)", fontsize=8, loc="left")
-    axes[-1, 0].set_xlabel("time (s)")
-    return _save(plt, fig, path, 110)
+    axes[-1].set_xlabel("time (s)")
+    return fig
 
 
-def arm_animation(result, path, fps=20, max_s=None):
-    """GIF of the arm (DH chain J1..J4, side and top views) following the run's joint angles."""
-    plt = _pyplot()
-    from matplotlib.animation import FuncAnimation, PillowWriter
+def arm_animation(result, ax=None, fps=20, max_s=None):
+    """The arm (DH chain J1..J4, side and top views) following the run's joint angles at `fps`
+    frames per second of run time, up to `max_s`. Drawn on `ax` (two axes: side, top), or a new
+    figure; returns the animation (`save` it as a GIF)."""
+    from matplotlib.animation import FuncAnimation
 
     from .robot import kinematics
 
+    if not fps > 0:
+        raise ValueError(f"fps {fps!r} must be > 0 frames per second, e.g. 20")
     names = [t.joint.name for t in result.tasks]
     cols = [kinematics.ARM_JOINTS.index(n) for n in names if n in kinematics.ARM_JOINTS]
     if not cols:
@@ -263,16 +318,16 @@ def arm_animation(result, path, fps=20, max_s=None):
         if n in kinematics.ARM_JOINTS:
             angles[:, kinematics.ARM_JOINTS.index(n)] = result.angle_deg[frames, j]
     pts = kinematics.link_points_m(angles)
-    fig, (side, top) = plt.subplots(1, 2, figsize=(8, 4))
+    fig, (side, top) = _figure(ax, (1, 2), "the arm animation (side, top)", (8, 4), 100, layout=None)
     reach = 0.9
-    for ax, title in ((side, "side (x–z)"), (top, "top (x–y)")):
-        ax.set_aspect("equal")
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach * 0.6 if ax is side else -reach, reach)
-        ax.set_title(title, fontsize=9)
-        ax.set_xlabel("x (m)", fontsize=8)
-        ax.set_ylabel("z (m)" if ax is side else "y (m)", fontsize=8)
-        ax.grid(color="0.92")
+    for view, title in ((side, "side (x–z)"), (top, "top (x–y)")):
+        view.set_aspect("equal")
+        view.set_xlim(-reach, reach)
+        view.set_ylim(-reach * 0.6 if view is side else -reach, reach)
+        view.set_title(title, fontsize=9)
+        view.set_xlabel("x (m)", fontsize=8)
+        view.set_ylabel("z (m)" if view is side else "y (m)", fontsize=8)
+        view.grid(color="0.92")
     line_s, = side.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
     line_t, = top.plot([], [], "-o", color="tab:blue", lw=3, ms=5)
     trail_s, = side.plot([], [], color="tab:orange", lw=0.8)
@@ -288,8 +343,7 @@ def arm_animation(result, path, fps=20, max_s=None):
         label.set_text(f"ED-Scorbot, {result.controller} controller — t = {result.t_s[frames[k]]:.2f} s")
         return line_s, line_t, trail_s, trail_t, label
 
-    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
-    with atomic_path(path) as tmp:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
-    plt.close(fig)
-    return path
+    if ax is None:  # laid out once, on the first frame: the views stay put while the arm moves
+        draw(0)
+        fig.tight_layout()
+    return FuncAnimation(fig, draw, frames=len(frames), interval=1000 / fps, blit=False)

@@ -266,9 +266,9 @@ def compare(name, settings: RunSettings = RunSettings(), replayed=None) -> dict:
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
 
-def plot(name, path, settings: RunSettings = RunSettings(), replayed=None):
-    """Write the recording above the model's replay of it (PNG) to `path`. `replayed`:
-    `replay(name, settings)`, if already run."""
+def plot(name, settings: RunSettings = RunSettings(), replayed=None, ax=None):
+    """The recording above the model's replay of it, drawn on `ax` (two axes) or a new figure;
+    returns the figure. `replayed`: `replay(name, settings)`, if already run."""
     from .. import plots
 
     rec = _recording(name)
@@ -277,4 +277,4 @@ def plot(name, path, settings: RunSettings = RunSettings(), replayed=None):
     title = (f"{_label(name)} — {'fitted' if rec.fitted else 'held out'}; model seed {settings.seed}, "
              f"mismatch CV {settings.mismatch_cv:g}")
     replayed = replay(name, settings) if replayed is None else replayed
-    return plots.recording_raster(title, rows, read(name), replayed, path)
+    return plots.recording_raster(title, rows, read(name), replayed, ax)

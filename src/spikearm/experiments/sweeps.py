@@ -28,9 +28,10 @@ class SweepResult:
         return {**self.header, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
                 "dt_s": self.settings.dt_s, "cases": self.cases}
 
-    def plot(self, path):
+    def plot(self, ax=None):
+        """The sweep's raster, drawn on `ax` (one axes) or a new figure; returns the figure."""
         from .. import plots
-        return plots.sweep_raster(self, path)
+        return plots.sweep_raster(self, ax)
 
 
 def _progress(items, label, show):
