@@ -8,7 +8,7 @@ import sys
 
 import matplotlib
 
-matplotlib.use("Agg")  # noqa: E402 — the tests draw without a display
+matplotlib.use("Agg")  # the tests draw without a display
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
