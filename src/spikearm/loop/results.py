@@ -29,6 +29,7 @@ class LoopResult:
         return {"controller": self.controller, "settings": dict(self.settings),
                 "joints": [m.to_dict() for m in self.metrics]}
 
-    def plot(self, path):
+    def plot(self, ax=None):
+        """The run's figure (`plots.loop_figure`), drawn on `ax` or a new figure; returns the figure."""
         from .. import plots
-        return plots.loop_figure(self, path)
+        return plots.loop_figure(self, ax)
