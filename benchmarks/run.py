@@ -29,7 +29,7 @@ SPIKE_TOLERANCE = 0.05
 
 def _network(name, quick):
     """(chip arrays, input spikes, simulated seconds, dt) of a network case."""
-    from spikearm.dynapse2.build import build
+    from spikearm.dynapse2.build import from_spec
     from spikearm.engine.inputs import poisson
     from spikearm.experiments.protocol import RunSettings
     from spikearm.experiments.sweeps import sweep_interpolator
@@ -41,7 +41,7 @@ def _network(name, quick):
     positions, joints = {"arm64": (64, 6), "large": (256, 66)}[name]
     part = spec.compose({"wta": topologies.shifted_wta(positions, 1), "cmp": topologies.comparator(positions)})
     net = topologies.joints([part] * joints)
-    chip = build(net, seed=0, mismatch_cv=0.2)
+    chip = from_spec(net, seed=0, mismatch_cv=0.2)
     duration = {"arm64": 2.0 if quick else 10.0, "large": 1.0}[name]
     inputs = poisson(np.arange(chip.n_inputs), 100.0, 0.0, duration, np.random.default_rng(0))
     return chip, inputs, duration, 1e-4
@@ -71,7 +71,7 @@ def _montecarlo(quick):
     """Instances batched in one block-diagonal network (each with its own mismatch), two threads."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from spikearm.dynapse2.build import build
+    from spikearm.dynapse2.build import from_spec
     from spikearm.engine import Simulator
     from spikearm.experiments.protocol import RunSettings
     from spikearm.experiments.sweeps import sweep_interpolator
@@ -84,7 +84,7 @@ def _montecarlo(quick):
     per = instances // threads
     sims = []
     for k in range(threads):
-        chip = build(topologies.joints([topologies.interpolator()] * per), seed=k, mismatch_cv=0.2)
+        chip = from_spec(topologies.joints([topologies.interpolator()] * per), seed=k, mismatch_cv=0.2)
         n_in = chip.n_inputs // per
         from spikearm.engine import InputSpikes
         times = np.tile(stim.times_s[first], per)

@@ -67,13 +67,13 @@ def test_a_fit_stage_brings_a_perturbed_table_back_to_the_recording():
     start = calibrate.put(calibrate.CALIBRATION, factor, 5.0 * calibrate.get(calibrate.CALIBRATION, factor))
 
     def count_errors(table):
-        report = recordings.compare(stage[0], RunSettings(mismatch_cv=0.0, calibration=table))
+        report = recordings.compare(stage.recording, RunSettings(mismatch_cv=0.0, calibration=table))
         return [abs(report["simulated"][p]["count"] / chip["count"] - 1) for p, chip in report["recorded"].items()]
 
     assert min(count_errors(start)) > TOLERANCE
     fitted, _, (stage_cost,) = calibrate.fit(start, generations=3, population=4, workers=1, progress=False,
                                             stages=(stage,))
-    assert stage_cost < calibrate.cost(start, (stage[0],)) / 2
+    assert stage_cost < calibrate.cost(start, (stage.recording,)) / 2
     assert max(count_errors(fitted)) <= TOLERANCE  # the stage's factors trade off: check the response
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from spikearm.dynapse2 import biases, limits
-from spikearm.dynapse2.build import build
+from spikearm.dynapse2.build import from_spec
 from spikearm.dynapse2.calibration import CALIBRATION
 from spikearm.engine import InputSpikes, Simulator
 from spikearm.engine.inputs import burst
@@ -24,7 +24,7 @@ def test_bias_generator_follows_the_lookup_table():
 def single_neuron(dendrite="AMPA", params=parameters.WTA_CORE, repeat=1, mask=0b0001):
     net = Network([Population("in", 1, virtual=True), Population("n", 1)],
                   [Connection("in", "n", dendrite, [[0, 0]], weight_mask=mask, repeat=repeat)], {0: params})
-    return build(net, seed=0, mismatch_cv=0.0)
+    return from_spec(net, seed=0, mismatch_cv=0.0)
 
 
 def test_synaptic_current_decays_with_the_dpi_time_constant():
@@ -80,7 +80,7 @@ def test_inhibition_suppresses_firing():
         for inhibit in (False, True):
             conns = [exc] + ([Connection("in", "n", dendrite, [[1, 0]], repeat=16)] if inhibit else [])
             net = Network(base, conns, {0: core})
-            sim = Simulator(build(net, 0, 0.0))
+            sim = Simulator(from_spec(net, 0, 0.0))
             inputs = burst(0, 0.0) + (burst(1, 0.0) if inhibit else InputSpikes.empty())
             spikes[dendrite, inhibit] = sim.run(0.1, inputs).times_s.size
         assert spikes[dendrite, True] < spikes[dendrite, False] / 2, spikes
@@ -92,7 +92,7 @@ def shunted_nmda_response(nmda_repeat):
     net = Network([Population("in", 2, virtual=True), Population("n", 1, core=2)],
                   [Connection("in", "n", "NMDA", [[0, 0]], weight_mask=0b1111, repeat=nmda_repeat),
                    Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)], {2: parameters.COMPARATOR_CORE})
-    chip = build(net, seed=0, mismatch_cv=0.0)
+    chip = from_spec(net, seed=0, mismatch_cv=0.0)
     shunt_times = np.arange(0.0, 0.01, 2e-4)
     rec = Simulator(chip).run(0.01, burst(0, 1e-3) + InputSpikes(shunt_times, np.ones(shunt_times.size, int)),
                               trace_ids=[0])
@@ -117,23 +117,23 @@ def test_a_large_jump_does_not_step_the_membrane_past_its_equilibrium():
 
 def test_mismatch_draws_have_the_requested_spread_and_are_frozen_by_seed():
     net = topologies.joints([topologies.shifted_wta(64, 1) for _ in range(4)])
-    a, b, c = build(net, 1, 0.2), build(net, 1, 0.2), build(net, 2, 0.2)
+    a, b, c = from_spec(net, 1, 0.2), from_spec(net, 1, 0.2), from_spec(net, 2, 0.2)
     assert np.array_equal(a.leak_A, b.leak_A) and np.array_equal(a.syn_jump_A, b.syn_jump_A)
     assert not np.array_equal(a.leak_A, c.leak_A)
     cv = lambda x: np.std(x) / np.mean(x)  # noqa: E731
     # per-neuron circuits at the calibrated share of the CV, or all of it
     assert cv(a.leak_A) == pytest.approx(0.2 * CALIBRATION.neuron_mismatch, rel=0.15)
-    uniform = build(net, 1, 0.2, CALIBRATION.with_values(neuron_mismatch=1.0))
+    uniform = from_spec(net, 1, 0.2, CALIBRATION.with_values(neuron_mismatch=1.0))
     assert cv(uniform.leak_A) == pytest.approx(0.2, abs=0.03)
     assert cv(uniform.threshold_A) == pytest.approx(0.2, abs=0.03)
-    flat = build(net, 1, 0.0)
+    flat = from_spec(net, 1, 0.0)
     assert np.ptp(flat.leak_A) == 0
 
 
 def test_cam_entries_carry_the_whole_cv_and_repeats_average_it():
     """One entry's weight and pulse extender are drawn at the full CV; a 16-entry synapse is their sum."""
     def input_jumps(repeat):
-        chip = build(topologies.shifted_wta(256, 1, repeat=repeat), 3, 0.2)
+        chip = from_spec(topologies.shifted_wta(256, 1, repeat=repeat), 3, 0.2)
         first_input = chip.n_neurons
         rows = slice(chip.syn_ptr[first_input], chip.syn_ptr[-1])
         return chip.syn_jump_A[rows]
@@ -158,4 +158,4 @@ def test_bad_simulation_input_is_refused():
     with pytest.raises(ValueError, match="before the simulator's current time"):
         sim.run(0.01, InputSpikes([0.0], [0]))
     with pytest.raises(ValueError, match="mismatch CV 1.0"):
-        build(topologies.shifted_wta(4), 0, 1.0)
+        from_spec(topologies.shifted_wta(4), 0, 1.0)

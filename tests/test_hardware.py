@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import build
+from spikearm.dynapse2.build import from_configuration
 from spikearm.engine import Simulator
 from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
@@ -136,7 +136,7 @@ def test_round_trip_gives_the_same_spikes_as_the_description(kind):
     class FromConfiguration(RunSettings):
         def simulator(self, network):
             config = json.loads(json.dumps(configuration.export_network(network)))
-            return Simulator(build(configuration.table(config), self.seed, self.mismatch_cv, self.calibration), self.dt_s)
+            return Simulator(from_configuration(config, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
     via = run(FromConfiguration(seed=5, mismatch_cv=0.2))
     assert direct.record.times_s.size > 0

@@ -14,7 +14,7 @@ from numba import njit
 
 from .dynapse2 import limits, mismatch
 from .dynapse2.biases import BiasPair
-from .dynapse2.build import build
+from .dynapse2.build import from_spec
 from .engine import Simulator
 from .engine.kernel import deliver, network_step
 from .engine.simulator import DEFAULT_DT_S
@@ -415,7 +415,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     spikes = chip = None
     if controller == "snn":
         net = topologies.joints([t.network() for t in tasks]) if n_j > 1 else tasks[0].network()
-        chip = build(net, seed, mismatch_cv)
+        chip = from_spec(net, seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         joint_every = max(1, int(round(M.PHYSICS_DT_S / dt_s)))
         record_every = max(1, int(round(RECORD_DT_S / dt_s)))

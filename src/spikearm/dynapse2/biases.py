@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 from . import limits
 
-# Maximum current of each coarse range, by transistor type (A). DESIGN.md §2.
+# Maximum current of each coarse range, by transistor type (A).
 I_MAX_A = {
     "N": (71.8e-12, 573e-12, 4.57e-9, 36.4e-9, 290e-9, 2.28e-6),
     "P": (66.9e-12, 536e-12, 4.30e-9, 34.4e-9, 277e-9, 2.24e-6),

@@ -6,7 +6,7 @@ non-virtual populations; presynaptic ids ≥ n_neurons are the virtual (input) c
 
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 import numpy as np
 
@@ -85,7 +85,7 @@ class ChipTable:
     order per neuron.
 
     Presynaptic ids ≥ n_neurons are input channels. Built from a spec (`table`) or from an
-    exported configuration (`spikearm.hardware.configuration.table`); `build` makes arrays of it.
+    exported configuration (`spikearm.hardware.configuration.table`); `from_spec` / `from_configuration` make arrays of it.
     """
 
     neuron_slices: Mapping[str, slice]
@@ -167,81 +167,122 @@ DELAY_PARAMETERS = {(True, False): "SYPD_DLY0_P", (False, True): "SYPD_DLY1_P", 
 """The delay current an entry uses, by its (precise, mismatched) delay flags."""
 
 
-def build(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV, calibration: Calibration = CALIBRATION) -> ChipArrays:
-    """Turn a spec (or a ChipTable) into engine arrays for one chip instance (mismatch frozen by `seed`).
+class _Cores(NamedTuple):
+    """The cores a chip table uses and the nominal bias currents of their parameter sets."""
 
-    Draws (so that a spec and its exported configuration give the same instance): each per-neuron
-    circuit value over all neurons from the seed's stream, at CV × calibration.neuron_mismatch;
-    one weight, one pulse-extender and one delay factor per CAM entry, at CV, in (neuron, slot)
-    order, from three streams of their own."""
-    mismatch.check_cv(mismatch_cv)
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
-    chip = network if isinstance(network, ChipTable) else table(network)
-    rng = np.random.default_rng(seed)
+    table: ChipTable
+    cores: list  # global core ids, sorted
+    row_of: np.ndarray  # each neuron's core, as an index into `cores`
+
+    @classmethod
+    def of(cls, chip: ChipTable) -> "_Cores":
+        cores = sorted(chip.core_parameters)
+        return cls(chip, cores, np.searchsorted(cores, chip.core_of))
+
+    def currents_A(self, name) -> np.ndarray:
+        """Nominal current of parameter `name` on each of `cores` (A)."""
+        return np.array([self.table.core_parameters[c].current_A(name) for c in self.cores], dtype=float)
+
+    def per_neuron_A(self, name) -> np.ndarray:
+        """Nominal current of parameter `name` for each neuron's core (A)."""
+        return self.currents_A(name)[self.row_of]
+
+    def per_neuron_factor(self, factors, key=lambda c: c) -> np.ndarray:
+        """A calibration factor for each neuron, looked up by its core's index within its chip."""
+        return np.array([factors.get(key(int(c) % limits.CORES_PER_CHIP), 1.0) for c in self.cores])[self.row_of]
+
+
+class _Neurons(NamedTuple):
+    """Per-neuron circuit values of one chip instance (A, s); synapse arrays are (4, n_neurons)."""
+
+    leak_A: np.ndarray
+    gain_A: np.ndarray
+    threshold_A: np.ndarray
+    dc_A: np.ndarray
+    refractory_s: np.ndarray
+    nmda_threshold_A: np.ndarray
+    pulse_s: np.ndarray
+    synapse_tau_s: np.ndarray
+    synapse_gain_ratio: np.ndarray  # DPI gain / tau ratio × calibration efficacy, per dendrite
+    ahp_tau_s: np.ndarray
+    ahp_jump_A: np.ndarray
+
+
+SYNAPSE_PARAMETERS = {"AMPA": ("DEAM_ETAU_P", "DEAM_EGAIN_P"), "NMDA": ("DENM_ETAU_P", "DENM_EGAIN_P"),
+                      "GABA": ("DEGA_ITAU_P", "DEGA_IGAIN_P"), "SHUNT": ("DESC_ITAU_P", "DESC_IGAIN_P")}
+"""Time-constant and gain parameters of each dendrite's DPI."""
+
+
+def _neuron_circuits(cores: _Cores, rng, mismatch_cv, calibration) -> _Neurons:
+    """Every neuron's currents (A) and time constants (s), each circuit value mismatched by its own
+    draw from `rng` at CV × calibration.neuron_mismatch, in a fixed order."""
     draw = lambda shape: mismatch.factors(rng, mismatch_cv * calibration.neuron_mismatch, shape)  # noqa: E731
-    n, m = chip.n_neurons, chip.n_inputs
-    cores = sorted(chip.core_parameters)
-    row_of = np.searchsorted(cores, chip.core_of)  # each neuron's core, as an index into `cores`
-
-    def core_currents(name):
-        """Nominal current of `name` on each of `cores` (A)."""
-        return np.array([chip.core_parameters[c].current_A(name) for c in cores], dtype=float)
-
-    def per_neuron(name):
-        """Nominal current of `name` for each neuron's core (A)."""
-        return core_currents(name)[row_of]
-
-    def per_core(table_, key=lambda c: c):
-        """A calibration factor by core index within its chip (the recorded chip's bias generators)."""
-        return np.array([table_.get(key(int(c) % limits.CORES_PER_CHIP), 1.0) for c in cores])[row_of]
-
+    n, per_neuron = cores.table.n_neurons, cores.per_neuron_A
     leak = calibration.leak * per_neuron("SOIF_LEAK_N") * draw(n)
     gain = per_neuron("SOIF_GAIN_N") * draw(n)
     threshold = per_neuron("SOIF_SPKTHR_P") * draw(n)
     dc = per_neuron("SOIF_DC_P") * draw(n)
-    refr = (calibration.refractory * per_core(calibration.core_refractory)
+    refr = (calibration.refractory * cores.per_neuron_factor(calibration.core_refractory)
             * _pulse_s(limits.C_REF_F, per_neuron("SOIF_REFR_N") * draw(n)))
     nmda_thr = per_neuron("DENM_NMREV_N") * draw(n)
-    pulse = calibration.pulse_extension * _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N"))  # each CAM entry's own charge below
-
+    pulse = calibration.pulse_extension * _pulse_s(limits.C_PULSE_F, per_neuron("SYPD_EXT_N"))
     syn_tau = np.empty((N_DENDRITES, n))
     syn_gain_ratio = np.empty((N_DENDRITES, n))
-    prefixes = {"AMPA": ("DEAM_ETAU_P", "DEAM_EGAIN_P"), "NMDA": ("DENM_ETAU_P", "DENM_EGAIN_P"),
-                "GABA": ("DEGA_ITAU_P", "DEGA_IGAIN_P"), "SHUNT": ("DESC_ITAU_P", "DESC_IGAIN_P")}
     for d, dendrite in enumerate(limits.DENDRITES):
-        tau_name, gain_name = prefixes[dendrite]
+        tau_name, gain_name = SYNAPSE_PARAMETERS[dendrite]
         i_tau = per_neuron(tau_name) * draw(n)
         i_gain = per_neuron(gain_name) * draw(n)
-        core_tau = per_core(calibration.core_synapse_tau, lambda c: (c, dendrite))
+        core_tau = cores.per_neuron_factor(calibration.core_synapse_tau, lambda c: (c, dendrite))
         syn_tau[d] = calibration.synapse_tau * core_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
-        core_eff = per_core(calibration.core_efficacy, lambda c: (c, dendrite))
+        core_eff = cores.per_neuron_factor(calibration.core_efficacy, lambda c: (c, dendrite))
         syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, np.inf, syn_tau[d])
-
     ahp_tau = _tau_s(limits.C_AHP_F, limits.KAPPA_P, per_neuron("SOAD_TAU_P") * draw(n))
     ahp_jump = _dpi_jump_ratio(per_neuron("SOAD_GAIN_P") * draw(n), per_neuron("SOAD_TAU_P"),
                                _pulse_s(limits.C_PULSE_F, per_neuron("SOAD_PWTAU_N") * draw(n)), ahp_tau)
     ahp_jump = ahp_jump * per_neuron("SOAD_W_N") * draw(n)
+    return _Neurons(leak, gain, threshold, dc, refr, nmda_thr, pulse, syn_tau, syn_gain_ratio, ahp_tau, ahp_jump)
 
-    # synapses: every CAM entry has its own weight, pulse-extender and mismatched-delay factor,
-    # drawn in (neuron, slot) order from their own streams, so any grouping of entries into rows
-    # (a spec, an exported configuration) gives the same instance
-    streams = [np.random.default_rng([seed, k]) for k in (1, 2, 3)]
-    base_w = np.stack([core_currents(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)], axis=1)
-    core_row = row_of[chip.post]
+
+class _Synapses(NamedTuple):
+    """Synapses by (pre, post, dendrite, delay): jump of the DPI per event (A), delay (s)."""
+
+    pre: np.ndarray
+    post: np.ndarray
+    dendrite: np.ndarray
+    jump_A: np.ndarray
+    delay_s: np.ndarray
+
+
+def _row_weights_and_delays(cores: _Cores, neurons: _Neurons, calibration) -> tuple:
+    """Per row of the table: the nominal weight of one CAM entry (A per unit charge) and its delay (s)."""
+    chip = cores.table
+    base_w = np.stack([cores.currents_A(f"SYAM_W{k}_P") for k in range(limits.WEIGHT_BITS)], axis=1)
+    core_row = cores.row_of[chip.post]
     bits = (chip.weight_mask[:, None] >> np.arange(limits.WEIGHT_BITS)) & 1
-    row_w = (bits * base_w[core_row]).sum(axis=1) * syn_gain_ratio[chip.dendrite, chip.post]
+    row_w = (bits * base_w[core_row]).sum(axis=1) * neurons.synapse_gain_ratio[chip.dendrite, chip.post]
     row_delay = np.zeros(len(chip.post))
     for flags, name in DELAY_PARAMETERS.items():
         sel = (chip.precise_delay == flags[0]) & (chip.mismatched_delay == flags[1])
         if sel.any():
-            i_dly = core_currents(name)[core_row[sel]]
+            i_dly = cores.currents_A(name)[core_row[sel]]
             row_delay[sel] = _pulse_s(calibration.delay_capacitance_F, i_dly)
+    return row_w, row_delay
+
+
+def _cam_entries(cores: _Cores, neurons: _Neurons, seed, mismatch_cv, calibration) -> _Synapses:
+    """The synapses the CAM entries make. Every entry has its own weight, pulse-extender and delay
+    factor at `mismatch_cv`, drawn in (neuron, slot) order from three streams of the seed (about
+    ENTRY_CHUNK entries at a time), so any grouping of entries into rows gives the same instance.
+    A row's entries act as one synapse (sum of jumps), unless their delays are mismatched: then
+    each entry is a synapse of its own."""
+    chip = cores.table
+    streams = [np.random.default_rng([seed, k]) for k in (1, 2, 3)]
+    row_w, row_delay = _row_weights_and_delays(cores, neurons, calibration)
     order = np.lexsort((chip.first_slot(), chip.post))
     pres, posts, dends, jumps, delays = [], [], [], [], []
     ends = np.cumsum(chip.repeat[order])
     start = 0
-    while start < len(order):  # rows in (neuron, slot) order, about ENTRY_CHUNK entries at a time
+    while start < len(order):
         stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + ENTRY_CHUNK, side="right"))
         stop = max(stop, start + 1)
         rows = order[start:stop]
@@ -249,44 +290,83 @@ def build(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV, cali
         w_f, p_f, d_f = (mismatch.factors(g, mismatch_cv, int(rep.sum())) for g in streams)
         of = np.repeat(np.arange(len(rows)), rep)
         post_e, dend_e = chip.post[rows][of], chip.dendrite[rows][of]
-        entry_pulse = pulse[post_e] / p_f  # t_pulse ∝ 1 / I_ext
-        charge = np.where(np.isfinite(entry_pulse), -np.expm1(-entry_pulse / syn_tau[dend_e, post_e]), 1.0)
+        entry_pulse = neurons.pulse_s[post_e] / p_f  # t_pulse ∝ 1 / I_ext
+        charge = np.where(np.isfinite(entry_pulse), -np.expm1(-entry_pulse / neurons.synapse_tau_s[dend_e, post_e]), 1.0)
         entry_jump = row_w[rows][of] * w_f * charge
         spread = chip.mismatched_delay[rows]
-        fixed = ~spread[of]  # entries of one row act as one synapse (sum of jumps) ...
+        fixed = ~spread[of]
         starts = np.concatenate([[0], np.cumsum(rep)[:-1]])
         summed = np.add.reduceat(np.where(fixed, entry_jump, 0.0), starts) if len(rows) else np.zeros(0)
         keep = ~spread
         pres.append(chip.pre[rows][keep]); posts.append(chip.post[rows][keep]); dends.append(chip.dendrite[rows][keep])
         jumps.append(summed[keep]); delays.append(row_delay[rows][keep])
-        mm = ~fixed  # ... unless their delays are mismatched: then each entry is its own synapse
+        mm = ~fixed
         pres.append(chip.pre[rows][of][mm]); posts.append(post_e[mm]); dends.append(dend_e[mm])
         jumps.append(entry_jump[mm]); delays.append((row_delay[rows][of] * d_f)[mm])
         start = stop
     cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
-    pre_s, post_s, dend_s = cat(pres, np.int32), cat(posts, np.int32), cat(dends, np.int8)
-    jump, delay = cat(jumps, np.float64), cat(delays, np.float64)
-    del pres, posts, dends, jumps, delays
-    delay = np.where(np.isfinite(delay), delay, 0.0)
-    # synapses that differ only in weight act as one: merge them (sum of jumps)
-    order = np.lexsort((delay, dend_s, post_s, pre_s))
-    pre_s, post_s, dend_s, delay_s, jump = pre_s[order], post_s[order], dend_s[order], delay[order], jump[order]
-    del order, delay
+    delay = cat(delays, np.float64)
+    return _Synapses(cat(pres, np.int32), cat(posts, np.int32), cat(dends, np.int8), cat(jumps, np.float64),
+                     np.where(np.isfinite(delay), delay, 0.0))
+
+
+def _merge_equivalent(syn: _Synapses) -> _Synapses:
+    """Synapses that differ only in weight act as one: one synapse with the sum of their jumps,
+    sorted by (pre, post, dendrite, delay)."""
+    order = np.lexsort((syn.delay_s, syn.dendrite, syn.post, syn.pre))
+    pre_s, post_s, dend_s, delay_s, jump = (syn.pre[order], syn.post[order], syn.dendrite[order],
+                                            syn.delay_s[order], syn.jump_A[order])
     new = np.ones(len(pre_s), bool)
     new[1:] = ((pre_s[1:] != pre_s[:-1]) | (post_s[1:] != post_s[:-1]) | (dend_s[1:] != dend_s[:-1])
                | (delay_s[1:] != delay_s[:-1]))
     merged_jump = np.bincount(np.cumsum(new) - 1, weights=jump) if len(new) else np.zeros(0)
-    pre, post, dend, delay_s = pre_s[new].astype(np.int64), post_s[new], dend_s[new], delay_s[new]
-    ptr = np.zeros(n + m + 1, dtype=np.int64)
+    return _Synapses(pre_s[new].astype(np.int64), post_s[new], dend_s[new], merged_jump, delay_s[new])
+
+
+def _csr_pointers(pre: np.ndarray, n_sources: int) -> np.ndarray:
+    """Row pointers (n_sources + 1,) of synapses sorted by presynaptic id."""
+    ptr = np.zeros(n_sources + 1, dtype=np.int64)
     np.add.at(ptr, pre + 1, 1)
+    return np.cumsum(ptr)
+
+
+def _check_instance(seed, mismatch_cv) -> None:
+    mismatch.check_cv(mismatch_cv)
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
+
+
+def _from_table(chip: ChipTable, seed, mismatch_cv, calibration) -> ChipArrays:
+    """Engine arrays of one chip instance of a chip table, its mismatch frozen by `seed`: per-neuron
+    circuit values from the seed's stream, per-CAM-entry factors from three streams of their own."""
+    _check_instance(seed, mismatch_cv)
+    cores = _Cores.of(chip)
+    neurons = _neuron_circuits(cores, np.random.default_rng(seed), mismatch_cv, calibration)
+    syn = _merge_equivalent(_cam_entries(cores, neurons, seed, mismatch_cv, calibration))
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return ChipArrays(
-        n_neurons=n, n_inputs=m,
+        n_neurons=chip.n_neurons, n_inputs=chip.n_inputs,
         neuron_slices=MappingProxyType(dict(chip.neuron_slices)), input_slices=MappingProxyType(dict(chip.input_slices)),
-        leak_A=f32(leak), gain_A=f32(gain), threshold_A=f32(threshold), dc_A=f32(dc),
-        tau_mem_s=f32(_tau_s(limits.C_MEM_F, limits.KAPPA_N, leak)), refractory_s=f32(refr),
-        nmda_threshold_A=f32(nmda_thr), synapse_tau_s=f32(syn_tau),
-        ahp_tau_s=f32(ahp_tau), ahp_jump_A=f32(ahp_jump), pulse_s=f32(pulse),
-        syn_ptr=np.cumsum(ptr), syn_post=post.astype(np.int32), syn_dendrite=dend.astype(np.int8),
-        syn_jump_A=f32(merged_jump), syn_delay_s=f32(delay_s),
+        leak_A=f32(neurons.leak_A), gain_A=f32(neurons.gain_A), threshold_A=f32(neurons.threshold_A),
+        dc_A=f32(neurons.dc_A), tau_mem_s=f32(_tau_s(limits.C_MEM_F, limits.KAPPA_N, neurons.leak_A)),
+        refractory_s=f32(neurons.refractory_s), nmda_threshold_A=f32(neurons.nmda_threshold_A),
+        synapse_tau_s=f32(neurons.synapse_tau_s), ahp_tau_s=f32(neurons.ahp_tau_s),
+        ahp_jump_A=f32(neurons.ahp_jump_A), pulse_s=f32(neurons.pulse_s),
+        syn_ptr=_csr_pointers(syn.pre, chip.n_neurons + chip.n_inputs), syn_post=syn.post.astype(np.int32),
+        syn_dendrite=syn.dendrite.astype(np.int8), syn_jump_A=f32(syn.jump_A), syn_delay_s=f32(syn.delay_s),
     )
+
+
+def from_spec(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
+              calibration: Calibration = CALIBRATION) -> ChipArrays:
+    """Engine arrays of one chip instance of a network spec (mismatch frozen by `seed`)."""
+    return _from_table(table(network), seed, mismatch_cv, calibration)
+
+
+def from_configuration(config: dict, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
+                       calibration: Calibration = CALIBRATION) -> ChipArrays:
+    """Engine arrays of one chip instance of an exported board configuration (what the chip is
+    programmed with); the same seed gives the same instance as `from_spec` of its network."""
+    from ..hardware.configuration import table as configuration_table  # the hardware layer reads it
+
+    return _from_table(configuration_table(config), seed, mismatch_cv, calibration)

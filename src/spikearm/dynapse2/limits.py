@@ -1,6 +1,6 @@
 """DYNAP-SE2 hardware limits and nominal circuit constants: the one table of chip facts.
 
-Sources: DYNAP-SE2 datasheet figures as summarised in DESIGN.md §2 (Richter et al. 2024;
+Sources: DYNAP-SE2 datasheet figures (Richter et al. 2024;
 Rockpool's DYNAP-SE2 lookup tables).
 """
 

@@ -12,6 +12,7 @@ population spread (`fit_neuron_mismatch`).
 """
 
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq, differential_evolution
@@ -35,21 +36,32 @@ PER_CASE = ("inR", "cmpout") + AND_INPUTS
 NEURON_MISMATCH = ("neuron_mismatch", None)
 """The factor (and the stage in STAGES) of the per-neuron share of the mismatch (`fit_neuron_mismatch`)."""
 
+
+class Stage(NamedTuple):
+    """One fit stage: a recording, the populations scored (None = all), the search half-width in
+    natural-log units around the starting table, whether the paper's sweeps must also come out
+    right, and the factors fitted."""
+
+    recording: str
+    populations: tuple | None
+    span: float
+    constrained: bool
+    factors: tuple
+
+
 STAGES = (
-    ("wta_ring4_offset1", None, 1.0, False,
-     (("efficacy", "AMPA"), ("synapse_tau", None), ("refractory", None), ("leak", None))),
-    ("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0, False,
-     (("efficacy", "NMDA"), ("core_efficacy", (2, "AMPA")), ("core_synapse_tau", (2, "AMPA")),
-      ("core_synapse_tau", (2, "NMDA")), ("core_refractory", 2))),
+    Stage("wta_ring4_offset1", None, 1.0, False,
+          (("efficacy", "AMPA"), ("synapse_tau", None), ("refractory", None), ("leak", None))),
+    Stage("comparator_4pos", ("cmprobp", "cmprefp", "linh"), 1.0, False,
+          (("efficacy", "NMDA"), ("core_efficacy", (2, "AMPA")), ("core_synapse_tau", (2, "AMPA")),
+           ("core_synapse_tau", (2, "NMDA")), ("core_refractory", 2))),
     NEURON_MISMATCH,
-    ("comparator_4pos", None, 1.0, True,
-     (("efficacy", "GABA"), ("core_efficacy", (2, "SHUNT")), ("delay_capacitance_F", None),
-      ("core_synapse_tau", (2, "SHUNT")), ("core_synapse_tau", (2, "GABA")), ("core_efficacy", (2, "AMPA")))),
+    Stage("comparator_4pos", None, 1.0, True,
+          (("efficacy", "GABA"), ("core_efficacy", (2, "SHUNT")), ("delay_capacitance_F", None),
+           ("core_synapse_tau", (2, "SHUNT")), ("core_synapse_tau", (2, "GABA")), ("core_efficacy", (2, "AMPA")))),
 )
-"""Fit order: (recording, populations scored (None = all), search half-width in natural-log
-units around the starting table, whether the paper's sweeps must also come out right, factors
-fitted). Each stage fits only the factors its data constrain, holding the ones fitted before:
-core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
+"""Fit order. Each stage fits only the factors its data constrain, holding the ones fitted
+before: core 0's synapse, refractory and membrane factors from the WTA; then core 2's relays and
 inhibitors; then the per-neuron mismatch from the spread across units; then the AND's
 inhibition on core 2, with core 2's AMPA again (it also drives the output AND's inhibitor).
 The recording alone leaves that last stage loose (its AND fires 2 spikes), so it must also make
@@ -190,15 +202,14 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
             cal = put(cal, NEURON_MISMATCH, share)
             stage_costs.append(np.log(unit_spread(cal) / chip_unit_spread()) ** 2)
             continue
-        name, populations, span, constrained, factors = stage
-        x0 = np.log([get(cal, f) for f in factors])
-        args = (cal, name, populations, constrained, factors)
+        x0 = np.log([get(cal, f) for f in stage.factors])
+        args = (cal, stage.recording, stage.populations, stage.constrained, stage.factors)
         res = differential_evolution(
-            _stage_objective, list(zip(x0 - span, x0 + span)), args=args, x0=x0, maxiter=generations,
+            _stage_objective, list(zip(x0 - stage.span, x0 + stage.span)), args=args, x0=x0, maxiter=generations,
             popsize=population, seed=seed, workers=workers, updating="deferred", polish=False, tol=0, atol=0,
         )
         before = _stage_objective(x0, *args)
         if res.fun < before:
-            cal = _with(cal, factors, res.x)
+            cal = _with(cal, stage.factors, res.x)
         stage_costs.append(min(res.fun, before))
     return cal, cost(cal), stage_costs

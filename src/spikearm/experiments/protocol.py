@@ -1,8 +1,8 @@
-"""The hardware stimulus protocol (DESIGN.md §1): bursts, 500 ms read-out, 100 ms gap per case."""
+"""The hardware stimulus protocol: bursts, 500 ms read-out, 100 ms gap per case."""
 
 from dataclasses import dataclass
 
-from ..dynapse2.build import ChipArrays, build
+from ..dynapse2.build import ChipArrays, from_spec
 from ..dynapse2 import mismatch
 from ..dynapse2.calibration import CALIBRATION
 from ..engine import InputSpikes, Simulator, SpikeRecord
@@ -26,13 +26,10 @@ class Protocol:
 
 HARDWARE = Protocol()
 """The hardware protocol as the chip receives it — the sweeps' and the calibration's default.
-The authors program 10 spikes 1 ms apart (DESIGN.md §1), but in both shared recordings every
-burst's 10 input spikes carry the onset's timestamp (the stamps resolve 1 ms; the network's own
-spikes are spread over 15–45 ms in the same files): the board delivers a burst within one
-millisecond. The model therefore receives a burst at one instant."""
-
-PROGRAMMED = Protocol(burst_interval_s=1e-3)
-"""The bursts as the authors' scripts write them, 1 ms apart — for comparison."""
+The authors' scripts stamp a burst's 10 spikes one clock tick (1 µs) apart, and in both shared
+recordings every burst's input spikes carry the onset's timestamp (the stamps resolve 1 ms; the
+network's own spikes are spread over 15–45 ms in the same files). The model therefore receives
+a burst at one instant."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +43,7 @@ class RunSettings:
     protocol: Protocol = HARDWARE
 
     def simulator(self, network) -> Simulator:
-        return Simulator(build(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
+        return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
 
 def case_inputs(chip: ChipArrays, active: dict, start_s: float, protocol: Protocol) -> InputSpikes:

@@ -1,4 +1,4 @@
-"""The authors' per-core DYNAP-SE2 bias sets (DESIGN.md §2), used on the real chip."""
+"""The authors' per-core DYNAP-SE2 bias sets, used on the real chip."""
 
 from .spec import ParameterSet
 

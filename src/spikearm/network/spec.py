@@ -6,7 +6,7 @@ SRAM, chips per board) is checked when a network is placed on a board, not here,
 networks larger than a board can still be simulated.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Mapping
 
@@ -206,11 +206,7 @@ def compose(parts: Mapping[str, Network], core_stride: int | None = None) -> Net
     for k, (prefix, net) in enumerate(parts.items()):
         _name_ok(prefix, "part")
         shift = k * core_stride
-        pops += [Population(f"{prefix}.{p.name}", p.size, p.core + shift, p.virtual) for p in net.populations]
-        conns += [
-            Connection(f"{prefix}.{c.source}", f"{prefix}.{c.target}", c.dendrite, c.pairs,
-                       c.weight_mask, c.repeat, c.precise_delay, c.mismatched_delay)
-            for c in net.connections
-        ]
+        pops += [replace(p, name=f"{prefix}.{p.name}", core=p.core + shift) for p in net.populations]
+        conns += [replace(c, source=f"{prefix}.{c.source}", target=f"{prefix}.{c.target}") for c in net.connections]
         params.update({core + shift: ps for core, ps in net.core_parameters.items()})
     return Network(pops, conns, params)

@@ -1,6 +1,7 @@
-"""Builders of the paper's networks (authors' DYNAP-SE2 topology, DESIGN.md §1). Each returns a spec."""
+"""Builders of the paper's networks (the authors' DYNAP-SE2 topology). Each returns a spec."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -154,8 +155,7 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
     cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
     # the other reference inputs reach the comparator exactly as `reference` does
-    cmp_conns += [Connection(r, c.target, c.dendrite, c.pairs, c.weight_mask, c.repeat)
-                  for r in refs[1:] for c in cmp_conns if c.source == "reference"]
+    cmp_conns += [replace(c, source=r) for r in refs[1:] for c in cmp_conns if c.source == "reference"]
     fine_pop = Population("fine", 1, fine_core)
     thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
     fine_conn = Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)

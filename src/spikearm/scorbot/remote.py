@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import loop
 from ..dynapse2 import mismatch
-from ..dynapse2.build import build
+from ..dynapse2.build import from_spec
 from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
 from ..robot import joints as J
@@ -53,7 +53,7 @@ def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> loop.LoopResult:
 def run_remote(task: loop.JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=loop.Coupling(),
                max_s=None) -> loop.LoopResult:
     """The `snn` closed loop in real time over `transport` (positions in, DSR references out)."""
-    chip = build(task.network(), seed, mismatch_cv)
+    chip = from_spec(task.network(), seed, mismatch_cv)
     sim = Simulator(chip)
     sim.run(sim.dt_s)  # compile (or load) the kernel now, not inside the real-time loop
     sim.reset()
