@@ -1,4 +1,4 @@
-"""Placement on DYNAP-SE2 boards, limit errors, the samna-shaped export and its round trip."""
+"""Placement on DYNAP-SE2 boards, limit errors, the exported configuration and its round trip."""
 
 import json
 
@@ -10,8 +10,9 @@ from spikearm.dynapse2.build import from_configuration
 from spikearm.engine import Simulator
 from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
-from spikearm.hardware import configuration, samna_board
+from spikearm.hardware import configuration
 from spikearm.hardware.placement import Board, PlacementError, place
+from spikearm.hardware.samna_model import CLEARED_SYNAPSE
 from spikearm.network import topologies
 from spikearm.network.spec import Connection, Network, Population, all_to_all
 
@@ -26,14 +27,19 @@ def assert_within_limits(config):
     configuration.check(config)
     assert 1 <= len(config["chips"]) <= limits.MAX_CHIPS
     for chip in config["chips"]:
+        assert chip["shared_parameters01"] == chip["shared_parameters23"] == {
+            "PG_BUF_N": {"coarse_value": 0, "fine_value": 100}}
         for core in chip["cores"]:
+            assert len(core["parameters"]) == 26  # every core parameter, unset ones (0, 0)
             for p in core["parameters"].values():
                 assert 0 <= p["coarse_value"] <= 5 and 0 <= p["fine_value"] <= 255
+            assert len(core["neurons"]) == 256
             for n in core["neurons"]:
                 assert len(n["synapses"]) <= 64 and len(n["destinations"]) <= 4
-                assert all(0 <= s["tag"] < 2048 and len(s["weight"]) == 4 for s in n["synapses"])
-                assert all(-7 <= d["x_hop"] <= 7 and -7 <= d["y_hop"] <= 7 and 0 <= d["tag"] < 2048
+                assert all(1 <= s["tag"] < 2048 and len(s["weight"]) == 4 for s in n["synapses"])
+                assert all(-7 <= d["x_hop"] <= 7 and d["y_hop"] == 0 and 1 <= d["tag"] < 2048
                            for d in n["destinations"])
+        assert chip["cores"][0]["neurons"][0] == {"latches": [], "synapses": [], "destinations": []}  # reserved
 
 
 @pytest.mark.parametrize("coarse,fine,joints,repeat,chips", [(4, 4, 1, 16, 1), (4, 4, 4, 16, 1), (16, 8, 4, 4, 4)])
@@ -102,12 +108,14 @@ def test_tags_run_out_with_a_clear_error():
     net = Network([Population("in", 2048, virtual=True), big, Population("t", 1, 1)],
                   [Connection("in", "t", "AMPA", all_to_all(2048, 1)[:32]),
                    Connection("src", "t", "AMPA", all_to_all(1024, 1)[:32])], params)
-    assert place(net, Board(4)).entry_tag.max() < 2048
+    tags = place(net, Board(4, monitor=False)).entry_tag
+    assert tags.min() == 1 and tags.max() < 2048  # tag 0 is reserved
     many = Network([Population("in", 2100, virtual=True), Population("t", 64, 0)],
                    [Connection("in", "t", "AMPA", np.stack([np.arange(2100), np.arange(2100) % 64], 1))],
                    {0: topologies.parameters.WTA_CORE})
-    with pytest.raises(PlacementError, match=r"tags exhausted: input 'in' channel 2048.*all 2048 are taken"):
-        place(many)
+    with pytest.raises(PlacementError, match=r"tags exhausted: input 'in' channel 2047.*all 2047 usable tags "
+                                             r"\(tag 0 is reserved\)"):
+        place(many, Board(1, monitor=False))
 
 
 def test_bad_boards_and_pins_are_refused():
@@ -117,17 +125,8 @@ def test_bad_boards_and_pins_are_refused():
         place(topologies.interpolator(), Board(1), pinned={0: 7})
 
 
-def test_a_broken_configuration_is_refused():
-    config = configuration.export_network(topologies.interpolator())
-    config["chips"][0]["cores"][0]["parameters"]["SOIF_GAIN_N"]["coarse_value"] = 6
-    with pytest.raises(ValueError, match="SOIF_GAIN_N coarse 6 outside 0..5"):
-        configuration.check(config)
-
-
-
-
-@pytest.mark.parametrize("kind", ["wta", "comparator", "interpolator"])
-def test_round_trip_gives_the_same_spikes_as_the_description(kind):
+@pytest.mark.parametrize("kind,fmt", [("wta", "samna"), ("comparator", "spikearm"), ("interpolator", "samna")])
+def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind, fmt, tmp_path):
     settings = RunSettings(seed=5, mismatch_cv=0.2)
     run = {"wta": lambda s: sweep_wta(4, 1, "wrap", s), "comparator": lambda s: sweep_comparator(4, s),
            "interpolator": lambda s: sweep_interpolator(4, 4, 1, None, s)}[kind]
@@ -135,7 +134,8 @@ def test_round_trip_gives_the_same_spikes_as_the_description(kind):
 
     class FromConfiguration(RunSettings):
         def simulator(self, network):
-            config = json.loads(json.dumps(configuration.export_network(network)))
+            configuration.write(tmp_path / "cfg.json", configuration.export_network(network), fmt)
+            config = configuration.read(tmp_path / "cfg.json")
             return Simulator(from_configuration(config, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
     via = run(FromConfiguration(seed=5, mismatch_cv=0.2))
@@ -144,18 +144,123 @@ def test_round_trip_gives_the_same_spikes_as_the_description(kind):
     assert np.array_equal(direct.record.times_s, via.record.times_s)
 
 
-def test_samna_missing_is_a_clear_message():
-    config = configuration.export_network(topologies.interpolator())
-    with pytest.raises(RuntimeError, match="samna.*not importable.*SynSense"):
-        samna_board.apply(config)
+def two_chip_joints():
+    """Two joints' interpolators, joint 1 pinned to chip 1 (its logical cores 4, 5, 6)."""
+    net = interpolators(4, 4, 2)
+    return net, place(net, Board(2), pinned={4: 4, 5: 5, 6: 6})
 
 
-def test_monitored_events_map_back_to_populations():
-    from types import SimpleNamespace
+def test_chips_sit_in_a_line_and_inputs_are_routed_to_their_chip():
+    net, placement = two_chip_joints()
+    config = configuration.export(placement)
+    outputs = config["spikearm"]["outputs"]
+    chip_of = {(o["population"], o["index"]): o["chip"] for o in outputs.values()}
+    assert chip_of[("j0.inR", 0)] == 0 and chip_of[("j1.inR", 0)] == 1
+    inputs = {(i["population"], i["index"]): i["destinations"] for i in config["spikearm"]["inputs"].values()}
+    # the host's events enter at chip 0: x_hop is the target chip, y_hop 0
+    assert [(d["x_hop"], d["y_hop"]) for d in inputs[("j0.reference", 0)]] == [(0, 0)]
+    assert [(d["x_hop"], d["y_hop"]) for d in inputs[("j1.reference", 0)]] == [(1, 0)]
+    # j1's reference drives outR (core 1·4 + 0) and the comparator's relay and inhibitor (core 4 + 2)
+    assert inputs[("j1.reference", 0)][0]["core"] == [True, False, True, False]
 
-    config = configuration.export_network(topologies.interpolator())
-    sl = config["spikearm"]["populations"]["neurons"]["signal"]
-    tag = config["spikearm"]["outputs"][str(sl[0])]["monitor_tag"]
-    events = [SimpleNamespace(event=SimpleNamespace(tag=tag), timestamp=1200),
-              SimpleNamespace(event=SimpleNamespace(tag=2047), timestamp=1300)]  # no such output
-    assert samna_board.output_spikes(config, events) == [(1200, "signal", 0)]
+
+def test_a_neuron_on_chip_0_reaches_chip_2_two_hops_along_x():
+    params = {0: topologies.parameters.WTA_CORE, 8: topologies.parameters.FINE_COMPARATOR_CORE}
+    net = Network([Population("in", 1, virtual=True), Population("a", 1, 0), Population("b", 1, 8)],
+                  [Connection("in", "a", "AMPA", [[0, 0]]), Connection("a", "b", "AMPA", [[0, 0]])], params)
+    config = configuration.export(place(net, Board(3), pinned={0: 0, 8: 8}))
+    a = config["spikearm"]["outputs"]["0"]
+    sram = config["chips"][0]["cores"][a["core"]]["neurons"][a["neuron"]]["destinations"]
+    assert [(d["core"], d["x_hop"], d["y_hop"]) for d in sram] == [([True, False, False, False], 2, 0),
+                                                                   ([True] * 4, -7, 0)]  # and its monitor
+
+
+def test_monitor_tags_are_unique_on_the_board_or_the_limit_is_named():
+    net, placement = two_chip_joints()
+    config = configuration.export(placement)
+    tags = [o["monitor_tag"] for kind in ("outputs", "inputs") for o in config["spikearm"][kind].values()]
+    assert len(tags) == 2 * 31 + 2 * 12 and len(set(tags)) == len(tags) and min(tags) == 1
+    big = Network([Population("in", 1, virtual=True)] + [Population(f"p{k}", 250, k) for k in range(9)],
+                  [Connection("in", f"p{k}", "AMPA", [[0, 0]]) for k in range(9)],
+                  {k: topologies.parameters.WTA_CORE.with_values(SOIF_DC_P=(0, k + 1)) for k in range(9)})
+    with pytest.raises(PlacementError, match=r"monitoring: 2250 neurons and 1 input channels need 2251 "
+                                             r"board-wide unique monitor tags, more than the 2047.*--no-monitor"):
+        place(big, Board(4))
+    assert place(big, Board(4, monitor=False)).monitor_tag is None
+
+
+def test_the_reserved_neuron_stays_free_and_a_full_core_0_spills_over():
+    net = Network([Population("in", 1, virtual=True), Population("p", 256, 0)],
+                  [Connection("in", "p", "AMPA", all_to_all(1, 256))], {0: topologies.parameters.WTA_CORE})
+    placement = place(net, Board(1))
+    assert not np.any((placement.core_of == 0) & (placement.slot_of == 0))
+    assert (placement.core_of == 0).sum() == 255 and (placement.core_of == 1).sum() == 1
+    with pytest.raises(PlacementError, match=r"holds 256 neurons, 1 more than the 255 it has free "
+                                             r"\(neuron 0 of core 0 is reserved\)"):
+        place(net, Board(1), pinned={0: 0})
+
+
+def test_latches_follow_the_circuits_the_model_simulates():
+    params = topologies.parameters.WTA_CORE.with_values(SOAD_W_N=(1, 50), SOAD_GAIN_P=(1, 50), SOAD_TAU_P=(1, 50),
+                                                        DENM_NMREV_N=(1, 20))
+    net = Network([Population("in", 1, virtual=True), Population("n", 2, 1), Population("off", 1, 2)],
+                  [Connection("in", "n", "NMDA", [[0, 0]]), Connection("in", "n", "AMPA", [[0, 1]]),
+                   Connection("in", "off", "AMPA", [[0, 0]])],
+                  {1: params, 2: topologies.parameters.WTA_CORE.with_values(SOIF_DC_P=(0, 0))})
+    config = configuration.export(place(net, Board(1)))
+    latches = {(o["population"], o["index"]): config["chips"][0]["cores"][o["core"]]["neurons"][o["neuron"]]["latches"]
+               for o in config["spikearm"]["outputs"].values()}
+    assert latches[("n", 0)] == ["latch_so_dc", "latch_so_adaptation", "latch_denm_nmda"]
+    assert latches[("n", 1)] == ["latch_so_dc", "latch_so_adaptation"]  # no NMDA synapse: no gating
+    assert latches[("off", 0)] == []  # DC (0, 0) is off
+
+
+def broken(config, path, value):
+    """`config` with the field at `path` (keys and indices) set to `value`."""
+    target = config
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return config
+
+
+@pytest.mark.parametrize("path,value,message", [
+    (("chips", 0, "cores", 0, "parameters", "SOIF_GAIN_N", "coarse_value"), 6,
+     r"chips\[0\]\.cores\[0\]\.parameters\.SOIF_GAIN_N\.coarse_value: 6 is outside 0\.\.5"),
+    (("chips", 0, "cores", 2, "neurons", 3, "synapses", 0, "tag"), 2048,
+     r"chips\[0\]\.cores\[2\]\.neurons\[3\]\.synapses\[0\]\.tag: 2048 is outside 0\.\.2047"),
+    (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "x_hop"), -8, r"x_hop: -8 is outside -7\.\.7"),
+    (("chips", 0, "cores", 0, "neurons", 1, "synapses"), [CLEARED_SYNAPSE | {"dendrite": "ampa"}] * 65,
+     r"neurons\[1\]\.synapses: 65 CAM entries; 0\.\.64 allowed"),
+    (("chips", 0, "cores", 0, "neurons", 1, "latches"), ["latch_so_dc", "latch_turbo"], r"latches: .*must list latches"),
+    (("chips", 0, "cores", 0, "parameters", "SOIF_TURBO_N"), {"coarse_value": 1, "fine_value": 1},
+     r"unknown parameter 'SOIF_TURBO_N'"),
+    (("chips", 0, "cores", 1, "neurons", 0, "colour"), "red", r"neurons\[0\]: unknown field 'colour'"),
+    (("spikearm", "outputs", "0", "neuron"), 0, r"spikearm\.outputs\.0: neuron 0 of core 0 is reserved"),
+    (("spikearm", "inputs", "0", "destinations", 0, "x_hop"), 1, r"hops \(1, 0\) lead off the 1-chip line"),
+])
+def test_a_configuration_over_a_limit_is_refused_naming_the_field(path, value, message, tmp_path):
+    config = broken(json.loads(json.dumps(configuration.export_network(topologies.interpolator()))), path, value)
+    with pytest.raises(ValueError, match=message):
+        configuration.check(config)
+    with pytest.raises(ValueError, match=message):  # and no file is written
+        configuration.write(tmp_path / "cfg.json", config)
+    assert not (tmp_path / "cfg.json").exists()
+
+
+@pytest.mark.parametrize("fmt", ["spikearm", "samna"])
+def test_a_truncated_file_is_refused_in_one_line(fmt, tmp_path):
+    path = tmp_path / "cfg.json"
+    configuration.write(path, configuration.export_network(topologies.interpolator()), fmt)
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])
+    with pytest.raises(ValueError, match=r"cfg\.json: not valid JSON at line \d+ column \d+ .*truncated"):
+        configuration.read(path)
+
+
+def test_a_file_missing_a_field_is_refused_naming_it(tmp_path):
+    config = json.loads(json.dumps(configuration.export_network(topologies.interpolator())))
+    del config["chips"][0]["cores"][3]["neurons"][7]["destinations"]
+    (tmp_path / "cfg.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"chips\[0\]\.cores\[3\]\.neurons\[7\]: field 'destinations' is missing"):
+        configuration.read(tmp_path / "cfg.json")

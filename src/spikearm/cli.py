@@ -394,17 +394,17 @@ def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
 @board_options
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
-def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out):
-    """Place the interpolator(s) on a board and write the samna-shaped chip configuration."""
+@click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
+              help="spikearm: the readable file; samna: samna's own JSON (Dynapse2Configuration.from_json).")
+def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out, fmt):
+    """Place the interpolator(s) on a board and write its DYNAP-SE2 configuration."""
     from .hardware import configuration
     from .hardware.placement import Board, place
 
     placement = place(_interpolators(coarse, fine, offset, joints, repeat), Board(chips, not no_monitor))
-    config = configuration.export(placement)
-    configuration.check(config)
-    write_json(out, config)
-    click.echo(f"wrote {out}: {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "
-               f"{len(placement.table.post)} CAM entries")
+    configuration.write(out, configuration.export(placement), fmt)
+    click.echo(f"wrote {out} ({fmt}): {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "
+               f"{int(placement.table.repeat.sum())} CAM entries")
 
 
 @cli.command("twin")

@@ -1,80 +1,123 @@
-"""Samna-shaped DYNAP-SE2 board configuration (JSON), and the chip table read back from one.
+"""A DYNAP-SE2 board configuration (samna's `Dynapse2Configuration` object model), its file
+formats, its checks, and the chip table read back from one.
 
-Mirrors samna's `Dynapse2Configuration`: chips[] → cores[] → parameters{NAME: {coarse_value,
-fine_value}} and neurons[] → synapses[] {dendrite, weight[4], tag, precise_delay,
-mismatched_delay, stp} and destinations[] {core[4], x_hop, y_hop, tag}; a top-level "spikearm"
-section holds the input-channel → tag map and the output id → population/neuron map.
-Schema: docs/configuration.md.
+The configuration is a JSON-ready dict: chips[] → shared parameter maps and cores[] →
+parameters{NAME: {coarse_value, fine_value}} (every parameter spikearm knows; (0, 0) is off) and 256 neurons[] → latches (the ones switched on),
+synapses[] (CAM slots 0, 1, … in use; the rest of the 64 are cleared) and destinations[] (SRAM
+slots in use; the rest of the 4 are cleared); a "spikearm" section holds the board, the
+population ranges, the input-channel routes and the output map. Files: `write(path, config,
+"spikearm")` (this dict) or `write(path, config, "samna")` (samna's own JSON); `read` takes
+either. Schema: docs/configuration.md.
 """
 
+import json
+from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
 
-from ..dynapse2 import limits
+from ..dynapse2 import biases, limits
 from ..dynapse2.build import COLUMNS, ChipTable
+from ..io import atomic_path
 from ..network.spec import ParameterSet
-from .placement import CHIP_GRID, Board, Placement, place
+from . import samna_json
+from .placement import HOST_CHIP, RESERVED_CORE, RESERVED_NEURON, RESERVED_TAG, Board, Placement, hops, place
+from .samna_model import CLEARED_SYNAPSE, LATCHES, MONITOR_HOP, SHARED_PARAMETER_MAPS, SHARED_PARAMETERS
 
 FORMAT = "spikearm.dynapse2-configuration"
-VERSION = 1
-MONITOR_HOP = (-7, 0)
-"""Monitoring destination: events leave the chip grid towards the board's host interface."""
+VERSION = 2
+FORMATS = ("spikearm", "samna")
+"""File formats `write` and `read` know: spikearm's readable file, samna's cereal JSON."""
 DENDRITE_NAMES = tuple(d.lower() for d in limits.DENDRITES)
 """samna's Dendrite enum names, in the engine's dendrite order."""
 
 
-def _mask_bits(mask, width):
+def _bits(mask, width):
     return [bool((mask >> b) & 1) for b in range(width)]
 
 
-def _bits_mask(bits):
+def _mask(bits):
     return sum(1 << b for b, on in enumerate(bits) if on)
+
+
+def _pairs(values: dict) -> dict:
+    """{name: (coarse, fine)} → samna-shaped {name: {coarse_value, fine_value}}, sorted by name."""
+    return {name: {"coarse_value": int(c), "fine_value": int(f)} for name, (c, f) in sorted(values.items())}
+
+
+def latches(parameters: ParameterSet, has_nmda: bool) -> list:
+    """The latches a neuron needs for the circuits the chip model simulates: DC injection when its
+    core's SOIF_DC_P is on, adaptation when SOAD_W_N, SOAD_GAIN_P and SOAD_TAU_P are, NMDA gating
+    when it has NMDA synapses and DENM_NMREV_N is on. All others stay off."""
+    on = lambda *names: all(parameters.current_A(n) > 0 for n in names)  # noqa: E731
+    chosen = {"latch_so_dc": on("SOIF_DC_P"), "latch_so_adaptation": on("SOAD_W_N", "SOAD_GAIN_P", "SOAD_TAU_P"),
+              "latch_denm_nmda": has_nmda and on("DENM_NMREV_N")}
+    return [name for name in LATCHES if chosen.get(name, False)]
+
+
+def core_parameters(parameters: ParameterSet) -> dict:
+    """Every core parameter spikearm knows, as the chip gets it: the set's pairs, (0, 0) (off) for the rest."""
+    return _pairs({name: (parameters.values[name].coarse, parameters.values[name].fine)
+                   if name in parameters.values else (0, 0) for name in biases.PARAMETERS})
+
+
+def _empty_chip():
+    return {**{m: _pairs(SHARED_PARAMETERS) for m in SHARED_PARAMETER_MAPS},
+            "cores": [{"parameters": core_parameters(ParameterSet()),
+                       "neurons": [{"latches": [], "synapses": [], "destinations": []}
+                                   for _ in range(limits.NEURONS_PER_CORE)]}
+                      for _ in range(limits.CORES_PER_CHIP)]}
 
 
 def export(placement: Placement) -> dict:
     """The full configuration of a placed network (JSON-ready)."""
     t, board = placement.table, placement.board
     n = t.n_neurons
-    chips = [{"cores": [{"parameters": {}, "neurons": [{"synapses": [], "destinations": []}
-                                                      for _ in range(limits.NEURONS_PER_CORE)]}
-                        for _ in range(limits.CORES_PER_CHIP)]} for _ in range(board.chips)]
+    chips = [_empty_chip() for _ in range(board.chips)]
     for logical, physical in placement.physical_core.items():
-        params = {name: {"coarse_value": p.coarse, "fine_value": p.fine}
-                  for name, p in sorted(placement.network.core_parameters[logical].values.items())}
+        params = core_parameters(placement.network.core_parameters[logical])
         for core in physical:
             chips[core // limits.CORES_PER_CHIP]["cores"][core % limits.CORES_PER_CHIP]["parameters"] = params
+
     def neuron(i):
-        c = placement.core_of[i]
-        return chips[c // limits.CORES_PER_CHIP]["cores"][c % limits.CORES_PER_CHIP]["neurons"][placement.slot_of[i]]
+        c = int(placement.core_of[i])
+        return chips[c // limits.CORES_PER_CHIP]["cores"][c % limits.CORES_PER_CHIP]["neurons"][int(placement.slot_of[i])]
+
+    has_nmda = np.zeros(n, bool)
+    has_nmda[t.post[t.dendrite == limits.DENDRITES.index("NMDA")]] = True
+    for i in range(n):
+        neuron(i)["latches"] = latches(t.core_parameters[int(t.core_of[i])], bool(has_nmda[i]))
     for e in range(len(t.post)):  # CAM in table order = CAM order per neuron; a row is `repeat` entries
-        entry = {"dendrite": DENDRITE_NAMES[t.dendrite[e]], "weight": _mask_bits(int(t.weight_mask[e]), limits.WEIGHT_BITS),
+        entry = {"dendrite": DENDRITE_NAMES[t.dendrite[e]], "weight": _bits(int(t.weight_mask[e]), limits.WEIGHT_BITS),
                  "tag": int(placement.entry_tag[e]), "precise_delay": bool(t.precise_delay[e]),
                  "mismatched_delay": bool(t.mismatched_delay[e]), "stp": False}
         neuron(t.post[e])["synapses"].extend(dict(entry) for _ in range(int(t.repeat[e])))
+    monitor = placement.monitor_tag
     outputs, names = {}, np.empty(n, object)
     for name, sl in t.neuron_slices.items():
         names[sl] = name
     for i in range(n):
         chip = int(placement.core_of[i] // limits.CORES_PER_CHIP)
         for target_chip, mask, tag in placement.destinations[i]:
-            x, y = placement.hops(chip, target_chip)
-            neuron(i)["destinations"].append({"core": _mask_bits(mask, limits.CORES_PER_CHIP), "x_hop": x,
-                                              "y_hop": y, "tag": tag})
-        if board.monitor:
-            neuron(i)["destinations"].append({"core": [True] * limits.CORES_PER_CHIP, "x_hop": MONITOR_HOP[0],
-                                              "y_hop": MONITOR_HOP[1], "tag": i % limits.N_TAGS})
-        core = int(placement.core_of[i])
+            x, y = hops(chip, target_chip)
+            neuron(i)["destinations"].append({"core": _bits(mask, limits.CORES_PER_CHIP), "x_hop": x, "y_hop": y,
+                                              "tag": tag})
+        if monitor is not None:
+            neuron(i)["destinations"].append(_monitor_destination(int(monitor[i])))
         outputs[str(i)] = {"population": names[i], "index": i - t.neuron_slices[names[i]].start, "chip": chip,
-                           "core": core % limits.CORES_PER_CHIP, "neuron": int(placement.slot_of[i]),
-                           "monitor_tag": i % limits.N_TAGS if board.monitor else None}
+                           "core": int(placement.core_of[i] % limits.CORES_PER_CHIP),
+                           "neuron": int(placement.slot_of[i]),
+                           "monitor_tag": None if monitor is None else int(monitor[i])}
     inputs = {}
     for name, sl in t.input_slices.items():
         for k in range(sl.stop - sl.start):
             ch = sl.start + k
-            inputs[str(ch)] = {"population": name, "index": k, "destinations": [
-                {"chip": chip, "core": _mask_bits(mask, limits.CORES_PER_CHIP), "x_hop": 0, "y_hop": 0, "tag": tag}
-                for chip, mask, tag in placement.destinations[n + ch]]}
+            routes = []
+            for chip, mask, tag in placement.destinations[n + ch]:
+                x, y = hops(HOST_CHIP, chip)
+                routes.append({"core": _bits(mask, limits.CORES_PER_CHIP), "x_hop": x, "y_hop": y, "tag": tag})
+            inputs[str(ch)] = {"population": name, "index": k, "destinations": routes,
+                               "monitor_tag": None if monitor is None else int(monitor[n + ch])}
     return {"format": FORMAT, "version": VERSION, "chips": chips,
             "spikearm": {"board": {"chips": board.chips, "monitor": board.monitor},
                          "populations": {"neurons": {k: [v.start, v.stop] for k, v in t.neuron_slices.items()},
@@ -82,48 +125,213 @@ def export(placement: Placement) -> dict:
                          "inputs": inputs, "outputs": outputs}}
 
 
+def _monitor_destination(tag: int) -> dict:
+    return {"core": [True] * limits.CORES_PER_CHIP, "x_hop": MONITOR_HOP[0], "y_hop": MONITOR_HOP[1], "tag": tag}
+
+
 def export_network(network, board: Board = Board(), pinned=None) -> dict:
     """Place and export in one call."""
     return export(place(network, board, pinned))
+
+
+# --- checks: every field, every limit, before anything reaches a chip ---------------------------
 
 
 def _fail(where, what):
     raise ValueError(f"configuration {where}: {what}")
 
 
-def check(config: dict) -> None:
-    """Every hardware limit of an exported configuration, with a clear error for the first broken one."""
-    if config.get("format") != FORMAT or config.get("version") != VERSION:
-        _fail("header", f"format {config.get('format')!r} version {config.get('version')!r}; expected "
-                        f"{FORMAT!r} version {VERSION} (export it with spikearm export)")
-    chips = config["chips"]
-    if not 1 <= len(chips) <= limits.MAX_CHIPS:
-        _fail("chips", f"{len(chips)} chips; a board has 1..{limits.MAX_CHIPS}")
+def _object(value, where, fields):
+    """`value` must be a dict with exactly `fields`."""
+    if not isinstance(value, dict):
+        _fail(where, f"is {type(value).__name__}, expected an object with fields {', '.join(fields)}")
+    missing = [f for f in fields if f not in value]
+    if missing:
+        _fail(where, f"field {missing[0]!r} is missing (truncated or not a spikearm configuration: export it again)")
+    unknown = sorted(set(value) - set(fields))
+    if unknown:
+        _fail(where, f"unknown field {unknown[0]!r}; the fields are {', '.join(fields)}")
+
+
+def _int(value, where, lo, hi):
+    if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+        _fail(where, f"{value!r} is outside {lo}..{hi}")
+
+
+def _bool(value, where):
+    if not isinstance(value, bool):
+        _fail(where, f"{value!r} must be true or false")
+
+
+def _bools(value, where, n):
+    if not isinstance(value, list) or len(value) != n:
+        _fail(where, f"{value!r} must be a list of {n} booleans")
+    for k, b in enumerate(value):
+        _bool(b, f"{where}[{k}]")
+
+
+def _list(value, where, lo, hi, what):
+    if not isinstance(value, list):
+        _fail(where, f"is {type(value).__name__}, expected a list of {what}")
+    if not lo <= len(value) <= hi:
+        _fail(where, f"{len(value)} {what}; {'exactly ' + str(lo) if lo == hi else f'{lo}..{hi}'} allowed")
+
+
+def _parameter_map(value, where, known):
+    if not isinstance(value, dict):
+        _fail(where, f"is {type(value).__name__}, expected {{NAME: {{coarse_value, fine_value}}}}")
+    for name, p in value.items():
+        if name not in known:
+            _fail(where, f"unknown parameter {name!r}; known: {', '.join(sorted(known))}")
+        _object(p, f"{where}.{name}", ("coarse_value", "fine_value"))
+        _int(p["coarse_value"], f"{where}.{name}.coarse_value", limits.COARSE_MIN, limits.COARSE_MAX)
+        _int(p["fine_value"], f"{where}.{name}.fine_value", limits.FINE_MIN, limits.FINE_MAX)
+
+
+def _destination(d, where):
+    _object(d, where, ("core", "x_hop", "y_hop", "tag"))
+    _bools(d["core"], f"{where}.core", limits.CORES_PER_CHIP)
+    for hop in ("x_hop", "y_hop"):
+        _int(d[hop], f"{where}.{hop}", limits.HOP_MIN, limits.HOP_MAX)
+    _int(d["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+
+
+def _synapse(s, where):
+    _object(s, where, tuple(CLEARED_SYNAPSE))
+    if s["dendrite"] not in DENDRITE_NAMES:
+        _fail(f"{where}.dendrite", f"{s['dendrite']!r} is not one of {', '.join(DENDRITE_NAMES)} "
+                                    f"(an unused slot is left out of the list)")
+    _bools(s["weight"], f"{where}.weight", limits.WEIGHT_BITS)
+    _int(s["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+    for flag in ("precise_delay", "mismatched_delay", "stp"):
+        _bool(s[flag], f"{where}.{flag}")
+
+
+def _neuron(nrn, where):
+    _object(nrn, where, ("latches", "synapses", "destinations"))
+    if not isinstance(nrn["latches"], list) or any(name not in LATCHES for name in nrn["latches"]):
+        _fail(f"{where}.latches", f"{nrn['latches']!r} must list latches switched on, from {', '.join(LATCHES)}")
+    _list(nrn["synapses"], f"{where}.synapses", 0, limits.CAM_ENTRIES_PER_NEURON, "CAM entries")
+    for k, s in enumerate(nrn["synapses"]):
+        _synapse(s, f"{where}.synapses[{k}]")
+    _list(nrn["destinations"], f"{where}.destinations", 0, limits.SRAM_DESTINATIONS_PER_NEURON, "SRAM destinations")
+    for k, d in enumerate(nrn["destinations"]):
+        _destination(d, f"{where}.destinations[{k}]")
+
+
+def _chips(chips):
+    _list(chips, "chips", 1, limits.MAX_CHIPS, "chips")
     for c, chip in enumerate(chips):
-        if len(chip["cores"]) != limits.CORES_PER_CHIP:
-            _fail(f"chip {c}", f"{len(chip['cores'])} cores; a chip has {limits.CORES_PER_CHIP}")
+        _object(chip, f"chips[{c}]", (*SHARED_PARAMETER_MAPS, "cores"))
+        for m in SHARED_PARAMETER_MAPS:
+            _parameter_map(chip[m], f"chips[{c}].{m}", SHARED_PARAMETERS)
+        _list(chip["cores"], f"chips[{c}].cores", limits.CORES_PER_CHIP, limits.CORES_PER_CHIP, "cores")
         for k, core in enumerate(chip["cores"]):
-            where = f"chip {c} core {k}"
-            for name, p in core["parameters"].items():
-                if not limits.COARSE_MIN <= p["coarse_value"] <= limits.COARSE_MAX:
-                    _fail(where, f"{name} coarse {p['coarse_value']} outside {limits.COARSE_MIN}..{limits.COARSE_MAX}")
-                if not limits.FINE_MIN <= p["fine_value"] <= limits.FINE_MAX:
-                    _fail(where, f"{name} fine {p['fine_value']} outside {limits.FINE_MIN}..{limits.FINE_MAX}")
-            if len(core["neurons"]) != limits.NEURONS_PER_CORE:
-                _fail(where, f"{len(core['neurons'])} neurons; a core has {limits.NEURONS_PER_CORE}")
+            where = f"chips[{c}].cores[{k}]"
+            _object(core, where, ("parameters", "neurons"))
+            _parameter_map(core["parameters"], f"{where}.parameters", biases.PARAMETERS)
+            _list(core["neurons"], f"{where}.neurons", limits.NEURONS_PER_CORE, limits.NEURONS_PER_CORE, "neurons")
             for i, nrn in enumerate(core["neurons"]):
-                w = f"{where} neuron {i}"
-                if len(nrn["synapses"]) > limits.CAM_ENTRIES_PER_NEURON:
-                    _fail(w, f"{len(nrn['synapses'])} CAM entries > {limits.CAM_ENTRIES_PER_NEURON}")
-                if len(nrn["destinations"]) > limits.SRAM_DESTINATIONS_PER_NEURON:
-                    _fail(w, f"{len(nrn['destinations'])} destinations > {limits.SRAM_DESTINATIONS_PER_NEURON}")
-                for s in nrn["synapses"]:
-                    if not 0 <= s["tag"] < limits.N_TAGS or s["dendrite"] not in DENDRITE_NAMES or len(s["weight"]) != 4:
-                        _fail(w, f"bad CAM entry {s} (tag 0..{limits.N_TAGS - 1}, dendrite one of {DENDRITE_NAMES})")
-                for d in nrn["destinations"]:
-                    if not (0 <= d["tag"] < limits.N_TAGS and limits.HOP_MIN <= d["x_hop"] <= limits.HOP_MAX
-                            and limits.HOP_MIN <= d["y_hop"] <= limits.HOP_MAX and len(d["core"]) == 4):
-                        _fail(w, f"bad destination {d} (tag 0..{limits.N_TAGS - 1}, hops {limits.HOP_MIN}..{limits.HOP_MAX})")
+                _neuron(nrn, f"{where}.neurons[{i}]")
+
+
+def _ranges(value, where, total):
+    if not isinstance(value, dict):
+        _fail(where, "must map population names to [start, stop]")
+    for name, r in value.items():
+        if not (isinstance(r, list) and len(r) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in r)
+                and 0 <= r[0] < r[1] <= total):
+            _fail(f"{where}.{name}", f"{r!r} must be [start, stop] with 0 ≤ start < stop ≤ {total}")
+
+
+def _spikearm(meta, n_chips):
+    _object(meta, "spikearm", ("board", "populations", "inputs", "outputs"))
+    _object(meta["board"], "spikearm.board", ("chips", "monitor"))
+    if meta["board"]["chips"] != n_chips:
+        _fail("spikearm.board.chips", f"{meta['board']['chips']!r} but the file holds {n_chips} chip(s)")
+    _bool(meta["board"]["monitor"], "spikearm.board.monitor")
+    _object(meta["populations"], "spikearm.populations", ("neurons", "inputs"))
+    for kind in ("outputs", "inputs"):
+        if not isinstance(meta[kind], dict) or list(meta[kind]) != [str(i) for i in range(len(meta[kind]))]:
+            _fail(f"spikearm.{kind}", "must be keyed by consecutive ids \"0\", \"1\", …")
+    _ranges(meta["populations"]["neurons"], "spikearm.populations.neurons", len(meta["outputs"]))
+    _ranges(meta["populations"]["inputs"], "spikearm.populations.inputs", len(meta["inputs"]))
+    tags, places = {}, {}
+    for kind, fields in (("outputs", ("population", "index", "chip", "core", "neuron", "monitor_tag")),
+                         ("inputs", ("population", "index", "destinations", "monitor_tag"))):
+        value = meta[kind]
+        for key, o in value.items():
+            where = f"spikearm.{kind}.{key}"
+            _object(o, where, fields)
+            tag = o["monitor_tag"]
+            if meta["board"]["monitor"]:
+                _int(tag, f"{where}.monitor_tag", RESERVED_TAG + 1, limits.N_TAGS - 1)
+                if tag in tags:
+                    _fail(f"{where}.monitor_tag", f"{tag} is also the monitor tag of {tags[tag]}; each must be unique")
+                tags[tag] = where
+            elif tag is not None:
+                _fail(f"{where}.monitor_tag", f"{tag!r} but spikearm.board.monitor is false (must be null)")
+            if kind == "outputs":
+                _int(o["chip"], f"{where}.chip", 0, n_chips - 1)
+                _int(o["core"], f"{where}.core", 0, limits.CORES_PER_CHIP - 1)
+                _int(o["neuron"], f"{where}.neuron", 0, limits.NEURONS_PER_CORE - 1)
+                if (o["core"], o["neuron"]) == (RESERVED_CORE, RESERVED_NEURON):
+                    _fail(where, f"neuron {RESERVED_NEURON} of core {RESERVED_CORE} is reserved (kept unused)")
+                at = (o["chip"], o["core"], o["neuron"])
+                if places.setdefault(at, key) != key:
+                    _fail(where, f"chip {at[0]} core {at[1]} neuron {at[2]} is also output {places[at]}")
+            else:
+                _list(o["destinations"], f"{where}.destinations", 0, n_chips, "routes (one per target chip)")
+                for k, d in enumerate(o["destinations"]):
+                    _destination(d, f"{where}.destinations[{k}]")
+                    if not (0 <= d["x_hop"] + HOST_CHIP < n_chips and d["y_hop"] == 0):
+                        _fail(f"{where}.destinations[{k}]", f"hops ({d['x_hop']}, {d['y_hop']}) lead off the "
+                                                            f"{n_chips}-chip line (x_hop 0..{n_chips - 1}, y_hop 0)")
+
+
+def check(config: dict) -> None:
+    """Every field and every hardware limit of a configuration; the first broken one raises a
+    ValueError naming the field, its value and the limit."""
+    if not isinstance(config, dict):
+        _fail("file", "is not a JSON object")
+    _object(config, "file", ("format", "version", "chips", "spikearm"))
+    if config["format"] != FORMAT or config["version"] != VERSION:
+        _fail("header", f"format {config['format']!r} version {config['version']!r}; expected "
+                        f"{FORMAT!r} version {VERSION} (export it again with spikearm export)")
+    _chips(config["chips"])
+    _spikearm(config["spikearm"], len(config["chips"]))
+
+
+# --- files ---------------------------------------------------------------------------------------
+
+
+def write(path, config: dict, format: str = "spikearm") -> None:
+    """Check `config` and write it whole (or not at all) as `format`: "spikearm" or "samna"."""
+    if format not in FORMATS:
+        raise ValueError(f"configuration format {format!r} is unknown; use one of {', '.join(FORMATS)}")
+    check(config)
+    doc = config if format == "spikearm" else samna_json.dumps(config)
+    with atomic_path(path) as tmp:  # samna's file is large (68 slots × 1024 neurons per chip): compact
+        tmp.write_text((json.dumps(doc, indent=1) if format == "spikearm" else json.dumps(doc, separators=(",", ":")))
+                       + "\n")
+
+
+def read(path) -> dict:
+    """A configuration file of either format, checked."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"configuration {path}: no such file") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"configuration {path}: not valid JSON at line {err.lineno} column {err.colno} "
+                         f"({err.msg}; a truncated file?): export it again") from None
+    samna = isinstance(doc, dict) and samna_json.ROOT in doc
+    config = {"format": FORMAT, "version": VERSION, **samna_json.loads(doc)} if samna else doc
+    check(config)
+    return config
+
+
+# --- the chip table a configuration programs -----------------------------------------------------
 
 
 def table(config: dict) -> ChipTable:
@@ -132,47 +340,52 @@ def table(config: dict) -> ChipTable:
     Neuron ids follow the output map; each CAM entry's source is found by routing: the neuron or
     input channel whose destination reaches that core with that tag."""
     check(config)
-    meta = config["spikearm"]
+    meta, chips = config["spikearm"], config["chips"]
     n = len(meta["outputs"])
     loc = np.zeros((n, 3), np.int64)
     for key, o in meta["outputs"].items():
         loc[int(key)] = (o["chip"], o["core"], o["neuron"])
     source_at = {}  # (chip, core, tag) → source id
+
+    def route(source, from_chip, d, where):
+        if (d["x_hop"], d["y_hop"]) == MONITOR_HOP:
+            return
+        target = from_chip + d["x_hop"]
+        if d["y_hop"] != 0 or not 0 <= target < len(chips):
+            _fail(where, f"hops ({d['x_hop']}, {d['y_hop']}) lead off the {len(chips)}-chip line")
+        for k in range(limits.CORES_PER_CHIP):
+            if d["core"][k]:
+                if source_at.setdefault((target, k, d["tag"]), source) != source:
+                    _fail(where, f"tag {d['tag']} on chip {target} core {k} is sent by two sources")
+
     for i in range(n):
-        chip, core, slot = loc[i]
-        for d in config["chips"][chip]["cores"][core]["neurons"][slot]["destinations"]:
-            if (d["x_hop"], d["y_hop"]) == MONITOR_HOP:
-                continue
-            x, y = CHIP_GRID[int(chip)]
-            target = next(c for c, xy in CHIP_GRID.items() if xy == (x + d["x_hop"], y + d["y_hop"]))
-            for k in range(limits.CORES_PER_CHIP):
-                if d["core"][k]:
-                    source_at[(target, k, d["tag"])] = i
+        chip, core, slot = (int(v) for v in loc[i])
+        for k, d in enumerate(chips[chip]["cores"][core]["neurons"][slot]["destinations"]):
+            route(i, chip, d, f"chips[{chip}].cores[{core}].neurons[{slot}].destinations[{k}]")
     for key, inp in meta["inputs"].items():
-        for d in inp["destinations"]:
-            for k in range(limits.CORES_PER_CHIP):
-                if d["core"][k]:
-                    source_at[(d["chip"], k, d["tag"])] = n + int(key)
+        for k, d in enumerate(inp["destinations"]):
+            route(n + int(key), HOST_CHIP, d, f"spikearm.inputs.{key}.destinations[{k}]")
     cols = {k: [] for k in COLUMNS}
     core_params = {}
     for i in range(n):
         chip, core, slot = (int(v) for v in loc[i])
-        c = config["chips"][chip]["cores"][core]
+        c = chips[chip]["cores"][core]
         gcore = chip * limits.CORES_PER_CHIP + core
         if gcore not in core_params:
             core_params[gcore] = ParameterSet({k: (v["coarse_value"], v["fine_value"]) for k, v in c["parameters"].items()})
         previous = None
-        for s in c["neurons"][slot]["synapses"]:
+        for k, s in enumerate(c["neurons"][slot]["synapses"]):
             if (chip, core, s["tag"]) not in source_at:
-                _fail(f"chip {chip} core {core} neuron {slot}", f"CAM tag {s['tag']} is sent by no neuron or input")
-            row = (source_at[(chip, core, s["tag"])], DENDRITE_NAMES.index(s["dendrite"]), _bits_mask(s["weight"]),
+                _fail(f"chips[{chip}].cores[{core}].neurons[{slot}].synapses[{k}].tag",
+                      f"{s['tag']} is sent by no neuron or input")
+            row = (source_at[(chip, core, s["tag"])], DENDRITE_NAMES.index(s["dendrite"]), _mask(s["weight"]),
                    bool(s["precise_delay"]), bool(s["mismatched_delay"]))
             if row == previous:  # identical consecutive entries: one row, repeated
                 cols["repeat"][-1] += 1
                 continue
             previous = row
-            for key, value in zip(("pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"), row):
-                cols[key].append(value)
+            for name, value in zip(("pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"), row):
+                cols[name].append(value)
             cols["post"].append(i)
             cols["repeat"].append(1)
     slices = lambda d: MappingProxyType({k: slice(*v) for k, v in d.items()})  # noqa: E731

@@ -8,7 +8,7 @@ mask. Every limit is checked; a network that does not fit raises PlacementError 
 limit, where, by how much and what would make it fit.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
@@ -16,8 +16,26 @@ import numpy as np
 from ..dynapse2 import limits
 from ..dynapse2.build import table
 
-CHIP_GRID = {0: (0, 0), 1: (1, 0), 2: (0, 1), 3: (1, 1)}
-"""(x, y) of each chip on a board (2 × 2 grid); hops are differences of these."""
+RESERVED_CORE, RESERVED_NEURON = 0, 0
+"""Neuron 0 of core 0 of every chip stays unused, as the authors' scripts keep it ("not working
+the first neuron/synapse")."""
+RESERVED_TAG = 0
+"""Tag 0 is matched by no CAM entry and sent by no source (the authors' scripts keep it for their dummy)."""
+HOST_CHIP = 0
+"""Input events from the host enter the chip line where chip 0 sits: their x_hop is the target chip."""
+MONITOR_TAGS = range(RESERVED_TAG + 1, limits.N_TAGS)
+"""Board-wide unique monitor tags, one per monitored source (neurons, then input channels)."""
+
+
+def hops(source_chip: int, target_chip: int) -> tuple:
+    """(x_hop, y_hop) from one chip to another: a board's chips sit in a line along x."""
+    return target_chip - source_chip, 0
+
+
+def usable_slots(core: int) -> np.ndarray:
+    """Neuron indices placement may use in physical (global) core `core`."""
+    first = RESERVED_NEURON + 1 if core % limits.CORES_PER_CHIP == RESERVED_CORE else 0
+    return np.arange(first, limits.NEURONS_PER_CORE)
 
 
 class PlacementError(ValueError):
@@ -57,14 +75,10 @@ class Placement:
     entry_tag: np.ndarray  # per row of `table`: the tag its CAM entries match
     destinations: tuple  # per source id (neurons, then inputs): tuple of (chip, core mask, tag)
     cam_used: np.ndarray  # (n_neurons,) CAM entries used
-    notes: tuple = field(default=())
+    monitor_tag: np.ndarray | None  # per source id: its board-wide unique monitor tag (None without monitoring)
 
     def chip_of(self, ids):
         return self.core_of[ids] // limits.CORES_PER_CHIP
-
-    def hops(self, source_chip: int, target_chip: int) -> tuple:
-        (xs, ys), (xt, yt) = CHIP_GRID[source_chip], CHIP_GRID[target_chip]
-        return xt - xs, yt - ys
 
     def usage(self) -> list:
         """Per used physical core: neurons, max/total CAM entries, max SRAM destinations."""
@@ -102,32 +116,39 @@ def _assign_cores(network, chip_table, board, pinned):
         pop_of[sl] = name
     for key, logical_cores in groups.items():
         ids = np.flatnonzero(np.isin(chip_table.core_of, logical_cores))
-        need = -(-len(ids) // limits.NEURONS_PER_CORE)
         if key[0] == "pinned":
-            if need > 1:
+            physical = pinned[logical_cores[0]]
+            room = len(usable_slots(physical))
+            if len(ids) > room:
                 raise PlacementError(
-                    f"core {logical_cores[0]} is pinned to physical core {pinned[logical_cores[0]]} but holds "
-                    f"{len(ids)} neurons, {len(ids) - limits.NEURONS_PER_CORE} more than the "
-                    f"{limits.NEURONS_PER_CORE} of one core; unpin it or split its populations")
-            cores = [pinned[logical_cores[0]]]
+                    f"core {logical_cores[0]} is pinned to physical core {physical} but holds "
+                    f"{len(ids)} neurons, {len(ids) - room} more than the {room} it has free"
+                    f"{' (neuron 0 of core 0 is reserved)' if room < limits.NEURONS_PER_CORE else ''}; "
+                    f"unpin it or split its populations")
+            cores = [physical]
         else:  # prefer the cores with the same index in their chip (the calibration is per core index)
             index = logical_cores[0] % limits.CORES_PER_CHIP
             ranked = sorted(free, key=lambda c: (c % limits.CORES_PER_CHIP != index, c))
-            if need > len(ranked):
-                first = ids[len(ranked) * limits.NEURONS_PER_CORE]
+            cores, left = [], len(ids)
+            for c in ranked:
+                if left <= 0:
+                    break
+                cores.append(c)
+                left -= len(usable_slots(c))
+            if left > 0:
+                first = ids[len(ids) - left]
                 pop = pop_of[first]
                 raise PlacementError(
                     f"out of cores: population {pop!r} (neuron {first - chip_table.neuron_slices[pop].start}) "
-                    f"needs {need - len(ranked)} more core(s) than the {board.n_cores} of a {board.chips}-chip "
-                    f"board leave free (each distinct parameter set needs its own cores, "
-                    f"{limits.NEURONS_PER_CORE} neurons each); use more chips (up to {limits.MAX_CHIPS}) "
-                    f"or fewer/smaller populations")
-            cores = ranked[:need]
+                    f"needs {-(-left // limits.NEURONS_PER_CORE)} more core(s) than the {board.n_cores} of a "
+                    f"{board.chips}-chip board leave free (each distinct parameter set needs its own cores, "
+                    f"{limits.NEURONS_PER_CORE} neurons each, neuron 0 of core 0 reserved); use more chips "
+                    f"(up to {limits.MAX_CHIPS}) or fewer/smaller populations")
             for c in cores:
                 free.remove(c)
-        k = np.arange(len(ids))
-        core_of[ids] = np.array(cores)[k // limits.NEURONS_PER_CORE]
-        slot_of[ids] = k % limits.NEURONS_PER_CORE
+        core_slots = [(c, slot) for c in cores for slot in usable_slots(c)][:len(ids)]
+        core_of[ids] = [c for c, _ in core_slots]
+        slot_of[ids] = [slot for _, slot in core_slots]
         for lc in logical_cores:
             physical_core[lc] = tuple(cores)
     return core_of, slot_of, physical_core, pop_of
@@ -168,6 +189,7 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
     post_core = core_of[chip_table.post]
     pairs = np.unique(np.stack([chip_table.pre, post_core], 1), axis=0) if len(post_core) else np.zeros((0, 2), int)
     used = np.zeros((board.n_cores, limits.N_TAGS), bool)
+    used[:, RESERVED_TAG] = True
     n_sources = n + chip_table.n_inputs
     destinations = [() for _ in range(n_sources)]
     tag_of = {}  # (source, physical core) → tag
@@ -190,7 +212,8 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
             if not free.size:
                 raise PlacementError(
                     f"tags exhausted: {_where(chip_table, pop_of, src)} needs a tag free in chip {chip} cores "
-                    f"{sorted((on_chip % limits.CORES_PER_CHIP).tolist())}, but all {limits.N_TAGS} are taken there; "
+                    f"{sorted((on_chip % limits.CORES_PER_CHIP).tolist())}, but all {limits.N_TAGS - 1} usable tags "
+                    f"(tag {RESERVED_TAG} is reserved) are taken there; "
                     f"spread the populations that project there over more cores or chips")
             tag = int(free[0])
             used[on_chip, tag] = True
@@ -201,4 +224,17 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
         destinations[src] = tuple(dest)
     entry_tag = np.array([tag_of[(int(p), int(c))] for p, c in zip(chip_table.pre, post_core)], np.int64)
     return Placement(network, board, chip_table, core_of, slot_of, MappingProxyType(physical_core), entry_tag,
-                     tuple(destinations), cam_used)
+                     tuple(destinations), cam_used, _monitor_tags(board, n, chip_table.n_inputs))
+
+
+def _monitor_tags(board, n_neurons, n_inputs):
+    """One board-wide unique tag per monitored source (neurons, then input channels), or None."""
+    if not board.monitor:
+        return None
+    if n_neurons + n_inputs > len(MONITOR_TAGS):
+        raise PlacementError(
+            f"monitoring: {n_neurons} neurons and {n_inputs} input channels need {n_neurons + n_inputs} "
+            f"board-wide unique monitor tags, more than the {len(MONITOR_TAGS)} there are "
+            f"({MONITOR_TAGS.start}..{MONITOR_TAGS.stop - 1}); give up monitoring (monitor=False, --no-monitor) "
+            f"or place a smaller network")
+    return np.arange(n_neurons + n_inputs) + MONITOR_TAGS.start

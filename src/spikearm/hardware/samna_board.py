@@ -1,13 +1,30 @@
-"""Apply an exported configuration to a real DYNAP-SE2 board through samna, and stream events.
+"""Drive a real DYNAP-SE2 board through samna: open it, apply a configuration, send stimuli, read spikes.
 
-samna (SynSense's runtime) is imported lazily, here only: its PyPI package is a stub, so on a
-machine without the real runtime every function fails with one clear message.
+The call sequence is the one of the INI DYNAP-SE2 library the paper's authors run their board
+with: `board.get_model()`, `model.reset`, `model.get_configuration()`, whole CAM / SRAM lists
+assigned per neuron, `model.apply_configuration`, stimuli with
+`board.input_interface_write_events(0, events)` closed by an end marker, output with
+`board.read_events()` until the marker comes back. samna (SynSense's runtime) is imported
+lazily, here only: its PyPI package is a stub, so without the real runtime every function that
+needs it fails with one clear message.
 """
 
-from .configuration import DENDRITE_NAMES, check
+import time
+from pathlib import Path
+
+from ..dynapse2 import limits
+from .configuration import check
+from .samna_model import (END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP, PROBE,
+                          SHARED_PARAMETER_MAPS, all_slots)
 
 INSTALL_HINT = ("samna, SynSense's DYNAP-SE2 runtime, is not importable here (its PyPI package is only a stub); "
                 "install the real runtime from SynSense on the machine the board is plugged into")
+BOARD_NAME = "DYNAP-SE2"
+"""What samna's device type name of a DYNAP-SE2 board contains."""
+SETTLE_S = 1.0
+"""Wait after a reset and after applying a configuration (the INI library waits 1 s)."""
+LEAD_US = 100_000
+"""Stimuli start this long after the FPGA's current time (µs)."""
 
 
 def _samna():
@@ -19,67 +36,152 @@ def _samna():
     return samna
 
 
-def apply(config: dict, device_index: int = 0):
-    """Program the board: biases, CAM and SRAM of every neuron. Returns the opened samna device."""
-    check(config)
-    samna = _samna()
-    devices = samna.device.get_unopened_devices()
-    if device_index >= len(devices):
-        raise RuntimeError(f"no DYNAP-SE2 board #{device_index}: samna sees {len(devices)} unopened device(s)")
-    board = samna.device.open_device(devices[device_index])
-    model = board.get_model()
-    cfg = model.get_configuration()
-    dendrite = {name: getattr(samna.dynapse2.Dendrite, name) for name in DENDRITE_NAMES}
-    for c, chip in enumerate(config["chips"]):
-        for k, core in enumerate(chip["cores"]):
-            target = cfg.chips[c].cores[k]
-            for name, p in core["parameters"].items():
-                target.parameters[name].coarse_value = p["coarse_value"]
-                target.parameters[name].fine_value = p["fine_value"]
-            for i, nrn in enumerate(core["neurons"]):
-                for slot, s in enumerate(nrn["synapses"]):
-                    syn = target.neurons[i].synapses[slot]
-                    syn.dendrite, syn.weight, syn.tag = dendrite[s["dendrite"]], s["weight"], s["tag"]
-                    syn.precise_delay, syn.mismatched_delay, syn.stp = s["precise_delay"], s["mismatched_delay"], s["stp"]
-                for slot, d in enumerate(nrn["destinations"]):
-                    dst = target.neurons[i].destinations[slot]
-                    dst.core, dst.x_hop, dst.y_hop, dst.tag = d["core"], d["x_hop"], d["y_hop"], d["tag"]
-    model.apply_configuration(cfg)
+def find_boards() -> list:
+    """The DYNAP-SE2 boards samna sees (device infos)."""
+    return [d for d in _samna().device.get_all_devices() if BOARD_NAME in d.device_type_name.upper()]
+
+
+def open_board(bitfile, index: int = 0):
+    """Open board `index` of `find_boards()` and load the FPGA `bitfile` (SynSense's Dynapse2Stack.bit)."""
+    if not Path(bitfile).is_file():
+        raise ValueError(f"FPGA bitfile {bitfile}: no such file (SynSense ships Dynapse2Stack.bit with samna)")
+    boards = find_boards()
+    if not 0 <= index < len(boards):
+        raise RuntimeError(f"no DYNAP-SE2 board #{index}: samna sees {len(boards)} (plugged in? udev rules?)")
+    board = _samna().device.open_device(boards[index])
+    if not board.configure_opal_kelly(str(bitfile)):
+        raise RuntimeError(f"the board did not accept the FPGA bitfile {bitfile}")
+    board.reset_fpga()
     return board
 
 
-def input_events(config: dict, channels, times_us):
-    """NormalGridEvents for input spikes: channel k at times_us[k], routed by the configuration's input map."""
-    samna = _samna()
+def _parameters(target, values: dict) -> None:
+    for name, p in values.items():
+        target[name].coarse_value = p["coarse_value"]
+        target[name].fine_value = p["fine_value"]
+
+
+def _slot_objects(dynapse2, neuron: dict) -> tuple:
+    """samna objects of a neuron's 64 CAM and 4 SRAM slots (unused ones cleared)."""
+    synapses, destinations = all_slots(neuron)
+    syn_objects = []
+    for s in synapses:
+        syn = dynapse2.Dynapse2Synapse()
+        syn.dendrite = getattr(dynapse2.Dendrite, s["dendrite"])
+        syn.weight, syn.tag, syn.stp = list(s["weight"]), s["tag"], s["stp"]
+        syn.precise_delay, syn.mismatched_delay = s["precise_delay"], s["mismatched_delay"]
+        syn_objects.append(syn)
+    return syn_objects, [_destination(dynapse2, d) for d in destinations]
+
+
+def _destination(dynapse2, d: dict):
+    dst = dynapse2.Dynapse2Destination()
+    dst.core, dst.x_hop, dst.y_hop, dst.tag = list(d["core"]), d["x_hop"], d["y_hop"], d["tag"]
+    return dst
+
+
+def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
+    """Program an open board with `config`: chip-level and core parameters, and every neuron's
+    latches, 64 CAM and 4 SRAM slots. Everything is checked and built before the board is touched."""
+    check(config)
+    dynapse2 = _samna().dynapse2
+    chips = config["chips"]
+    if board.get_number_of_chips() < len(chips):
+        raise ValueError(f"configuration has {len(chips)} chips but the board has {board.get_number_of_chips()}; "
+                         f"export it for this board (spikearm export --chips N)")
+    slots = [[[_slot_objects(dynapse2, n) for n in core["neurons"]] for core in chip["cores"]] for chip in chips]
+    model = board.get_model()
+    model.reset(dynapse2.ResetType.PowerCycle, (1 << len(chips)) - 1)
+    time.sleep(settle_s)
+    cfg = model.get_configuration()
+    for c, chip in enumerate(chips):
+        for m in SHARED_PARAMETER_MAPS:
+            _parameters(getattr(cfg.chips[c], m), chip[m])
+        for k, core in enumerate(chip["cores"]):
+            target = cfg.chips[c].cores[k]
+            _parameters(target.parameters, core["parameters"])
+            for i, nrn in enumerate(core["neurons"]):
+                neuron = target.neurons[i]
+                for name in LATCHES:
+                    setattr(neuron, name, name in nrn["latches"])
+                neuron.synapses, neuron.destinations = slots[c][k][i]
+    model.apply_configuration(cfg)
+    time.sleep(settle_s)
+
+
+def _event(dynapse2, destination: dict, timestamp_us: int):
+    ev = dynapse2.NormalGridEvent()
+    ev.event = _destination(dynapse2, destination)
+    ev.timestamp = int(timestamp_us)
+    return ev
+
+
+def input_events(config: dict, channels, times_us) -> list:
+    """NormalGridEvents of input spikes (channel k at times_us[k], µs): each spike to every chip
+    and core its channel reaches, and with monitoring a copy to the host (as the INI library does),
+    so that a recording holds its stimulus."""
+    dynapse2 = _samna().dynapse2
     events = []
     for ch, t in zip(channels, times_us):
-        for d in config["spikearm"]["inputs"][str(int(ch))]["destinations"]:
-            ev = samna.dynapse2.NormalGridEvent()
-            ev.event.core, ev.event.x_hop, ev.event.y_hop, ev.event.tag = d["core"], d["x_hop"], d["y_hop"], d["tag"]
-            ev.timestamp = int(t)
-            events.append(ev)
+        inp = config["spikearm"]["inputs"][str(int(ch))]
+        if inp["monitor_tag"] is not None:
+            events.append(_event(dynapse2, _monitor(inp["monitor_tag"]), t))
+        events += [_event(dynapse2, d, t) for d in inp["destinations"]]
     return events
 
 
+def _monitor(tag):
+    return {"core": [True] * limits.CORES_PER_CHIP, "x_hop": MONITOR_HOP[0], "y_hop": MONITOR_HOP[1], "tag": tag}
+
+
+def _is(ev, control) -> bool:
+    """Whether a read event is the echo of control event `control` (not a monitored spike: y_hop ≠ 0)."""
+    return ev.event.y_hop != MONITOR_HOP[1] and ev.event.tag == control["tag"]
+
+
+def _read_until(board, destination, timeout_s) -> list:
+    """Events read from the board until one with `destination`'s tag and hops comes back."""
+    events, deadline = [], time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for ev in board.read_events():
+            if _is(ev, destination):
+                return events
+            events.append(ev)
+    raise TimeoutError(f"the board sent no event with tag {destination['tag']} back within {timeout_s} s: "
+                       f"is it configured (open_board) and its FPGA running?")
+
+
+def fpga_time_us(board, timeout_s: float = 20.0) -> int:
+    """The FPGA's current time (µs), read by bouncing a probe event off it."""
+    dynapse2 = _samna().dynapse2
+    board.input_interface_write_events(INPUT_INTERFACE, [_event(dynapse2, PROBE, 0)])
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        probes = [ev for ev in board.read_events() if _is(ev, PROBE)]
+        if probes:
+            return int(probes[-1].timestamp)
+    raise TimeoutError(f"the board did not answer the time probe within {timeout_s} s")
+
+
+def run(board, config: dict, channels, times_us, listen_us: int, timeout_s: float = 60.0) -> list:
+    """Send input spikes (times µs from now) to an applied board, end them with the marker
+    `listen_us` after the last one, and return what was monitored until the marker came back:
+    [(time µs from the start, population, index)], inputs included."""
+    dynapse2 = _samna().dynapse2
+    start = fpga_time_us(board) + LEAD_US
+    stamps = [start + int(t) for t in times_us]
+    events = input_events(config, channels, stamps)
+    marker = _event(dynapse2, END_MARKER, max(stamps, default=start) + int(listen_us))
+    board.input_interface_write_events(INPUT_INTERFACE, events + [marker] * END_MARKER_COPIES)
+    return [(t - start, pop, index) for t, pop, index in output_spikes(config, _read_until(board, END_MARKER, timeout_s))]
+
+
 def output_spikes(config: dict, events) -> list:
-    """Monitored output events → [(time µs, population, index)], by the configuration's output map."""
+    """Monitored events (y_hop 0) → [(time µs, population, index)] by the configuration's
+    output and input maps; other events are skipped."""
+    meta = config["spikearm"]
     by_tag = {o["monitor_tag"]: (o["population"], o["index"])
-              for o in config["spikearm"]["outputs"].values() if o["monitor_tag"] is not None}
-    out = []
-    for ev in events:
-        tag = getattr(getattr(ev, "event", ev), "tag", None)
-        if tag in by_tag:
-            out.append((int(ev.timestamp), *by_tag[tag]))
-    return out
+              for kind in ("outputs", "inputs") for o in meta[kind].values() if o["monitor_tag"] is not None}
+    return [(int(ev.timestamp), *by_tag[ev.event.tag]) for ev in events
+            if ev.event.y_hop == MONITOR_HOP[1] and ev.event.tag in by_tag]
 
-
-def stream(board, config: dict, channels, times_us, listen_s: float):
-    """Send input spikes to an applied board and collect its output spikes for `listen_s`."""
-    import time
-
-    samna = _samna()
-    source = samna.graph.source_to(board.get_model_sink_node())
-    sink = samna.graph.sink_from(board.get_model_source_node())
-    source.write(input_events(config, channels, times_us))
-    time.sleep(listen_s)
-    return output_spikes(config, sink.get_events())

@@ -1,0 +1,198 @@
+"""samna's own JSON of a configuration (cereal, what `Dynapse2Configuration.to_json` writes and
+`from_json` reads), and back.
+
+Cereal's shapes: the object under "value0"; samna's fields in camelCase; fixed-size arrays
+(cores, neurons, the 64 synapses, the 4 destinations, weight and core masks) as objects
+{"value0": …, "value1": …}; the chips (a vector) as a list; parameter maps as lists of
+{"key": name, "value": parameter}; the dendrite as samna's integer enum. Fields spikearm does
+not program (the DVS interface, the bio-amplifiers, the sADC monitors, the parameters'
+addresses) are written at neutral values (off, 0, empty) and ignored when read. spikearm's own
+maps (inputs, outputs) follow under "spikearm", after "value0".
+"""
+
+from ..dynapse2 import limits
+from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, DENDRITE_CODES, LATCHES, PARAMETER_TYPE_CODES,
+                          SHARED_PARAMETER_MAPS, all_slots)
+
+ROOT = "value0"
+
+CORE_SADC_ENABLES = ("SoifMem", "SoifRefectory", "SoadDpi", "SocaDpi", "DeamEdpi", "DeamIdpi", "DenmEdpi",
+                     "DenmIdpi", "DegaIdpi", "DescIdpi", "SyW42", "SyW21", "SohoSogain", "SohoDegain")
+CHIP_SADC_ENABLES = ("NccfExtinViGroup0Pg1", "NccfCalRefbiasVGroup1Pg1", "NccfCalRefbiasVGroup2Pg1",
+                     "NccfExtinViGroup2Pg1", "NccfExtinViGroup0Pg0", "NccfCalRefbiasVGroup1Pg0",
+                     "NccfCalRefbiasVGroup2Pg0", "NccfExtinViGroup2Pg0")
+CODE_DENDRITES = {code: name for name, code in DENDRITE_CODES.items()}
+
+
+def camel(name: str) -> str:
+    """samna's JSON key of a field: snake_case → camelCase, a leading underscore kept."""
+    lead = len(name) - len(name.lstrip("_"))
+    head, *rest = name[lead:].split("_")
+    return name[:lead] + head + "".join(w.title() for w in rest)
+
+
+def _array(items) -> dict:
+    return {f"value{k}": v for k, v in enumerate(items)}
+
+
+def _parameters(values: dict) -> list:
+    return [{"key": name, "value": {"type": ord(name[-1]), "coarseValue": p["coarse_value"],
+                                    "fineValue": p["fine_value"], "_address": 0, "_cookie": 0,
+                                    "_initialType": PARAMETER_TYPE_CODES[name[-1]], "_switchableType": False}}
+            for name, p in values.items()]
+
+
+def _destination(d: dict) -> dict:
+    return {"core": _array(d["core"]), "xHop": d["x_hop"], "yHop": d["y_hop"], "tag": d["tag"]}
+
+
+def _synapse(s: dict) -> dict:
+    return {"dendrite": DENDRITE_CODES[s["dendrite"]], "stp": s["stp"], "weight": _array(s["weight"]),
+            "preciseDelay": s["precise_delay"], "mismatchedDelay": s["mismatched_delay"], "tag": s["tag"]}
+
+
+def _neuron(nrn: dict) -> dict:
+    synapses, destinations = all_slots(nrn)
+    return {"synapses": _array([_synapse(s) for s in synapses]),
+            "destinations": _array([_destination(d) for d in destinations]),
+            **{camel(name): name in nrn["latches"] for name in LATCHES}}
+
+
+def _core(core: dict, index: int) -> dict:
+    return {"neurons": _array([_neuron(n) for n in core["neurons"]]), "neuronMonitoringOn": False,
+            "monitoredNeuron": 0, "parameters": _parameters(core["parameters"]),
+            "sadcEnables": {k: False for k in CORE_SADC_ENABLES}, "enableSyawStdbufAn": False,
+            "enablePulseExtenderMonitor1": False, "enablePulseExtenderMonitor2": False, "_id": index, "_cookie": 0}
+
+
+def _vec2():
+    return {"x": 0, "y": 0}
+
+
+def _chip(chip: dict) -> dict:
+    dvs = {"dropEvents": False, "dvsMode": 0, "offEvents": False, "onEvents": False, "poolingShift": _vec2(),
+           "copyEvents": False, "copyHop": _vec2(), "davisReqAckBugfixDelay_ns": 0, "origin": _vec2(),
+           "max": _vec2(), "pixelDestinations": {}, "filter": []}
+    bioamps = {"commonParameters": [], "channelParameters": {}, "paramGen2Powerdown": False, "gain": 0,
+               "separateParameters": False, **{f"monitorChannel{c}": False for c in ("Thuc", "Thdc", "Qfruc",
+                                                                                    "Oruc", "Osuc", "Oauc")},
+               "route": {}}
+    return {"cores": _array([_core(c, k) for k, c in enumerate(chip["cores"])]), "globalParameters": [],
+            **{camel(m): _parameters(chip[m]) for m in SHARED_PARAMETER_MAPS},
+            "sadcGroupParameters01": {}, "sadcGroupParameters23": {},
+            "sadcEnables": {k: False for k in CHIP_SADC_ENABLES}, "dvsIf": dvs, "bioamps": bioamps,
+            "enablePg0ReferenceMonitor": False, "enablePg1ReferenceMonitor": False,
+            "paramGen0Powerdown": False, "paramGen1Powerdown": False}
+
+
+def dumps(config: dict) -> dict:
+    """samna's JSON document of a (checked) configuration, spikearm's maps after it."""
+    return {ROOT: {"chips": [_chip(c) for c in config["chips"]]}, "spikearm": config["spikearm"]}
+
+
+# --- reading ---------------------------------------------------------------------------------------
+
+
+def _fail(where, what):
+    raise ValueError(f"samna configuration {where}: {what}")
+
+
+def _get(obj, where, key):
+    if not isinstance(obj, dict):
+        _fail(where, f"is {type(obj).__name__}, expected an object")
+    if key not in obj:
+        _fail(where, f"field {key!r} is missing (truncated, or not written by spikearm export --format samna)")
+    return obj[key]
+
+
+def _only(obj, where, keys):
+    unknown = sorted(set(obj) - set(keys))
+    if unknown:
+        _fail(where, f"unknown field {unknown[0]!r}; samna's fields here are {', '.join(keys)}")
+
+
+def _items(obj, where, n):
+    """A cereal fixed-size array of exactly `n` items."""
+    keys = [f"value{k}" for k in range(n)]
+    if not isinstance(obj, dict) or list(obj) != keys:
+        _fail(where, f"must hold exactly {n} items value0..value{n - 1}")
+    return [obj[k] for k in keys]
+
+
+def _read_parameters(entries, where) -> dict:
+    if not isinstance(entries, list):
+        _fail(where, "must be a list of {key, value} parameter entries")
+    out = {}
+    for k, e in enumerate(entries):
+        name, value = _get(e, f"{where}[{k}]", "key"), _get(e, f"{where}[{k}]", "value")
+        if not isinstance(name, str) or name[-1:] not in PARAMETER_TYPE_CODES:
+            _fail(f"{where}[{k}].key", f"{name!r} is not a DYNAP-SE2 parameter name (NAME_N or NAME_P)")
+        if _get(value, f"{where}.{name}", "type") != ord(name[-1]):
+            _fail(f"{where}.{name}.type", f"{value['type']!r} but {name} is a {name[-1]}-type parameter ({ord(name[-1])})")
+        out[name] = {"coarse_value": _get(value, f"{where}.{name}", "coarseValue"),
+                     "fine_value": _get(value, f"{where}.{name}", "fineValue")}
+    return out
+
+
+def _read_destination(d, where) -> dict:
+    _only(d, where, ("core", "xHop", "yHop", "tag"))
+    return {"core": _items(_get(d, where, "core"), f"{where}.core", limits.CORES_PER_CHIP),
+            "x_hop": _get(d, where, "xHop"), "y_hop": _get(d, where, "yHop"), "tag": _get(d, where, "tag")}
+
+
+def _read_synapse(s, where) -> dict:
+    _only(s, where, ("dendrite", "stp", "weight", "preciseDelay", "mismatchedDelay", "tag"))
+    code = _get(s, where, "dendrite")
+    if code not in CODE_DENDRITES:
+        _fail(f"{where}.dendrite", f"{code!r} is not a samna Dendrite ({', '.join(f'{n} {c}' for n, c in DENDRITE_CODES.items())})")
+    return {"dendrite": CODE_DENDRITES[code], "weight": _items(_get(s, where, "weight"), f"{where}.weight",
+                                                               limits.WEIGHT_BITS),
+            "tag": _get(s, where, "tag"), "precise_delay": _get(s, where, "preciseDelay"),
+            "mismatched_delay": _get(s, where, "mismatchedDelay"), "stp": _get(s, where, "stp")}
+
+
+def _used(slots, cleared, where, what) -> list:
+    """The slots in use: all before the first cleared one; a used slot after a cleared one is refused."""
+    n_used = next((k for k, s in enumerate(slots) if s == cleared), len(slots))
+    for k in range(n_used, len(slots)):
+        if slots[k] != cleared:
+            _fail(f"{where}[{k}]", f"{what} slot {k} is in use after cleared slot {n_used}: spikearm fills slots from 0")
+    return slots[:n_used]
+
+
+def _read_neuron(nrn, where) -> dict:
+    _only(nrn, where, ("synapses", "destinations", *(camel(n) for n in LATCHES)))
+    synapses = [_read_synapse(s, f"{where}.synapses[{k}]") for k, s in
+                enumerate(_items(_get(nrn, where, "synapses"), f"{where}.synapses", limits.CAM_ENTRIES_PER_NEURON))]
+    destinations = [_read_destination(d, f"{where}.destinations[{k}]") for k, d in enumerate(
+        _items(_get(nrn, where, "destinations"), f"{where}.destinations", limits.SRAM_DESTINATIONS_PER_NEURON))]
+    latches = []
+    for name in LATCHES:
+        on = _get(nrn, where, camel(name))
+        if not isinstance(on, bool):
+            _fail(f"{where}.{camel(name)}", f"{on!r} must be true or false")
+        if on:
+            latches.append(name)
+    return {"latches": latches, "synapses": _used(synapses, CLEARED_SYNAPSE, f"{where}.synapses", "CAM"),
+            "destinations": _used(destinations, CLEARED_DESTINATION, f"{where}.destinations", "SRAM")}
+
+
+def _read_chip(chip, where) -> dict:
+    cores = []
+    for k, core in enumerate(_items(_get(chip, where, "cores"), f"{where}.cores", limits.CORES_PER_CHIP)):
+        w = f"{where}.cores[{k}]"
+        neurons = _items(_get(core, w, "neurons"), f"{w}.neurons", limits.NEURONS_PER_CORE)
+        cores.append({"parameters": _read_parameters(_get(core, w, "parameters"), f"{w}.parameters"),
+                      "neurons": [_read_neuron(n, f"{w}.neurons[{i}]") for i, n in enumerate(neurons)]})
+    return {**{m: _read_parameters(_get(chip, where, camel(m)), f"{where}.{camel(m)}") for m in SHARED_PARAMETER_MAPS},
+            "cores": cores}
+
+
+def loads(doc: dict) -> dict:
+    """The chips and spikearm maps of a samna JSON document written by `dumps` (check them before use)."""
+    _only(doc, "file", (ROOT, "spikearm"))
+    chips = _get(_get(doc, "file", ROOT), ROOT, "chips")
+    if not isinstance(chips, list):
+        _fail(f"{ROOT}.chips", "must be a list of chips")
+    return {"chips": [_read_chip(c, f"{ROOT}.chips[{k}]") for k, c in enumerate(chips)],
+            "spikearm": _get(doc, "file", "spikearm")}
