@@ -178,13 +178,13 @@ def test_a_neuron_on_chip_0_reaches_chip_2_two_hops_along_x():
 def test_monitor_tags_are_unique_on_the_board_or_the_limit_is_named():
     net, placement = two_chip_joints()
     config = configuration.export(placement)
-    tags = [o["monitor_tag"] for kind in ("outputs", "inputs") for o in config["spikearm"][kind].values()]
-    assert len(tags) == 2 * 31 + 2 * 12 and len(set(tags)) == len(tags) and min(tags) == 1
+    tags = [o["monitor_tag"] for o in config["spikearm"]["outputs"].values()]
+    assert len(tags) == 2 * 31 and len(set(tags)) == len(tags) and min(tags) == 1
     big = Network([Population("in", 1, virtual=True)] + [Population(f"p{k}", 250, k) for k in range(9)],
                   [Connection("in", f"p{k}", "AMPA", [[0, 0]]) for k in range(9)],
                   {k: topologies.parameters.WTA_CORE.with_values(SOIF_DC_P=(0, k + 1)) for k in range(9)})
-    with pytest.raises(PlacementError, match=r"monitoring: 2250 neurons and 1 input channels need 2251 "
-                                             r"board-wide unique monitor tags, more than the 2047.*--no-monitor"):
+    with pytest.raises(PlacementError, match=r"monitoring: 2250 neurons need board-wide unique monitor tags, "
+                                             r"203 more than the 2047 there are \(1\.\.2047\).*--no-monitor"):
         place(big, Board(4))
     assert place(big, Board(4, monitor=False)).monitor_tag is None
 

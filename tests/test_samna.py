@@ -8,6 +8,7 @@ import pytest
 
 import strict_samna
 from spikearm import cli
+from spikearm.experiments import recordings
 from spikearm.hardware import configuration, samna_board, samna_json
 from spikearm.hardware.placement import Board, place
 from spikearm.network import topologies
@@ -223,6 +224,22 @@ def test_run_sends_routed_stimuli_and_an_end_marker_and_reads_until_it_returns(s
     start = samna.time_us + samna_board.LEAD_US
     route = inp["destinations"][0]
     assert (route["x_hop"], route["y_hop"]) == (1, 0)  # to chip 1
-    assert stimulus == [event for t in range(3) for event in (
-        (inp["monitor_tag"], [True] * 4, -7, 0, start + t), (route["tag"], route["core"], 1, 0, start + t))] + [
+    assert stimulus == [(route["tag"], route["core"], 1, 0, start + t) for t in range(3)] + [
         (2047, [True] * 4, -1, -1, start + 2 + 500_000)] * 2
+
+
+def test_a_board_run_becomes_a_recording_that_calibrate_reads(samna, tmp_path):
+    rec = recordings.of_network(tmp_path / "run.txt", "interpolator")
+    config = json.loads(json.dumps(configuration.export_network(rec.network)))
+    meta = config["spikearm"]
+    channel = lambda pop, i: meta["populations"]["inputs"][pop][0] + i  # noqa: E731
+    tag = lambda pop, i: meta["outputs"][str(meta["populations"]["neurons"][pop][0] + i)]["monitor_tag"]  # noqa: E731
+    samna.spikes = [(tag("inR", 1), 3000), (tag("signal", 0), 9000)]  # what the chip answers each case
+    cases = []
+    for robot in (0, 1):
+        channels = [channel("robot_coarse", robot)] * 10 + [channel("robot_fine", 1)] * 10 + [channel("reference", 0)] * 10
+        cases.append(samna_board.run(samna, config, channels, list(range(10)) * 3, listen_us=500_000))
+    recordings.write(rec, cases)
+    read = recordings.read(rec)
+    assert [stimulus for stimulus, _ in read] == [{"robot_coarse": r, "robot_fine": 1, "reference": 0} for r in (0, 1)]
+    assert read[0][1] == read[1][1] == [("inR", 1, 3.0), ("signal", 0, 9.0)]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io import atomic_path
 from ..network import parameters, topologies
 from ..network.spec import compose
 from .protocol import HARDWARE, RunSettings, run_case
@@ -137,9 +138,8 @@ def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4
     """A recording of one's own (file `path`, the authors' format and numbering) of one of their
     scripts' networks, with that script's biases: "wta" (`joints` shifted WTAs of `positions` on
     core 0, joint k shifted by offsets[k % len(offsets)]), "comparator" (`positions`) or
-    "interpolator" (the full network, C × F, offsets[0], f*)."""
-    if not Path(path).is_file():
-        raise ValueError(f"recording {path}: no such file")
+    "interpolator" (the full network, C × F, offsets[0], f*). The file may not exist yet: `write`
+    makes it from a run of `.network` on a board."""
     path = str(Path(path).resolve())
     if network == "wta":
         return _wta(path, positions, tuple(offsets), joints)
@@ -171,6 +171,8 @@ def read(name) -> list:
     (population, index, ms after the onset)); the onset is the case's first input spike."""
     rec = _recording(name)
     file = Path(rec.file)
+    if file.is_absolute() and not file.is_file():
+        raise ValueError(f"recording {file}: no such file")
     events, stamps = _parse(file.read_text(), rec.file) if file.is_absolute() else _shipped(rec.file)
     id_map, virtual = rec.id_map(), set(rec.virtual)
     n_virtual = sum(1 for pop, _ in id_map.values() if pop in virtual)
@@ -194,6 +196,23 @@ def read(name) -> list:
         cases.append((stimulus, [(*id_map[i], float(t - onset)) for i, t in zip(ids, times)
                                  if i in id_map and id_map[i][0] not in virtual]))
     return cases
+
+
+def write(recording: Recording, cases) -> None:
+    """A run of `recording.network` on a board as its file, in the authors' format and numbering
+    (for `spikearm calibrate --recording`): `cases` holds per case the monitored spikes as
+    (time µs, population, index), its input spikes included (`samna_board.run` gives them so)."""
+    ids = {key: i for i, key in recording.id_map().items()}
+    events, stamps = [], []
+    for k, case in enumerate(cases):
+        unknown = sorted({(pop, index) for _, pop, index in case} - set(ids))
+        if unknown:
+            raise ValueError(f"case {k}: {unknown[0]} is not a neuron or input of the recording's network "
+                             f"(populations {', '.join(sorted({p for p, _ in ids}))})")
+        events.append([ids[(pop, index)] for _, pop, index in case])
+        stamps.append([t / 1e3 for t, _, _ in case])
+    with atomic_path(recording.file) as tmp:
+        tmp.write_text(repr({"global_events": events, "global_timestamps": stamps}) + "\n")
 
 
 def replay(name, settings: RunSettings = RunSettings()) -> list:

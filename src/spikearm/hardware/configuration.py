@@ -116,8 +116,7 @@ def export(placement: Placement) -> dict:
             for chip, mask, tag in placement.destinations[n + ch]:
                 x, y = hops(HOST_CHIP, chip)
                 routes.append({"core": _bits(mask, limits.CORES_PER_CHIP), "x_hop": x, "y_hop": y, "tag": tag})
-            inputs[str(ch)] = {"population": name, "index": k, "destinations": routes,
-                               "monitor_tag": None if monitor is None else int(monitor[n + ch])}
+            inputs[str(ch)] = {"population": name, "index": k, "destinations": routes}
     return {"format": FORMAT, "version": VERSION, "chips": chips,
             "spikearm": {"board": {"chips": board.chips, "monitor": board.monitor},
                          "populations": {"neurons": {k: [v.start, v.stop] for k, v in t.neuron_slices.items()},
@@ -257,36 +256,41 @@ def _spikearm(meta, n_chips):
     _ranges(meta["populations"]["neurons"], "spikearm.populations.neurons", len(meta["outputs"]))
     _ranges(meta["populations"]["inputs"], "spikearm.populations.inputs", len(meta["inputs"]))
     tags, places = {}, {}
-    for kind, fields in (("outputs", ("population", "index", "chip", "core", "neuron", "monitor_tag")),
-                         ("inputs", ("population", "index", "destinations", "monitor_tag"))):
-        value = meta[kind]
-        for key, o in value.items():
-            where = f"spikearm.{kind}.{key}"
-            _object(o, where, fields)
-            tag = o["monitor_tag"]
-            if meta["board"]["monitor"]:
-                _int(tag, f"{where}.monitor_tag", RESERVED_TAG + 1, limits.N_TAGS - 1)
-                if tag in tags:
-                    _fail(f"{where}.monitor_tag", f"{tag} is also the monitor tag of {tags[tag]}; each must be unique")
-                tags[tag] = where
-            elif tag is not None:
-                _fail(f"{where}.monitor_tag", f"{tag!r} but spikearm.board.monitor is false (must be null)")
-            if kind == "outputs":
-                _int(o["chip"], f"{where}.chip", 0, n_chips - 1)
-                _int(o["core"], f"{where}.core", 0, limits.CORES_PER_CHIP - 1)
-                _int(o["neuron"], f"{where}.neuron", 0, limits.NEURONS_PER_CORE - 1)
-                if (o["core"], o["neuron"]) == (RESERVED_CORE, RESERVED_NEURON):
-                    _fail(where, f"neuron {RESERVED_NEURON} of core {RESERVED_CORE} is reserved (kept unused)")
-                at = (o["chip"], o["core"], o["neuron"])
-                if places.setdefault(at, key) != key:
-                    _fail(where, f"chip {at[0]} core {at[1]} neuron {at[2]} is also output {places[at]}")
-            else:
-                _list(o["destinations"], f"{where}.destinations", 0, n_chips, "routes (one per target chip)")
-                for k, d in enumerate(o["destinations"]):
-                    _destination(d, f"{where}.destinations[{k}]")
-                    if not (0 <= d["x_hop"] + HOST_CHIP < n_chips and d["y_hop"] == 0):
-                        _fail(f"{where}.destinations[{k}]", f"hops ({d['x_hop']}, {d['y_hop']}) lead off the "
-                                                            f"{n_chips}-chip line (x_hop 0..{n_chips - 1}, y_hop 0)")
+    for key, o in meta["outputs"].items():
+        _output(o, f"spikearm.outputs.{key}", n_chips, meta["board"]["monitor"], tags, places)
+    for key, o in meta["inputs"].items():
+        _input(o, f"spikearm.inputs.{key}", n_chips)
+
+
+def _output(o, where, n_chips, monitor, tags, places):
+    """One output: on the board, not on the reserved neuron nor on another output's, its monitor tag unique."""
+    _object(o, where, ("population", "index", "chip", "core", "neuron", "monitor_tag"))
+    if monitor:
+        _int(o["monitor_tag"], f"{where}.monitor_tag", RESERVED_TAG + 1, limits.N_TAGS - 1)
+        if tags.setdefault(o["monitor_tag"], where) != where:
+            _fail(f"{where}.monitor_tag", f"{o['monitor_tag']} is also the monitor tag of {tags[o['monitor_tag']]}; "
+                                          f"each must be unique")
+    elif o["monitor_tag"] is not None:
+        _fail(f"{where}.monitor_tag", f"{o['monitor_tag']!r} but spikearm.board.monitor is false (must be null)")
+    _int(o["chip"], f"{where}.chip", 0, n_chips - 1)
+    _int(o["core"], f"{where}.core", 0, limits.CORES_PER_CHIP - 1)
+    _int(o["neuron"], f"{where}.neuron", 0, limits.NEURONS_PER_CORE - 1)
+    if (o["core"], o["neuron"]) == (RESERVED_CORE, RESERVED_NEURON):
+        _fail(where, f"neuron {RESERVED_NEURON} of core {RESERVED_CORE} is reserved (kept unused)")
+    at = (o["chip"], o["core"], o["neuron"])
+    if places.setdefault(at, where) != where:
+        _fail(where, f"chip {at[0]} core {at[1]} neuron {at[2]} is also {places[at]}")
+
+
+def _input(o, where, n_chips):
+    """One input channel: its routes, one per target chip, staying on the chip line."""
+    _object(o, where, ("population", "index", "destinations"))
+    _list(o["destinations"], f"{where}.destinations", 0, n_chips, "routes (one per target chip)")
+    for k, d in enumerate(o["destinations"]):
+        _destination(d, f"{where}.destinations[{k}]")
+        if not (0 <= d["x_hop"] + HOST_CHIP < n_chips and d["y_hop"] == 0):
+            _fail(f"{where}.destinations[{k}]", f"hops ({d['x_hop']}, {d['y_hop']}) lead off the "
+                                                f"{n_chips}-chip line (x_hop 0..{n_chips - 1}, y_hop 0)")
 
 
 def check(config: dict) -> None:

@@ -24,7 +24,7 @@ RESERVED_TAG = 0
 HOST_CHIP = 0
 """Input events from the host enter the chip line where chip 0 sits: their x_hop is the target chip."""
 MONITOR_TAGS = range(RESERVED_TAG + 1, limits.N_TAGS)
-"""Board-wide unique monitor tags, one per monitored source (neurons, then input channels)."""
+"""Board-wide unique monitor tags, one per neuron."""
 
 
 def hops(source_chip: int, target_chip: int) -> tuple:
@@ -75,7 +75,7 @@ class Placement:
     entry_tag: np.ndarray  # per row of `table`: the tag its CAM entries match
     destinations: tuple  # per source id (neurons, then inputs): tuple of (chip, core mask, tag)
     cam_used: np.ndarray  # (n_neurons,) CAM entries used
-    monitor_tag: np.ndarray | None  # per source id: its board-wide unique monitor tag (None without monitoring)
+    monitor_tag: np.ndarray | None  # (n_neurons,) board-wide unique monitor tags (None without monitoring)
 
     def chip_of(self, ids):
         return self.core_of[ids] // limits.CORES_PER_CHIP
@@ -224,17 +224,16 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
         destinations[src] = tuple(dest)
     entry_tag = np.array([tag_of[(int(p), int(c))] for p, c in zip(chip_table.pre, post_core)], np.int64)
     return Placement(network, board, chip_table, core_of, slot_of, MappingProxyType(physical_core), entry_tag,
-                     tuple(destinations), cam_used, _monitor_tags(board, n, chip_table.n_inputs))
+                     tuple(destinations), cam_used, _monitor_tags(board, n))
 
 
-def _monitor_tags(board, n_neurons, n_inputs):
-    """One board-wide unique tag per monitored source (neurons, then input channels), or None."""
+def _monitor_tags(board, n_neurons):
+    """One board-wide unique monitor tag per neuron, or None without monitoring."""
     if not board.monitor:
         return None
-    if n_neurons + n_inputs > len(MONITOR_TAGS):
+    if n_neurons > len(MONITOR_TAGS):
         raise PlacementError(
-            f"monitoring: {n_neurons} neurons and {n_inputs} input channels need {n_neurons + n_inputs} "
-            f"board-wide unique monitor tags, more than the {len(MONITOR_TAGS)} there are "
-            f"({MONITOR_TAGS.start}..{MONITOR_TAGS.stop - 1}); give up monitoring (monitor=False, --no-monitor) "
-            f"or place a smaller network")
-    return np.arange(n_neurons + n_inputs) + MONITOR_TAGS.start
+            f"monitoring: {n_neurons} neurons need board-wide unique monitor tags, {n_neurons - len(MONITOR_TAGS)} "
+            f"more than the {len(MONITOR_TAGS)} there are ({MONITOR_TAGS.start}..{MONITOR_TAGS.stop - 1}); "
+            f"give up monitoring (monitor=False, --no-monitor) or place a smaller network")
+    return np.arange(n_neurons) + MONITOR_TAGS.start

@@ -12,7 +12,6 @@ needs it fails with one clear message.
 import time
 from pathlib import Path
 
-from ..dynapse2 import limits
 from .configuration import check
 from .samna_model import (END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP, PROBE,
                           SHARED_PARAMETER_MAPS, all_slots)
@@ -117,21 +116,11 @@ def _event(dynapse2, destination: dict, timestamp_us: int):
 
 
 def input_events(config: dict, channels, times_us) -> list:
-    """NormalGridEvents of input spikes (channel k at times_us[k], µs): each spike to every chip
-    and core its channel reaches, and with monitoring a copy to the host (as the INI library does),
-    so that a recording holds its stimulus."""
+    """NormalGridEvents of input spikes (channel k at times_us[k], µs), each to every chip and
+    core its channel reaches."""
     dynapse2 = _samna().dynapse2
-    events = []
-    for ch, t in zip(channels, times_us):
-        inp = config["spikearm"]["inputs"][str(int(ch))]
-        if inp["monitor_tag"] is not None:
-            events.append(_event(dynapse2, _monitor(inp["monitor_tag"]), t))
-        events += [_event(dynapse2, d, t) for d in inp["destinations"]]
-    return events
-
-
-def _monitor(tag):
-    return {"core": [True] * limits.CORES_PER_CHIP, "x_hop": MONITOR_HOP[0], "y_hop": MONITOR_HOP[1], "tag": tag}
+    return [_event(dynapse2, d, t) for ch, t in zip(channels, times_us)
+            for d in config["spikearm"]["inputs"][str(int(ch))]["destinations"]]
 
 
 def _is(ev, control) -> bool:
@@ -165,23 +154,28 @@ def fpga_time_us(board, timeout_s: float = 20.0) -> int:
 
 def run(board, config: dict, channels, times_us, listen_us: int, timeout_s: float = 60.0) -> list:
     """Send input spikes (times µs from now) to an applied board, end them with the marker
-    `listen_us` after the last one, and return what was monitored until the marker came back:
-    [(time µs from the start, population, index)], inputs included."""
+    `listen_us` after the last one, and return the stimulus and what was monitored until the
+    marker came back: [(time µs from the start, population, index)] in time order."""
     dynapse2 = _samna().dynapse2
     start = fpga_time_us(board) + LEAD_US
     stamps = [start + int(t) for t in times_us]
-    events = input_events(config, channels, stamps)
     marker = _event(dynapse2, END_MARKER, max(stamps, default=start) + int(listen_us))
-    board.input_interface_write_events(INPUT_INTERFACE, events + [marker] * END_MARKER_COPIES)
-    return [(t - start, pop, index) for t, pop, index in output_spikes(config, _read_until(board, END_MARKER, timeout_s))]
+    board.input_interface_write_events(INPUT_INTERFACE, input_events(config, channels, stamps)
+                                       + [marker] * END_MARKER_COPIES)
+    sent = [(t, *_input_key(config, ch)) for ch, t in zip(channels, stamps)]
+    got = output_spikes(config, _read_until(board, END_MARKER, timeout_s))
+    return [(t - start, pop, index) for t, pop, index in sorted(sent + got, key=lambda s: s[0])]
+
+
+def _input_key(config, channel) -> tuple:
+    inp = config["spikearm"]["inputs"][str(int(channel))]
+    return inp["population"], inp["index"]
 
 
 def output_spikes(config: dict, events) -> list:
-    """Monitored events (y_hop 0) → [(time µs, population, index)] by the configuration's
-    output and input maps; other events are skipped."""
-    meta = config["spikearm"]
+    """Monitored events (y_hop 0) → [(time µs, population, index)] by the configuration's output
+    map; other events are skipped."""
     by_tag = {o["monitor_tag"]: (o["population"], o["index"])
-              for kind in ("outputs", "inputs") for o in meta[kind].values() if o["monitor_tag"] is not None}
+              for o in config["spikearm"]["outputs"].values() if o["monitor_tag"] is not None}
     return [(int(ev.timestamp), *by_tag[ev.event.tag]) for ev in events
             if ev.event.y_hop == MONITOR_HOP[1] and ev.event.tag in by_tag]
-
