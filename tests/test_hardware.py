@@ -1,12 +1,13 @@
 """Placement on DYNAP-SE2 boards, limit errors, the exported configuration and its round trip."""
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import from_configuration
+from spikearm.dynapse2.build import from_configuration, from_spec
 from spikearm.engine import Simulator
 from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
@@ -264,3 +265,18 @@ def test_a_file_missing_a_field_is_refused_naming_it(tmp_path):
     (tmp_path / "cfg.json").write_text(json.dumps(config))
     with pytest.raises(ValueError, match=r"chips\[0\]\.cores\[3\]\.neurons\[7\]: field 'destinations' is missing"):
         configuration.read(tmp_path / "cfg.json")
+
+
+def test_a_two_chip_configuration_builds_the_same_chip_instance_as_its_description():
+    net, placement = two_chip_joints()
+    config = json.loads(json.dumps(configuration.export(placement)))
+    direct, via = from_spec(net, 3, 0.2), from_configuration(config, 3, 0.2)
+    for f in dataclasses.fields(direct):
+        a, b = getattr(direct, f.name), getattr(via, f.name)
+        assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
+    # and a route to the wrong chip is caught: j1's reference sent to chip 0 lands on j0's tags there
+    channel = config["spikearm"]["populations"]["inputs"]["j1.reference"][0]
+    config["spikearm"]["inputs"][str(channel)]["destinations"][0]["x_hop"] = 0
+    with pytest.raises(ValueError, match=rf"spikearm\.inputs\.{channel}\.destinations\[0\]: tag \d+ on chip 0 core \d "
+                                         r"is sent by two sources"):
+        from_configuration(config)

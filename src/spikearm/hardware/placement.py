@@ -4,8 +4,10 @@ Rules: populations whose cores carry different parameter sets land on different 
 (parameters are per core); populations with identical parameter sets share cores and are packed;
 `pinned` fixes a logical core onto a physical one. Every source (neuron or input channel) gets,
 per target chip, one SRAM destination (core mask) and a tag that is free in every core of that
-mask. Every limit is checked; a network that does not fit raises PlacementError saying which
-limit, where, by how much and what would make it fit.
+mask; with monitoring every neuron gets a board-wide unique monitor tag. The board's chips sit
+in a line along x; neuron 0 of core 0 of each chip and tag 0 stay unused. Every limit is
+checked; a network that does not fit raises PlacementError saying which limit, where, by how
+much and what would make it fit.
 """
 
 from dataclasses import dataclass

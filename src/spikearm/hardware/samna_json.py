@@ -177,10 +177,20 @@ def _read_neuron(nrn, where) -> dict:
             "destinations": _used(destinations, CLEARED_DESTINATION, f"{where}.destinations", "SRAM")}
 
 
+CHIP_FIELDS = ("cores", "globalParameters", "sharedParameters01", "sharedParameters23", "sadcGroupParameters01",
+               "sadcGroupParameters23", "sadcEnables", "dvsIf", "bioamps", "enablePg0ReferenceMonitor",
+               "enablePg1ReferenceMonitor", "paramGen0Powerdown", "paramGen1Powerdown")
+CORE_FIELDS = ("neurons", "neuronMonitoringOn", "monitoredNeuron", "parameters", "sadcEnables", "enableSyawStdbufAn",
+               "enablePulseExtenderMonitor1", "enablePulseExtenderMonitor2", "_id", "_cookie")
+"""samna's fields of a chip and of a core (JSON keys)."""
+
+
 def _read_chip(chip, where) -> dict:
+    _only(chip, where, CHIP_FIELDS)
     cores = []
     for k, core in enumerate(_items(_get(chip, where, "cores"), f"{where}.cores", limits.CORES_PER_CHIP)):
         w = f"{where}.cores[{k}]"
+        _only(core, w, CORE_FIELDS)
         neurons = _items(_get(core, w, "neurons"), f"{w}.neurons", limits.NEURONS_PER_CORE)
         cores.append({"parameters": _read_parameters(_get(core, w, "parameters"), f"{w}.parameters"),
                       "neurons": [_read_neuron(n, f"{w}.neurons[{i}]") for i, n in enumerate(neurons)]})
