@@ -11,7 +11,7 @@ import numpy as np
 
 from .._jit import jit
 from ..dynapse2 import mismatch
-from ..dynapse2.build import build
+from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..engine.simulator import DEFAULT_DT_S
 from ..robot import joints as J
@@ -202,7 +202,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
     if controller == "snn":
-        chip = build(network(tasks), seed, mismatch_cv)
+        chip = from_spec(network(tasks), seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
         steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,

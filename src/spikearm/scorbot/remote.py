@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynapse2 import mismatch
-from ..dynapse2.build import build
+from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces, result
@@ -90,7 +90,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     opens one), paced to the wall clock. A robot that never answers, or falls silent, ends the run
     with status "no feedback" and the reason."""
     tasks = (task,)
-    chip = build(network(tasks), seed, mismatch_cv)
+    chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
     steps_per_tick = int(round(TICK_S / sim.dt_s))
     max_s = max_s or coupling.max_s(len(task.points))
