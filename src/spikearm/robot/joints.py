@@ -1,7 +1,8 @@
 """The one table of ED-Scorbot joint constants (DESIGN.md §3), with sources.
 
 Sources: RTC-research-group ED-Scorbot and Py-EDScorbotTool repositories (counts and DSR per
-degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); lab accuracy
+degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); the MQTT
+controllers (edscorbot-c-cpp, ED_Scorbot_Servitization: `angle_to_ref`); lab accuracy
 tests (steady-state counts per DSR unit, peak speeds); Pittman GM9434 data sheet (motor).
 J5 and J6 have no published counts/DSR calibration: their entries are marked `estimated`
 (J4's wrist encoder and drive train; steady-state gain 4.6·(EI_FD+1) counts per DSR unit, as the
@@ -21,6 +22,9 @@ D_FD = 512
 """Derivative divider of the tuned SPIDs."""
 STOP_SPEED_DEG_S = 2.0
 """A joint slower than this counts as stopped (°/s)."""
+
+
+NOT_MEASURED = float("nan")
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,9 @@ class Joint:
     dh_d_m: float
     dh_a_m: float
     estimated: bool = False
+    controller_dsr_per_deg: float = NOT_MEASURED
+    """The MQTT controllers' `angle_to_ref` factor, signed: the DSR reference a controller applies
+    for one degree on the wire (NOT_MEASURED: the controllers pass this joint's value through)."""
 
     @property
     def dsr_range_deg(self) -> tuple:
@@ -72,7 +79,6 @@ class Joint:
 
 
 MOTOR = Motor()
-NOT_MEASURED = float("nan")
 
 # Drive-train values: the gear ratio is fitted so that the simulated joint under its tuned SPID
 # reaches the measured peak speed for 10° steps every 0.25 s (96 ppr × 480 nominal gives a 12 V
@@ -80,13 +86,17 @@ NOT_MEASURED = float("nan")
 # that keep the measured settling (≈ 0.3° error 1 s after a command). Checked in tests/test_robot.py.
 JOINTS = {j.name: j for j in (
     Joint("J1", 125.5, 3.0506, -450, 500, -155.0, 155.0, 8, 1260, 2500, 40.35, 50.0,
-          345.0, 2.0e-5, 2.0e-3, 2.0e-5, -90.0, 0.3585, 0.05),
+          345.0, 2.0e-5, 2.0e-3, 2.0e-5, -90.0, 0.3585, 0.05,
+          controller_dsr_per_deg=-3.0),
     Joint("J2", 131.0, 9.5329, -950, 800, -85.0, 85.0, 2, 2674, 1000, 14.77, 47.0,
-          366.0, 2.0e-5, 2.0e-3, 3.0e-5, 0.0, -0.098, 0.30),
+          366.0, 2.0e-5, 2.0e-3, 3.0e-5, 0.0, -0.098, 0.30,
+          controller_dsr_per_deg=-9.4),
     Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 41.68, 38.0,
-          466.0, 2.0e-5, 2.0e-3, 2.5e-5, 0.0, 0.065, 0.25),
+          466.0, 2.0e-5, 2.0e-3, 2.5e-5, 0.0, 0.065, 0.25,
+          controller_dsr_per_deg=-3.1),
     Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58, 54.0,
-          324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22),
+          324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22,
+          controller_dsr_per_deg=-17.61158871),
     Joint("J5", 80.7, 80.7 / (4.6 * 13), -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13, NOT_MEASURED,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
     Joint("J6", 80.7, 80.7 / (4.6 * 52), -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52, NOT_MEASURED,
