@@ -21,27 +21,32 @@ class NoAnswer(TimeoutError):
 
 
 class ArmClient:
-    """The controller protocol over MQTT: connect, metainfo, move, apply, cancel, watch `moved`.
+    """The controller protocol over MQTT: metainfo, connect, move, apply, cancel, watch `moved`.
 
-    The client registers an MQTT will that disconnects it from the arm if it vanishes, so the
-    controller stops a trajectory whose owner is gone."""
+    Points go out in the controller's units (`dialect`, detected from metainfo unless given);
+    silent refusals surface as `NoAnswer` naming what was asked and the likely cause. The client
+    registers an MQTT will that disconnects it from the arm if it vanishes."""
 
-    def __init__(self, broker=("127.0.0.1", 1883), robot="EDScorbot", client_id=None, timeout_s=5.0):
+    def __init__(self, broker=("127.0.0.1", 1883), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
         self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)
+        self.dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
         self._answers = queue.Queue()
         self.moved = queue.Queue()
-        """Every `moved` message addressed to this client (points reached, refusals), in order."""
-        self._position, self._position_t = None, -1e9
+        """`moved` replies addressed to this client, in order: {"coordinates", "error", "t"}."""
+        self._position = None
         self._position_at = threading.Condition()
-        self._connected = threading.Event()
+        self._connected, self._gone = threading.Event(), threading.Event()
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=self.id)
+        self._mqtt.on_disconnect = lambda *a: self._gone.set()
         self._mqtt.will_set(P.commands_topic(robot), P.encode(Signal.ARM_DISCONNECT, self.id), qos=1)
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
         self._mqtt.reconnect_delay_set(0.1, 1.0)
 
     def open(self):
+        if self._connected.is_set():
+            return self
         self._mqtt.connect_async(*self.broker)
         self._mqtt.loop_start()
         if not self._connected.wait(self.timeout_s):
@@ -57,6 +62,7 @@ class ArmClient:
             self._mqtt.socket().close()
         else:
             self._mqtt.disconnect()
+            self._gone.wait(self.timeout_s)  # the DISCONNECT went out: the broker drops the will
             self._mqtt.loop_stop()
 
     def __enter__(self):
@@ -72,129 +78,182 @@ class ArmClient:
     def _on_message(self, client, userdata, message):
         try:
             if message.topic == P.moved_topic(self.robot):
-                msg = json.loads(message.payload)
-                if P.client_id(msg) != self.id:
-                    return
-                if msg.get("state") == P.POSITION:
-                    with self._position_at:
-                        self._position, self._position_t = msg["content"], time.monotonic()
-                        self._position_at.notify_all()
-                else:
-                    self.moved.put(msg)
+                self._on_moved(json.loads(message.payload))
                 return
             msg = P.decode(message.payload)
         except (ValueError, P.ProtocolError):
             return
-        if msg["signal"] == Signal.ARM_METAINFO or (msg["signal"] not in P.REQUESTS and P.client_id(msg) == self.id):
+        sig, cid = msg["signal"], P.client_id(msg)
+        if sig == Signal.ARM_METAINFO:
+            if msg.get("name") == self.robot:
+                self._answers.put(msg)
+        elif sig not in P.REQUESTS and (cid == self.id or (sig == Signal.ARM_STATUS and not cid)):
             self._answers.put(msg)
 
-    def _send(self, signal, **fields):
-        self._mqtt.publish(P.commands_topic(self.robot) if signal != Signal.ARM_GET_METAINFO else P.METAINFO_TOPIC,
-                           P.encode(signal, self.id, False, **fields), qos=1)
+    def _on_moved(self, msg):
+        if not isinstance(msg, dict) or P.client_id(msg) != self.id:
+            return
+        try:
+            values = P.coordinates(msg.get("content"))
+        except P.ProtocolError:
+            values = None
+        report = {"coordinates": values, "error": P.is_error(msg), "t": time.monotonic()}
+        if msg.get("state") == "position":  # the twin's position stream (an extra)
+            with self._position_at:
+                self._position = report
+                self._position_at.notify_all()
+        else:
+            self.moved.put(report)
 
-    def _await(self, signals, timeout_s=None):
-        deadline = time.monotonic() + (timeout_s or self.timeout_s)
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise NoAnswer(f"no {'/'.join(s.name for s in signals)} from {self.robot!r} on "
-                               f"{self.broker[0]}:{self.broker[1]} within {timeout_s or self.timeout_s:g} s; "
-                               f"is its controller (or `spikearm twin --name {self.robot}`) running?")
+    def _send(self, signal, **fields):
+        topic = P.METAINFO_TOPIC if signal == Signal.ARM_GET_METAINFO else P.commands_topic(self.robot)
+        self._mqtt.publish(topic, P.encode(signal, self.id, **fields), qos=1)
+
+    def _await(self, signal, hint, timeout_s=None):
+        timeout_s = timeout_s or self.timeout_s
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
             try:
                 msg = self._answers.get(timeout=left)
             except queue.Empty:
-                continue
-            if msg["signal"] in signals:
+                break
+            if msg["signal"] == signal:
                 return msg
+        raise NoAnswer(f"the arm {self.robot!r} on {self.broker[0]}:{self.broker[1]} did not answer "
+                       f"{hint} within {timeout_s:g} s: {HINTS[hint]}")
 
     def metainfo(self) -> dict:
+        """The robot's metainfo; fixes the dialect from it unless one was given."""
         self._send(Signal.ARM_GET_METAINFO)
-        return self._await({Signal.ARM_METAINFO})
+        info = self._await(Signal.ARM_METAINFO, "ARM_GET_METAINFO")
+        self.dialect = self.dialect or P.detect_dialect(info)
+        return info
 
     def status(self) -> dict:
         self._send(Signal.ARM_CHECK_STATUS)
-        return self._await({Signal.ARM_STATUS})
+        return self._await(Signal.ARM_STATUS, "ARM_CHECK_STATUS")
 
     def connect(self, wait_home_s=None) -> dict:
-        """Take the arm; waits for home search when `wait_home_s` is given. Raises if rejected."""
+        """Take the arm; waits up to `wait_home_s` for the home search when given."""
         self._send(Signal.ARM_CONNECT)
-        answer = self._await({Signal.ARM_CONNECTED})
-        if answer["error"]:
-            raise PermissionError(f"{self.robot} refused the connection: {answer.get('reason', 'rejected')}")
+        answer = self._await(Signal.ARM_CONNECTED, "ARM_CONNECT")
         if wait_home_s:
-            home = self._await({Signal.ARM_HOME_SEARCHED}, wait_home_s)
-            if home["error"]:
-                raise RuntimeError(f"{self.robot} home search failed: {home.get('reason')}")
+            self._await(Signal.ARM_HOME_SEARCHED, "ARM_HOME_SEARCHED", wait_home_s)
         return answer
 
-    def move(self, point):
-        self._send(Signal.ARM_MOVE_TO_POINT, point={"coordinates": list(point)})
+    def move(self, values, wait_s=0.0):
+        """One point: joint values in the controller's units (see `dialect`), then the wait."""
+        self._send(Signal.ARM_MOVE_TO_POINT, point=P.point(values, wait_s, self._dialect()))
 
-    def apply(self, points):
-        self._send(Signal.ARM_APPLY_TRAJECTORY, trajectory={"points": [list(p) for p in points]})
+    def apply(self, points, wait_s=0.5):
+        """A trajectory: each point's joint values, `wait_s` after each."""
+        dia = self._dialect()
+        self._send(Signal.ARM_APPLY_TRAJECTORY, trajectory={"points": [P.point(p, wait_s, dia) for p in points]})
 
     def cancel(self) -> dict:
         self._send(Signal.ARM_CANCEL_TRAJECTORY)
-        return self._await({Signal.ARM_CANCELED_TRAJECTORY})
+        return self._await(Signal.ARM_CANCELED_TRAJECTORY, "ARM_CANCEL_TRAJECTORY")
 
     def disconnect(self) -> dict:
         self._send(Signal.ARM_DISCONNECT)
-        return self._await({Signal.ARM_DISCONNECTED})
+        return self._await(Signal.ARM_DISCONNECTED, "ARM_DISCONNECT")
 
-    def latest_position(self, max_age_s=None) -> list:
-        """The newest position report (DSR per joint + 0) if younger than `max_age_s`, else the next
-        one within that time; NoAnswer when none comes."""
-        age = max_age_s or self.timeout_s
-        with self._position_at:
-            fresh = lambda: self._position is not None and time.monotonic() - self._position_t < age  # noqa: E731
-            if not self._position_at.wait_for(fresh, age):
-                raise NoAnswer(f"no position from {self.robot!r} within {age:g} s; "
-                               f"does this client own the arm (connect first)?")
-            return list(self._position)
+    def _dialect(self):
+        if self.dialect is None:
+            raise ValueError("the controller's dialect is unknown: call metainfo() first or pass "
+                             f"dialect= one of {', '.join(P.DIALECTS)}")
+        return self.dialect
 
     def next_moved(self, timeout_s=None) -> dict:
+        """The next `moved` reply: {"coordinates": [...], "error": bool, "t": monotonic s}."""
+        timeout_s = timeout_s or self.timeout_s
         try:
-            return self.moved.get(timeout=timeout_s or self.timeout_s)
+            return self.moved.get(timeout=timeout_s)
         except queue.Empty:
-            raise NoAnswer(f"no moved message from {self.robot!r} within {timeout_s or self.timeout_s:g} s") from None
+            raise NoAnswer(f"the arm {self.robot!r} did not answer ARM_MOVE_TO_POINT within {timeout_s:g} s: "
+                           f"{HINTS['ARM_MOVE_TO_POINT']}") from None
+
+    def latest_position(self, max_age_s) -> list:
+        """The twin's position stream (an extra): the newest report younger than `max_age_s`."""
+        with self._position_at:
+            fresh = lambda: self._position is not None and time.monotonic() - self._position["t"] < max_age_s  # noqa: E731
+            if not self._position_at.wait_for(fresh, max_age_s):
+                raise NoAnswer(f"no position stream from {self.robot!r} within {max_age_s:g} s; real controllers "
+                               f"send none (the twin does with --position-stream)")
+            return list(self._position["coordinates"])
+
+
+HINTS = {
+    "ARM_GET_METAINFO": "is its controller (or `spikearm twin`) running on this broker, under this robot name?",
+    "ARM_CHECK_STATUS": "is its controller running on this broker, under this robot name?",
+    "ARM_CONNECT": "is another client connected? (controllers ignore a connect while the arm has an owner)",
+    "ARM_HOME_SEARCHED": "the home search takes 15 s or more on the real arm; wait longer or check the arm",
+    "ARM_MOVE_TO_POINT": "does this client own the arm, and was a move, trajectory or home search still running? "
+                         "(controllers ignore a move then)",
+    "ARM_CANCEL_TRAJECTORY": "does this client own the arm?",
+    "ARM_DISCONNECT": "does this client own the arm?",
+}
+"""What a silent controller most likely means, per request."""
 
 
 class UdpLink:
-    """The lab's reference link: 4 × float32 DSR to the robot, 4 × float32 counters back."""
+    """The lab's UDP bridge (`udp_sendRef.py` on the robot): 4 × float32 references (DSR, whole
+    numbers: the bridge `int()`s them) to its port 25000, 4 × float32 encoder counters back to this
+    host's port 26000 at whatever rate the robot publishes them."""
 
     def __init__(self, host="127.0.0.1", ref_port=25000, feedback_port=26000, limits=None, bind_host="0.0.0.0"):
         self.robot = (host, ref_port)
         self.limits = limits
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._rx.bind((bind_host, feedback_port))
-        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    def send(self, dsr):
-        """Send 4 references (DSR); a value outside the joint's limits raises, and nothing is sent."""
-        dsr = [float(v) for v in dsr]
-        if len(dsr) != 4:
-            raise ValueError(f"the UDP link carries 4 joint references, got {len(dsr)}")
-        if self.limits:
-            for k, ((lo, hi), v) in enumerate(zip(self.limits, dsr)):
-                if not lo <= v <= hi:
-                    raise ValueError(f"joint {k + 1} reference {v:g} DSR is outside its limits [{lo}, {hi}]; not sent")
-        self._tx.sendto(struct.pack(UDP_FORMAT, *dsr), self.robot)
-
-    def receive(self, timeout_s=0.5):
-        """The latest counters (4 floats), draining older packets; NoAnswer after `timeout_s` of silence."""
-        self._rx.settimeout(timeout_s)
-        try:
-            data, _ = self._rx.recvfrom(64)
-        except socket.timeout:
-            raise NoAnswer(f"no feedback from {self.robot[0]} on UDP port {self._rx.getsockname()[1]} "
-                           f"within {timeout_s:g} s; is the robot streaming to this host?") from None
         self._rx.setblocking(False)
+        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._counts, self._t = None, -float("inf")
+
+    def send(self, refs):
+        """Send 4 references (whole DSR units); a value outside its limits or not whole raises, and
+        nothing is sent."""
+        if len(refs) != 4:
+            raise ValueError(f"the UDP link carries 4 joint references, got {len(refs)}")
+        for k, v in enumerate(refs):
+            if v != int(v):
+                raise ValueError(f"joint {k + 1} reference {v!r} is not a whole DSR value (the bridge truncates it); "
+                                 f"round it first; not sent")
+            if self.limits and not self.limits[k][0] <= v <= self.limits[k][1]:
+                lo, hi = self.limits[k]
+                raise ValueError(f"joint {k + 1} reference {v:g} DSR is outside its limits [{lo}, {hi}]; not sent")
+        self._tx.sendto(struct.pack(UDP_FORMAT, *refs), self.robot)
+
+    def latest(self, max_age_s=0.5) -> list:
+        """The newest counters (4 floats), older queued packets dropped; when the newest is older than
+        `max_age_s`, waits that long for another; NoAnswer when none comes."""
+        self._drain()
+        deadline = time.monotonic() + max_age_s
+        while time.monotonic() - self._t > max_age_s:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise NoAnswer(f"no feedback from {self.robot[0]} on UDP port {self._rx.getsockname()[1]} "
+                               f"within {max_age_s:g} s; is the robot streaming to this host?")
+            self._rx.settimeout(left)
+            try:
+                self._take(self._rx.recv(64))
+            except socket.timeout:
+                pass
+            finally:
+                self._rx.setblocking(False)
+            self._drain()
+        return list(self._counts)
+
+    def _drain(self):
         try:
             while True:
-                data, _ = self._rx.recvfrom(64)
+                self._take(self._rx.recv(64))
         except (BlockingIOError, socket.timeout):
             pass
-        return list(struct.unpack(UDP_FORMAT, data)) if len(data) == struct.calcsize(UDP_FORMAT) else None
+
+    def _take(self, data):
+        if len(data) == struct.calcsize(UDP_FORMAT):
+            self._counts, self._t = struct.unpack(UDP_FORMAT, data), time.monotonic()
 
     def close(self):
         self._rx.close()

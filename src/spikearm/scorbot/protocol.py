@@ -1,15 +1,20 @@
-"""ED-Scorbot controller protocol (AsyncAPI 2.6 "ES Scorbot Async API"): topics, signals, payloads.
+"""The ED-Scorbot MQTT controller protocol as the real controllers speak it: topics, signals,
+payloads, and the dialects in which they differ.
 
-Joint values on the wire are DSR references (the controller's own units); a point is
-`[j1 … jN, wait_s]`, the last value being the time to wait before the next move.
+A point is `{"coordinates": [q1 … q6, wait]}`: joint values in the controller's units (degrees,
+which it turns into DSR references with `angle_to_ref`; DSR for the Java server), then a wait in
+the dialect's unit. `moved` carries `{"client", "error", "content": {"coordinates": [...]}}`, once
+per point reached. Controllers refuse silently: a refused request gets no answer at all.
 """
 
 import json
+import math
+from dataclasses import dataclass
 from enum import IntEnum
 
+from ..robot import joints as J
+
 METAINFO_TOPIC = "metainfo"
-TRAJECTORY_TOPIC = "EDScorbot/trajectory"
-"""Where the robot publishes `[c1..c6, t_us, index]` while streaming over UDP (`[-1, …]` ends)."""
 
 
 class Signal(IntEnum):
@@ -45,22 +50,54 @@ class ProtocolError(ValueError):
     """A message that breaks the protocol (the text says what and how to fix it)."""
 
 
-def encode(signal: Signal, client_id=None, error=False, **fields) -> bytes:
-    msg = {"signal": int(signal), "error": bool(error), **fields}
+@dataclass(frozen=True)
+class Dialect:
+    """How one family of controllers reads and writes points."""
+
+    name: str
+    units: str
+    """"deg": joint values in degrees, turned into references by `angle_to_ref`; "dsr": references."""
+    wait_unit_s: float
+    """Seconds per unit of a point's last value."""
+    readback: str
+    """`moved` coordinates: "command" (the point as commanded) or "encoder" (angles from the counters)."""
+    error_field: str = "error"
+
+
+DIALECTS = {d.name: d for d in (
+    Dialect("c-cpp", "deg", 1e-3, "command"),
+    Dialect("servitization", "deg", 1e-3, "encoder"),
+    Dialect("mocked", "deg", 1e-6, "encoder"),
+    Dialect("java", "dsr", 1e-3, "command", "errorState"),
+)}
+"""edscorbot-c-cpp (its simulator ignores the wait; the Angular client sends ms); ED_Scorbot_Servitization
+(`usleep(wait*1000)`, angles read from the counters); Py-EDScorbotTool mocked_server (`usleep(wait)`);
+edscorbot-java-mqtt (DSR limits, `errorState`)."""
+
+
+def dialect(name: str) -> Dialect:
+    if name not in DIALECTS:
+        raise ValueError(f"unknown controller dialect {name!r}; known: {', '.join(DIALECTS)}")
+    return DIALECTS[name]
+
+
+def detect_dialect(info: dict) -> Dialect:
+    """The dialect a metainfo reply shows: named joints → servitization; J1's limits equal to its DSR
+    limits → java; otherwise c-cpp (mocked_server looks the same: name it explicitly)."""
+    joints = info.get("joints") or []
+    if joints and all(isinstance(j, dict) and "name" in j for j in joints):
+        return DIALECTS["servitization"]
+    j1 = J.JOINTS["J1"]
+    if joints and isinstance(joints[0], dict) and \
+            sorted((joints[0].get("minimum"), joints[0].get("maximum"))) == [j1.dsr_min, j1.dsr_max]:
+        return DIALECTS["java"]
+    return DIALECTS["c-cpp"]
+
+
+def encode(signal: Signal, client_id=None, **fields) -> bytes:
+    msg = {"signal": int(signal), **fields}
     if client_id is not None:
         msg["client"] = {"id": client_id}
-    return json.dumps(msg).encode()
-
-
-REACHED, POSITION = "reached", "position"
-"""`moved` messages: a point the arm settled on, or (every 50 ms while owned) where it is now."""
-
-
-def encode_moved(client_id, content, error=False, reason=None, state=REACHED) -> bytes:
-    """A `moved` message: `{client, error, content: point, state}` (no signal; `state` is a twin extension)."""
-    msg = {"client": {"id": client_id}, "error": bool(error), "content": content, "state": state}
-    if reason:
-        msg["reason"] = reason
     return json.dumps(msg).encode()
 
 
@@ -84,19 +121,60 @@ def client_id(msg: dict):
     return c.get("id") if isinstance(c, dict) else None
 
 
-def check_point(point, limits) -> list:
-    """`point` = coordinates `[j1 … jN, wait]` within the joints' DSR `limits` [(lo, hi)] → floats."""
-    if isinstance(point, dict):
-        point = point.get("coordinates")
-    if not isinstance(point, list) or len(point) != len(limits) + 1:
-        raise ProtocolError(f"a point has {len(limits)} joint values and a wait time, got {point!r}")
+def is_error(msg: dict) -> bool:
+    """The error flag, whichever name the controller gives it (`error`, Java: `errorState`)."""
+    return bool(msg.get("error", msg.get("errorState", False)))
+
+
+def coordinates(point) -> list:
+    """The numbers of a point, `{"coordinates": [...]}` (or a bare list); ProtocolError otherwise."""
+    values = point.get("coordinates") if isinstance(point, dict) else point
+    if not isinstance(values, list):
+        raise ProtocolError(f"a point is {{\"coordinates\": [...]}}, got {point!r}")
     try:
-        values = [float(v) for v in point]
+        return [float(v) for v in values]
     except (TypeError, ValueError):
         raise ProtocolError(f"point {point!r} holds a non-number") from None
-    for k, ((lo, hi), v) in enumerate(zip(limits, values)):
-        if not lo <= v <= hi:
-            raise ProtocolError(f"joint {k + 1} value {v:g} is outside its DSR range [{lo}, {hi}]")
-    if not 0 <= values[-1] <= 3600:
-        raise ProtocolError(f"wait {values[-1]:g} s must be in 0..3600")
-    return values
+
+
+def point(values, wait_s, dia: Dialect) -> dict:
+    """A point for the wire: joint values in the controller's units, then the wait in the dialect's unit."""
+    return {"coordinates": [float(v) for v in values] + [wait_s / dia.wait_unit_s]}
+
+
+def converts(joint: J.Joint, dia: Dialect) -> bool:
+    """Whether the controller turns this joint's value into a reference (degree dialects: J1–J4)."""
+    return dia.units == "dsr" or math.isfinite(joint.controller_dsr_per_deg)
+
+
+def to_wire(ref_dsr: int, joint: J.Joint, dia: Dialect) -> float:
+    """The value that makes the controller apply reference `ref_dsr`: midway inside the step of its
+    `int()` truncation, so that `int(factor · angle)` is exactly `ref_dsr`."""
+    if dia.units == "dsr":
+        return float(ref_dsr)
+    return (ref_dsr + 0.5 * math.copysign(1, ref_dsr) * (ref_dsr != 0)) / joint.controller_dsr_per_deg
+
+
+def to_ref(value: float, joint: J.Joint, dia: Dialect) -> int:
+    """The reference (DSR) a controller applies for a commanded joint value (`int()` truncates)."""
+    return int(value) if dia.units == "dsr" else int(joint.controller_dsr_per_deg * value)
+
+
+def limits_dsr(info: dict, dia: Dialect, joints) -> list:
+    """Metainfo joint limits as (low, high) references, DSR: degrees converted, swapped pairs ordered;
+    a joint the controller does not convert keeps its own DSR limits."""
+    raw = info.get("joints")
+    if not isinstance(raw, list) or not raw:
+        raise ProtocolError(f"metainfo {info!r} lists no joints")
+    out = []
+    for jt, lim in zip(joints, raw):
+        try:
+            pair = [float(lim["minimum"]), float(lim["maximum"])]
+        except (TypeError, KeyError, ValueError):
+            raise ProtocolError(f"metainfo joint {lim!r} needs numeric minimum and maximum") from None
+        if converts(jt, dia):
+            pair = [v if dia.units == "dsr" else v * jt.controller_dsr_per_deg for v in pair]
+            out.append((min(pair), max(pair)))
+        else:
+            out.append((jt.dsr_min, jt.dsr_max))
+    return out
