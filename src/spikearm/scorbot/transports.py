@@ -3,15 +3,20 @@ DSR reference.
 
 A transport has `name`, `angle_deg(timeout_s)` (the latest measured angle in degrees; raises
 `NoAnswer` when nothing arrives within `timeout_s`), `command(dsr)` (the reference, DSR units;
-the transport decides what goes on the wire) and `close()`."""
+the transport decides what goes on the wire and when) and `close()`."""
 
+import time
 from urllib.parse import urlparse
 
 import numpy as np
 
 from ..robot import joints as J
+from . import protocol as P
 from .client import ArmClient, NoAnswer, UdpLink
 from .twin import UDP_JOINTS
+
+UDP_MIN_INTERVAL_S = 0.07
+"""The bridge applies a packet in ≈ 68 ms (four `sendRef` runs): references go no faster."""
 
 
 def parse_robot(url: str) -> tuple:
@@ -26,61 +31,98 @@ def parse_robot(url: str) -> tuple:
 
 
 class UdpTransport:
-    """The UDP link: counters in, references (DSR, J1..J4) out on every tick."""
+    """The UDP bridge: counters in at whatever rate they come; whole references out, only when they
+    change and at most every `min_interval_s`; a first packet (the joints where they are) primes
+    the bridge, which drops the first it gets."""
 
-    def __init__(self, task, host, ref_port=25000, feedback_port=26000):
+    def __init__(self, task, host, ref_port=25000, feedback_port=26000, min_interval_s=UDP_MIN_INTERVAL_S):
         if task.joint.name not in UDP_JOINTS:
             raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
-        self.j, self.joint = UDP_JOINTS.index(task.joint.name), task.joint
-        self.joints = [J.JOINTS[n] for n in UDP_JOINTS]
-        self.limits = [(jt.dsr_min, jt.dsr_max) for jt in self.joints]
+        if not min_interval_s > 0:
+            raise ValueError(f"UDP reference interval {min_interval_s!r} s must be > 0 (the bridge needs ≈ 0.068 s)")
+        self.j, self.joint, self.min_interval_s = UDP_JOINTS.index(task.joint.name), task.joint, min_interval_s
+        joints = [J.JOINTS[n] for n in UDP_JOINTS]
+        self.limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
         self.name = f"udp://{host}:{ref_port}"
         self.link = UdpLink(host, ref_port, feedback_port, self.limits)
-        counts = self.link.receive(2.0)
-        self.hold = [(c - J.ENCODER_CENTRE) / jt.counts_per_dsr for c, jt in zip(counts, self.joints)]
+        counts = self.link.latest(2.0)
+        self.sent = [int(np.clip(round((c - J.ENCODER_CENTRE) / jt.counts_per_dsr), *lim))
+                     for c, jt, lim in zip(counts, joints, self.limits)]
+        self.link.send(self.sent)
+        self.sent_at = time.monotonic()
 
     def angle_deg(self, timeout_s):
-        return (self.link.receive(timeout_s)[self.j] - J.ENCODER_CENTRE) / self.joint.counts_per_deg
+        return (self.link.latest(timeout_s)[self.j] - J.ENCODER_CENTRE) / self.joint.counts_per_deg
 
     def command(self, dsr):
-        target = list(self.hold)
-        target[self.j] = float(np.clip(dsr, *self.limits[self.j]))
-        self.link.send(target)
+        ref = int(np.clip(round(dsr), *self.limits[self.j]))
+        if ref != self.sent[self.j] and time.monotonic() - self.sent_at >= self.min_interval_s:
+            self.sent[self.j] = ref
+            self.link.send(self.sent)
+            self.sent_at = time.monotonic()
 
     def close(self):
         self.link.close()
 
 
 class MqttTransport:
-    """The controller protocol: takes the arm (home search first), positions from `moved`,
-    references as ARM_MOVE_TO_POINT whenever the commanded cell changes."""
+    """The controller protocol as real controllers serve it: the arm is taken (home search first),
+    one ARM_MOVE_TO_POINT at a time, each at most `max_step_deg` (default: one coarse cell, so the
+    arm reports a position in every cell it passes) and the next only after its `moved` reply.
+    The angle is the last one `moved` reported; NoAnswer when a move is unanswered `move_timeout_s`."""
 
-    def __init__(self, task, host, port, robot, home_timeout_s=180.0):
-        self.joint, self.name = task.joint, f"mqtt://{host}:{port}/{robot}"
-        self.client = ArmClient((host, port), robot).open()
-        info = self.client.metainfo()
-        self.limits = [(jt["minimum"], jt["maximum"]) for jt in info["joints"]]
-        self.j = list(J.JOINTS).index(task.joint.name)
-        if self.j >= len(self.limits):
-            raise ValueError(f"{robot} has {len(self.limits)} joints; {task.joint.name} is not one of them")
-        self.client.connect(wait_home_s=home_timeout_s)
-        self.hold = [0.0] * len(self.limits)
-        self.sent = None
+    def __init__(self, task, host, port, robot, dialect=None, home_timeout_s=180.0, move_timeout_s=30.0,
+                 max_step_deg=None):
+        self.joint, self.name, self.move_timeout_s = task.joint, f"mqtt://{host}:{port}/{robot}", move_timeout_s
+        self.client = ArmClient((host, port), robot, dialect=dialect).open()
+        try:
+            info = self.client.metainfo()
+            self.dialect = self.client.dialect
+            joints = list(J.JOINTS.values())
+            limits = P.limits_dsr(info, self.dialect, joints)
+            self.j = list(J.JOINTS).index(task.joint.name)
+            if self.j >= len(limits):
+                raise ValueError(f"{robot} has {len(limits)} joints; {task.joint.name} is not one of them")
+            if not P.converts(self.joint, self.dialect):
+                raise ValueError(f"{task.joint.name}: the {self.dialect.name} controllers drive J1–J4 only; pick one")
+            lo, hi = limits[self.j]
+            self.limits = (max(lo, self.joint.dsr_min), min(hi, self.joint.dsr_max))
+            self.client.connect(wait_home_s=home_timeout_s)
+        except BaseException:
+            self.client.close()
+            raise
+        self.values = [0.0] * len(limits)  # the point last commanded (home), controller units
+        self.ref = 0  # the driven joint's reference last commanded
+        self.angle = 0.0
+        self.max_step_dsr = max(1, round((max_step_deg or task.coarse_width_deg) * self.joint.dsr_per_deg))
+        self.sent_at = None
+
+    def _collect(self):
+        for report in iter_queue(self.client.moved):
+            if report["error"]:
+                raise RuntimeError(f"{self.name} reports its error state in a moved reply: check the arm")
+            value = report["coordinates"][self.j]
+            if self.dialect.readback == "command":
+                value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
+            self.angle, self.sent_at = value, None
+        if self.sent_at is not None and time.monotonic() - self.sent_at > self.move_timeout_s:
+            raise NoAnswer(f"the arm {self.name} did not answer ARM_MOVE_TO_POINT within {self.move_timeout_s:g} s: "
+                           f"is it still owned by this client, and moving?")
 
     def angle_deg(self, timeout_s):
-        refused = [m for m in iter_queue(self.client.moved) if m["error"]]
-        if refused:
-            raise RuntimeError(f"{self.name} refused a move: {refused[-1].get('reason')}")
-        position = self.client.latest_position(timeout_s)
-        return position[self.j] * self.joint.counts_per_dsr / self.joint.counts_per_deg
+        self._collect()
+        return self.angle
 
     def command(self, dsr):
-        dsr = float(np.clip(round(dsr), *self.limits[self.j]))
-        if dsr != self.sent:
-            point = list(self.hold)
-            point[self.j] = dsr
-            self.client.move(point + [0.0])
-            self.sent = dsr
+        self._collect()
+        target = int(np.clip(round(dsr), *self.limits))
+        step = int(np.clip(target - self.ref, -self.max_step_dsr, self.max_step_dsr))
+        if self.sent_at is not None or step == 0:
+            return
+        self.ref += step
+        self.values[self.j] = P.to_wire(self.ref, self.joint, self.dialect)
+        self.client.move(self.values)
+        self.sent_at = time.monotonic()
 
     def close(self):
         try:
