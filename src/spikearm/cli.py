@@ -9,6 +9,7 @@ import click
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
+from .scorbot.protocol import DIALECTS
 
 
 def _settings(seed, mismatch, dt):
@@ -410,20 +411,34 @@ def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out):
 @cli.command("twin")
 @click.option("--broker", default="127.0.0.1:1883", show_default=True, help="MQTT broker HOST:PORT.")
 @click.option("--name", default="EDScorbotSim", show_default=True, help="Robot name (topic prefix).")
+@click.option("--dialect", type=click.Choice(list(DIALECTS)), default="servitization", show_default=True,
+              help="Which controllers' units and metainfo to serve (see README, A real ED-Scorbot).")
 @click.option("--udp-ref-port", type=click.IntRange(1, 65535), default=25000, show_default=True)
 @click.option("--udp-feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True)
+@click.option("--feedback-host", default="127.0.0.1", show_default=True,
+              help="Host the encoder counters go to over UDP (the bridge's fixed destination).")
+@click.option("--udp-feedback-ms", type=click.FloatRange(1, 1000), default=10.0, show_default=True,
+              help="Period of the UDP counters.")
+@click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=68.0, show_default=True,
+              help="Time the bridge takes to apply one reference packet.")
 @click.option("--home-s", type=click.FloatRange(0, 300), default=2.0, show_default=True,
-              help="Home search time after a connect (the real arm takes up to ~2 min).")
-def twin_cmd(broker, name, udp_ref_port, udp_feedback_port, home_s):
+              help="Home search time (J3, J2, J1, J4) after each connect and disconnect; the real arm takes 15 s or more.")
+@click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")
+@click.option("--error-replies", is_flag=True, help="Extra: answer refusals with error: true and a reason.")
+def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_host, udp_feedback_ms, udp_apply_ms,
+             home_s, position_stream, error_replies):
     """Serve a simulated ED-Scorbot on the MQTT controller protocol and the UDP link, in real time."""
     from .scorbot.twin import Twin
 
     host, _, port = broker.rpartition(":")
     if not host or not port.isdigit():
         raise ValueError(f"broker {broker!r} must be HOST:PORT, e.g. 127.0.0.1:1883")
-    twin = Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s).start()
-    click.echo(f"twin {name}: MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
-               f"UDP references on :{udp_ref_port}, counters to the sender's :{udp_feedback_port}; Ctrl-C stops")
+    extras = [e for e, on in (("position-stream", position_stream), ("error-replies", error_replies)) if on]
+    twin = Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s, feedback_host=feedback_host,
+                dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
+                udp_feedback_period_s=udp_feedback_ms / 1e3).start()
+    click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
+               f"UDP references on :{udp_ref_port}, counters to {feedback_host}:{udp_feedback_port}; Ctrl-C stops")
     twin.serve_forever()
 
 

@@ -1,14 +1,22 @@
-"""Digital twin of the ED-Scorbot controller: both host interfaces, backed by the simulated arm.
+"""Digital twin of the ED-Scorbot controllers: both host interfaces, backed by the simulated arm,
+paced to wall-clock time, behaving as the real controllers do.
 
-MQTT (controller protocol, `protocol.py`) and UDP (4 × float32 DSR references in on
-`udp_ref_port`, 4 × float32 encoder counters out every 10 ms to `feedback_host` — or whoever
-last sent references — on `udp_feedback_port`), paced to
-wall-clock time. It enforces what the real controller does — one owner at a time, DSR limits,
-home search before motion, `error: true` on anything refused — and never stops serving on a bad
-message. Replies carry a `reason` text when refused (a twin extension).
+MQTT (`protocol.py`, in one of its dialects; ED_Scorbot_Servitization's by default): points in
+degrees, `moved` with `{"coordinates"}` once per point reached (single moves: when the arm has
+settled; trajectory points: after each point's wait), one owner at a time, a home search J3, J2,
+J1, J4 (`home_s` in all) after every connect and every disconnect, and silent refusals: a move
+while the arm moves or homes, a second client's connect, a non-owner's command get no answer
+(`refused` lists them). UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references in on
+`udp_ref_port`, the first packet dropped, each `int()`-truncated and applied `udp_apply_s` after
+the previous one; 4 × float32 encoder counters out every `udp_feedback_period_s` to
+`feedback_host` on `udp_feedback_port`.
+
+Extras, only when asked for (`extras`): "position-stream" (where the arm is, on `moved` every
+50 ms with `"state": "position"`), "error-replies" (`error: true` and a `reason` on a refusal).
 """
 
-import collections
+import json
+import math
 import socket
 import struct
 import threading
@@ -23,46 +31,65 @@ from . import protocol as P
 from .protocol import Signal
 
 UDP_JOINTS = ("J1", "J2", "J3", "J4")
-"""The joints the UDP link carries (4 × float32 each way)."""
+"""The joints the UDP link carries (4 × float32 each way); the MQTT controllers drive the same four."""
 UDP_FORMAT = "<4f"
+UDP_APPLY_S = 0.068
+"""How long the bridge takes to apply one packet (four `sendRef` runs; `exec_time` in the lab's SR_*.csv)."""
 TICK_S = 0.01
 """Wall-clock pacing: the arm advances in 10 ms ticks of 0.1 ms steps."""
 ARRIVED_DSR = 3.0
-"""A point counts as reached when every joint is within this many DSR units of it and slow."""
+"""A joint has settled when it is within this many DSR units of its reference and slow."""
 MOVE_TIMEOUT_S = 20.0
+HOME_ORDER = ("J3", "J2", "J1", "J4")
+PASS_THROUGH_LIMITS = {"J5": (-360.0, 360.0), "J6": (0.0, 100.0)}
+"""Metainfo limits of the joints the degree controllers do not convert (edscorbot-c-cpp's)."""
+EXTRAS = ("position-stream", "error-replies")
 
 
 class Twin:
-    """A simulated ED-Scorbot serving the MQTT protocol on `broker` and the UDP link."""
+    """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link."""
 
-    def __init__(self, broker=("127.0.0.1", 1883), name="EDScorbotSim", udp_ref_port=25000,
-                 udp_feedback_port=26000, udp_host="127.0.0.1", home_s=2.0, joints=tuple(J.JOINTS),
-                 feedback_host="127.0.0.1"):
-        self.name, self.broker = name, broker
-        self.joints = [J.joint(n) for n in joints]
+    def __init__(self, broker=("127.0.0.1", 1883), name="EDScorbotSim", udp_ref_port=25000, udp_feedback_port=26000,
+                 udp_host="127.0.0.1", home_s=2.0, feedback_host="127.0.0.1", dialect="servitization", extras=(),
+                 udp_apply_s=UDP_APPLY_S, udp_feedback_period_s=TICK_S):
+        unknown = set(extras) - set(EXTRAS)
+        if unknown:
+            raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
+        if not (home_s >= 0 and udp_apply_s >= 0 and udp_feedback_period_s > 0):
+            raise ValueError(f"home_s {home_s!r}, udp_apply_s {udp_apply_s!r} must be ≥ 0 s and "
+                             f"udp_feedback_period_s {udp_feedback_period_s!r} > 0 s")
+        self.name, self.broker, self.dialect, self.extras = name, broker, P.dialect(dialect), frozenset(extras)
+        self.joints = list(J.JOINTS.values())
         self.limits = [(j.dsr_min, j.dsr_max) for j in self.joints]
-        self.home_s = float(home_s)
+        self.home_s, self.udp_apply_s = float(home_s), float(udp_apply_s)
         self.udp_ref_port, self.udp_feedback_port, self.udp_host = udp_ref_port, udp_feedback_port, udp_host
+        self.feedback_host = feedback_host
+        self._feedback_ticks = max(1, round(udp_feedback_period_s / TICK_S))
         self._p = np.stack([M.parameters(j) for j in self.joints])
         self._s = M.initial_state(len(self.joints))
         self._refs = np.zeros(len(self.joints))
         self._lock = threading.Lock()
-        self._jobs = collections.deque()
+        self._job = None
         self._wake = threading.Event()
         self._stop = threading.Event()
         self.owner = None
         self.homed = False
-        self.executed = []  # (client, point) of every point the arm settled on, in order
+        self.executed = []
+        """(client, coordinates) of every `moved` reply sent, in order."""
+        self.refused = []
+        """(signal name, client, reason) of every request ignored, in order."""
+        self.udp_applied = []
+        """(monotonic s, references) of every UDP packet applied, in order."""
         self.rejected_udp = 0
-        self.feedback_host = feedback_host
-        self._udp_peer, self._udp_last = None, -np.inf
-        self._stream_index = 0
-        self._ticks = 0
-        self._cancel = threading.Event()
+        self._udp_first = True
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"{name}-controller")
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
+        self._mqtt.on_subscribe = lambda *a: self.ready.set()
+        self._mqtt.on_disconnect = lambda *a: self.ready.clear()
         self._mqtt.reconnect_delay_set(0.1, 1.0)
+        self.ready = threading.Event()
+        """Set once the twin listens on its topics."""
         self._threads = []
 
     # ----- life cycle
@@ -89,6 +116,13 @@ class Twin:
         self._udp.close()
         self._out.close()
 
+    def wait_ready(self, timeout_s=10.0):
+        """Block until the twin listens on the broker; TimeoutError naming the broker otherwise."""
+        if not self.ready.wait(timeout_s):
+            raise TimeoutError(f"twin {self.name}: no MQTT broker answered at {self.broker[0]}:{self.broker[1]} "
+                               f"within {timeout_s:g} s; start one (e.g. mosquitto -p {self.broker[1]})")
+        return self
+
     def __enter__(self):
         return self.start()
 
@@ -113,6 +147,15 @@ class Twin:
         with self._lock:
             return np.array([M.encoder_count(self._p, self._s, k) for k in range(len(self.joints))])
 
+    @property
+    def busy(self) -> bool:
+        """A home search, move or trajectory is under way (requests for motion are ignored)."""
+        return self._job is not None
+
+    def angles_deg(self) -> list:
+        """The joints' angles as the controllers read them back (`count_to_angle`)."""
+        return [float(c - J.ENCODER_CENTRE) / j.counts_per_deg for c, j in zip(self.counts(), self.joints)]
+
     # ----- MQTT
     def _on_connect(self, client, userdata, flags, reason, properties):
         client.subscribe([(P.METAINFO_TOPIC, 1), (P.commands_topic(self.name), 1)])
@@ -120,140 +163,180 @@ class Twin:
     def _publish(self, topic, payload):
         self._mqtt.publish(topic, payload, qos=1)
 
-    def _reply(self, signal, cid, error=False, reason=None, **fields):
-        extra = {"reason": reason} if reason else {}
-        self._publish(P.commands_topic(self.name), P.encode(signal, cid, error, **fields, **extra))
+    def _reply(self, signal, cid, error=False, **fields):
+        self._publish(P.commands_topic(self.name), P.encode(signal, cid, **{self.dialect.error_field: error}, **fields))
 
-    def _refuse_motion(self, cid, reason):
-        self._publish(P.moved_topic(self.name), P.encode_moved(cid, None, True, reason))
+    def _moved(self, cid, values, error=False, **fields):
+        msg = {"client": {"id": cid or ""}, self.dialect.error_field: error,
+               "content": {"coordinates": values} if values is not None else None, **fields}
+        self._publish(P.moved_topic(self.name), json.dumps(msg).encode())
+
+    def _refuse(self, sig, cid, reason):
+        self.refused.append((sig.name, cid, reason))
+        if "error-replies" not in self.extras:
+            return
+        if sig in (Signal.ARM_MOVE_TO_POINT, Signal.ARM_APPLY_TRAJECTORY):
+            self._moved(cid, None, True, reason=reason)
+        else:
+            answer = {Signal.ARM_CONNECT: Signal.ARM_CONNECTED, Signal.ARM_DISCONNECT: Signal.ARM_DISCONNECTED,
+                      Signal.ARM_CANCEL_TRAJECTORY: Signal.ARM_CANCELED_TRAJECTORY}.get(sig, Signal.ARM_STATUS)
+            self._reply(answer, cid, True, reason=reason)
 
     def _on_message(self, client, userdata, message):
         try:
             msg = P.decode(message.payload)
-        except P.ProtocolError as err:
-            self._reply(Signal.ARM_STATUS, None, True, f"refused message on {message.topic}: {err}")
-            return
+        except P.ProtocolError:
+            return  # controllers ignore what they cannot parse
         try:
             self._handle(message.topic, msg)
         except P.ProtocolError as err:
-            self._answer_error(msg, str(err))
+            self._refuse(msg["signal"], P.client_id(msg), str(err))
         except Exception as err:  # never stop serving
-            self._answer_error(msg, f"internal error: {type(err).__name__}: {err}")
+            self._refuse(msg["signal"], P.client_id(msg), f"internal error: {type(err).__name__}: {err}")
 
-    def _answer_error(self, msg, reason):
-        sig, cid = msg["signal"], P.client_id(msg)
-        if sig in (Signal.ARM_MOVE_TO_POINT, Signal.ARM_APPLY_TRAJECTORY):
-            self._refuse_motion(cid, reason)
-        else:
-            answer = {Signal.ARM_CONNECT: Signal.ARM_CONNECTED, Signal.ARM_DISCONNECT: Signal.ARM_DISCONNECTED,
-                      Signal.ARM_CANCEL_TRAJECTORY: Signal.ARM_CANCELED_TRAJECTORY}.get(sig, Signal.ARM_STATUS)
-            self._reply(answer, cid, True, reason)
+    def metainfo(self) -> dict:
+        """What this twin answers ARM_GET_METAINFO with, shaped as its dialect's controllers do."""
+        dia, joints = self.dialect, []
+        for jt in self.joints:
+            if dia.units == "dsr":
+                lo, hi = jt.dsr_min, jt.dsr_max
+            elif P.converts(jt, dia):
+                lo, hi = jt.dsr_min / jt.controller_dsr_per_deg, jt.dsr_max / jt.controller_dsr_per_deg
+            else:
+                lo, hi = PASS_THROUGH_LIMITS[jt.name]
+            joints.append({"name": jt.name, "minimum": lo, "maximum": hi} if dia.name == "servitization"
+                          else {"minimum": lo, "maximum": hi})
+        return {"signal": int(Signal.ARM_METAINFO), "name": self.name, "joints": joints}
 
     def _handle(self, topic, msg):
         sig, cid = msg["signal"], P.client_id(msg)
-        if sig not in P.REQUESTS:
-            return  # our own answers (and other controllers') come back on the same topics
-        if sig == Signal.ARM_GET_METAINFO:
-            self._publish(P.METAINFO_TOPIC, P.encode(Signal.ARM_METAINFO, None, False, name=self.name,
-                                                     joints=[{"minimum": lo, "maximum": hi} for lo, hi in self.limits]))
+        if topic == P.METAINFO_TOPIC:
+            if sig == Signal.ARM_GET_METAINFO:
+                self._publish(P.METAINFO_TOPIC, json.dumps(self.metainfo()).encode())
             return
-        if topic != P.commands_topic(self.name):
-            raise P.ProtocolError(f"signal {sig.name} belongs on {P.commands_topic(self.name)}")
-        if cid is None:
-            raise P.ProtocolError("a command needs client: {id}")
+        if sig not in P.REQUESTS:
+            return  # our own answers come back on the same topic
         with self._lock:
-            owner, homed = self.owner, self.homed
+            owner = self.owner
         if sig == Signal.ARM_CHECK_STATUS:
-            self._reply(Signal.ARM_STATUS, cid, False, status={"owner": owner, "homed": homed,
-                                                              "busy": bool(self._jobs)})
+            self._reply(Signal.ARM_STATUS, "")
+        elif not cid:
+            raise P.ProtocolError(f"{sig.name} needs client: {{id}}")
         elif sig == Signal.ARM_CONNECT:
-            if owner not in (None, cid):
-                raise P.ProtocolError(f"rejected: the arm is owned by {owner!r}")
+            if owner is not None:
+                raise P.ProtocolError(f"the arm is owned by {owner!r}")
             with self._lock:
                 self.owner = cid
             self._reply(Signal.ARM_CONNECTED, cid)
-            if not homed:
-                self._queue(("home", cid))
+            if not self.busy:  # else the home search after the last disconnect still runs, and reports
+                self._start(("home",))
         elif owner != cid:
-            raise P.ProtocolError(f"client {cid!r} does not own the arm (owner: {owner!r}); send ARM_CONNECT first")
+            raise P.ProtocolError(f"client {cid!r} does not own the arm (owner: {owner!r})")
         elif sig == Signal.ARM_DISCONNECT:
-            self._cancel_jobs()
+            self._start(("home",), force=True)
             with self._lock:
                 self.owner = None
             self._reply(Signal.ARM_DISCONNECTED, cid)
         elif sig == Signal.ARM_CANCEL_TRAJECTORY:
-            self._cancel_jobs()
+            with self._lock:
+                if self._job is not None and self._job[0][0] == "trajectory":
+                    self._job[1].set()
             self._reply(Signal.ARM_CANCELED_TRAJECTORY, cid)
+        elif sig == Signal.ARM_MOVE_TO_POINT:
+            self._start(("move", cid, self._point(msg.get("point"))))
         else:
-            if not homed:
-                raise P.ProtocolError("the arm is searching home; wait for ARM_HOME_SEARCHED")
-            if sig == Signal.ARM_MOVE_TO_POINT:
-                points = [P.check_point(msg.get("point"), self.limits)]
-            else:
-                traj = msg.get("trajectory")
-                raw = traj.get("points") if isinstance(traj, dict) else None
-                if not isinstance(raw, list) or not raw:
-                    raise P.ProtocolError("trajectory must be {points: [point, ...]} with at least one point")
-                points = [P.check_point(p, self.limits) for p in raw]  # all or nothing
-            if sig == Signal.ARM_MOVE_TO_POINT:
-                self._cancel_jobs()  # go there now: a move replaces whatever was under way
-            for p in points:
-                self._queue(("point", cid, p))
+            traj = msg.get("trajectory")
+            raw = traj.get("points") if isinstance(traj, dict) else None
+            if not isinstance(raw, list) or not raw:
+                raise P.ProtocolError("trajectory must be {points: [point, ...]} with at least one point")
+            self._start(("trajectory", cid, [self._point(p) for p in raw]))
+
+    def _point(self, point):
+        """(references J1–J4, wait s, coordinates) of a point on the wire; ProtocolError if unusable."""
+        values = P.coordinates(point)
+        if len(values) != len(self.joints) + 1:
+            raise P.ProtocolError(f"a point has {len(self.joints)} joint values and a wait, got {values}")
+        refs = [P.to_ref(v, jt, self.dialect) for v, jt in zip(values, self.joints[:len(UDP_JOINTS)])]
+        for jt, ref in zip(self.joints, refs):
+            if not jt.dsr_min <= ref <= jt.dsr_max:
+                raise P.ProtocolError(f"{jt.name} reference {ref} DSR is outside its limits [{jt.dsr_min}, {jt.dsr_max}]")
+        return refs, max(0.0, values[-1] * self.dialect.wait_unit_s), values
 
     # ----- motion
-    def _queue(self, job):
-        self._jobs.append(job)
-        self._wake.set()
-
-    def _cancel_jobs(self):
-        self._jobs.clear()
-        self._cancel.set()
+    def _start(self, job, force=False):
+        """Run `job` unless the arm is busy (then the request is ignored, as the controllers do);
+        `force` pre-empts whatever runs."""
+        with self._lock:
+            busy = self._job is not None or (job[0] != "home" and not self.homed)
+            if busy and not force:
+                raise P.ProtocolError(f"the arm is {'moving' if self.homed else 'searching home'}; the request is ignored")
+            if self._job is not None:
+                self._job[1].set()
+            self._job = (job, threading.Event())
+            if job[0] == "home":
+                self.homed = False
         self._wake.set()
 
     def _executor(self):
-        last = None
         while not self._stop.is_set():
-            if not self._jobs:
-                self._wake.wait(0.1)
-                self._wake.clear()
-                continue
-            job = self._jobs.popleft()
-            self._cancel.clear()
-            target = np.zeros(len(self.joints)) if job[0] == "home" else np.array(job[2][:-1])
+            self._wake.wait(0.1)
+            self._wake.clear()
             with self._lock:
-                self._refs[:] = target
-            reached = self._wait_until(target, MOVE_TIMEOUT_S, self.home_s if job[0] == "home" else 0.0)
-            if job[0] == "home":
-                with self._lock:
-                    self.homed = reached
-                self._reply(Signal.ARM_HOME_SEARCHED, job[1], not reached,
-                            None if reached else "home not reached in time")
-                last = target
+                current = self._job
+            if current is None:
                 continue
-            if not reached:  # cancelled (or stuck): stop on the last point reached
-                with self._lock:
-                    self._refs[:] = last if last is not None else self.positions_dsr()
-                continue
-            point = job[2]
+            (kind, *args), cancel = current
+            getattr(self, f"_run_{kind}")(cancel, *args)
             with self._lock:
-                self.executed.append((job[1], point))
-            self._publish(P.moved_topic(self.name), P.encode_moved(job[1], point))
-            last = target
-            if self._cancel.wait(point[-1]):
-                continue
+                if self._job is current:
+                    self._job = None
 
-    def _wait_until(self, target, timeout_s, at_least_s):
+    def _run_home(self, cancel):
+        names = [j.name for j in self.joints]
+        for name in HOME_ORDER:
+            k = names.index(name)
+            with self._lock:
+                self._refs[k] = 0.0
+            if not self._settle([k], self.home_s / len(HOME_ORDER), cancel):
+                return
+        with self._lock:
+            self.homed, owner = True, self.owner
+        self._reply(Signal.ARM_HOME_SEARCHED, owner or "")
+
+    def _run_move(self, cancel, cid, point):
+        refs, _, values = point
+        with self._lock:
+            self._refs[:len(refs)] = refs
+        if self._settle(range(len(refs)), 0.0, cancel):
+            self._report(cid, values)
+
+    def _run_trajectory(self, cancel, cid, points):
+        for refs, wait_s, values in points:
+            with self._lock:
+                self._refs[:len(refs)] = refs
+            if cancel.wait(wait_s) or self._stop.is_set():
+                return
+            self._report(cid, values)
+
+    def _report(self, cid, values):
+        reading = self.angles_deg() if self.dialect.readback == "encoder" else values
+        self.executed.append((cid, reading))
+        self._moved(cid, reading)
+
+    def _settle(self, joints, at_least_s, cancel) -> bool:
+        """Wait until `joints` are on their references and still, `at_least_s` at least; False when
+        cancelled, stopped or stuck for MOVE_TIMEOUT_S."""
+        joints = list(joints)
         start = time.monotonic()
-        while not self._stop.is_set():
-            if self._cancel.is_set():
-                return False
+        while not self._stop.is_set() and not cancel.is_set():
             now = time.monotonic()
-            if now - start > timeout_s:
+            if now - start > MOVE_TIMEOUT_S:
                 return False
             with self._lock:
-                omega = np.abs(np.rad2deg(self._s[:, M.S_OMEGA]))
-            near = np.all(np.abs(self.positions_dsr() - target) <= ARRIVED_DSR) and np.all(omega < J.STOP_SPEED_DEG_S)
-            if near and now - start >= at_least_s:
+                omega = np.abs(np.rad2deg(self._s[joints, M.S_OMEGA]))
+                refs = self._refs[joints].copy()
+            near = np.all(np.abs(self.positions_dsr()[joints] - refs) <= ARRIVED_DSR)
+            if near and np.all(omega < J.STOP_SPEED_DEG_S) and now - start >= at_least_s:
                 return True
             time.sleep(0.005)
         return False
@@ -262,14 +345,15 @@ class Twin:
         n = int(round(TICK_S / M.PHYSICS_DT_S))
         k = len(self.joints)
         th, vo, ds = np.zeros((n, k)), np.zeros((n, k)), np.zeros((n, k))
-        next_t = time.monotonic()
+        next_t, ticks = time.monotonic(), 0
         while not self._stop.is_set():
             with self._lock:
                 refs = np.tile(self._refs, (n, 1))
                 M.advance(self._p, self._s, refs, n, M.PHYSICS_DT_S, th, vo, ds)
-            self._stream()
-            self._ticks += 1
-            if self._ticks % 5 == 0:
+            ticks += 1
+            if ticks % self._feedback_ticks == 0:
+                self._stream()
+            if ticks % 5 == 0 and "position-stream" in self.extras:
                 self._report_position()
             next_t += TICK_S
             delay = next_t - time.monotonic()
@@ -279,12 +363,10 @@ class Twin:
                 next_t = time.monotonic()  # behind: do not try to catch up in a burst
 
     def _report_position(self):
-        """Every 50 ms while the arm is owned and homed: where it is, on `moved`."""
         with self._lock:
             owner, homed = self.owner, self.homed
         if owner is not None and homed:
-            here = [float(v) for v in np.round(self.positions_dsr(), 2)] + [0.0]
-            self._mqtt.publish(P.moved_topic(self.name), P.encode_moved(owner, here, state=P.POSITION), qos=0)
+            self._moved(owner, [round(a, 3) for a in self.angles_deg()], state="position")
 
     # ----- UDP
     def _udp_receiver(self):
@@ -292,37 +374,33 @@ class Twin:
         idx = [names.index(n) for n in UDP_JOINTS]
         while not self._stop.is_set():
             try:
-                data, peer = self._udp.recvfrom(64)
+                data = self._udp.recv(64)
             except (socket.timeout, OSError):
+                continue
+            if self._udp_first:  # the bridge's first packet only starts its clock
+                self._udp_first = False
                 continue
             if len(data) != struct.calcsize(UDP_FORMAT):
                 self.rejected_udp += 1
                 continue
-            refs = struct.unpack(UDP_FORMAT, data)
-            ok = all(np.isfinite(v) and self.limits[i][0] <= v <= self.limits[i][1] for i, v in zip(idx, refs))
-            if not ok or self._jobs:
-                self.rejected_udp += 1  # out of limits, or an MQTT trajectory owns the arm now
+            values = struct.unpack(UDP_FORMAT, data)
+            refs = [int(v) if math.isfinite(v) else None for v in values]
+            ok = all(r is not None and self.limits[i][0] <= r <= self.limits[i][1] for i, r in zip(idx, refs))
+            if not ok or self._job is not None:
+                self.rejected_udp += 1  # out of limits, or an MQTT motion owns the arm now
                 continue
+            if self._stop.wait(self.udp_apply_s):
+                return
             with self._lock:
                 self._refs[idx] = refs
-                self._udp_peer, self._udp_last = peer[0], time.monotonic()
+            self.udp_applied.append((time.monotonic(), refs))
 
     def _stream(self):
-        """Counters to the host every tick (UDP); while references arrive, also on MQTT every 5th."""
+        """The J1–J4 counters to the host, as the bridge forwards them (UDP)."""
         counts = self.counts()
         names = [j.name for j in self.joints]
         udp = [counts[names.index(n)] for n in UDP_JOINTS]
         try:
-            self._out.sendto(struct.pack(UDP_FORMAT, *udp), (self._udp_peer or self.feedback_host, self.udp_feedback_port))
+            self._out.sendto(struct.pack(UDP_FORMAT, *udp), (self.feedback_host, self.udp_feedback_port))
         except OSError:
             pass
-        if self._udp_peer is None:
-            return
-        if time.monotonic() - self._udp_last > 1.0:  # the reference stream ended
-            self._publish(P.TRAJECTORY_TOPIC, str([-1] * 8).encode())
-            self._udp_peer = None
-            return
-        self._stream_index += 1
-        if self._stream_index % 5 == 0:
-            six = [float(c) for c in counts[:6]]
-            self._publish(P.TRAJECTORY_TOPIC, str(six + [int(time.time() * 1e6), self._stream_index]).encode())
