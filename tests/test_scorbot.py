@@ -1,57 +1,31 @@
-"""The ED-Scorbot interfaces on the wire: a real Mosquitto broker and real UDP sockets on loopback."""
+"""The ED-Scorbot interfaces on the wire, as the real controllers speak them: a real Mosquitto
+broker and real UDP sockets on loopback, the twin behaving like the controllers."""
 
+import contextlib
 import json
-import shutil
 import socket
 import struct
-import subprocess
+import threading
 import time
 
+import numpy as np
 import paho.mqtt.client as mqtt
 import pytest
+from wire import Broker, free_port, wait_for
 
-from spikearm.robot.joints import JOINTS
+from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
+from spikearm.scorbot import transports
 from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
-from spikearm.scorbot.twin import Twin
+from spikearm.scorbot.twin import HOME_ORDER, UDP_APPLY_S, Twin
 
-
-def free_port(kind=socket.SOCK_STREAM):
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Broker:
-    """A real Mosquitto on 127.0.0.1 (installed by .ci/run), restartable on the same port."""
-
-    def __init__(self, tmp_path):
-        exe = shutil.which("mosquitto") or "/usr/sbin/mosquitto"
-        if not shutil.which(exe):
-            pytest.fail("mosquitto is not installed: run .ci/run (it installs it) or apt-get install mosquitto")
-        self.exe, self.port = exe, free_port()
-        self.conf = tmp_path / "mosquitto.conf"
-        self.conf.write_text(f"listener {self.port} 127.0.0.1\nallow_anonymous true\npersistence false\n")
-        self.proc = None
-
-    def start(self):
-        self.proc = subprocess.Popen([self.exe, "-c", str(self.conf)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline:
-            try:
-                socket.create_connection(("127.0.0.1", self.port), 0.2).close()
-                return self
-            except OSError:
-                time.sleep(0.05)
-        raise RuntimeError("mosquitto did not start")
-
-    def stop(self):
-        self.proc.terminate()
-        self.proc.wait(5)
-
-    @property
-    def address(self):
-        return ("127.0.0.1", self.port)
+J1 = JOINTS["J1"]
+UDP = socket.SOCK_DGRAM
+C_CPP_METAINFO = {  # what edscorbot-c-cpp's simulated_server publishes (ref_to_angle of the DSR limits)
+    "signal": 2, "name": "EDScorbotSim", "joints": [
+        {"maximum": -166.66666666666666, "minimum": 150.0}, {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
+        {"maximum": -112.90322580645162, "minimum": 112.90322580645162}, {"maximum": -90.849272, "minimum": 85.1711925},
+        {"maximum": 360.0, "minimum": -360.0}, {"maximum": 100.0, "minimum": 0.0}]}
 
 
 @pytest.fixture
@@ -61,206 +35,313 @@ def broker(tmp_path):
     b.stop()
 
 
+def started_twin(broker, **kw):
+    kw.setdefault("home_s", 0.2)
+    kw.setdefault("udp_feedback_port", free_port(UDP))
+    t = Twin(broker.address, name="EDScorbotSim", udp_ref_port=free_port(UDP), **kw)
+    return t.start().wait_ready()
+
+
+@contextlib.contextmanager
+def running_twin(broker, **kw):
+    t = started_twin(broker, **kw)
+    try:
+        yield t
+    finally:
+        t.stop()
+
+
 @pytest.fixture
 def twin(broker):
-    t = Twin(broker.address, name="EDScorbotSim", udp_ref_port=free_port(socket.SOCK_DGRAM),
-             udp_feedback_port=free_port(socket.SOCK_DGRAM), home_s=0.3).start()
-    yield t
-    t.stop()
+    with running_twin(broker) as t:
+        yield t
 
 
-def client(broker, cid=None):
-    return ArmClient(broker.address, "EDScorbotSim", cid, timeout_s=5.0).open()
+def client(broker, cid=None, timeout_s=5.0):
+    return ArmClient(broker.address, "EDScorbotSim", cid, timeout_s=timeout_s).open()
 
 
-def dsr(name, deg):
-    return round(deg * JOINTS[name].dsr_per_deg)
+# ----- units, limits, dialects (no wire)
+def test_every_reference_survives_the_controllers_degree_conversion_and_truncation():
+    for name in ("J1", "J2", "J3", "J4"):
+        jt, dia = JOINTS[name], P.DIALECTS["servitization"]
+        refs = range(jt.dsr_min, jt.dsr_max + 1)
+        assert [P.to_ref(P.to_wire(n, jt, dia), jt, dia) for n in refs] == list(refs)
+    # the controllers' sign: +10 degrees on the wire is reference -30 on J1 (angle_to_ref = int(-3 * angle))
+    assert P.to_ref(10.0, J1, P.DIALECTS["c-cpp"]) == -30
+    assert P.to_wire(-30, J1, P.DIALECTS["c-cpp"]) == pytest.approx(10.1667, abs=1e-4)
+    assert P.to_wire(-30, J1, P.DIALECTS["java"]) == -30.0  # the Java server takes DSR
 
 
-POINTS = [[dsr("J1", a), dsr("J2", b), 0, 0, 0, 0, 0.0] for a, b in ((10, 0), (20, 5), (30, 10), (40, 15))]
+def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected():
+    joints = list(JOINTS.values())
+    dia = P.detect_dialect(C_CPP_METAINFO)
+    assert dia.name == "c-cpp"
+    limits = P.limits_dsr(C_CPP_METAINFO, dia, joints)
+    assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [(-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
+    servitization = {"name": "EDScorbot", "joints": [{"name": "J1", "minimum": 155, "maximum": -155}]}
+    assert P.detect_dialect(servitization).name == "servitization"
+    assert P.limits_dsr(servitization, P.DIALECTS["servitization"], joints) == [(-465.0, 465.0)]
+    java = {"name": "EDScorbot", "joints": [{"minimum": -450, "maximum": 500}]}
+    assert P.detect_dialect(java).name == "java"
+    assert P.limits_dsr(java, P.DIALECTS["java"], joints) == [(-450.0, 500.0)]
+    with pytest.raises(P.ProtocolError, match="needs numeric minimum and maximum"):
+        P.limits_dsr({"joints": [{"min": 1}]}, dia, joints)
+    with pytest.raises(ValueError, match="unknown controller dialect 'ros'; known: c-cpp, servitization"):
+        P.dialect("ros")
 
 
-def test_metainfo_lists_the_joints_with_their_limits(twin, broker):
-    with client(broker) as c:
+def test_the_wait_goes_out_in_the_dialects_unit():
+    assert P.point([1, 2], 0.5, P.DIALECTS["servitization"]) == {"coordinates": [1.0, 2.0, 500.0]}
+    assert P.point([1, 2], 0.5, P.DIALECTS["mocked"])["coordinates"][-1] == pytest.approx(500000.0)
+    assert P.is_error({"errorState": True}) and not P.is_error({"error": False})
+
+
+# ----- MQTT against the twin
+@pytest.mark.parametrize("dialect,named,j1", [("servitization", True, (150.0, -166.6667)),
+                                             ("c-cpp", False, (150.0, -166.6667)),
+                                             ("java", False, (-450, 500))])
+def test_metainfo_is_shaped_as_each_controller_family_sends_it(broker, dialect, named, j1):
+    with running_twin(broker, dialect=dialect) as _, client(broker) as c:
         info = c.metainfo()
-    assert info["name"] == "EDScorbotSim"
-    assert info["joints"][0] == {"minimum": -450, "maximum": 500}
-    assert len(info["joints"]) == 6
+        assert c.dialect.name == dialect  # detected from the reply alone
+    assert info["name"] == "EDScorbotSim" and len(info["joints"]) == 6
+    assert ("name" in info["joints"][0]) is named
+    assert (info["joints"][0]["minimum"], info["joints"][0]["maximum"]) == pytest.approx(j1, abs=1e-4)
 
 
-def test_connect_home_trajectory_moved_and_a_second_client_rejected(twin, broker):
-    with client(broker, "owner") as a, client(broker, "intruder") as b:
-        a.connect(wait_home_s=10)
-        with pytest.raises(PermissionError, match="owned by 'owner'"):
+def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, broker):
+    with client(broker, "owner") as c:
+        c.metainfo()
+        assert c.status()["signal"] == P.Signal.ARM_STATUS  # no owner in it, as real controllers send it
+        assert c.connect(wait_home_s=20)["client"] == {"id": "owner"}
+        c.move([-10.0, 5.0, 0, 0, 0, 0])
+        moved = c.next_moved(30)
+    ref_j1, ref_j2 = int(-3 * -10.0), int(-9.4 * 5.0)
+    assert (ref_j1, ref_j2) == (30, -47)
+    assert twin.positions_dsr()[:2] == pytest.approx([ref_j1, ref_j2], abs=3)
+    # six angles from the encoder counters (count_to_angle): the controllers' own sign, not the command's
+    assert len(moved["coordinates"]) == 6 and not moved["error"]
+    assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert twin.executed == [("owner", moved["coordinates"])]
+
+
+def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
+    with client(broker, "owner") as a, client(broker, "intruder", timeout_s=1.0) as b:
+        a.metainfo()
+        a.connect(wait_home_s=20)
+        with pytest.raises(NoAnswer, match="did not answer ARM_CONNECT within 1 s: is another client connected"):
             b.connect()
-        a.apply(POINTS)
-        moved = [a.next_moved(15)["content"] for _ in POINTS]
-        assert moved == POINTS  # every point once, in order
-        assert abs(twin.positions_dsr()[0] - POINTS[-1][0]) <= 3
-        assert [p for _, p in twin.executed] == POINTS
+        b.dialect = a.dialect
+        b.move([10.0, 0, 0, 0, 0, 0])  # not the owner
+        a.move([-10.0, 0, 0, 0, 0, 0])
+        a.move([-20.0, 0, 0, 0, 0, 0])  # arrives while the first move runs: ignored
+        first = a.next_moved(30)
+        a.move([-5.0, 0, 0, 0, 0, 0])
+        second = a.next_moved(30)
+    assert sorted(twin.refused) == [  # in any order: the two clients' messages may cross at the broker
+        ("ARM_CONNECT", "intruder", "the arm is owned by 'owner'"),
+        ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"),
+        ("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
+    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert len(twin.executed) == 2
 
 
-def test_cancel_stops_on_the_last_point_reached(twin, broker):
-    with client(broker, "owner") as a:
-        a.connect(wait_home_s=10)
-        far = [[dsr("J1", 10 * k), 0, 0, 0, 0, 0, 0.0] for k in range(1, 7)]
-        a.apply(far)
-        first = a.next_moved(15)["content"]
-        assert a.cancel()["error"] is False
-        time.sleep(1.5)
-        executed = [p for _, p in twin.executed]
-        assert executed[0] == first and executed == far[:len(executed)] and len(executed) < len(far)
-        assert abs(twin.positions_dsr()[0] - executed[-1][0]) <= 3  # holding the last point reached
-
-
-@pytest.mark.parametrize("payload,reason", [
-    (b"{not json", "not JSON"),
-    (json.dumps({"signal": 99, "client": {"id": "x"}}).encode(), "unknown signal 99"),
-    (json.dumps({"signal": 7, "client": {"id": "x"}, "point": {"coordinates": [0, 0]}}).encode(), "does not own"),
-])
-def test_malformed_and_unknown_messages_get_an_error_and_the_twin_keeps_serving(twin, broker, payload, reason):
-    answers = []
-    spy = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
-    def on_message(c, u, m):
-        try:
-            answers.append(json.loads(m.payload))
-        except ValueError:
-            pass  # our own malformed message coming back
-
-    spy.on_message = on_message
-    spy.connect(*broker.address)
-    spy.subscribe([(P.commands_topic("EDScorbotSim"), 1), (P.moved_topic("EDScorbotSim"), 1)])
-    spy.loop_start()
-    time.sleep(0.3)
-    spy.publish(P.commands_topic("EDScorbotSim"), payload, qos=1)
-    deadline = time.monotonic() + 3
-    while time.monotonic() < deadline and not any(a.get("error") and reason in a.get("reason", "") for a in answers):
-        time.sleep(0.05)
-    spy.loop_stop()
-    assert any(a.get("error") and reason in a.get("reason", "") for a in answers), answers
-    with client(broker) as c:
-        assert c.status()["error"] is False
-
-
-def test_bad_points_are_refused_whole(twin, broker):
-    with client(broker, "owner") as a:
-        a.connect(wait_home_s=10)
-        a.apply([POINTS[0], [9999, 0, 0, 0, 0, 0, 0.0]])  # second point out of J1's DSR range
+def test_error_replies_and_position_stream_are_extras_only(broker):
+    with running_twin(broker, extras=("error-replies", "position-stream")) as twin, \
+            client(broker, "owner") as a, client(broker, "intruder") as b:
+        a.metainfo()
+        a.connect(wait_home_s=20)
+        b.dialect = a.dialect
+        b.move([10.0, 0, 0, 0, 0, 0])
+        assert a.latest_position(5.0)[0] == pytest.approx(0.0, abs=0.5)
+        a.move([9999.0, 0, 0, 0, 0, 0])  # far outside J1's limits
         refused = a.next_moved(5)
-        assert refused["error"] and "outside its DSR range [-450, 500]" in refused["reason"]
-        a.move([0, 0, 0])
-        assert "6 joint values and a wait time" in a.next_moved(5)["reason"]
-        time.sleep(0.5)
-        assert twin.executed == []
+    assert refused["error"] and refused["coordinates"] is None
+    assert any("J1 reference -29997 DSR is outside its limits [-450, 500]" in r[2] for r in twin.refused)
+    with running_twin(broker) as twin, client(broker, "owner") as a:
+        a.metainfo()
+        a.connect(wait_home_s=20)
+        a.move([9999.0, 0, 0, 0, 0, 0])
+        wait_for(lambda: twin.refused, what="the refusal")
+        a.move([-10.0, 0, 0, 0, 0, 0])
+        assert not a.next_moved(30)["error"]  # the one reply is the move's: no error reply came before it
+        with pytest.raises(NoAnswer, match="real controllers send none"):
+            a.latest_position(0.2)
 
 
-def test_motion_before_home_search_is_refused(broker):
-    with Twin(broker.address, name="EDScorbotSim", udp_ref_port=free_port(socket.SOCK_DGRAM),
-              udp_feedback_port=free_port(socket.SOCK_DGRAM), home_s=3.0):
+def test_trajectory_points_are_reported_after_their_wait_and_cancel_stops_it(twin, broker):
+    with client(broker, "owner") as a:
+        a.metainfo()
+        a.connect(wait_home_s=20)
+        far = [[-10.0 * k, 0, 0, 0, 0, 0] for k in range(1, 6)]
+        a.apply(far, wait_s=0.4)  # 400 on the wire (ms)
+        first, second = a.next_moved(30), a.next_moved(30)
+        assert second["t"] - first["t"] >= 0.3  # 400 ms, not 400 µs
+        assert a.cancel()["signal"] == P.Signal.ARM_CANCELED_TRAJECTORY
+        wait_for(lambda: not twin.busy, what="the trajectory to end")
+    assert 2 <= len(twin.executed) < len(far)
+    held = (30 * len(twin.executed), 30 * (len(twin.executed) + 1))  # the last reported, or the one under way
+    wait_for(lambda: min(abs(twin.positions_dsr()[0] - h) for h in held) <= 3, what="J1 holding a point")
+
+
+def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
+    fb = free_port(UDP)
+    twin = started_twin(broker, udp_feedback_port=fb, home_s=1.2)
+    link = UdpLink("127.0.0.1", free_port(UDP), fb)
+    try:
         with client(broker, "owner") as a:
-            a.connect()
-            a.move(POINTS[0])
-            assert "searching home" in a.next_moved(5)["reason"]
+            a.metainfo()
+            a.connect(wait_home_s=30)
+            a.move([-10.0, -10.0, -10.0, -5.0, 0, 0])
+            a.next_moved(30)
+            a.disconnect()
+            back = {}
+            counts_per_dsr = [JOINTS[n].counts_per_dsr for n in ("J1", "J2", "J3", "J4")]
+
+            def all_home():
+                counts = link.latest(2.0)
+                for name, c, g in zip(("J1", "J2", "J3", "J4"), counts, counts_per_dsr):
+                    if abs(c - ENCODER_CENTRE) / g < 3 and name not in back:
+                        back[name] = time.monotonic()
+                return len(back) == 4
+
+            wait_for(all_home, 30, "the home search")
+        assert sorted(back, key=back.get) == list(HOME_ORDER)
+        wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
+    finally:
+        link.close()
+        twin.stop()
+
+
+def test_motion_during_the_home_search_is_ignored(broker):
+    with running_twin(broker, home_s=3.0) as twin, client(broker, "owner") as a:
+        a.metainfo()
+        a.connect()
+        a.move([-10.0, 0, 0, 0, 0, 0])
+        wait_for(lambda: twin.refused, what="the refusal")
+    assert "searching home" in twin.refused[0][2] and twin.executed == []
 
 
 def test_owner_vanishing_mid_trajectory_stops_the_arm_and_frees_it(twin, broker):
     a = client(broker, "owner")
-    a.connect(wait_home_s=10)
-    far = [[dsr("J1", 10 * k), 0, 0, 0, 0, 0, 0.0] for k in range(1, 7)]
-    a.apply(far)
-    a.next_moved(15)
+    a.metainfo()
+    a.connect(wait_home_s=20)
+    far = [[-10.0 * k, 0, 0, 0, 0, 0] for k in range(1, 7)]
+    a.apply(far, wait_s=0.5)
+    a.next_moved(30)
     a.close(abrupt=True)  # no clean disconnect: the broker sends its will
-    time.sleep(2.0)
-    executed = [p for _, p in twin.executed]
-    assert len(executed) < len(far) and executed == far[:len(executed)]
+    wait_for(lambda: twin.owner is None, what="the will's disconnect")
+    assert len(twin.executed) < len(far)
+    wait_for(lambda: twin.homed, what="the home search after the disconnect")
     with client(broker, "next") as b:
-        assert b.connect()["error"] is False
+        assert b.connect()["client"] == {"id": "next"}
 
 
 def test_broker_restart_is_survived(twin, broker):
     broker.stop()
-    time.sleep(0.5)
+    wait_for(lambda: not twin.ready.is_set(), what="the twin noticing the broker gone")
     broker.start()
-    time.sleep(1.5)  # the twin reconnects and subscribes again
+    twin.wait_ready(20)
     with client(broker) as c:
         assert c.metainfo()["name"] == "EDScorbotSim"
 
 
-def test_udp_link_streams_counters_and_refuses_out_of_limit_references(twin):
-    link = UdpLink("127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port,
-                   limits=[(JOINTS[n].dsr_min, JOINTS[n].dsr_max) for n in ("J1", "J2", "J3", "J4")])
+def test_malformed_messages_are_ignored_and_the_twin_keeps_serving(twin, broker):
+    raw = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
+    raw.connect(*broker.address)
+    raw.loop_start()
+    for payload in (b"{not json", json.dumps({"signal": 99}).encode(), json.dumps({"signal": 7}).encode()):
+        raw.publish(P.commands_topic("EDScorbotSim"), payload, qos=1).wait_for_publish(5)
+    raw.loop_stop()
+    with client(broker) as c:
+        assert c.metainfo()["name"] == "EDScorbotSim"
+    assert [r[2] for r in twin.refused] == ["ARM_MOVE_TO_POINT needs client: {id}"]
+
+
+def test_nothing_answering_is_a_clear_timeout():
+    with pytest.raises(NoAnswer, match="no MQTT broker at 127.0.0.1"):
+        ArmClient(("127.0.0.1", free_port()), "EDScorbot", timeout_s=0.5).open()
+    link = UdpLink("127.0.0.1", free_port(UDP), free_port(UDP))
+    try:
+        with pytest.raises(NoAnswer, match="no feedback from 127.0.0.1"):
+            link.latest(0.3)
+    finally:
+        link.close()
+
+
+# ----- UDP: the bridge as it behaves
+def test_the_twin_bridge_drops_the_first_packet_truncates_and_applies_one_packet_per_68_ms(twin):
+    tx = socket.socket(socket.AF_INET, UDP)
+    try:
+        for refs in ([100, 0, 0, 0], [10.7, 0, 0, 0], [20.2, -3.9, 0, 0], [30, 0, 0, 0], [5000, 0, 0, 0]):
+            tx.sendto(struct.pack("<4f", *refs), ("127.0.0.1", twin.udp_ref_port))
+        wait_for(lambda: len(twin.udp_applied) == 3 and twin.rejected_udp == 1, what="three packets applied")
+    finally:
+        tx.close()
+    assert [r for _, r in twin.udp_applied] == [[10, 0, 0, 0], [20, -3, 0, 0], [30, 0, 0, 0]]
+    t = [t for t, _ in twin.udp_applied]
+    assert min(np.diff(t)) >= UDP_APPLY_S - 0.005  # queued packets wait for the one before
+    wait_for(lambda: abs(twin.positions_dsr()[0] - 30) <= 3, what="J1 at reference 30")
+
+
+def test_udp_link_refuses_references_it_must_not_send():
+    link = UdpLink("127.0.0.1", free_port(UDP), free_port(UDP), limits=[(J1.dsr_min, J1.dsr_max)] * 4)
     try:
         with pytest.raises(ValueError, match="joint 1 reference 900 DSR is outside its limits"):
             link.send([900, 0, 0, 0])
-        target = dsr("J1", 10)
-        deadline = time.monotonic() + 6
-        counts = None
-        while time.monotonic() < deadline:
-            link.send([target, 0, 0, 0])
-            counts = link.receive(1.0)
-            if counts and abs(counts[0] - (32768 + target * JOINTS["J1"].counts_per_dsr)) < 60:
-                break
-        assert counts and abs(counts[0] - (32768 + target * JOINTS["J1"].counts_per_dsr)) < 60
-        # a raw out-of-limit or truncated packet is dropped by the twin, which keeps serving
-        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        raw.sendto(struct.pack("<4f", 5000, 0, 0, 0), ("127.0.0.1", twin.udp_ref_port))
-        raw.sendto(b"\x00\x01", ("127.0.0.1", twin.udp_ref_port))
-        raw.close()
-        time.sleep(0.3)
-        assert twin.rejected_udp >= 2
-        link.send([target, 0, 0, 0])
-        assert link.receive(1.0) is not None
+        with pytest.raises(ValueError, match="joint 2 reference 1.5 is not a whole DSR value"):
+            link.send([0, 1.5, 0, 0])
     finally:
         link.close()
 
 
-def test_nothing_answering_is_a_clear_timeout(tmp_path):
-    with pytest.raises(NoAnswer, match="no MQTT broker at 127.0.0.1"):
-        ArmClient(("127.0.0.1", free_port()), "EDScorbot", timeout_s=0.5).open()
-    link = UdpLink("127.0.0.1", free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM))
+def test_udp_transport_primes_then_sends_whole_references_on_change_at_most_every_interval():
+    from spikearm import loop
+
+    robot = socket.socket(socket.AF_INET, UDP)
+    robot.bind(("127.0.0.1", 0))
+    fb = free_port(UDP)
+    stop = threading.Event()
+
+    def stream_counters():  # the robot's counters: J1 at reference 20
+        with socket.socket(socket.AF_INET, UDP) as s:
+            while not stop.wait(0.01):
+                s.sendto(struct.pack("<4f", ENCODER_CENTRE + 20 * J1.counts_per_dsr, ENCODER_CENTRE, ENCODER_CENTRE,
+                                     ENCODER_CENTRE), ("127.0.0.1", fb))
+
+    threading.Thread(target=stream_counters, daemon=True).start()
+    task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
+    tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb, min_interval_s=0.1)
     try:
-        with pytest.raises(NoAnswer, match="no feedback from 127.0.0.1"):
-            link.receive(0.3)
-    finally:
-        link.close()
-
-
-def test_spiking_loop_drives_the_twin_over_udp_in_real_time(broker):
-    from spikearm import loop
-    from spikearm.scorbot import remote
-
-    ref, fb = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
-    task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
-    simulated = loop.run([task], "snn", seed=0, mismatch_cv=0.0).metrics[0]
-    with Twin(broker.address, udp_ref_port=ref, udp_feedback_port=fb):
+        assert tr.angle_deg(1.0) == pytest.approx(20 * J1.counts_per_dsr / J1.counts_per_deg, abs=0.01)
         t0 = time.monotonic()
-        wire = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
-        wall = time.monotonic() - t0
-    assert wire["completed"] and wire["reached"] == simulated["reached"] == [0, 1, 2, 3]
-    # paced by the wall clock over loopback UDP: on a loaded 2-core machine a late tick can let the
-    # joint pause once more than in simulation (seen once in a CI run: 2 stops vs 1)
-    assert wire["stops"] <= simulated["stops"] + 1
-    assert wire["limit_violations"] == 0
-    assert wall > wire["completion_s"]  # paced to wall-clock time, not faster
+        for k in range(60):  # a new value every call
+            tr.command(20 + k + 0.4)
+            time.sleep(0.01)
+        elapsed = time.monotonic() - t0
+        time.sleep(0.1)
+        for _ in range(5):
+            tr.command(tr.sent[0])  # no change: nothing goes out
+        robot.settimeout(0.5)
+        packets = []
+        try:
+            while True:
+                packets.append(struct.unpack("<4f", robot.recv(64)))
+        except socket.timeout:
+            pass
+    finally:
+        stop.set()
+        tr.close()
+        robot.close()
+    assert packets[0] == (20.0, 0.0, 0.0, 0.0)  # the priming packet: where the joints are
+    sent = [p[0] for p in packets[1:]]
+    assert sent and all(v == int(v) for v in sent) and sent == sorted(set(sent))
+    assert len(sent) <= elapsed / 0.1 + 1
 
 
-def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
-    import threading
-
-    from spikearm import loop
-    from spikearm.scorbot import remote
-
-    ref, fb = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
-    twin = Twin(broker.address, udp_ref_port=ref, udp_feedback_port=fb).start()
-    threading.Timer(3.0, twin.stop).start()
-    task = loop.JointTask(JOINTS["J1"], (0, 3), range_deg=(-60.0, 60.0))
-    m = remote.run_udp(task, "127.0.0.1", ref, fb, seed=0, mismatch_cv=0.0).metrics[0]
-    assert not m["completed"] and "no feedback for 0.5 s" in m["reason"]
-
-
-def test_robot_address_must_be_udp():
-    from spikearm.scorbot import transports
-
+def test_robot_address():
     with pytest.raises(ValueError, match="use udp://HOST"):
         transports.parse_robot("tcp://robot")
     assert transports.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)
@@ -269,16 +350,50 @@ def test_robot_address_must_be_udp():
         transports.parse_robot("mqtt://broker")  # no robot name
 
 
-def test_spiking_loop_drives_the_twin_through_the_controller_protocol(broker):
+# ----- the spiking loop on the wire
+def test_spiking_loop_drives_the_twin_over_udp_in_real_time(broker):
     from spikearm import loop
     from spikearm.scorbot import remote
 
-    task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-60.0, 60.0))
     simulated = loop.run([task], "snn", seed=0, mismatch_cv=0.0).metrics[0]
-    with Twin(broker.address, udp_ref_port=free_port(socket.SOCK_DGRAM),
-              udp_feedback_port=free_port(socket.SOCK_DGRAM), home_s=0.3) as twin:
-        wire = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0).metrics[0]
-        assert twin.owner is None  # the loop gave the arm back
-    assert wire["completed"] and wire["reached"] == simulated["reached"]
-    assert wire["transport"].startswith("mqtt://127.0.0.1")
+    with running_twin(broker) as twin:
+        t0 = time.monotonic()
+        wire = remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, seed=0,
+                              mismatch_cv=0.0).metrics[0]
+        wall = time.monotonic() - t0
+    assert wire["completed"] and wire["reached"] == simulated["reached"] == [0, 1, 2, 3]
     assert wire["limit_violations"] == 0
+    assert wall > wire["completion_s"]  # paced to wall-clock time, not faster
+    applied = [t for t, _ in twin.udp_applied]
+    assert len(applied) >= 2 and min(np.diff(applied)) >= 0.07 - 0.005  # never faster than the bridge applies
+
+
+def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    twin = started_twin(broker)
+    stopper = threading.Thread(target=lambda: (wait_for(lambda: len(twin.udp_applied) >= 2, 60), twin.stop()))
+    stopper.start()
+    task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
+    m = remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, seed=0, mismatch_cv=0.0).metrics[0]
+    stopper.join()
+    assert not m["completed"] and "no feedback for 0.5 s" in m["reason"]
+
+
+def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(broker):
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-20.0, 20.0))
+    with running_twin(broker) as twin:
+        wire = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0).metrics[0]
+        wait_for(lambda: twin.owner is None, what="the loop giving the arm back")
+    assert wire["completed"] and wire["reached"] == [0, 1, 2, 3]
+    assert wire["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
+    assert twin.refused == []  # not one move sent while another ran
+    j1 = [c[0] for _, c in twin.executed]
+    start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
+    assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=1.0)
+    assert np.all(np.diff(j1[:start + 1]) < 0) and wire["limit_violations"] == 0
