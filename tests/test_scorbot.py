@@ -382,18 +382,21 @@ def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
     assert not m["completed"] and "no feedback for 0.5 s" in m["reason"]
 
 
-def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(broker):
+@pytest.mark.parametrize("dialect", ["servitization", "mocked", "java"])
+def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(broker, dialect):
     from spikearm import loop
     from spikearm.scorbot import remote
 
     task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-20.0, 20.0))
-    with running_twin(broker) as twin:
+    with running_twin(broker, dialect=dialect) as twin:
         wire = remote.run_mqtt(task, *broker.address, "EDScorbotSim", seed=0, mismatch_cv=0.0).metrics[0]
         wait_for(lambda: twin.owner is None, what="the loop giving the arm back")
+        assert twin.angles_deg()[0] == pytest.approx(15.0, abs=1.0)  # on the last point's cell centre
     assert wire["completed"] and wire["reached"] == [0, 1, 2, 3]
     assert wire["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
     assert twin.refused == []  # not one move sent while another ran
-    j1 = [c[0] for _, c in twin.executed]
-    start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
-    assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=1.0)
-    assert np.all(np.diff(j1[:start + 1]) < 0) and wire["limit_violations"] == 0
+    if twin.dialect.readback == "encoder":  # six angles read from the counters
+        j1 = [c[0] for _, c in twin.executed]
+        start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
+        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=1.0)
+        assert np.all(np.diff(j1[:start + 1]) < 0) and wire["limit_violations"] == 0

@@ -60,7 +60,8 @@ class Dialect:
     wait_unit_s: float
     """Seconds per unit of a point's last value."""
     readback: str
-    """`moved` coordinates: "command" (the point as commanded) or "encoder" (angles from the counters)."""
+    """`moved` coordinates: "command" (the point echoed, wait included) or "encoder" (six angles
+    from the counters, `count_to_angle`); a client tells them apart by their number."""
     error_field: str = "error"
 
 

@@ -69,7 +69,8 @@ class MqttTransport:
     """The controller protocol as real controllers serve it: the arm is taken (home search first),
     one ARM_MOVE_TO_POINT at a time, each at most `max_step_deg` (default: one coarse cell, so the
     arm reports a position in every cell it passes) and the next only after its `moved` reply.
-    The angle is the last one `moved` reported; NoAnswer when a move is unanswered `move_timeout_s`."""
+    The angle is the last one `moved` reported (home: 0° until then); `angle_deg` raises NoAnswer
+    only when a move stays unanswered `move_timeout_s`."""
 
     def __init__(self, task, host, port, robot, dialect=None, home_timeout_s=180.0, move_timeout_s=30.0,
                  max_step_deg=None):
@@ -101,10 +102,11 @@ class MqttTransport:
         for report in iter_queue(self.client.moved):
             if report["error"]:
                 raise RuntimeError(f"{self.name} reports its error state in a moved reply: check the arm")
-            value = report["coordinates"][self.j]
-            if self.dialect.readback == "command":
+            values = report["coordinates"]
+            value = values[self.j]
+            if len(values) == len(self.values) + 1:  # the point echoed (c-cpp, Java): where the reference settles
                 value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
-            self.angle, self.sent_at = value, None
+            self.angle, self.sent_at = value, None  # else angles read from the counters (Servitization, mocked)
         if self.sent_at is not None and time.monotonic() - self.sent_at > self.move_timeout_s:
             raise NoAnswer(f"the arm {self.name} did not answer ARM_MOVE_TO_POINT within {self.move_timeout_s:g} s: "
                            f"is it still owned by this client, and moving?")
