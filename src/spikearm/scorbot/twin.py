@@ -39,7 +39,9 @@ TICK_S = 0.01
 """Wall-clock pacing: the arm advances in 10 ms ticks of 0.1 ms steps."""
 ARRIVED_DSR = 3.0
 """A joint has settled when it is within this many DSR units of its reference and slow."""
-MOVE_TIMEOUT_S = 20.0
+MOVE_S = 2.0
+"""The controllers read the joints back 2 s after sending a point (`usleep(2000000)`); the twin sooner
+when the arm has settled."""
 HOME_ORDER = ("J3", "J2", "J1", "J4")
 PASS_THROUGH_LIMITS = {"J5": (-360.0, 360.0), "J6": (0.0, 100.0)}
 """Metainfo limits of the joints the degree controllers do not convert (edscorbot-c-cpp's)."""
@@ -297,7 +299,7 @@ class Twin:
             k = names.index(name)
             with self._lock:
                 self._refs[k] = 0.0
-            if not self._settle([k], self.home_s / len(HOME_ORDER), cancel):
+            if not self._settle([k], self.home_s / len(HOME_ORDER), max(MOVE_S, self.home_s / len(HOME_ORDER)), cancel):
                 return
         with self._lock:
             self.homed, owner = True, self.owner
@@ -307,7 +309,7 @@ class Twin:
         refs, _, values = point
         with self._lock:
             self._refs[:len(refs)] = refs
-        if self._settle(range(len(refs)), 0.0, cancel):
+        if self._settle(range(len(refs)), 0.0, MOVE_S, cancel):
             self._report(cid, values)
 
     def _run_trajectory(self, cancel, cid, points):
@@ -323,15 +325,15 @@ class Twin:
         self.executed.append((cid, reading))
         self._moved(cid, reading)
 
-    def _settle(self, joints, at_least_s, cancel) -> bool:
-        """Wait until `joints` are on their references and still, `at_least_s` at least; False when
-        cancelled, stopped or stuck for MOVE_TIMEOUT_S."""
+    def _settle(self, joints, at_least_s, at_most_s, cancel) -> bool:
+        """Wait `at_least_s`, then until `joints` are on their references and still, or `at_most_s`
+        in all; False when cancelled or stopped."""
         joints = list(joints)
         start = time.monotonic()
         while not self._stop.is_set() and not cancel.is_set():
             now = time.monotonic()
-            if now - start > MOVE_TIMEOUT_S:
-                return False
+            if now - start >= at_most_s:
+                return True
             with self._lock:
                 omega = np.abs(np.rad2deg(self._s[joints, M.S_OMEGA]))
                 refs = self._refs[joints].copy()
