@@ -3,7 +3,7 @@
 
 Point SPIKEARM_EDSCORBOT_SIM at the binary (or put `simulated_server` on PATH); its broker port is
 compiled in (1883), so the test runs its own Mosquitto on 127.0.0.1:1883 and is skipped when that
-port is taken. README ("A real ED-Scorbot") says how to build it."""
+port is taken. README ("A real ED-Scorbot") says how to run it."""
 
 import json
 import os

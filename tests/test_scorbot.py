@@ -286,13 +286,20 @@ def test_the_twin_bridge_drops_the_first_packet_truncates_and_applies_one_packet
     wait_for(lambda: abs(twin.positions_dsr()[0] - 30) <= 3, what="J1 at reference 30")
 
 
-def test_udp_link_refuses_references_it_must_not_send():
-    link = UdpLink("127.0.0.1", free_port(UDP), free_port(UDP), limits=[(J1.dsr_min, J1.dsr_max)] * 4)
+def test_udp_link_refuses_bad_references_and_keeps_only_the_newest_counters():
+    fb = free_port(UDP)
+    link = UdpLink("127.0.0.1", free_port(UDP), fb, limits=[(J1.dsr_min, J1.dsr_max)] * 4)
     try:
         with pytest.raises(ValueError, match="joint 1 reference 900 DSR is outside its limits"):
             link.send([900, 0, 0, 0])
         with pytest.raises(ValueError, match="joint 2 reference 1.5 is not a whole DSR value"):
             link.send([0, 1.5, 0, 0])
+        with socket.socket(socket.AF_INET, UDP) as robot:
+            for k in range(3):
+                robot.sendto(struct.pack("<4f", 100 + k, 0, 0, 0), ("127.0.0.1", fb))
+            robot.sendto(b"\x00\x01", ("127.0.0.1", fb))  # truncated: ignored
+        # loopback delivers each datagram within its sendto: all four wait in the socket now
+        assert link.latest(5.0) == [102.0, 0.0, 0.0, 0.0]  # the newest; the older ones dropped
     finally:
         link.close()
 

@@ -98,7 +98,7 @@ class ArmClient:
         except P.ProtocolError:
             values = None
         report = {"coordinates": values, "error": P.is_error(msg), "t": time.monotonic()}
-        if msg.get("state") == "position":  # the twin's position stream (an extra)
+        if msg.get("state") == P.POSITION_STATE:
             with self._position_at:
                 self._position = report
                 self._position_at.notify_all()

@@ -46,6 +46,10 @@ def moved_topic(robot: str) -> str:
     return f"{robot}/moved"
 
 
+POSITION_STATE = "position"
+"""`moved` messages of the twin's position stream (an extra) carry `"state": "position"`."""
+
+
 class ProtocolError(ValueError):
     """A message that breaks the protocol (the text says what and how to fix it)."""
 

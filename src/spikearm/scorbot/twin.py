@@ -368,7 +368,7 @@ class Twin:
         with self._lock:
             owner, homed = self.owner, self.homed
         if owner is not None and homed:
-            self._moved(owner, [round(a, 3) for a in self.angles_deg()], state="position")
+            self._moved(owner, [round(a, 3) for a in self.angles_deg()], state=P.POSITION_STATE)
 
     # ----- UDP
     def _udp_receiver(self):
