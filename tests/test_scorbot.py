@@ -73,6 +73,13 @@ def test_every_reference_survives_the_controllers_degree_conversion_and_truncati
     assert P.to_wire(-30, J1, P.DIALECTS["java"]) == -30.0  # the Java server takes DSR
 
 
+def test_angles_read_back_use_the_controllers_counts_per_degree():
+    j3 = JOINTS["J3"]
+    assert P.reported_deg(ENCODER_CENTRE + 1277, j3) == pytest.approx(10.0)  # count_to_angle: 127.7 per degree
+    assert P.reported_to_deg(10.0, j3) == pytest.approx(1277 / j3.counts_per_deg)  # the table's 132.5
+    assert P.reported_to_deg(10.0, J1) == pytest.approx(10.0)  # J1: both 125.5
+
+
 def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected():
     joints = list(JOINTS.values())
     dia = P.detect_dialect(C_CPP_METAINFO)

@@ -2,7 +2,7 @@
 
 Sources: RTC-research-group ED-Scorbot and Py-EDScorbotTool repositories (counts and DSR per
 degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); the MQTT
-controllers (edscorbot-c-cpp, ED_Scorbot_Servitization: `angle_to_ref`); lab accuracy
+controllers (edscorbot-c-cpp, ED_Scorbot_Servitization: `angle_to_ref`, `count_to_angle`); lab accuracy
 tests (steady-state counts per DSR unit, peak speeds); Pittman GM9434 data sheet (motor).
 J5 and J6 have no published counts/DSR calibration: their entries are marked `estimated`
 (J4's wrist encoder and drive train; steady-state gain 4.6·(EI_FD+1) counts per DSR unit, as the
@@ -65,6 +65,8 @@ class Joint:
     controller_dsr_per_deg: float = NOT_MEASURED
     """The MQTT controllers' `angle_to_ref` factor, signed: the DSR reference a controller applies
     for one degree on the wire (NOT_MEASURED: the controllers pass this joint's value through)."""
+    controller_counts_per_deg: float = NOT_MEASURED
+    """The counts per degree of the controllers' `count_to_angle`, with which they report angles."""
 
     @property
     def dsr_range_deg(self) -> tuple:
@@ -87,16 +89,16 @@ MOTOR = Motor()
 JOINTS = {j.name: j for j in (
     Joint("J1", 125.5, 3.0506, -450, 500, -155.0, 155.0, 8, 1260, 2500, 40.35, 50.0,
           345.0, 2.0e-5, 2.0e-3, 2.0e-5, -90.0, 0.3585, 0.05,
-          controller_dsr_per_deg=-3.0),
+          controller_dsr_per_deg=-3.0, controller_counts_per_deg=125.5),
     Joint("J2", 131.0, 9.5329, -950, 800, -85.0, 85.0, 2, 2674, 1000, 14.77, 47.0,
           366.0, 2.0e-5, 2.0e-3, 3.0e-5, 0.0, -0.098, 0.30,
-          controller_dsr_per_deg=-9.4),
+          controller_dsr_per_deg=-9.4, controller_counts_per_deg=131.0),
     Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 41.68, 38.0,
           466.0, 2.0e-5, 2.0e-3, 2.5e-5, 0.0, 0.065, 0.25,
-          controller_dsr_per_deg=-3.1),
+          controller_dsr_per_deg=-3.1, controller_counts_per_deg=127.7),
     Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58, 54.0,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22,
-          controller_dsr_per_deg=-17.61158871),
+          controller_dsr_per_deg=-17.61158871, controller_counts_per_deg=1 / 0.012391573729863692),
     Joint("J5", 80.7, 80.7 / (4.6 * 13), -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13, NOT_MEASURED,
           324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
     Joint("J6", 80.7, 80.7 / (4.6 * 52), -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52, NOT_MEASURED,

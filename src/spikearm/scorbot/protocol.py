@@ -165,6 +165,21 @@ def to_ref(value: float, joint: J.Joint, dia: Dialect) -> int:
     return int(value) if dia.units == "dsr" else int(joint.controller_dsr_per_deg * value)
 
 
+def _reported_counts_per_deg(joint: J.Joint) -> float:
+    per_deg = joint.controller_counts_per_deg
+    return per_deg if math.isfinite(per_deg) else joint.counts_per_deg
+
+
+def reported_deg(count: float, joint: J.Joint) -> float:
+    """The angle a controller reports for an encoder count (`count_to_angle`)."""
+    return (count - J.ENCODER_CENTRE) / _reported_counts_per_deg(joint)
+
+
+def reported_to_deg(value: float, joint: J.Joint) -> float:
+    """spikearm's angle (the table's counts per degree) for an angle a controller reported."""
+    return value * _reported_counts_per_deg(joint) / joint.counts_per_deg
+
+
 def limits_dsr(info: dict, dia: Dialect, joints) -> list:
     """Metainfo joint limits as (low, high) references, DSR: degrees converted, swapped pairs ordered;
     a joint the controller does not convert keeps its own DSR limits."""

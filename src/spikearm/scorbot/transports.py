@@ -106,7 +106,9 @@ class MqttTransport:
             value = values[self.j]
             if len(values) == len(self.values) + 1:  # the point echoed (c-cpp, Java): where the reference settles
                 value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
-            self.angle, self.sent_at = value, None  # else angles read from the counters (Servitization, mocked)
+            else:  # angles read from the counters (Servitization, mocked)
+                value = P.reported_to_deg(value, self.joint)
+            self.angle, self.sent_at = value, None
         if self.sent_at is not None and time.monotonic() - self.sent_at > self.move_timeout_s:
             raise NoAnswer(f"the arm {self.name} did not answer ARM_MOVE_TO_POINT within {self.move_timeout_s:g} s: "
                            f"is it still owned by this client, and moving?")

@@ -156,7 +156,7 @@ class Twin:
 
     def angles_deg(self) -> list:
         """The joints' angles as the controllers read them back (`count_to_angle`)."""
-        return [float(c - J.ENCODER_CENTRE) / j.counts_per_deg for c, j in zip(self.counts(), self.joints)]
+        return [P.reported_deg(float(c), j) for c, j in zip(self.counts(), self.joints)]
 
     # ----- MQTT
     def _on_connect(self, client, userdata, flags, reason, properties):
