@@ -17,23 +17,27 @@ PACKAGE = Path(__file__).resolve().parent
 MARKER = "@jit"
 
 
-@functools.cache
-def compiled_sources_digest() -> str:
-    """SHA-256 of every package file that defines a compiled function (hex)."""
+def compiled_sources_digest(package: Path = PACKAGE) -> str:
+    """SHA-256 of every file under `package` that defines a compiled function (hex)."""
     h = hashlib.sha256()
-    for path in sorted(PACKAGE.rglob("*.py")):
+    for path in sorted(package.rglob("*.py")):
         text = path.read_bytes()
         if MARKER.encode() in text:
-            h.update(str(path.relative_to(PACKAGE)).encode())
+            h.update(str(path.relative_to(package)).encode())
             h.update(text)
     return h.hexdigest()
+
+
+@functools.cache
+def _package_digest() -> str:
+    return compiled_sources_digest(PACKAGE)
 
 
 class _PackageStamp:
     """Mixin for a Numba cache locator: the package digest as the source stamp, for package files only."""
 
     def get_source_stamp(self):
-        return compiled_sources_digest()
+        return _package_digest()
 
     @classmethod
     def from_function(cls, py_func, py_file):

@@ -9,9 +9,13 @@ import click
 from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
-from .loop.controllers import CONTROLLERS
 from .io import write_json
-from .scorbot.protocol import DIALECTS
+from .experiments import recordings
+from .loop.controllers import CONTROLLERS
+from .loop.task import JointTask
+from .network import topologies
+from .scorbot import protocol as P
+from .scorbot import twin
 
 
 def _settings(seed, mismatch, dt):
@@ -80,7 +84,7 @@ def sweep():
 @sweep.command("wta")
 @click.option("--positions", type=int, default=4, show_default=True)
 @click.option("--offset", type=int, default=1, show_default=True)
-@click.option("--boundary", type=click.Choice(["wrap", "clamp"]), default="wrap", show_default=True)
+@click.option("--boundary", type=click.Choice(topologies.BOUNDARIES), default="wrap", show_default=True)
 @run_options
 def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path):
     """Shifted WTA: one burst per input position."""
@@ -223,9 +227,10 @@ def _options(*options):
 
 JOINT_OPTIONS = dict(
     joint=click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 (single-joint runs)."),
-    coarse=click.option("--coarse", type=int, default=4, show_default=True),
-    fine=click.option("--fine", type=int, default=4, show_default=True),
-    offset=click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0)."),
+    coarse=click.option("--coarse", type=int, default=JointTask.coarse, show_default=True),
+    fine=click.option("--fine", type=int, default=JointTask.fine, show_default=True),
+    offset=click.option("--offset", type=int, default=JointTask.offset, show_default=True,
+                        help="Cells commanded ahead (≥ 0)."),
     range=click.option("--range", "range_deg", help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits]."),
     file=click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
     seed=SEED,
@@ -276,16 +281,15 @@ def metrics_table(results) -> str:
               help="Write an animation of the arm (GIF) here.")
 @click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
                                "mqtt://BROKER[:PORT]/NAME.")
-@click.option("--feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True,
+@click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
-def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
-            controller, json_path, plot, gif, robot, feedback_port):
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain)
+    tasks = _tasks(**joints)
     t = time.perf_counter()
     if robot:
         from .scorbot import remote, transports
@@ -315,14 +319,13 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write every controller's metrics (JSON).")
 @click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
               help="Write the side-by-side figure (PNG) here.")
-def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
-                json_path, plot):
+def compare_cmd(json_path, plot, seed, mismatch, **joints):
     """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    tasks = _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain)
+    tasks = _tasks(**joints)
     results = [loop.run(tasks, c, seed, mismatch) for c in loop.CONTROLLERS]
     if json_path:
         write_json(json_path, {r.controller: r.to_dict() for r in results})
@@ -419,37 +422,35 @@ def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out, fmt
 
 
 @cli.command("twin")
-@click.option("--broker", default="127.0.0.1:1883", show_default=True, help="MQTT broker HOST:PORT.")
-@click.option("--name", default="EDScorbotSim", show_default=True, help="Robot name (topic prefix).")
-@click.option("--dialect", type=click.Choice(list(DIALECTS)), default="servitization", show_default=True,
+@click.option("--broker", default=f"127.0.0.1:{P.MQTT_PORT}", show_default=True, help="MQTT broker HOST:PORT.")
+@click.option("--name", default=twin.NAME, show_default=True, help="Robot name (topic prefix).")
+@click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=twin.DIALECT, show_default=True,
               help="Which controllers' units and metainfo to serve (see README, A real ED-Scorbot).")
-@click.option("--udp-ref-port", type=click.IntRange(1, 65535), default=25000, show_default=True)
-@click.option("--udp-feedback-port", type=click.IntRange(1, 65535), default=26000, show_default=True)
+@click.option("--udp-ref-port", type=click.IntRange(1, 65535), default=P.UDP_REF_PORT, show_default=True)
+@click.option("--udp-feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True)
 @click.option("--feedback-host", default="127.0.0.1", show_default=True,
               help="Host the encoder counters go to over UDP (the bridge's fixed destination).")
-@click.option("--udp-feedback-ms", type=click.FloatRange(1, 1000), default=10.0, show_default=True,
+@click.option("--udp-feedback-ms", type=click.FloatRange(1, 1000), default=twin.TICK_S * 1e3, show_default=True,
               help="Period of the UDP counters.")
-@click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=68.0, show_default=True,
+@click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=twin.UDP_APPLY_S * 1e3, show_default=True,
               help="Time the bridge takes to apply one reference packet.")
-@click.option("--home-s", type=click.FloatRange(0, 300), default=2.0, show_default=True,
+@click.option("--home-s", type=click.FloatRange(0, 300), default=twin.HOME_S, show_default=True,
               help="Home search time (J3, J2, J1, J4) after each connect and disconnect; the real arm takes 15 s or more.")
 @click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")
 @click.option("--error-replies", is_flag=True, help="Extra: answer refusals with error: true and a reason.")
 def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_host, udp_feedback_ms, udp_apply_ms,
              home_s, position_stream, error_replies):
     """Serve a simulated ED-Scorbot on the MQTT controller protocol and the UDP link, in real time."""
-    from .scorbot.twin import Twin
-
     host, _, port = broker.rpartition(":")
     if not host or not port.isdigit():
         raise ValueError(f"broker {broker!r} must be HOST:PORT, e.g. 127.0.0.1:1883")
-    extras = [e for e, on in (("position-stream", position_stream), ("error-replies", error_replies)) if on]
-    twin = Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s, feedback_host=feedback_host,
-                dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
-                udp_feedback_period_s=udp_feedback_ms / 1e3).start()
+    extras = [e for e, on in zip(twin.EXTRAS, (position_stream, error_replies)) if on]
+    served = twin.Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s, feedback_host=feedback_host,
+                      dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
+                      udp_feedback_period_s=udp_feedback_ms / 1e3).start()
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
                f"UDP references on :{udp_ref_port}, counters to {feedback_host}:{udp_feedback_port}; Ctrl-C stops")
-    twin.serve_forever()
+    served.serve_forever()
 
 
 @cli.command()
@@ -460,7 +461,7 @@ def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_ho
               help="Write one raster per recording here: the chip's above the model's replay of it.")
 @click.option("--recording", "own", type=click.Path(dir_okay=False),
               help="Compare this recording of one's own instead (the authors' file format and numbering).")
-@click.option("--network", type=click.Choice(["wta", "comparator", "interpolator"]), default="wta",
+@click.option("--network", type=click.Choice(recordings.NETWORKS), default="wta",
               show_default=True, help="--recording: which of the authors' scripts made it (their biases).")
 @click.option("--positions", type=int, default=4, show_default=True, help="--recording: WTA ring / comparator size.")
 @click.option("--offset", default="1", show_default=True,
@@ -475,7 +476,6 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
     the held-out ones (or one's own); optionally refit the table first."""
     from .dynapse2.calibration import CALIBRATION
     from .experiments import calibrate as cal
-    from .experiments import recordings
     from .experiments.protocol import RunSettings
 
     if own:

@@ -133,6 +133,10 @@ def _label(name) -> str:
     return name if isinstance(name, str) else Path(name.file).name
 
 
+NETWORKS = ("wta", "comparator", "interpolator")
+"""The authors' scripts whose networks a recording of one's own can come from."""
+
+
 def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4, fine=4,
                fine_threshold=None) -> Recording:
     """A recording of one's own (file `path`, the authors' format and numbering) of one of their
@@ -147,7 +151,7 @@ def of_network(path, network: str, positions=4, offsets=(1,), joints=1, coarse=4
         return _comparator(path, positions)
     if network == "interpolator":
         return _interpolator(path, coarse, fine, tuple(offsets)[0], fine_threshold)
-    raise ValueError(f"network {network!r} must be one of wta, comparator, interpolator")
+    raise ValueError(f"network {network!r} must be one of {', '.join(NETWORKS)}")
 
 
 def _parse(text: str, file: str) -> tuple:

@@ -1,4 +1,4 @@
-"""The one table of ED-Scorbot joint constants (DESIGN.md §3), with sources.
+"""The one table of ED-Scorbot joint constants, with sources.
 
 Sources: RTC-research-group ED-Scorbot and Py-EDScorbotTool repositories (counts and DSR per
 degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); the MQTT

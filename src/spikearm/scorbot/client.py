@@ -27,7 +27,7 @@ class ArmClient:
     silent refusals surface as `NoAnswer` naming what was asked and the likely cause. The client
     registers an MQTT will that disconnects it from the arm if it vanishes."""
 
-    def __init__(self, broker=("127.0.0.1", 1883), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
+    def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
         self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)
         self.dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
@@ -201,7 +201,8 @@ class UdpLink:
     numbers: the bridge `int()`s them) to its port 25000, 4 × float32 encoder counters back to this
     host's port 26000 at whatever rate the robot publishes them."""
 
-    def __init__(self, host="127.0.0.1", ref_port=25000, feedback_port=26000, limits=None, bind_host="0.0.0.0"):
+    def __init__(self, host="127.0.0.1", ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT, limits=None,
+                 bind_host="0.0.0.0"):
         self.robot = (host, ref_port)
         self.limits = limits
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -14,6 +14,12 @@ from enum import IntEnum
 
 from ..robot import joints as J
 
+MQTT_PORT = 1883
+"""The brokers' port."""
+UDP_REF_PORT = 25000
+"""The robot's port for the four joint references (UDP)."""
+UDP_FEEDBACK_PORT = 26000
+"""The host's port the robot sends its encoder counters to (UDP)."""
 METAINFO_TOPIC = "metainfo"
 
 

@@ -18,6 +18,7 @@ from ..loop.coupling import Coupling, Status
 from ..loop.results import LoopResult
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
+from . import protocol as P
 from .client import NoAnswer
 from .transports import MqttTransport, UdpTransport
 
@@ -74,12 +75,12 @@ def _go_to_start(transport, task, coupling, pacer):
                        f"check the robot and its limits")
 
 
-def run_udp(task, host, ref_port=25000, feedback_port=26000, **kw) -> LoopResult:
+def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT, **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link."""
     return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port), **kw)
 
 
-def run_mqtt(task, host, port=1883, robot="EDScorbot", **kw) -> LoopResult:
+def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint through the controller protocol on a broker."""
     return run_remote(task, lambda: MqttTransport(task, host, port, robot), **kw)
 

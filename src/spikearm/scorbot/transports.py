@@ -23,10 +23,10 @@ def parse_robot(url: str) -> tuple:
     """`udp://HOST[:PORT]` → ("udp", host, port); `mqtt://HOST[:PORT]/NAME` → ("mqtt", host, port, name)."""
     u = urlparse(url)
     if u.scheme == "udp" and u.hostname:
-        return "udp", u.hostname, u.port or 25000
+        return "udp", u.hostname, u.port or P.UDP_REF_PORT
     if u.scheme == "mqtt" and u.hostname and u.path.strip("/"):
-        return "mqtt", u.hostname, u.port or 1883, u.path.strip("/")
-    raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default 25000) "
+        return "mqtt", u.hostname, u.port or P.MQTT_PORT, u.path.strip("/")
+    raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default {P.UDP_REF_PORT}) "
                      f"or mqtt://HOST[:PORT]/NAME (broker, robot name)")
 
 
@@ -35,7 +35,8 @@ class UdpTransport:
     change and at most every `min_interval_s`; a first packet (the joints where they are) primes
     the bridge, which drops the first it gets."""
 
-    def __init__(self, task, host, ref_port=25000, feedback_port=26000, min_interval_s=UDP_MIN_INTERVAL_S):
+    def __init__(self, task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
+                 min_interval_s=UDP_MIN_INTERVAL_S):
         if task.joint.name not in UDP_JOINTS:
             raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
         if not min_interval_s > 0:

@@ -46,13 +46,20 @@ HOME_ORDER = ("J3", "J2", "J1", "J4")
 PASS_THROUGH_LIMITS = {"J5": (-360.0, 360.0), "J6": (0.0, 100.0)}
 """Metainfo limits of the joints the degree controllers do not convert (edscorbot-c-cpp's)."""
 EXTRAS = ("position-stream", "error-replies")
+NAME = "EDScorbotSim"
+"""The twin's robot name (the simulated controllers' own)."""
+HOME_S = 2.0
+"""The twin's home search time (s); the real arm takes 15 s or more."""
+DIALECT = "servitization"
+"""The twin speaks as the newest real-arm controller unless told otherwise."""
 
 
 class Twin:
     """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link."""
 
-    def __init__(self, broker=("127.0.0.1", 1883), name="EDScorbotSim", udp_ref_port=25000, udp_feedback_port=26000,
-                 udp_host="127.0.0.1", home_s=2.0, feedback_host="127.0.0.1", dialect="servitization", extras=(),
+    def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
+                 udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=HOME_S, feedback_host="127.0.0.1",
+                 dialect=DIALECT, extras=(),
                  udp_apply_s=UDP_APPLY_S, udp_feedback_period_s=TICK_S):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
