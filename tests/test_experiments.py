@@ -3,18 +3,9 @@
 import numpy as np
 import pytest
 
+from spikearm.experiments.montecarlo import comparator_case_correct, wta_case_correct
 from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import comparator_cases, sweep_comparator, sweep_interpolator, sweep_wta
-
-MIN_WINNER_SPIKES = 10
-
-
-def wta_case_correct(case, n, x, boundary="wrap"):
-    i = case["input"]
-    target = (i + x) % n if boundary == "wrap" else min(max(i + x, 0), n - 1)
-    inner, outer = case["inner_counts"], case["outer_counts"]
-    return (inner[target] >= MIN_WINNER_SPIKES and sum(inner) == inner[target]
-            and outer[i] > 0 and sum(outer) == outer[i])
 
 
 @pytest.mark.parametrize("n,x", [(4, 1), (4, 2), (8, 3), (16, 3), (6, -1)])
@@ -30,13 +21,6 @@ def test_clamped_wta_stops_at_the_end(nominal):
     winners = [int(np.argmax(c["inner_counts"])) for c in result.cases]
     assert winners == [2, 3, 4, 5, 5, 5]
     assert all(wta_case_correct(c, 6, 2, "clamp") for c in result.cases)
-
-
-def comparator_case_correct(case):
-    r, q, out = case["robot"], case["reference"], case["output_counts"]
-    if r is not None and r == q:
-        return out[r] > 0 and sum(out) == out[r]
-    return sum(out) == 0
 
 
 @pytest.mark.parametrize("n", [4, 8])

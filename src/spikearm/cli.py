@@ -10,7 +10,7 @@ from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
-from .experiments import recordings
+from .experiments import montecarlo, recordings
 from .loop.controllers import CONTROLLERS
 from .loop.task import JointTask
 from .network import topologies
@@ -451,6 +451,37 @@ def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_ho
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
                f"UDP references on :{udp_ref_port}, counters to {feedback_host}:{udp_feedback_port}; Ctrl-C stops")
     served.serve_forever()
+
+
+@cli.command("yield")
+@click.option("--network", type=click.Choice(montecarlo.NETWORKS), default="comparator", show_default=True,
+              help="The paper's network whose sweep every instance must get right (C = F = 4, offset 1).")
+@click.option("--instances", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Mismatched chip instances per bias point (seeds 0 …).")
+@click.option("--bias", "bias_axes", multiple=True, metavar="CORE:NAME=COARSE,LO:HI:STEP",
+              help="A bias to sweep (fine values LO..HI inclusive), e.g. 2:DESC_IGAIN_P=0,10:40:5; once or twice.")
+@click.option("--scheduler", default="local", show_default=True,
+              help="local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786.")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster [one per core].")
+@MISMATCH
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the yields (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the yield map (PNG) here.")
+def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch, json_path, plot):
+    """Monte Carlo yield on Dask: the share of chip instances with every case of the sweep right, per bias point."""
+    axes = [montecarlo.BiasAxis.parse(b) for b in bias_axes]
+    t = time.perf_counter()
+    result = montecarlo.run_yield(network, axes, instances, mismatch, scheduler, workers, progress=True)
+    report = result.to_dict()
+    if json_path:
+        write_json(json_path, report)
+    if plot:
+        plots.save(result.plot(), plot)
+    for row in report["points"]:
+        where = ", ".join(f"{k}={tuple(v)}" for k, v in row["biases"].items()) or "the network's own biases"
+        click.echo(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
+                   f"over {row['instances']} instances")
+    click.echo(f"({time.perf_counter() - t:.1f} s)")
 
 
 @cli.command()

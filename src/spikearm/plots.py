@@ -347,3 +347,38 @@ def arm_animation(result, ax=None, fps=20, max_s=None):
         draw(0)
         fig.tight_layout()
     return FuncAnimation(fig, draw, frames=len(frames), interval=1000 / fps, blit=False)
+
+
+
+def yield_figure(result, ax=None):
+    """A yield map: the yield with its 95 % interval against one swept bias (or the network's own
+    biases, one point), or a heat map over two."""
+    rows = result.to_dict()["points"]
+    fig, (a,) = _figure(ax, (1, 1), "the yield map", (6.4, 4.2), 110)
+    title = f"{result.network}: yield over {result.instances} instances at CV {result.mismatch_cv:g}"
+    if len(result.axes) == 2:
+        x, y = result.axes
+        grid = np.array([r["yield"] for r in rows]).reshape(len(x.fines), len(y.fines)).T
+        im = a.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto",
+                      extent=(-0.5, len(x.fines) - 0.5, -0.5, len(y.fines) - 0.5))
+        a.set_xticks(range(len(x.fines)), x.fines)
+        a.set_yticks(range(len(y.fines)), y.fines)
+        for i in range(len(x.fines)):
+            for j in range(len(y.fines)):
+                a.text(i, j, f"{grid[j, i]:.2f}", ha="center", va="center", fontsize=7,
+                       color="w" if grid[j, i] < 0.6 else "k")
+        a.set_xlabel(x.label)
+        a.set_ylabel(y.label)
+        fig.colorbar(im, ax=a, label="yield")
+    else:
+        values = [f for f in result.axes[0].fines] if result.axes else [0]
+        ys = np.array([r["yield"] for r in rows])
+        lo, hi = (np.array([r["ci95"][k] for r in rows]) for k in (0, 1))
+        a.fill_between(values, lo, hi, color="tab:blue", alpha=0.2, label="95 % interval")
+        a.plot(values, ys, "o-", color="tab:blue", label="yield")
+        a.set_ylim(-0.02, 1.02)
+        a.set_xlabel(result.axes[0].label if result.axes else "the network's own biases")
+        a.set_ylabel("yield (every case right)")
+        a.legend(fontsize=8, loc="best")
+    a.set_title(title, fontsize=9, loc="left")
+    return fig

@@ -96,22 +96,15 @@ SPREAD_SEEDS = range(8)
 def sweep_errors(cal: Calibration, instances=None) -> int:
     """Wrong cases of the paper's comparator and full-network sweeps (C = F = 4) on the nominal
     chip and on MISMATCH_SEEDS at CV 0.2 (or on `instances`, a list of (seed, cv))."""
+    from .montecarlo import comparator_case_correct, interpolator_case_errors
     from .sweeps import sweep_comparator, sweep_interpolator
 
     wrong = 0
     for seed, cv in instances or [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS]:
         settings = RunSettings(seed=seed, mismatch_cv=cv, calibration=cal)
-        for case in sweep_comparator(4, settings).cases:
-            r, q, out = case["robot"], case["reference"], case["output_counts"]
-            matched = r is not None and r == q
-            wrong += not ((out[r] > 0 and sum(out) == out[r]) if matched else sum(out) == 0)
+        wrong += sum(not comparator_case_correct(case) for case in sweep_comparator(4, settings).cases)
         result = sweep_interpolator(4, 4, 1, None, settings)
-        f_star = result.header["fine_threshold"]
-        for case in result.cases:
-            fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == f_star
-            inner, target = case["inner_counts"], (case["reference"] + 1) % 4
-            wrong += (case["signal_count"] > 0) != fire
-            wrong += not (inner[target] > 0 and sum(inner) == inner[target])
+        wrong += sum(interpolator_case_errors(case, result.header) for case in result.cases)
     return wrong
 
 

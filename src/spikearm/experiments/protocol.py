@@ -8,6 +8,7 @@ from ..dynapse2.calibration import CALIBRATION
 from ..engine import InputSpikes, Simulator, SpikeRecord
 from ..engine.inputs import burst
 from ..engine.simulator import DEFAULT_DT_S
+from ..network.spec import with_biases
 
 
 @dataclass(frozen=True)
@@ -34,15 +35,18 @@ a burst at one instant."""
 
 @dataclass(frozen=True)
 class RunSettings:
-    """What every experiment takes: mismatch seed and CV, time step, calibration table."""
+    """What every experiment takes: mismatch seed and CV, time step, calibration table, and
+    per-core biases that replace the network's own, as ((core, parameter name), (coarse, fine)) items."""
 
     seed: int = 0
     mismatch_cv: float = mismatch.DEFAULT_CV
     dt_s: float = DEFAULT_DT_S
     calibration: object = CALIBRATION
     protocol: Protocol = HARDWARE
+    biases: tuple = ()
 
     def simulator(self, network) -> Simulator:
+        network = with_biases(network, self.biases) if self.biases else network
         return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
 

@@ -210,3 +210,18 @@ def compose(parts: Mapping[str, Network], core_stride: int | None = None) -> Net
         conns += [replace(c, source=f"{prefix}.{c.source}", target=f"{prefix}.{c.target}") for c in net.connections]
         params.update({core + shift: ps for core, ps in net.core_parameters.items()})
     return Network(pops, conns, params)
+
+
+def with_biases(network: Network, biases) -> Network:
+    """`network` with some per-core biases changed: `biases` maps (core, parameter name) to a
+    (coarse, fine) pair."""
+    params = dict(network.core_parameters)
+    for (core, name), pair in dict(biases).items():
+        if core not in params:
+            raise ValueError(f"bias {name} on core {core}: this network uses cores "
+                             f"{', '.join(map(str, sorted(params)))}; pick one of them")
+        try:
+            params[core] = params[core].with_values(**{name: pair})
+        except ValueError as err:
+            raise ValueError(f"bias on core {core}: {err}") from None
+    return replace(network, core_parameters=params)

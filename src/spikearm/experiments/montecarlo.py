@@ -1,0 +1,194 @@
+"""Monte Carlo yield: the share of mismatched chip instances on which a network gets every case
+of its sweep right, per bias setting, computed on a Dask cluster (a local one by default).
+
+Each (bias point, instance) is one task with its own seed, so the numbers do not depend on how
+many workers run them, or in which order.
+"""
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynapse2 import biases, limits, mismatch
+from .protocol import RunSettings
+from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
+
+MIN_WINNER_SPIKES = 10
+"""A WTA's winner must fire at least this often in its case."""
+NETWORKS = ("wta", "comparator", "interpolator")
+"""The networks a yield is measured on: the paper's (C = F = 4, offset 1)."""
+Z_95 = 1.959963984540054
+
+
+def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
+    """The shifted WTA's case: only the target's inner neuron wins (≥ MIN_WINNER_SPIKES), only the input's outer fires."""
+    i = case["input"]
+    target = (i + offset) % positions if boundary == "wrap" else min(max(i + offset, 0), positions - 1)
+    inner, outer = case["inner_counts"], case["outer_counts"]
+    return (inner[target] >= MIN_WINNER_SPIKES and sum(inner) == inner[target]
+            and outer[i] > 0 and sum(outer) == outer[i])
+
+
+def comparator_case_correct(case) -> bool:
+    """The coarse comparator's case: the matched position's output fires alone, nothing fires otherwise."""
+    r, q, out = case["robot"], case["reference"], case["output_counts"]
+    if r is not None and r == q:
+        return out[r] > 0 and sum(out) == out[r]
+    return sum(out) == 0
+
+
+def interpolator_case_errors(case, header) -> int:
+    """What the full network's case gets wrong (0, 1 or 2): `signal` must fire exactly when the
+    robot is at the reference's fine threshold, and only the shifted reference's inner neuron win."""
+    fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == header["fine_threshold"]
+    inner, target = case["inner_counts"], (case["reference"] + header["offset"]) % header["coarse"]
+    return int((case["signal_count"] > 0) != fire) + int(not (inner[target] > 0 and sum(inner) == inner[target]))
+
+
+def sweep_of(network: str, settings: RunSettings):
+    """The paper's sweep of `network` (one of NETWORKS) on the instance `settings` makes."""
+    if network == "wta":
+        return sweep_wta(4, 1, "wrap", settings)
+    if network == "comparator":
+        return sweep_comparator(4, settings)
+    if network == "interpolator":
+        return sweep_interpolator(4, 4, 1, None, settings)
+    raise ValueError(f"network {network!r}: use one of {', '.join(NETWORKS)}")
+
+
+def wrong_cases(network: str, settings: RunSettings) -> int:
+    """How many cases of `network`'s sweep the instance gets wrong."""
+    result = sweep_of(network, settings)
+    if network == "wta":
+        ok = [wta_case_correct(c, 4, 1) for c in result.cases]
+    elif network == "comparator":
+        ok = [comparator_case_correct(c) for c in result.cases]
+    else:
+        ok = [interpolator_case_errors(c, result.header) == 0 for c in result.cases]
+    return len(ok) - int(sum(ok))
+
+
+@dataclass(frozen=True)
+class BiasAxis:
+    """One bias swept: parameter `name` of `core` at coarse value `coarse`, over `fines`."""
+
+    core: int
+    name: str
+    coarse: int
+    fines: tuple
+
+    @staticmethod
+    def parse(text: str) -> "BiasAxis":
+        """`CORE:NAME=COARSE,FINE_LO:FINE_HI:STEP` (the fine range inclusive), e.g. `2:DESC_IGAIN_P=0,10:40:5`."""
+        fix = (f"bias {text!r} must be CORE:NAME=COARSE,FINE_LO:FINE_HI:STEP, e.g. 2:DESC_IGAIN_P=0,10:40:5 "
+               f"(or CORE:NAME=COARSE,FINE for one value)")
+        try:
+            where, value = text.split("=")
+            core, name = where.split(":")
+            coarse, fine = value.split(",")
+            parts = [int(v) for v in fine.split(":")]
+            core, coarse = int(core), int(coarse)
+        except ValueError:
+            raise ValueError(fix) from None
+        if len(parts) == 1:
+            parts = [parts[0], parts[0], 1]
+        if len(parts) != 3 or parts[2] < 1 or parts[1] < parts[0]:
+            raise ValueError(fix)
+        biases.check_name(name)
+        if not 0 <= core < limits.CORES_PER_CHIP * limits.MAX_CHIPS:
+            raise ValueError(f"bias {text!r}: core {core} does not exist (0..{limits.CORES_PER_CHIP * limits.MAX_CHIPS - 1})")
+        fines = tuple(range(parts[0], parts[1] + 1, parts[2]))
+        for f in (fines[0], fines[-1]):
+            biases.BiasPair(coarse, f)  # a range outside the generator's is refused here
+        return BiasAxis(core, name, coarse, fines)
+
+    @property
+    def label(self) -> str:
+        return f"core {self.core} {self.name} ({self.coarse}, fine)"
+
+
+def bias_points(axes) -> list:
+    """Every combination of the axes' values, as ((core, name), (coarse, fine)) tuples."""
+    return [tuple(((a.core, a.name), (a.coarse, f)) for a, f in zip(axes, fines))
+            for fines in itertools.product(*(a.fines for a in axes))]
+
+
+def wilson_ci95(successes: int, n: int) -> tuple:
+    """Wilson score interval of a proportion, 95 %."""
+    if n == 0:
+        return 0.0, 1.0
+    p, z2 = successes / n, Z_95 ** 2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z_95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def instance_ok(network: str, point: tuple, seed: int, cv: float) -> bool:
+    """Does chip instance `seed` (mismatch `cv`) get every case of `network` right at bias `point`?"""
+    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point)) == 0
+
+
+@dataclass(frozen=True)
+class YieldResult:
+    """Yield per bias point (share of instances with every case right) and the best point."""
+
+    network: str
+    axes: tuple
+    instances: int
+    mismatch_cv: float
+    ok: np.ndarray  # (points, instances) bool
+    points: list
+
+    def to_dict(self) -> dict:
+        rows = []
+        for point, ok in zip(self.points, self.ok):
+            lo, hi = wilson_ci95(int(ok.sum()), len(ok))
+            rows.append({"biases": {f"{core}:{name}": list(pair) for (core, name), pair in point},
+                         "yield": float(ok.mean()), "ci95": [lo, hi], "instances": len(ok)})
+        best = max(rows, key=lambda r: (r["yield"], r["ci95"][0])) if rows else None
+        return {"network": self.network, "mismatch_cv": self.mismatch_cv, "points": rows, "best": best}
+
+    def plot(self, ax=None):
+        from .. import plots
+        return plots.yield_figure(self, ax)
+
+
+def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, scheduler="local", workers=None,
+              progress=False) -> YieldResult:
+    """The yield of `network` over the grid of `axes` (BiasAxis; none: its own biases), on
+    `instances` chip instances (seeds 0 …) at `mismatch_cv`, on Dask: `scheduler` "local" starts
+    a local cluster of `workers` processes (default: one per core), or give a cluster's address."""
+    from distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    if network not in NETWORKS:
+        raise ValueError(f"network {network!r}: use one of {', '.join(NETWORKS)}")
+    if not isinstance(instances, int) or instances < 1:
+        raise ValueError(f"instances {instances!r} must be an integer ≥ 1")
+    mismatch.check_cv(mismatch_cv)
+    if len(axes) > 2:
+        raise ValueError(f"{len(axes)} biases swept: a yield map sweeps one or two; fix the others in the network")
+    points = bias_points(axes)
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    elif isinstance(scheduler, str) and scheduler.startswith("tcp://"):
+        cluster, client = None, Client(scheduler)
+    else:
+        raise ValueError(f"scheduler {scheduler!r}: use local or tcp://HOST:PORT (a running Dask scheduler)")
+    ok = np.zeros((len(points), instances), bool)
+    try:
+        futures = {client.submit(instance_ok, network, point, seed, mismatch_cv, pure=False, retries=2): (k, seed)
+                   for k, point in enumerate(points) for seed in range(instances)}
+        done = as_completed(futures)
+        for future in tqdm(done, total=len(futures), desc=f"yield {network}", unit="instance", disable=not progress,
+                           leave=False):
+            k, seed = futures[future]
+            ok[k, seed] = future.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return YieldResult(network, tuple(axes), instances, mismatch_cv, ok, points)
