@@ -87,10 +87,12 @@ class Simulator:
             self._ahp_decay = np.exp(-self.dt_s / chip.ahp_tau_s.astype(float)).astype(f32)
         self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
         self._syn_delay, self._syn_pulse, self._syn_step_jump = synapse_steps(chip, self.dt_s, self._syn_decay)
-        ring = int((self._syn_delay + self._syn_pulse).max(initial=1))
+        ring = 1 << int(np.ceil(np.log2((self._syn_delay + self._syn_pulse).max(initial=1))))
         self.state = kernel.State(
             imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32), refr_left=np.zeros(n, np.int64),
-            pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64))
+            pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
+            awake=np.zeros(n, np.int64), n_awake=np.zeros(1, np.int64), is_awake=np.zeros(n, bool),
+            asleep_at=np.zeros(n, np.int64), due=np.zeros(n, np.int64))
         self.net = kernel.Net(
             leak=chip.leak_A, gain=chip.gain_A, thr=chip.threshold_A, dc=chip.dc_A, tau_mem=chip.tau_mem_s,
             refr_steps=self._refr_steps, nmda_thr=chip.nmda_threshold_A, syn_decay=self._syn_decay,
@@ -105,10 +107,14 @@ class Simulator:
         return self._step * self.dt_s
 
     def reset(self) -> None:
-        """Back to rest at t = 0: membranes at I_0, synapses empty."""
+        """Back to rest at t = 0: membranes at I_0, synapses empty, every neuron awake for the first step."""
         for a in self.state:
             a[...] = 0
         self.state.imem[...] = limits.I0_A
+        self.state.awake[...] = np.arange(self.chip.n_neurons)
+        self.state.n_awake[0] = self.chip.n_neurons
+        self.state.is_awake[...] = True
+        self.state.due[...] = -1
         self._step = 0
 
     def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
