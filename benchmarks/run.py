@@ -1,11 +1,12 @@
 """spikearm against Brian2 on the same chip model, side by side in one run (see benchmarks/README.md).
 
-    python benchmarks/run.py [--quick] [--json PATH] [--cases paper,arm64,...]
+    python benchmarks/run.py [--quick] [--json PATH] [--cases paper,arm64,...] [--baseline SRC]
 
 Each case runs in its own child process per engine and repetition (so peak memory is the case's
 own), engines alternating: spikearm, Brian2 cpp_standalone, Brian2 cython, spikearm, ...
 Medians are reported; a ratio is printed only when both engines' total spike counts agree
-within 5 %.
+within 5 %. `--baseline SRC` also runs the spikearm found in the source directory SRC (e.g. an
+export of main's `src/`) in the same alternation, for a before/after ratio of one run.
 """
 
 import argparse
@@ -135,9 +136,14 @@ def child(args):
     print(json.dumps(out))
 
 
-def spawn(case, engine, quick):
+def spawn(case, engine, quick, baseline=None):
+    """Run one case in a child process; `engine` "baseline" is spikearm imported from `baseline`."""
+    env = dict(os.environ)
+    if engine == "baseline":
+        env["PYTHONPATH"] = os.pathsep.join([baseline] + [p for p in [env.get("PYTHONPATH")] if p])
+        engine = "spikearm"
     cmd = [sys.executable, os.path.abspath(__file__), "--child", case, "--engine", engine] + (["--quick"] if quick else [])
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if proc.returncode:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -154,6 +160,7 @@ def main():
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--no-peer", action="store_true", help="spikearm only (no Brian2)")
+    ap.add_argument("--baseline", help="also run the spikearm of this source directory (before/after)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--engine", default="spikearm", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -170,11 +177,12 @@ def main():
     reps = 2 if args.quick else 3
     results = []
     for case in cases:
-        engines = ["spikearm"] + (["cpp_standalone", "cython"] if peer and case in PEERED else [])
+        engines = (["spikearm"] + (["baseline"] if args.baseline else [])
+                   + (["cpp_standalone", "cython"] if peer and case in PEERED else []))
         runs = {e: [] for e in engines}
         for _ in range(reps if case != "large" else 1):
             for e in engines:
-                runs[e].append(spawn(case, e, args.quick))
+                runs[e].append(spawn(case, e, args.quick, args.baseline))
                 print(f"  {case:10s} {e:15s} {runs[e][-1]}", file=sys.stderr, flush=True)
         ok = [r for r in runs["spikearm"] if "error" not in r]
         if not ok:
@@ -187,6 +195,12 @@ def main():
                "peak_rss_mb": max(r["peak_rss_mb"] for r in ok), "notes": []}
         if case == "montecarlo":
             row["instance_s_per_wall_s"] = median(ok, "instance_s_per_wall_s")
+        base = [r for r in runs.get("baseline", []) if "error" not in r]
+        if base:
+            row["baseline_s"] = median(base, "wall_s")
+            row["baseline_spikes"] = base[0]["spikes"]
+            row["baseline_peak_rss_mb"] = max(r["peak_rss_mb"] for r in base)
+            row["speedup_vs_baseline"] = row["baseline_s"] / row["spikearm_s"]
         for e, key in (("cpp_standalone", "brian2_cpp"), ("cython", "brian2_cython")):
             good = [r for r in runs.get(e, []) if "error" not in r]
             if not good:
@@ -226,6 +240,9 @@ def print_table(results, machine):
               f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
         if r.get("instance_s_per_wall_s"):
             print(f"{'':11s} Monte Carlo: {r['instance_s_per_wall_s']:.0f} instance-seconds per wall second")
+        if r.get("baseline_s"):
+            print(f"{'':11s} baseline: {r['baseline_s']:.3g} s, {r['baseline_spikes']} spikes, "
+                  f"{r['baseline_peak_rss_mb']:.0f} MB: {r['speedup_vs_baseline']:.3g}x faster now")
         for note in r["notes"]:
             print(f"{'':11s} note: {note}")
 

@@ -31,6 +31,8 @@ AMPA, NMDA, GABA, SHUNT = 0, 1, 2, 3
 MAX_LOG_STEP = 30.0
 SYN_FLOOR_A = 1e-21
 """Synaptic currents below this (far under I_0) are zero."""
+BLOCK = 64
+"""Neurons per block: blocks without an awake neuron are passed over at once."""
 
 
 class Net(NamedTuple):
@@ -58,8 +60,9 @@ class Net(NamedTuple):
 class State(NamedTuple):
     """What the kernel advances: membrane and synaptic currents (A), refractory steps left, the
     ring of pending synaptic pulses (slot, dendrite, neuron; a power of two of slots) and the last
-    step's spikes; which neurons are awake (a list and a flag per neuron), the last step a
-    sleeping neuron's currents were brought to, and the last step a pulse is due for each neuron."""
+    step's spikes; which neurons are awake (a flag per neuron, those woken since the last step,
+    a count per block of BLOCK ids and in all), the last step a sleeping neuron's currents were brought to, and the last step a
+    pulse is due for each neuron."""
 
     imem: np.ndarray
     syn: np.ndarray
@@ -68,9 +71,11 @@ class State(NamedTuple):
     pending: np.ndarray
     spiked: np.ndarray
     n_spiked: np.ndarray
-    awake: np.ndarray  # ids of the awake neurons, awake[:n_awake[0]]
-    n_awake: np.ndarray  # (1,)
     is_awake: np.ndarray  # bool per neuron
+    woken: np.ndarray  # neurons woken since the last step, woken[:n_woken[0]]
+    n_woken: np.ndarray  # (1,)
+    block_awake: np.ndarray  # awake neurons per block of BLOCK consecutive ids
+    n_awake: np.ndarray  # (1,)
     asleep_at: np.ndarray  # a sleeping neuron's state is that after this step
     due: np.ndarray  # last step with a pulse pending for the neuron
 
@@ -107,52 +112,46 @@ def decayed(v, decay, p):
 
 
 @jit_inline
-def catch_up(i, t, net, state):
+def catch_up(i, t, syn, ahp, asleep_at, syn_decay, ahp_decay):
     """Bring sleeping neuron i's currents to the end of step t (its membrane stays at I_0)."""
-    syn, ahp = state.syn, state.ahp
     zero = np.float32(0.0)
-    for _ in range(t - state.asleep_at[i]):
+    for _ in range(t - asleep_at[i]):
         changed = False
         for d in range(4):
             v = syn[d, i]
             if v != zero:  # a silent dendrite stays silent
-                syn[d, i] = decayed(v, net.syn_decay[d, i], zero)
+                syn[d, i] = decayed(v, syn_decay[d, i], zero)
                 changed = changed or syn[d, i] != v
         a = ahp[i]
-        ahp[i] = a * net.ahp_decay[i]
+        ahp[i] = a * ahp_decay[i]
         if not changed and ahp[i] == a:
             break  # a fixed point: every further step leaves it as it is
-    state.asleep_at[i] = t
-
-
-@jit_inline
-def wake(i, t, net, state):
-    """Neuron i is stepped again from step t on (a pulse is coming)."""
-    if not state.is_awake[i]:
-        catch_up(i, t - 1, net, state)
-        state.is_awake[i] = True
-        state.awake[state.n_awake[0]] = i
-        state.n_awake[0] += 1
+    asleep_at[i] = t
 
 
 @jit_inline
 def deliver(pre, t, net, state):
-    """Queue the pulses of presynaptic id `pre` firing at step t (after each entry's delay)."""
-    pending = state.pending
+    """Queue the pulses of presynaptic id `pre` firing at step t (after each entry's delay); a
+    sleeping target is marked awake and listed in `woken`, to be caught up before the step."""
+    pending, due, is_awake, woken, n_woken = state.pending, state.due, state.is_awake, state.woken, state.n_woken
+    syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = net.syn_post, net.syn_dend, net.syn_jump, net.syn_delay, net.syn_pulse
     mask = pending.shape[0] - 1
     for e in range(net.syn_ptr[pre], net.syn_ptr[pre + 1]):
-        post, start = net.syn_post[e], t + net.syn_delay[e]
-        for k in range(net.syn_pulse[e]):  # the pulse charges the DPI over its steps
-            pending[(start + k) & mask, net.syn_dend[e], post] += net.syn_jump[e]
-        state.due[post] = max(state.due[post], start + net.syn_pulse[e] - 1)
-        wake(post, t, net, state)
+        post, start, d, jump = syn_post[e], t + syn_delay[e], syn_dend[e], syn_jump[e]
+        for k in range(syn_pulse[e]):  # the pulse charges the DPI over its steps
+            pending[(start + k) & mask, d, post] += jump
+        due[post] = max(due[post], start + syn_pulse[e] - 1)
+        if not is_awake[post]:
+            is_awake[post] = True
+            woken[n_woken[0]] = post
+            n_woken[0] += 1
 
 
 @jit
 def at_rest(state):
     """True when no neuron is awake and no spike waits for delivery: until the next input the
     network's steps change nothing that is ever read (sleeping neurons are caught up when read)."""
-    return state.n_awake[0] == 0 and state.n_spiked[0] == 0
+    return state.n_awake[0] == 0 and state.n_spiked[0] == 0 and state.n_woken[0] == 0
 
 
 @jit
@@ -160,84 +159,81 @@ def catch_up_all(t, net, state):
     """Bring every sleeping neuron to the end of step t, so the state arrays hold that step's values."""
     for i in range(state.imem.shape[0]):
         if not state.is_awake[i]:
-            catch_up(i, t, net, state)
-
-
-@jit_inline
-def step_neuron(i, t, slot, dt_s, i0_A, net, state):
-    """Advance neuron i by step t; returns (spiked, may sleep)."""
-    imem, syn, ahp, refr_left, pending = state.imem, state.syn, state.ahp, state.refr_left, state.pending
-    leak, gain = net.leak, net.gain
-    for d in range(4):
-        p = pending[slot, d, i]
-        if syn[d, i] == 0.0 and p == 0.0:
-            continue  # a silent dendrite stays silent (most of them, most of the time)
-        syn[d, i] = decayed(syn[d, i], net.syn_decay[d, i], p)
-        pending[slot, d, i] = 0.0
-    ahp[i] *= net.ahp_decay[i]
-    if refr_left[i] > 0:
-        refr_left[i] -= 1
-        imem[i] = i0_A
-        return False, False
-    x = imem[i]
-    i_nmda = syn[NMDA, i] if x > net.nmda_thr[i] else 0.0
-    i_exc = net.dc[i] + syn[AMPA, i] + i_nmda
-    i_in = i_exc - syn[GABA, i] - ahp[i]
-    if i_in < 0.0:
-        i_in = 0.0
-    if x <= i0_A and i_in <= leak[i]:
-        imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
-        # excitation only decays from here, so this holds at every later step without a pulse
-        return False, i_exc <= leak[i] and state.due[i] <= t and imem[i] == x
-    shunt = 1.0 + syn[SHUNT, i] / leak[i]
-    drive = gain[i] / leak[i] * (i_in - leak[i])
-    g_x = net.tau_mem[i] * (x + gain[i])
-    f = (drive - shunt * x) / g_x  # du/dt
-    df = -x * (shunt * gain[i] + drive) / (g_x * (x + gain[i]))  # ∂f/∂u ≤ 0
-    du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
-    if du > MAX_LOG_STEP:
-        du = MAX_LOG_STEP
-    x_eq = drive / shunt  # where du/dt = 0: the flow never crosses it, so neither may a step
-    x = min(x * np.exp(du), x_eq) if f > 0.0 else max(x * np.exp(du), x_eq)
-    if x < i0_A:
-        x = i0_A
-    if x >= net.thr[i]:
-        ahp[i] += net.ahp_jump[i]
-        refr_left[i] = net.refr_steps[i]
-        imem[i] = i0_A
-        return True, False
-    imem[i] = x
-    return False, False
+            catch_up(i, t, state.syn, state.ahp, state.asleep_at, net.syn_decay, net.ahp_decay)
 
 
 @jit
 def network_step(t, dt_s, i0_A, net, state):
-    """Advance every awake neuron by one step t (the others would not change); afterwards
-    `spiked` holds this step's spikes, by id."""
-    awake, n_awake, is_awake, spiked, n_spiked = state.awake, state.n_awake, state.is_awake, state.spiked, state.n_spiked
+    """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
+    `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
+    leaves it at I_0, not refractory, with no pulse due and dc + AMPA + NMDA ≤ leak."""
+    leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
+    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
+    imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
+        state.pending, state.spiked, state.n_spiked
+    is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
+                                                      state.asleep_at, state.due)
     for s in range(n_spiked[0]):
         deliver(spiked[s], t, net, state)
     n_spiked[0] = 0
-    slot = t & (state.pending.shape[0] - 1)
-    n = n_awake[0]
-    for k in range(1, n):
-        if awake[k] < awake[k - 1]:  # neurons woken out of order: step them by id
-            awake[:n].sort()
-            break
-    kept = 0
-    for k in range(n):
-        i = awake[k]
-        fired, sleeps = step_neuron(i, t, slot, dt_s, i0_A, net, state)
-        if fired:
-            spiked[n_spiked[0]] = i
-            n_spiked[0] += 1
-        if sleeps:
-            is_awake[i] = False
-            state.asleep_at[i] = t
-        else:
-            awake[kept] = i
-            kept += 1
-    n_awake[0] = kept
+    for w in range(state.n_woken[0]):  # woken by this step's pulses: as they were before it
+        i = state.woken[w]
+        catch_up(i, t - 1, syn, ahp, asleep_at, syn_decay, ahp_decay)
+        block_awake[i // BLOCK] += 1
+        n_awake[0] += 1
+    state.n_woken[0] = 0
+    slot = t & (pending.shape[0] - 1)
+    n = imem.shape[0]
+    for b in range(block_awake.shape[0]):
+        if block_awake[b] == 0:
+            continue
+        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            if not is_awake[i]:
+                continue
+            for d in range(4):
+                p = pending[slot, d, i]
+                if syn[d, i] == 0.0 and p == 0.0:
+                    continue  # a silent dendrite stays silent (most of them, most of the time)
+                syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
+                pending[slot, d, i] = 0.0
+            ahp[i] *= ahp_decay[i]
+            if refr_left[i] > 0:
+                refr_left[i] -= 1
+                imem[i] = i0_A
+                continue
+            x = imem[i]
+            i_nmda = syn[NMDA, i] if x > nmda_thr[i] else 0.0
+            i_exc = dc[i] + syn[AMPA, i] + i_nmda
+            i_in = i_exc - syn[GABA, i] - ahp[i]
+            if i_in < 0.0:
+                i_in = 0.0
+            if x <= i0_A and i_in <= leak[i]:
+                imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
+                if i_exc <= leak[i] and due[i] <= t and imem[i] == x:  # excitation only decays: it stays so
+                    is_awake[i] = False
+                    block_awake[b] -= 1
+                    n_awake[0] -= 1
+                    asleep_at[i] = t
+                continue
+            shunt = 1.0 + syn[SHUNT, i] / leak[i]
+            drive = gain[i] / leak[i] * (i_in - leak[i])
+            g_x = tau_mem[i] * (x + gain[i])
+            f = (drive - shunt * x) / g_x  # du/dt
+            df = -x * (shunt * gain[i] + drive) / (g_x * (x + gain[i]))  # ∂f/∂u ≤ 0
+            du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
+            if du > MAX_LOG_STEP:
+                du = MAX_LOG_STEP
+            x_eq = drive / shunt  # where du/dt = 0: the flow never crosses it, so neither may a step
+            x = min(x * np.exp(du), x_eq) if f > 0.0 else max(x * np.exp(du), x_eq)
+            if x < i0_A:
+                x = i0_A
+            if x >= thr[i]:
+                spiked[n_spiked[0]] = i
+                n_spiked[0] += 1
+                ahp[i] += ahp_jump[i]
+                refr_left[i] = refr_steps[i]
+                x = i0_A
+            imem[i] = x
 
 
 @jit
@@ -274,7 +270,7 @@ def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe):
         for r in range(probe.ids.shape[0]):
             i = probe.ids[r]
             if not state.is_awake[i]:
-                catch_up(i, t, net, state)
+                catch_up(i, t, syn, state.ahp, state.asleep_at, net.syn_decay, net.ahp_decay)
             probe.imem[k, r] = imem[i]
             for d in range(4):
                 probe.syn[k, d, r] = syn[d, i]
