@@ -112,21 +112,94 @@ def decayed(v, decay, p):
 
 
 @jit_inline
-def catch_up(i, t, syn, ahp, asleep_at, syn_decay, ahp_decay):
-    """Bring sleeping neuron i's currents to the end of step t (its membrane stays at I_0)."""
-    zero = np.float32(0.0)
-    for _ in range(t - asleep_at[i]):
-        changed = False
-        for d in range(4):
+def input_current(dc, ampa, i_nmda, gaba, ahp):
+    """(excitatory drive dc + AMPA + NMDA, net input ≥ 0) of a membrane (A)."""
+    i_exc = dc + ampa + i_nmda
+    i_in = i_exc - gaba - ahp
+    if i_in < 0.0:
+        i_in = 0.0
+    return i_exc, i_in
+
+
+@jit_inline
+def membrane(x, i_in, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
+    """I_mem after one step off rest (before the threshold test), never below I_0."""
+    shunt = 1.0 + shunt_A / leak
+    drive = gain / leak * (i_in - leak)
+    g_x = tau_mem * (x + gain)
+    f = (drive - shunt * x) / g_x  # du/dt
+    df = -x * (shunt * gain + drive) / (g_x * (x + gain))  # ∂f/∂u ≤ 0
+    du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
+    if du > MAX_LOG_STEP:
+        du = MAX_LOG_STEP
+    x_eq = drive / shunt  # where du/dt = 0: the flow never crosses it, so neither may a step
+    x = min(x * np.exp(du), x_eq) if f > 0.0 else max(x * np.exp(du), x_eq)
+    if x < i0_A:
+        x = i0_A
+    return x
+
+
+@jit_inline
+def excitation_bound(dc, ampa, nmda):
+    """An upper bound of dc + AMPA + NMDA as any step computes it (A); without pulses it only falls."""
+    return (float(dc) + float(ampa) + float(nmda)) * (1.0 + 1e-6)
+
+
+@jit_inline
+def steps_to_rest(x, i_exc_A, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
+    """Steps after which a membrane at `x`, its input below `i_exc_A` < leak and its SHUNT current
+    below `shunt_A` (both only falling), is surely at I_0.
+
+    Then every step has du ≤ −r, r = (A + I_0)/(τ (I_0 + gain)) · dt / (1 + (shunt_A + i_exc_A)·dt /
+    (4 leak τ)), A = gain (leak − i_exc_A)/leak: `membrane`'s f and ∂f/∂u bounded term by term; a
+    step's float rounding moves ln I_mem by far less than the margin taken off r."""
+    leak, gain, tau = float(leak), float(gain), float(tau_mem)
+    a = gain * (leak - i_exc_A) / leak
+    rate = (a + i0_A) / (tau * (i0_A + gain)) * dt_s / (1.0 + (float(shunt_A) + i_exc_A) * dt_s / (4.0 * leak * tau))
+    rate = rate * (1.0 - 1e-6) - 1e-7
+    if not (rate > 0.0 and i_exc_A < leak):
+        return np.int64(1) << 62
+    return np.int64(np.ceil(max(np.log(x / i0_A), 0.0) / rate)) + 2
+
+
+@jit
+def catch_up(i, t, dt_s, i0_A, net, state):
+    """Bring sleeping neuron i to the end of step t as `network_step` would (no pulse arrives, it
+    cannot fire): its currents decay on their own; its membrane is replayed step by step, unless
+    it is surely at I_0 by then."""
+    syn, ahp, imem = state.syn, state.ahp, state.imem
+    n_steps = t - state.asleep_at[i]
+    state.asleep_at[i] = t
+    if n_steps <= 0:
+        return
+    i_exc = excitation_bound(net.dc[i], syn[AMPA, i], syn[NMDA, i])
+    if n_steps >= steps_to_rest(imem[i], i_exc, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A):
+        imem[i] = i0_A
+        for d in range(4):  # the currents do not depend on the membrane: one after the other
             v = syn[d, i]
-            if v != zero:  # a silent dendrite stays silent
-                syn[d, i] = decayed(v, syn_decay[d, i], zero)
-                changed = changed or syn[d, i] != v
+            for _ in range(n_steps):
+                if v == 0.0:
+                    break  # a silent dendrite stays silent
+                v = decayed(v, net.syn_decay[d, i], np.float32(0.0))
+            syn[d, i] = v
         a = ahp[i]
-        ahp[i] = a * ahp_decay[i]
-        if not changed and ahp[i] == a:
-            break  # a fixed point: every further step leaves it as it is
-    asleep_at[i] = t
+        for _ in range(n_steps):
+            b = a * net.ahp_decay[i]
+            if b == a:
+                break  # a fixed point
+            a = b
+        ahp[i] = a
+        return
+    for _ in range(n_steps):  # woken before it settled: replay its steps
+        for d in range(4):
+            if syn[d, i] != 0.0:
+                syn[d, i] = decayed(syn[d, i], net.syn_decay[d, i], np.float32(0.0))
+        ahp[i] *= net.ahp_decay[i]
+        x = imem[i]
+        i_nmda = syn[NMDA, i] if x > net.nmda_thr[i] else 0.0
+        i_in = input_current(net.dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])[1]
+        if not (x <= i0_A and i_in <= net.leak[i]):
+            imem[i] = membrane(x, i_in, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A)
 
 
 @jit_inline
@@ -155,11 +228,11 @@ def at_rest(state):
 
 
 @jit
-def catch_up_all(t, net, state):
+def catch_up_all(t, dt_s, i0_A, net, state):
     """Bring every sleeping neuron to the end of step t, so the state arrays hold that step's values."""
     for i in range(state.imem.shape[0]):
         if not state.is_awake[i]:
-            catch_up(i, t, state.syn, state.ahp, state.asleep_at, net.syn_decay, net.ahp_decay)
+            catch_up(i, t, dt_s, i0_A, net, state)
 
 
 @jit
@@ -178,7 +251,7 @@ def network_step(t, dt_s, i0_A, net, state):
     n_spiked[0] = 0
     for w in range(state.n_woken[0]):  # woken by this step's pulses: as they were before it
         i = state.woken[w]
-        catch_up(i, t - 1, syn, ahp, asleep_at, syn_decay, ahp_decay)
+        catch_up(i, t - 1, dt_s, i0_A, net, state)
         block_awake[i // BLOCK] += 1
         n_awake[0] += 1
     state.n_woken[0] = 0
@@ -190,6 +263,7 @@ def network_step(t, dt_s, i0_A, net, state):
         for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
             if not is_awake[i]:
                 continue
+            sleeps = False
             for d in range(4):
                 p = pending[slot, d, i]
                 if syn[d, i] == 0.0 and p == 0.0:
@@ -203,37 +277,27 @@ def network_step(t, dt_s, i0_A, net, state):
                 continue
             x = imem[i]
             i_nmda = syn[NMDA, i] if x > nmda_thr[i] else 0.0
-            i_exc = dc[i] + syn[AMPA, i] + i_nmda
-            i_in = i_exc - syn[GABA, i] - ahp[i]
-            if i_in < 0.0:
-                i_in = 0.0
+            i_exc, i_in = input_current(dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])
             if x <= i0_A and i_in <= leak[i]:
                 imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
                 if i_exc <= leak[i] and due[i] <= t and imem[i] == x:  # excitation only decays: it stays so
-                    is_awake[i] = False
-                    block_awake[b] -= 1
-                    n_awake[0] -= 1
-                    asleep_at[i] = t
-                continue
-            shunt = 1.0 + syn[SHUNT, i] / leak[i]
-            drive = gain[i] / leak[i] * (i_in - leak[i])
-            g_x = tau_mem[i] * (x + gain[i])
-            f = (drive - shunt * x) / g_x  # du/dt
-            df = -x * (shunt * gain[i] + drive) / (g_x * (x + gain[i]))  # ∂f/∂u ≤ 0
-            du = f * dt_s / (1.0 - df * dt_s)  # linearly implicit Euler: stable under strong shunting
-            if du > MAX_LOG_STEP:
-                du = MAX_LOG_STEP
-            x_eq = drive / shunt  # where du/dt = 0: the flow never crosses it, so neither may a step
-            x = min(x * np.exp(du), x_eq) if f > 0.0 else max(x * np.exp(du), x_eq)
-            if x < i0_A:
-                x = i0_A
-            if x >= thr[i]:
-                spiked[n_spiked[0]] = i
-                n_spiked[0] += 1
-                ahp[i] += ahp_jump[i]
-                refr_left[i] = refr_steps[i]
-                x = i0_A
-            imem[i] = x
+                    sleeps = True
+            else:
+                x = membrane(x, i_in, syn[SHUNT, i], leak[i], gain[i], tau_mem[i], dt_s, i0_A)
+                if x >= thr[i]:
+                    spiked[n_spiked[0]] = i
+                    n_spiked[0] += 1
+                    ahp[i] += ahp_jump[i]
+                    refr_left[i] = refr_steps[i]
+                    x = i0_A
+                elif due[i] <= t and excitation_bound(dc[i], syn[AMPA, i], syn[NMDA, i]) < leak[i]:
+                    sleeps = True  # it relaxes to I_0 on its own (catch_up replays or skips that)
+                imem[i] = x
+            if sleeps:
+                is_awake[i] = False
+                block_awake[b] -= 1
+                n_awake[0] -= 1
+                asleep_at[i] = t
 
 
 @jit
@@ -270,10 +334,10 @@ def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe):
         for r in range(probe.ids.shape[0]):
             i = probe.ids[r]
             if not state.is_awake[i]:
-                catch_up(i, t, syn, state.ahp, state.asleep_at, net.syn_decay, net.ahp_decay)
+                catch_up(i, t, dt_s, i0_A, net, state)
             probe.imem[k, r] = imem[i]
             for d in range(4):
                 probe.syn[k, d, r] = syn[d, i]
         k += 1
-    catch_up_all(t0 + k - 1, net, state)
+    catch_up_all(t0 + k - 1, dt_s, i0_A, net, state)
     return k
