@@ -62,10 +62,13 @@ def child_spikearm(name, quick):
     sim.reset()
     build_s = time.perf_counter() - t_build
     t = time.perf_counter()
-    rec = sim.run(duration, inputs)
+    if name == "large" and hasattr(sim, "count_spikes"):  # 84 M spikes: counted, not kept
+        spikes = int(sim.count_spikes(duration, inputs).sum())
+    else:
+        spikes = int(sim.run(duration, inputs).ids.size)
     wall = time.perf_counter() - t
     return {"neurons": chip.n_neurons, "synapses": chip.n_synapses, "simulated_s": duration,
-            "wall_s": wall, "spikes": int(rec.ids.size), "build_s": build_s}
+            "wall_s": wall, "spikes": spikes, "build_s": build_s}
 
 
 def _montecarlo(quick):

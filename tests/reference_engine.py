@@ -12,7 +12,8 @@ F64 = np.float64
 
 
 def run(sim, duration_s, inputs):
-    """Spikes (step, neuron) of `sim`'s network from rest, stepped plainly; `sim` is not advanced."""
+    """(spikes as (step, neuron), final state {imem, syn, ahp, refr_left}) of `sim`'s network from
+    rest, every neuron stepped every step; `sim` is not advanced."""
     (leak, gain, thr, dc, tau_mem, refr_steps, nmda_thr, syn_decay, ahp_decay, ahp_jump,
      syn_ptr, syn_post, syn_dend, syn_jump, syn_delay, syn_pulse) = sim.net
     n = len(leak)
@@ -74,4 +75,4 @@ def run(sim, duration_s, inputs):
                 refr_left[i] = refr_steps[i]
                 x = i0
             imem[i] = x
-    return out
+    return out, {"imem": imem, "syn": syn, "ahp": ahp, "refr_left": refr_left}

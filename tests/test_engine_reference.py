@@ -1,12 +1,25 @@
-"""The compiled engine against the plain reference implementation, spike for spike."""
+"""The compiled, activity-driven engine against the plain reference implementation (every neuron
+stepped every step), spike for spike and bit for bit in the final state."""
 
 import numpy as np
 import pytest
 
 import reference_engine
-from spikearm.engine.inputs import burst
+from spikearm.dynapse2.build import from_spec
+from spikearm.engine import InputSpikes, Simulator, kernel
+from spikearm.engine.inputs import burst, poisson
 from spikearm.experiments.protocol import RunSettings
-from spikearm.network import topologies
+from spikearm.network import spec, topologies
+
+
+def assert_same_as_reference(sim, duration_s, inputs):
+    expected, final = reference_engine.run(sim, duration_s, inputs)
+    rec = sim.run(duration_s, inputs)
+    got = list(zip(rec.steps.astype(int) - 1, rec.ids))
+    assert len(expected) > 20
+    assert got == expected
+    for name, value in final.items():  # sleeping neurons were caught up exactly
+        assert np.array_equal(getattr(sim.state, name), value), name
 
 
 @pytest.mark.parametrize("network,active", [
@@ -18,8 +31,44 @@ def test_compiled_engine_matches_the_reference_spike_for_spike(network, active):
     sim = RunSettings(seed=7, mismatch_cv=0.2).simulator(network)
     inputs = sum((burst(int(sim.chip.channels(p)[i]), 0.0) for p, i in active.items()),
                  burst(int(sim.chip.channels(next(iter(active)))[0]), 0.05, 3))
-    expected = reference_engine.run(sim, 0.12, inputs)
-    rec = sim.run(0.12, inputs)
-    got = list(zip(np.rint(rec.times_s / sim.dt_s).astype(int) - 1, rec.ids))
-    assert len(expected) > 20
-    assert got == expected
+    assert_same_as_reference(sim, 0.12, inputs)
+
+
+def test_batched_instances_with_quiet_gaps_match_the_reference():
+    """The Monte Carlo benchmark's shape: instances side by side, bursts apart by quiet stretches
+    (neurons sleep, wake early or late, and the network is at rest in between)."""
+    chip = from_spec(topologies.joints([topologies.interpolator()] * 3), seed=2, mismatch_cv=0.2)
+    sim = Simulator(chip)
+    per = chip.n_inputs // 3
+    inputs = sum((burst(j * per + c, start) for j in range(3) for c in (0, 4, 8) for start in (0.0, 0.03, 0.2)),
+                 InputSpikes.empty())
+    assert_same_as_reference(sim, 0.3, inputs)
+
+
+def test_a_busy_arm_at_a_coarse_step_matches_the_reference():
+    """The arm benchmarks' shape: WTA and comparator, Poisson input on every channel, dt 0.1 ms."""
+    chip = from_spec(spec.compose({"wta": topologies.shifted_wta(8, 1), "cmp": topologies.comparator(8)}),
+                     seed=1, mismatch_cv=0.2)
+    sim = Simulator(chip, 1e-4)
+    inputs = poisson(np.arange(chip.n_inputs), 100.0, 0.0, 0.1, np.random.default_rng(0))
+    assert_same_as_reference(sim, 0.15, inputs)
+
+
+def test_counting_spikes_gives_the_counts_of_the_record():
+    sim = RunSettings(seed=3).simulator(topologies.interpolator())
+    inputs = burst(int(sim.chip.channels("reference")[1]), 0.0) + burst(int(sim.chip.channels("robot_coarse")[1]), 0.0)
+    counts = sim.count_spikes(0.2, inputs)
+    sim.reset()
+    assert counts.sum() > 0
+    assert np.array_equal(counts, sim.run(0.2, inputs).counts(sim.chip.n_neurons))
+
+
+def test_the_network_is_at_rest_only_when_nothing_can_change():
+    sim = RunSettings(seed=0).simulator(topologies.interpolator())
+    assert not kernel.at_rest(sim.state)  # after reset every neuron is awake for one step
+    sim.run(0.01)
+    assert kernel.at_rest(sim.state)
+    sim.run(0.001, burst(int(sim.chip.channels("reference")[0]), sim.time_s))
+    assert not kernel.at_rest(sim.state)
+    sim.run(0.6)
+    assert kernel.at_rest(sim.state)

@@ -117,45 +117,61 @@ class Simulator:
         self.state.due[...] = -1
         self._step = 0
 
-    def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
-        """Advance `duration_s`; `inputs` are absolute times ≥ the current time."""
+    def _events(self, duration_s: float, inputs: InputSpikes | None) -> tuple:
+        """(steps to run, kernel events) of a run of `duration_s` with `inputs`, both checked."""
         if not (np.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"duration {duration_s!r} s must be finite and ≥ 0")
         chip = self.chip
         inputs = inputs or InputSpikes.empty()
-        start = self.time_s
         if inputs.times_s.size:
-            if inputs.times_s[0] < start - 1e-12:
+            if inputs.times_s[0] < self.time_s - 1e-12:
                 raise ValueError(f"input spike at {inputs.times_s[0]:.6f} s is before the simulator's "
-                                 f"current time {start:.6f} s; shift the inputs or reset()")
+                                 f"current time {self.time_s:.6f} s; shift the inputs or reset()")
             bad = (inputs.channels < 0) | (inputs.channels >= chip.n_inputs)
             if bad.any():
                 raise ValueError(f"input channel {inputs.channels[bad][0]} does not exist: "
                                  f"this network has {chip.n_inputs} input channels (0..{chip.n_inputs - 1})")
-        n_steps = int(round(duration_s / self.dt_s))
-        events = kernel.Events(np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64),
-                               inputs.channels.astype(np.int64), np.zeros(1, np.int64))
-        rec_ids = np.asarray([] if trace_ids is None else trace_ids, dtype=np.int64)
-        rec_imem = np.zeros((n_steps if rec_ids.size else 0, rec_ids.size), np.float32)
-        rec_syn = np.zeros((n_steps if rec_ids.size else 0, 4, rec_ids.size), np.float32)
-        steps_out, ids_out = [], []
+        return int(round(duration_s / self.dt_s)), kernel.Events(
+            np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64), inputs.channels.astype(np.int64),
+            np.zeros(1, np.int64))
+
+    def _chunks(self, n_steps: int, events: kernel.Events, probe: kernel.Probe, grow: bool):
+        """Advance `n_steps`, yielding the spikes as (steps stamped at their end, ids) chunk by chunk;
+        `grow` doubles the chunk size whenever a chunk fills (fewer, larger chunks)."""
         done = 0
         while done < n_steps:
             out = kernel.Spikes(np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32),
                                 np.zeros(1, np.int64))
             k = kernel.run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
-                                 out, kernel.Probe(rec_ids, rec_imem[done:], rec_syn[done:]))
-            steps_out.append(out.step[: out.n[0]].copy())
-            ids_out.append(out.id[: out.n[0]].copy())
+                                 out, kernel.Probe(probe.ids, probe.imem[done:], probe.syn[done:]))
             done += k
             self._step += k
-            if k < n_steps - done + k and out.n[0] + chip.n_neurons > self._capacity:
+            if grow and done < n_steps and out.n[0] + self.chip.n_neurons > self._capacity:
                 self._capacity *= 2
-        total = sum(len(c) for c in ids_out)
+            yield out.step[: out.n[0]] + 1, out.id[: out.n[0]].copy()  # a spike of step s is stamped at its end
+
+    def count_spikes(self, duration_s: float, inputs: InputSpikes | None = None) -> np.ndarray:
+        """Advance `duration_s` as `run` does, keeping only each neuron's spike count (memory O(neurons))."""
+        n_steps, events = self._events(duration_s, inputs)
+        counts = np.zeros(self.chip.n_neurons, np.int64)
+        no_probe = kernel.Probe(np.zeros(0, np.int64), np.zeros((0, 0), np.float32), np.zeros((0, 4, 0), np.float32))
+        for _, ids in self._chunks(n_steps, events, no_probe, grow=False):
+            counts += np.bincount(ids, minlength=self.chip.n_neurons)
+        return counts
+
+    def run(self, duration_s: float, inputs: InputSpikes | None = None, trace_ids=None) -> SpikeRecord:
+        """Advance `duration_s`; `inputs` are absolute times ≥ the current time."""
+        start = self.time_s
+        n_steps, events = self._events(duration_s, inputs)
+        rec_ids = np.asarray([] if trace_ids is None else trace_ids, dtype=np.int64)
+        rec_imem = np.zeros((n_steps if rec_ids.size else 0, rec_ids.size), np.float32)
+        rec_syn = np.zeros((n_steps if rec_ids.size else 0, 4, rec_ids.size), np.float32)
+        chunks = list(self._chunks(n_steps, events, kernel.Probe(rec_ids, rec_imem, rec_syn), grow=True))
+        total = sum(len(ids) for _, ids in chunks)
         steps, ids, k = np.empty(total, np.int32), np.empty(total, np.int32), 0
-        while ids_out:  # fill the record chunk by chunk, freeing each (long runs hold many spikes)
-            step_chunk, id_chunk = steps_out.pop(0), ids_out.pop(0)
-            steps[k:k + len(id_chunk)] = step_chunk + 1  # a spike of step s is stamped at its end
+        while chunks:  # fill the record chunk by chunk, freeing each (long runs hold many spikes)
+            step_chunk, id_chunk = chunks.pop(0)
+            steps[k:k + len(id_chunk)] = step_chunk
             ids[k:k + len(id_chunk)] = id_chunk
             k += len(id_chunk)
         trace_t = (start + self.dt_s * (1 + np.arange(n_steps))) if rec_ids.size else None
