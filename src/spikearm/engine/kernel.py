@@ -174,21 +174,18 @@ def catch_up(i, t, dt_s, i0_A, net, state):
         return
     i_exc = excitation_bound(net.dc[i], syn[AMPA, i], syn[NMDA, i])
     if n_steps >= steps_to_rest(imem[i], i_exc, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A):
-        imem[i] = i0_A
-        for d in range(4):  # the currents do not depend on the membrane: one after the other
-            v = syn[d, i]
-            for _ in range(n_steps):
-                if v == 0.0:
-                    break  # a silent dendrite stays silent
-                v = decayed(v, net.syn_decay[d, i], np.float32(0.0))
-            syn[d, i] = v
-        a = ahp[i]
-        for _ in range(n_steps):
-            b = a * net.ahp_decay[i]
-            if b == a:
-                break  # a fixed point
-            a = b
-        ahp[i] = a
+        imem[i] = i0_A  # the currents do not depend on the membrane: four chains side by side
+        zero = np.float32(0.0)
+        c0, c1, c2, c3, c_ahp = net.syn_decay[0, i], net.syn_decay[1, i], net.syn_decay[2, i], net.syn_decay[3, i], \
+            net.ahp_decay[i]
+        v0, v1, v2, v3, a = syn[0, i], syn[1, i], syn[2, i], syn[3, i], ahp[i]
+        for _ in range(n_steps):  # a silent dendrite stays silent: decayed(0) is 0
+            w0, w1, w2, w3, b = decayed(v0, c0, zero), decayed(v1, c1, zero), decayed(v2, c2, zero), \
+                decayed(v3, c3, zero), a * c_ahp
+            if w0 == v0 and w1 == v1 and w2 == v2 and w3 == v3 and b == a:
+                break  # a fixed point: every further step leaves them as they are
+            v0, v1, v2, v3, a = w0, w1, w2, w3, b
+        syn[0, i], syn[1, i], syn[2, i], syn[3, i], ahp[i] = v0, v1, v2, v3, a
         return
     for _ in range(n_steps):  # woken before it settled: replay its steps
         for d in range(4):
