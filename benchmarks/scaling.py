@@ -22,6 +22,8 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 INSTANCES = (1, 10, 100, 1000, 3226)
+PEER_MAX_INSTANCES = 1000
+"""Brian2 is run up to this size (its 100 006-neuron points take minutes on two shared cores)."""
 LOADS = {"bursts": 0.6, "poisson": 0.2}
 """Load → simulated seconds."""
 
@@ -117,6 +119,8 @@ def main():
     for instances in INSTANCES:
         for load in LOADS:
             for engine in engines:
+                if engine != "spikearm" and instances > PEER_MAX_INSTANCES:
+                    continue
                 row = {"instances": instances, "load": load, "engine": engine, **spawn(instances, load, engine)}
                 print(json.dumps(row), file=sys.stderr, flush=True)
                 rows.append(row)

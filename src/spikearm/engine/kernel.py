@@ -33,6 +33,8 @@ SYN_FLOOR_A = 1e-21
 """Synaptic currents below this (far under I_0) are zero."""
 BLOCK = 64
 """Neurons per block: blocks without an awake neuron are passed over at once."""
+QUIET_STEPS = 32
+"""A neuron may sleep only this many steps after its last pulse (busy ones would wake at once)."""
 
 
 class Net(NamedTuple):
@@ -277,7 +279,7 @@ def network_step(t, dt_s, i0_A, net, state):
             i_exc, i_in = input_current(dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])
             if x <= i0_A and i_in <= leak[i]:
                 imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
-                if i_exc <= leak[i] and due[i] <= t and imem[i] == x:  # excitation only decays: it stays so
+                if i_exc <= leak[i] and due[i] + QUIET_STEPS <= t and imem[i] == x:  # excitation only decays: it stays so
                     sleeps = True
             else:
                 x = membrane(x, i_in, syn[SHUNT, i], leak[i], gain[i], tau_mem[i], dt_s, i0_A)
@@ -287,7 +289,7 @@ def network_step(t, dt_s, i0_A, net, state):
                     ahp[i] += ahp_jump[i]
                     refr_left[i] = refr_steps[i]
                     x = i0_A
-                elif due[i] <= t and excitation_bound(dc[i], syn[AMPA, i], syn[NMDA, i]) < leak[i]:
+                elif due[i] + QUIET_STEPS <= t and excitation_bound(dc[i], syn[AMPA, i], syn[NMDA, i]) < leak[i]:
                     sleeps = True  # it relaxes to I_0 on its own (catch_up replays or skips that)
                 imem[i] = x
             if sleeps:
