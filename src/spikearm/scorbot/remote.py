@@ -100,7 +100,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
                 C.new_flow([task.start_cell], len(task.points), cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
-    C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, cs, st.flow, st.spikes, -1)  # compile now
+    _compile(task, sim, st)
     pacer = Pacer(paced)
     t, reason, name = 0, None, "?"
     try:
@@ -118,6 +118,15 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling,
                   dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name), record, chip, reason)
+
+
+def _compile(task, sim, st):
+    """Compile (or load) every compiled step the ticks call, on scratch state, before the real-time loop."""
+    scratch = C.new_flow([task.start_cell], len(task.points), st.cs)
+    cell = C.fine_cell(float(J.ENCODER_CENTRE), task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
+                       task.coarse * task.fine)
+    C.observe(0, 0, cell, st.geo, st.wiring, st.traj, st.cs, scratch)
+    C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, st.cs, scratch, st.spikes, -1)
 
 
 def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
