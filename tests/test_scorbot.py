@@ -386,6 +386,17 @@ def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():
     assert "no feedback from 127.0.0.1" in m.reason
 
 
+def test_an_mqtt_robot_that_never_answers_ends_the_run_with_the_reason():
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
+    result = remote.run_mqtt(task, "127.0.0.1", free_port(), "EDScorbot", seed=0, mismatch_cv=0.0)
+    m = result.metrics[0]
+    assert result.status == ("no feedback",) and not m.completed and m.reached == []
+    assert "no MQTT broker at 127.0.0.1" in m.reason
+
+
 def test_robot_address():
     with pytest.raises(ValueError, match="use udp://HOST"):
         transports.parse_robot("tcp://robot")
