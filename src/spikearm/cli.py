@@ -283,12 +283,16 @@ def metrics_table(results) -> str:
                                "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismatch, **joints):
+@click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
+                               "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
+    from .loop.faults import Faults
 
     check_cv(mismatch)
+    faults = Faults.parse(faults or "", seed=seed)
     tasks = _tasks(**joints)
     t = time.perf_counter()
     if robot:
@@ -298,11 +302,11 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismat
         if controller != "snn" or len(tasks) != 1:
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if kind == "udp":
-            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch)
+            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults)
         else:
-            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch)
+            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults)
     else:
-        result = loop.run(tasks, controller, seed, mismatch)
+        result = loop.run(tasks, controller, seed, mismatch, faults=faults)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())

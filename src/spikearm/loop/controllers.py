@@ -18,6 +18,7 @@ from ..robot import joints as J
 from ..robot import model as M
 from . import coupling as C
 from .coupling import Coupling, Status
+from .faults import NO_FAULTS
 from .metrics import RECORD_DT_S, STOP_MIN_S, measure
 from .results import LoopResult
 from .task import geometry, network, trajectory
@@ -67,13 +68,14 @@ class BaselineRule(NamedTuple):
 
 
 @jit
-def _joint_physics(t, clock, joints, geo, flow, traces):
-    """Every joint one physics step under the reference of its commanded cell's centre, at step t."""
+def _joint_physics(t, clock, joints, geo, cs, flow, traces):
+    """Every joint one physics step under its SPID, whose reference is the centre of the cell it
+    was last sent (spid_reference) and whose feedback the sensed count, at step t."""
     p, s = joints
     dt = clock.dt_s * clock.joint_every
     for j in range(p.gear_ratio.shape[0]):
-        centre = geo.lo_deg[j] + (flow.command[j] + 0.5) * geo.coarse_w_deg[j]
-        v = M.spid_step(p, s, j, centre * geo.dsr_per_deg[j], M.encoder_count(p, s, j), dt)
+        centre = geo.lo_deg[j] + (C.spid_reference(j, t, cs, flow) + 0.5) * geo.coarse_w_deg[j]
+        v = M.spid_step(p, s, j, centre * geo.dsr_per_deg[j], flow.sensed[j], dt)
         M.joint_step(p, s, j, v, dt)
         traces.drive_V[t // clock.record_every, j] += v * clock.joint_every / clock.record_every
 
@@ -98,12 +100,13 @@ def _snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, sp
     finished_at = -1
     for t in range(0, clock.n_steps, clock.joint_every):
         for j in range(flow.k_point.shape[0]):
-            cell = C.fine_cell(M.encoder_count(p, s, j), p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
-                               geo.n_coarse[j] * geo.n_fine[j])
-            C.observe(j, t, cell, geo, wiring, traj, cs, flow)
+            if C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow):
+                cell = C.fine_cell(flow.sensed[j], p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
+                                   geo.n_coarse[j] * geo.n_fine[j])
+                C.observe(j, t, cell, geo, wiring, traj, cs, flow)
         _, finished_at, over = C.coupled_steps(t, 1, clock.dt_s, net, state, wiring, traj, cs, flow, spikes,
                                                finished_at)
-        _joint_physics(t, clock, joints, geo, flow, traces)
+        _joint_physics(t, clock, joints, geo, cs, flow, traces)
         _record(t, clock, joints, traj, flow, traces)
         if over:
             return t + 1
@@ -181,9 +184,10 @@ def _checked(tasks) -> tuple:
 
 
 def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None) -> LoopResult:
+        max_s=None, faults=NO_FAULTS) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
-    `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s)."""
+    `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s), `faults`
+    are injected into the snn loop (loop.faults)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
@@ -198,13 +202,17 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
     clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),
                   max(1, int(round(RECORD_DT_S / step_s))))
-    cs = coupling.steps(step_s)
+    if faults.any and controller != "snn":
+        raise ValueError(f"faults are injected into the snn loop; the {controller} baseline runs without them")
+    cs = coupling.steps(step_s, faults)
     flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
     if controller == "snn":
         chip = from_spec(network(tasks), seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
+        if faults.any:
+            C.seed_faults(faults.seed)
         steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
                           buffer)
         n = buffer.n[0]
@@ -219,8 +227,11 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         rule = BaselineRule(controller == "stepped", targets, float(tol), int(round(STOP_MIN_S / step_s)),
                             int(round(STEPPED_PERIOD_S / step_s)))
         steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
-    return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling,
-                  dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s), spikes, chip)
+    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
+    if faults.any:
+        settings["faults"] = faults.to_dict()
+    return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
+                  spikes, chip)
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -17,6 +17,7 @@ from .._jit import jit
 from ..dynapse2 import limits
 from ..engine.kernel import deliver, network_step
 from ..robot import model as M
+from .faults import NO_FAULTS, Faults, FaultSteps
 from .task import MODE_INPUTS
 
 
@@ -27,11 +28,12 @@ class Status(IntEnum):
     COMPLETED = 1
     STALLED = 2
     NO_FEEDBACK = 3
+    ENCODER_STUCK = 4
 
     @property
     def label(self) -> str:
         """The status as results report it (a run still RUNNING at its end timed out)."""
-        return ("timeout", "completed", "stalled", "no feedback")[self]
+        return ("timeout", "completed", "stalled", "no feedback", "encoder stuck")[self]
 
 
 class Role(IntEnum):
@@ -81,12 +83,13 @@ class Coupling:
         """The longest a run of `n_points` may take: a stall's time per point, plus settling (s)."""
         return self.stall_s * (n_points + 1) + self.settle_s
 
-    def steps(self, dt_s: float) -> "CouplingSteps":
-        """This timing in steps of `dt_s`."""
+    def steps(self, dt_s: float, faults: Faults = NO_FAULTS) -> "CouplingSteps":
+        """This timing, and `faults`, in steps of `dt_s`."""
         def n(v):
             return int(round(v / dt_s))
         return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
-                             n(self.holdoff_s), n(self.stall_s), n(self.settle_s))
+                             n(self.holdoff_s), n(self.stall_s), n(self.settle_s), n(self.feedback_gap_s),
+                             faults.steps(dt_s))
 
 
 class CouplingSteps(NamedTuple):
@@ -99,6 +102,8 @@ class CouplingSteps(NamedTuple):
     holdoff: int
     stall: int
     settle: int
+    watch: int  # a silent or frozen encoder this long ends the run
+    faults: FaultSteps
 
 
 class Wiring(NamedTuple):
@@ -111,6 +116,8 @@ class Wiring(NamedTuple):
     role: np.ndarray
     joint_of: np.ndarray
     index_of: np.ndarray
+    inputs: np.ndarray  # per joint, every input channel it has (padded with -1)
+    n_inputs: np.ndarray
 
 
 class Flow(NamedTuple):
@@ -131,6 +138,15 @@ class Flow(NamedTuple):
     n_adv: np.ndarray
     advance_step: np.ndarray
     advance_cell: np.ndarray
+    sensed: np.ndarray  # the encoder count as the coupling and the SPID read it (faults included)
+    last_count: np.ndarray
+    still_since: np.ndarray  # step the sensed count last changed
+    spid_cell: np.ndarray  # the cell whose centre the SPID has as its reference
+    ref_sent_at: np.ndarray
+    pend_cmd: np.ndarray  # a winner delayed by jitter, due at pend_cmd_due (−1: none)
+    pend_cmd_due: np.ndarray
+    pend_sig_due: np.ndarray  # a signal delayed by jitter (−1: none)
+    next_spurious: np.ndarray  # step of the joint's next spurious input event (−1: not drawn yet)
 
 
 def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
@@ -141,7 +157,10 @@ def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
                 sent_cell=full(-1), sent_ref=full(-1), burst_at=full(-cs.refresh), last_adv=full(-cs.holdoff),
                 rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
                 advance_step=np.full((n, max_points + 1), -1, np.int64),
-                advance_cell=np.full((n, max_points + 1), -1, np.int64))
+                advance_cell=np.full((n, max_points + 1), -1, np.int64),
+                sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0),
+                spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh), pend_cmd=full(-1),
+                pend_cmd_due=full(-1), pend_sig_due=full(-1), next_spurious=full(-1))
 
 
 class SpikeBuffer(NamedTuple):
@@ -196,20 +215,83 @@ def on_signal(j, t, traj, cs, flow):
 
 
 @jit
+def seed_faults(seed):
+    """Seed the draws of the injected faults (Numba's generator, this process)."""
+    np.random.seed(seed)
+
+
+@jit
+def _lost(p):
+    return p > 0.0 and np.random.random() < p
+
+
+@jit
+def _input(channel, t, net, state, cs):
+    """An input event to the chip at step t, unless the AER link loses it."""
+    if not _lost(cs.faults.loss):
+        deliver(state.imem.shape[0] + channel, t, net, state)
+
+
+@jit
+def _spurious(j, t, net, state, wiring, cs, flow):
+    """Joint j's spurious input events due at step t (Poisson over all its input channels)."""
+    rate = cs.faults.spurious_per_step * wiring.n_inputs[j]
+    if rate <= 0.0:
+        return
+    if flow.next_spurious[j] < 0:
+        flow.next_spurious[j] = t + int(np.random.exponential(1.0 / rate))
+    while flow.next_spurious[j] <= t:
+        channel = wiring.inputs[j, np.random.randint(0, wiring.n_inputs[j])]
+        deliver(state.imem.shape[0] + channel, t, net, state)
+        flow.next_spurious[j] += 1 + int(np.random.exponential(1.0 / rate))
+
+
+@jit
+def _read(i, t, wiring, traj, cs, flow):
+    """The loop reads neuron i's spike at step t (lost, late by the jitter, or at once)."""
+    role = wiring.role[i]
+    if role == Role.OTHER or _lost(cs.faults.loss):
+        return
+    j = wiring.joint_of[i]
+    if cs.faults.jitter > 0:
+        due = t + np.random.randint(0, cs.faults.jitter + 1)
+        if role == Role.WINNER:
+            flow.pend_cmd[j], flow.pend_cmd_due[j] = wiring.index_of[i], due
+        elif flow.pend_sig_due[j] < 0:
+            flow.pend_sig_due[j] = due
+    elif role == Role.WINNER:
+        flow.command[j] = wiring.index_of[i]
+    elif flow.status[j] == Status.RUNNING:
+        on_signal(j, t, traj, cs, flow)
+
+
+@jit
+def _arrivals(j, t, traj, cs, flow):
+    """Joint j's late (jittered) events due at step t."""
+    if 0 <= flow.pend_cmd_due[j] <= t:
+        flow.command[j], flow.pend_cmd_due[j] = flow.pend_cmd[j], -1
+    if 0 <= flow.pend_sig_due[j] <= t:
+        flow.pend_sig_due[j] = -1
+        if flow.status[j] == Status.RUNNING:
+            on_signal(j, t, traj, cs, flow)
+
+
+@jit
 def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
     """One network step t: the burst spikes due, the chip, then each spike read (a winner sets its
     joint's command, a signal advances its trajectory); spikes kept while `spikes` has room."""
-    n_neur = state.imem.shape[0]
     for j in range(flow.k_point.shape[0]):
+        _arrivals(j, t, traj, cs, flow)
         since = t - flow.burst_at[j]
         if cs.burst_every == 0:  # the whole burst at once
             n_now = cs.burst_spikes if since == 0 else 0
         else:
             n_now = 1 if since % cs.burst_every == 0 and since // cs.burst_every < cs.burst_spikes else 0
         for _ in range(n_now):
-            deliver(n_neur + wiring.ch_rc[j, flow.rc[j]], t, net, state)
-            deliver(n_neur + wiring.ch_rf[j, flow.rf[j]], t, net, state)
-            deliver(n_neur + flow.ref_ch[j], t, net, state)
+            _input(wiring.ch_rc[j, flow.rc[j]], t, net, state, cs)
+            _input(wiring.ch_rf[j, flow.rf[j]], t, net, state, cs)
+            _input(flow.ref_ch[j], t, net, state, cs)
+        _spurious(j, t, net, state, wiring, cs, flow)
     network_step(t, dt_s, limits.I0_A, net, state)
     for s in range(state.n_spiked[0]):
         i = state.spiked[s]
@@ -217,11 +299,43 @@ def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
             spikes.step[spikes.n[0]] = t
             spikes.id[spikes.n[0]] = i
             spikes.n[0] += 1
-        j = wiring.joint_of[i]
-        if wiring.role[i] == Role.WINNER:
-            flow.command[j] = wiring.index_of[i]
-        elif wiring.role[i] == Role.SIGNAL and flow.status[j] == Status.RUNNING:
-            on_signal(j, t, traj, cs, flow)
+        _read(i, t, wiring, traj, cs, flow)
+
+
+STUCK_DRIVE_V = 6.0
+"""An encoder frozen while its SPID drives at least this hard (half the supply) is stuck."""
+
+
+@jit
+def sense(j, t, count, drive_V, cs, flow):
+    """Joint j's encoder `count` at step t as the loop reads it (noise, a frozen window); returns
+    whether a position reaches the coupling (not in a feedback gap). A count frozen for `cs.watch`
+    steps while the drive is at STUCK_DRIVE_V or more, or a gap that long, ends the joint's run."""
+    f = cs.faults
+    if f.stuck_from <= t < f.stuck_to and flow.last_count[j] >= 0.0:
+        count = flow.last_count[j]
+    elif f.noise_counts > 0.0:
+        count = float(np.round(count + np.random.normal(0.0, f.noise_counts)))
+    flow.sensed[j] = count
+    if count != flow.last_count[j]:
+        flow.last_count[j], flow.still_since[j] = count, t
+    elif flow.status[j] == Status.RUNNING and t - flow.still_since[j] >= cs.watch and abs(drive_V) >= STUCK_DRIVE_V:
+        flow.status[j] = Status.ENCODER_STUCK
+    in_gap = f.gap_from <= t < f.gap_to
+    if in_gap and t - f.gap_from >= cs.watch and flow.status[j] == Status.RUNNING:
+        flow.status[j] = Status.NO_FEEDBACK
+    return not in_gap
+
+
+@jit
+def spid_reference(j, t, cs, flow):
+    """The cell whose centre joint j's SPID has as reference at step t: the commanded one, sent on
+    each change and at least every refresh; each send may be lost (the SPID keeps the last)."""
+    if flow.command[j] != flow.spid_cell[j] or t - flow.ref_sent_at[j] >= cs.refresh:
+        flow.ref_sent_at[j] = t
+        if not _lost(cs.faults.drop_ref):
+            flow.spid_cell[j] = flow.command[j]
+    return flow.spid_cell[j]
 
 
 @jit
@@ -237,9 +351,12 @@ def run_over(all_done, t, finished_at, after_steps):
 @jit
 def end_of_step(t, cs, flow, finished_at):
     """After step t: a running joint without an advance for `cs.stall` steps has STALLED;
-    returns run_over's (finished_at, stop?)."""
+    returns run_over's (finished_at, stop?). A stuck encoder stops the run at once (its SPID
+    would drive the joint into an end stop)."""
     all_done = True
     for j in range(flow.status.shape[0]):
+        if flow.status[j] == Status.ENCODER_STUCK:
+            return t, True
         if flow.status[j] == Status.RUNNING:
             if t - flow.last_adv[j] > cs.stall:
                 flow.status[j] = Status.STALLED
@@ -267,7 +384,8 @@ def wiring(chip, tasks) -> Wiring:
     max_c, max_f = max(t.coarse for t in tasks), max(t.fine for t in tasks)
     w = Wiring(ch_ref=np.zeros((n_j, 3, max_c), np.int64), ch_rc=np.zeros((n_j, max_c), np.int64),
                ch_rf=np.zeros((n_j, max_f), np.int64), role=np.full(chip.n_neurons, Role.OTHER, np.int64),
-               joint_of=np.zeros(chip.n_neurons, np.int64), index_of=np.zeros(chip.n_neurons, np.int64))
+               joint_of=np.zeros(chip.n_neurons, np.int64), index_of=np.zeros(chip.n_neurons, np.int64),
+               inputs=np.full((n_j, 4 * max_c + max_f), -1, np.int64), n_inputs=np.zeros(n_j, np.int64))
     for j, t in enumerate(tasks):
         pre = f"j{j}." if n_j > 1 else ""
         for m, name in MODE_INPUTS.items():
@@ -278,4 +396,6 @@ def wiring(chip, tasks) -> Wiring:
         w.role[ids], w.joint_of[ids], w.index_of[ids] = Role.WINNER, j, np.arange(t.coarse)
         sid = chip.ids(pre + "signal")
         w.role[sid], w.joint_of[sid] = Role.SIGNAL, j
+        mine = np.concatenate([w.ch_ref[j, :, :t.coarse].ravel(), w.ch_rc[j, :t.coarse], w.ch_rf[j, :t.fine]])
+        w.inputs[j, :len(mine)], w.n_inputs[j] = mine, len(mine)
     return w

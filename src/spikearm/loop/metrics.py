@@ -66,6 +66,9 @@ def _reason(status: Status, coupling: Coupling, early: int) -> str:
         return f"no signal for {coupling.stall_s:g} s: held at its last reference"
     if status == Status.NO_FEEDBACK:
         return f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference"
+    if status == Status.ENCODER_STUCK:
+        return (f"encoder count frozen for {coupling.feedback_gap_s:g} s while the SPID drove the joint: "
+                f"run stopped before an end stop")
     if early:
         return f"{early} point(s) requested before the joint was there"
     return "did not settle on the last point"

@@ -15,6 +15,7 @@ from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces, result
 from ..loop.coupling import Coupling, Status
+from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
@@ -86,21 +87,23 @@ def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", **kw) -> LoopResul
 
 
 def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),
-               max_s=None, paced=True) -> LoopResult:
+               max_s=None, paced=True, faults=NO_FAULTS) -> LoopResult:
     """The `snn` closed loop over `transport` (positions in, DSR references out; or a function that
-    opens one), paced to the wall clock. A robot that never answers, or falls silent, ends the run
-    with status "no feedback" and the reason."""
+    opens one), paced to the wall clock, with `faults` injected on this side of the link. A robot
+    that never answers, or falls silent, ends the run with status "no feedback" and the reason."""
     tasks = (task,)
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
     steps_per_tick = int(round(TICK_S / sim.dt_s))
     max_s = max_s or coupling.max_s(len(task.points))
     clock = Clock(int(round(max_s / sim.dt_s)), sim.dt_s, steps_per_tick, steps_per_tick)
-    cs = coupling.steps(sim.dt_s)
+    cs = coupling.steps(sim.dt_s, faults)
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
                 C.new_flow([task.start_cell], len(task.points), cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
     _compile(task, sim, st)
+    if faults.any:
+        C.seed_faults(faults.seed)
     pacer = Pacer(paced)
     t, reason, name = 0, None, "?"
     try:
@@ -116,8 +119,11 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling,
-                  dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name), record, chip, reason)
+    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name)
+    if faults.any:
+        settings["faults"] = faults.to_dict()
+    return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
+                  reason)
 
 
 def _compile(task, sim, st):
@@ -125,6 +131,7 @@ def _compile(task, sim, st):
     scratch = C.new_flow([task.start_cell], len(task.points), st.cs)
     cell = C.fine_cell(float(J.ENCODER_CENTRE), task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
                        task.coarse * task.fine)
+    C.sense(0, 0, float(J.ENCODER_CENTRE), 0.0, st.cs, scratch)
     C.observe(0, 0, cell, st.geo, st.wiring, st.traj, st.cs, scratch)
     C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, st.cs, scratch, st.spikes, -1)
 
@@ -143,9 +150,10 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
                 flow.status[0] = Status.NO_FEEDBACK
             break
         count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
-        cell = C.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
-                           task.coarse * task.fine)
-        C.observe(0, t, cell, geo, wiring, traj, cs, flow)
+        if C.sense(0, t, count, 0.0, cs, flow):  # the robot's drive is not seen here: no stuck-encoder watch
+            cell = C.fine_cell(flow.sensed[0], task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
+                               task.coarse * task.fine)
+            C.observe(0, t, cell, geo, wiring, traj, cs, flow)
         done, finished_at, over = C.coupled_steps(t, clock.joint_every, sim.dt_s, sim.net, sim.state, wiring, traj,
                                                   cs, flow, spikes, finished_at)
         link.command(round(task.cell_centre_deg(flow.command[0]) * task.joint.dsr_per_deg))

@@ -1,0 +1,88 @@
+"""Faults injected into the closed loop: what each does to the run, reproducibly, and that the
+arm is never driven into an end stop."""
+
+import numpy as np
+import pytest
+
+from spikearm import loop
+from spikearm.cli import main
+from spikearm.loop.faults import Faults
+from spikearm.robot.joints import JOINTS
+
+
+def task(points=(0, 3, 1, 2), **kw):
+    return loop.JointTask(JOINTS["J1"], points, range_deg=(-60.0, 60.0), **kw)
+
+
+def run(faults, points=(0, 3, 1, 2), seed=0):
+    return loop.run([task(points)], "snn", seed=0, mismatch_cv=0.0, faults=Faults.parse(faults, seed=seed))
+
+
+def test_a_fault_run_is_reproducible_and_its_seed_matters():
+    a, b, c = run("loss=0.05,spurious_hz=2"), run("loss=0.05,spurious_hz=2"), run("loss=0.05,spurious_hz=2", seed=1)
+    assert np.array_equal(a.spikes.ids, b.spikes.ids) and np.array_equal(a.spikes.steps, b.spikes.steps)
+    assert a.metrics == b.metrics
+    assert not (len(a.spikes.ids) == len(c.spikes.ids) and np.array_equal(a.spikes.ids, c.spikes.ids))
+    assert a.settings["faults"]["loss"] == 0.05 and "faults" not in run("").settings
+
+
+def test_every_event_lost_leaves_the_chip_silent_and_the_run_stalls():
+    r = run("loss=1.0")
+    assert len(r.spikes.ids) == 0
+    m = r.metrics[0]
+    assert r.status == ("stalled",) and not m.completed and m.reached == [] and m.limit_violations == 0
+
+
+def test_spurious_events_drive_the_chip_even_when_no_burst_arrives():
+    r = run("loss=1.0,spurious_hz=20")
+    chip = r.chip
+    outer = np.isin(r.spikes.ids, chip.ids("outR"))
+    assert outer.sum() > 0  # spurious reference events reach the outer ring
+    assert r.metrics[0].limit_violations == 0
+
+
+def test_jitter_delays_the_advances_but_the_run_completes():
+    plain, late = run("").metrics[0], run("jitter_ms=20").metrics[0]
+    assert late.completed and late.reached == plain.reached
+    assert late.segment_s != plain.segment_s
+
+
+def test_a_stuck_encoder_stops_the_run_before_an_end_stop():
+    r = run("encoder_stuck_s=5@1.0")
+    m = r.metrics[0]
+    assert r.status == ("encoder stuck",) and not m.completed and "encoder count frozen" in m.reason
+    assert m.limit_violations == 0
+    assert 1.5 - 0.002 <= r.t_s[-1] < 1.5 + 0.1  # frozen at 1.0 s, seen after 0.5 s of driving (1 ms samples)
+
+
+def test_a_short_feedback_gap_is_ridden_through_and_a_long_one_ends_the_run():
+    short, long = run("feedback_gap_s=0.3@1.0"), run("feedback_gap_s=0.8@1.0")
+    assert short.metrics[0].completed and short.metrics[0].reached == [0, 3, 1, 2]
+    assert long.status == ("no feedback",) and "no feedback for 0.5 s" in long.metrics[0].reason
+    assert long.metrics[0].limit_violations == 0
+
+
+def test_every_reference_update_lost_keeps_the_joint_where_it_started():
+    r = run("drop_ref=1.0")
+    start = task().start_deg
+    assert np.max(np.abs(r.angle_deg[:, 0] - start)) < task().fine_width_deg
+    assert r.status == ("stalled",) and r.metrics[0].limit_violations == 0
+
+
+def test_faults_apply_to_the_snn_loop_only():
+    with pytest.raises(ValueError, match="baseline runs without them"):
+        loop.run([task()], "direct", faults=Faults(loss=0.1))
+
+
+@pytest.mark.parametrize("text,message", [
+    ("lost=0.1", "unknown fault 'lost'"),
+    ("loss=1.5", "loss=1.5 is a probability"),
+    ("encoder_stuck_s=1.0", "fault encoder_stuck_s=(1.0,) must be DURATION@START"),
+    ("spurious_hz=x", "give a number"),
+])
+def test_a_bad_fault_is_one_line(capsys, text, message):
+    with pytest.raises(SystemExit) as code:
+        main(["run", "--trajectory", "0,3", "--faults", text])
+    assert code.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
