@@ -10,7 +10,7 @@ from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
-from .experiments import montecarlo, recordings
+from .experiments import montecarlo, recordings, robustness
 from .loop.controllers import CONTROLLERS
 from .loop.task import JointTask
 from .network import topologies
@@ -486,6 +486,55 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch, json_
         click.echo(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
                    f"over {row['instances']} instances")
     click.echo(f"({time.perf_counter() - t:.1f} s)")
+
+
+@cli.command("robustness")
+@click.option("--trajectories", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Random trajectories (3-6 points, with turns; trajectory k is the same in every campaign).")
+@click.option("--seeds", type=click.IntRange(min=1), default=4, show_default=True, help="Chip instances (seeds 0 …).")
+@click.option("--faults", "levels", multiple=True,
+              help="A fault level, e.g. loss=0.05,spurious_hz=2 (repeat for several) [none].")
+@click.option("--sweep", type=click.Choice(sorted(robustness.SWEEPS)),
+              help="Sweep event loss (0-20 %) or spurious events (0-10 Hz) on top of the first --faults.")
+@click.option("--tuned", is_flag=True, help="Tune each chip instance's comparator first (spikearm tune).")
+@click.option("--joint", default=robustness.Campaign.joint, show_default=True)
+@click.option("--coarse", type=int, default=robustness.Campaign.coarse, show_default=True)
+@click.option("--fine", type=int, default=robustness.Campaign.fine, show_default=True)
+@click.option("--offset", type=int, default=robustness.Campaign.offset, show_default=True)
+@click.option("--range", "range_deg", default="-60,60", show_default=True, help="LOW,HIGH in deg.")
+@MISMATCH
+@click.option("--scheduler", default="local", show_default=True, help="local or tcp://HOST:8786.")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster [one per core].")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False),
+              help="Write the report (JSON) here; finished runs are kept beside it until it is written (resume).")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write completion rate per fault level (PNG) here.")
+def robustness_cmd(levels, sweep, json_path, plot, scheduler, workers, trajectories, seeds, range_deg, mismatch,
+                   **cells):
+    """A robustness campaign: random trajectories × chip instances per fault level, on Dask."""
+    from .dynapse2.mismatch import check_cv
+    from .loop.faults import Faults
+
+    check_cv(mismatch)
+    rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
+                      count=2)
+    faults = [Faults.parse(text) for text in levels] or [Faults()]
+    if sweep:
+        faults = robustness.swept(faults[0], sweep) + faults[1:]
+    campaign = robustness.Campaign(range_deg=rng, mismatch_cv=mismatch, **cells)
+    checkpoint = f"{json_path}.runs.jsonl" if json_path else None
+    report = robustness.run_campaign(faults, trajectories, seeds, campaign, scheduler, workers, True, checkpoint)
+    if json_path:
+        write_json(json_path, report)
+        Path(checkpoint).unlink()
+    if plot:
+        plots.save(plots.robustness_figure(report), plot)
+    for level in report.get("levels", [report]):
+        text = ",".join(f"{k}={v}" for k, v in level.get("faults", {}).items() if v not in (0, 0.0, None) and k != "seed")
+        click.echo(f"{text or 'no faults':40s} completed {level['completion_rate']:.1%} "
+                   f"(95 % {level['ci95'][0]:.1%}-{level['ci95'][1]:.1%}) of {level['runs']}; limit violations "
+                   f"{level['limit_violations']}, premature {level['premature_advances']}, stopped {level['stalls']}, "
+                   f"hangs {level['hangs']}")
 
 
 @cli.command()

@@ -382,3 +382,30 @@ def yield_figure(result, ax=None):
         a.legend(fontsize=8, loc="best")
     a.set_title(title, fontsize=9, loc="left")
     return fig
+
+
+def robustness_figure(report, ax=None):
+    """Completion rate (with its 95 % interval) per fault level of a robustness campaign."""
+    levels = report.get("levels", [report])
+    fig, (a,) = _figure(ax, (1, 1), "the robustness figure", (max(5.0, 1.1 * len(levels) + 2), 4.0), 110)
+    rates = np.array([lv["completion_rate"] for lv in levels])
+    lo, hi = (np.array([lv["ci95"][k] for lv in levels]) for k in (0, 1))
+    x = np.arange(len(levels))
+    a.bar(x, rates, color="tab:green", alpha=0.7)
+    a.errorbar(x, rates, yerr=[rates - lo, hi - rates], fmt="none", ecolor="k", capsize=3, lw=0.8)
+    labels = []
+    for lv in levels:
+        f = lv.get("faults", {})
+        parts = [f"{k.replace('_', ' ')} {v:g}" for k, v in f.items() if k != "seed" and isinstance(v, float) and v]
+        parts += [f"{k.replace('_', ' ')} {v[0]:g}@{v[1]:g}" for k, v in f.items() if isinstance(v, (list, tuple))]
+        labels.append("\n".join(parts) or "no faults")
+    a.set_xticks(x, labels, fontsize=7)
+    for k, lv in enumerate(levels):
+        bad = lv["limit_violations"] + lv["hangs"]
+        a.text(k, rates[k] + 0.02, f"{rates[k]:.0%}" + (f"\n{bad} viol./hangs" if bad else ""), ha="center",
+               va="bottom", fontsize=7)
+    a.set_ylim(0, 1.12)
+    a.set_ylabel("trajectories completed in order")
+    a.set_title(f"{report['joint']}: {report['trajectories']} trajectories x {report['seeds']} chip instances "
+                f"(CV {report['mismatch_cv']:g}{', tuned' if report['tuned'] else ''})", fontsize=9, loc="left")
+    return fig

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynapse2 import biases, limits, mismatch
+from . import cluster
 from .protocol import RunSettings
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 
@@ -158,37 +159,19 @@ class YieldResult:
 def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, scheduler="local", workers=None,
               progress=False) -> YieldResult:
     """The yield of `network` over the grid of `axes` (BiasAxis; none: its own biases), on
-    `instances` chip instances (seeds 0 …) at `mismatch_cv`, on Dask: `scheduler` "local" starts
-    a local cluster of `workers` processes (default: one per core), or give a cluster's address."""
-    from distributed import Client, LocalCluster, as_completed
-    from tqdm import tqdm
-
+    `instances` chip instances (seeds 0 …) at `mismatch_cv`, on Dask (experiments.cluster):
+    `scheduler` "local" starts a local cluster of `workers` processes (default: one per core), or
+    give a running scheduler's address."""
     if network not in NETWORKS:
         raise ValueError(f"network {network!r}: use one of {', '.join(NETWORKS)}")
     if not isinstance(instances, int) or instances < 1:
         raise ValueError(f"instances {instances!r} must be an integer ≥ 1")
     mismatch.check_cv(mismatch_cv)
+    cluster.check_scheduler(scheduler)
     if len(axes) > 2:
         raise ValueError(f"{len(axes)} biases swept: a yield map sweeps one or two; fix the others in the network")
     points = bias_points(axes)
-    if scheduler == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-    elif isinstance(scheduler, str) and scheduler.startswith("tcp://"):
-        cluster, client = None, Client(scheduler)
-    else:
-        raise ValueError(f"scheduler {scheduler!r}: use local or tcp://HOST:PORT (a running Dask scheduler)")
-    ok = np.zeros((len(points), instances), bool)
-    try:
-        futures = {client.submit(instance_ok, network, point, seed, mismatch_cv, pure=False, retries=2): (k, seed)
-                   for k, point in enumerate(points) for seed in range(instances)}
-        done = as_completed(futures)
-        for future in tqdm(done, total=len(futures), desc=f"yield {network}", unit="instance", disable=not progress,
-                           leave=False):
-            k, seed = futures[future]
-            ok[k, seed] = future.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return YieldResult(network, tuple(axes), instances, mismatch_cv, ok, points)
+    calls = [(network, point, seed, mismatch_cv) for point in points for seed in range(instances)]
+    ok = cluster.run_all(instance_ok, calls, scheduler, workers, f"yield {network}", progress)
+    return YieldResult(network, tuple(axes), instances, mismatch_cv, np.array(ok, bool).reshape(len(points), instances),
+                       points)
