@@ -117,23 +117,23 @@ def test_a_large_jump_does_not_step_the_membrane_past_its_equilibrium():
 
 def test_mismatch_draws_have_the_requested_spread_and_are_frozen_by_seed():
     net = topologies.joints([topologies.shifted_wta(64, 1) for _ in range(4)])
-    a, b, c = from_spec(net, 1, 0.2), from_spec(net, 1, 0.2), from_spec(net, 2, 0.2)
+    a, b, c = (from_spec(net, seed, 0.2, ideal_chip=True) for seed in (1, 1, 2))
     assert np.array_equal(a.leak_A, b.leak_A) and np.array_equal(a.syn_jump_A, b.syn_jump_A)
     assert not np.array_equal(a.leak_A, c.leak_A)
     cv = lambda x: np.std(x) / np.mean(x)  # noqa: E731
     # per-neuron circuits at the calibrated share of the CV, or all of it
     assert cv(a.leak_A) == pytest.approx(0.2 * CALIBRATION.neuron_mismatch, rel=0.15)
-    uniform = from_spec(net, 1, 0.2, CALIBRATION.with_values(neuron_mismatch=1.0))
+    uniform = from_spec(net, 1, 0.2, CALIBRATION.with_values(neuron_mismatch=1.0), ideal_chip=True)
     assert cv(uniform.leak_A) == pytest.approx(0.2, abs=0.03)
     assert cv(uniform.threshold_A) == pytest.approx(0.2, abs=0.03)
-    flat = from_spec(net, 1, 0.0)
+    flat = from_spec(net, 1, 0.0, ideal_chip=True)
     assert np.ptp(flat.leak_A) == 0
 
 
 def test_cam_entries_carry_the_whole_cv_and_repeats_average_it():
     """One entry's weight and pulse extender are drawn at the full CV; a 16-entry synapse is their sum."""
     def input_jumps(repeat):
-        chip = from_spec(topologies.shifted_wta(256, 1, repeat=repeat), 3, 0.2)
+        chip = from_spec(topologies.shifted_wta(256, 1, repeat=repeat), 3, 0.2, ideal_chip=True)
         first_input = chip.n_neurons
         rows = slice(chip.syn_ptr[first_input], chip.syn_ptr[-1])
         return chip.syn_jump_A[rows]

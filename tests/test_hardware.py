@@ -7,19 +7,19 @@ import numpy as np
 import pytest
 
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import from_configuration, from_spec
+from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec
 from spikearm.engine import Simulator
 from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
-from spikearm.hardware import configuration
+from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place
 from spikearm.hardware.samna_model import CLEARED_SYNAPSE
 from spikearm.network import topologies
 from spikearm.network.spec import Connection, Network, Population, all_to_all
 
 
-def interpolators(coarse, fine, joints, repeat=16):
-    nets = [topologies.interpolator(coarse, fine, 1, repeat=repeat) for _ in range(joints)]
+def interpolators(coarse, fine, joints):
+    nets = [topologies.interpolator(coarse, fine, 1) for _ in range(joints)]
     return nets[0] if joints == 1 else topologies.joints(nets)
 
 
@@ -43,9 +43,10 @@ def assert_within_limits(config):
         assert chip["cores"][0]["neurons"][0] == {"latches": [], "synapses": [], "destinations": []}  # reserved
 
 
-@pytest.mark.parametrize("coarse,fine,joints,repeat,chips", [(4, 4, 1, 16, 1), (4, 4, 4, 16, 1), (16, 8, 4, 4, 4)])
-def test_networks_place_and_export_within_every_limit(coarse, fine, joints, repeat, chips):
-    net = interpolators(coarse, fine, joints, repeat)
+@pytest.mark.parametrize("coarse,fine,joints,chips", [(4, 4, 1, 1), (4, 4, 4, 1), (16, 8, 4, 4), (16, 8, 4, 1)])
+def test_loop_networks_place_and_export_within_every_limit(coarse, fine, joints, chips):
+    """The closed loop's network (both directions, clamp, stop), up to 16 × 8 for four joints."""
+    net = capacity.network(coarse, fine, joints)
     placement = place(net, Board(chips))
     config = json.loads(json.dumps(configuration.export(placement)))
     assert_within_limits(config)
@@ -62,7 +63,8 @@ def test_the_paper_network_lands_on_the_authors_cores():
     cores = {name: set(placement.core_of[sl].tolist()) for name, sl in placement.table.neuron_slices.items()}
     assert cores["inR"] == {0} and cores["fine"] == {1} and cores["signal"] == {2}
     usage = {u["core"]: u for u in placement.usage()}
-    assert usage[0]["neurons"] == 8 and usage[2]["neurons"] == 22 and usage[0]["cam_max"] == 64
+    # inR: one excitatory and three inhibitory synapses
+    assert usage[0]["neurons"] == 8 and usage[2]["neurons"] == 22 and usage[0]["cam_max"] == 4 * topologies.REPEAT
 
 
 def test_every_source_reaches_exactly_its_targets():
@@ -80,8 +82,16 @@ def test_every_source_reaches_exactly_its_targets():
 
 
 def test_cam_overflow_names_the_neuron_and_the_fix():
-    with pytest.raises(PlacementError, match=r"CAM full: population 'inR' neuron 0 needs 128 CAM entries, 64 more.*repeat ≤ 8"):
-        place(topologies.shifted_wta(8, 1))
+    """A 17-ring's inner neuron: 1 + 16 synapses × 4 entries. Placing, simulating and reading a
+    configuration back are refused alike, in one line."""
+    message = r"CAM full: population 'inR' neuron 0 needs 68 CAM entries, 4 more than the 64.*repeat ≤ 3"
+    with pytest.raises(ChipLimitError, match=message):
+        place(topologies.shifted_wta(17, 1))
+    with pytest.raises(ChipLimitError, match=message + r".*ideal_chip=True") as err:
+        from_spec(topologies.shifted_wta(17, 1), 0, 0.0)
+    assert "\n" not in str(err.value)
+    assert from_spec(topologies.shifted_wta(17, 1), 0, 0.0, ideal_chip=True).n_neurons == 34
+    assert from_spec(topologies.shifted_wta(16, 3), 0, 0.0).n_neurons == 32  # 1 + 15 synapses × 4 = 64
 
 
 def test_out_of_cores_says_how_many_more_and_suggests_chips():

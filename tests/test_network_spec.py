@@ -12,7 +12,20 @@ def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
     assert cores["outR"] == cores["inR"] == 0
     assert cores["fine"] == 1
     assert {cores[n] for n in ("cmprobp", "cmprefp", "linh", "cmpout", "signal")} == {2}
-    assert all(c.repeat == 16 for c in net.connections)
+    assert all(c.repeat == parameters.ENTRIES for c in net.connections)
+
+
+def test_the_loop_network_drives_one_outer_ring_at_three_shifts():
+    """`reference[i]` → outR[i+x], `reference_down[i]` → outR[i−x], `reference_stop[i]` → outR[i]
+    (clamped), outR[j] → inR[j]; the stop input reaches the fine comparator through `stop`."""
+    net = topologies.interpolator(6, 4, 2, boundary="clamp", bidirectional=True)
+    pairs = {(c.source, c.target): [tuple(p) for p in c.pairs] for c in net.connections if c.dendrite == "AMPA"}
+    assert pairs["reference", "outR"] == [(0, 2), (1, 3), (2, 4), (3, 5), (4, 5), (5, 5)]
+    assert pairs["reference_down", "outR"] == [(0, 0), (1, 0), (2, 0), (3, 1), (4, 2), (5, 3)]
+    assert pairs["reference_stop", "outR"] == [(i, i) for i in range(6)]
+    assert pairs["outR", "inR"] == [(i, i) for i in range(6)]
+    assert pairs["reference_stop", "stop"] == [(i, 0) for i in range(6)] and pairs["stop", "fine"] == [(0, 0)]
+    assert pairs["robot_fine", "fine"] == [(1, 0), (2, 0)]
 
 
 @pytest.mark.parametrize("n,x", [(4, 1), (8, 3), (16, 3), (5, -2)])

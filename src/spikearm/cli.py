@@ -13,12 +13,12 @@ from .loop.controllers import CONTROLLERS
 from .io import write_json
 
 
-def _settings(seed, mismatch, dt):
+def _settings(seed, mismatch, dt, ideal_chip=False):
     from .experiments.protocol import RunSettings
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt)
+    return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt, ideal_chip=ideal_chip)
 
 
 SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
@@ -39,6 +39,8 @@ def run_options(f):
     f = click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
                      help="Write the raster plot (PNG) here.")(f)
     f = click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results (JSON) here.")(f)
+    f = click.option("--ideal-chip", is_flag=True, help="Simulate beyond the chip's limits (CAM, cores, tags); "
+                                                        "the results say so.")(f)
     return f
 
 
@@ -48,7 +50,8 @@ def _finish(result, plot, json_path, elapsed_s):
     if plot:
         plots.save(result.plot(), plot)
     click.echo(summarise(result))
-    click.echo(f"simulated {result.record.stop_s:.1f} s in {elapsed_s:.2f} s wall time")
+    ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if result.settings.ideal_chip else ""
+    click.echo(f"simulated {result.record.stop_s:.1f} s{ideal} in {elapsed_s:.2f} s wall time")
 
 
 def summarise(result) -> str:
@@ -81,25 +84,25 @@ def sweep():
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--boundary", type=click.Choice(["wrap", "clamp"]), default="wrap", show_default=True)
 @run_options
-def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path):
+def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Shifted WTA: one burst per input position."""
     from .experiments.sweeps import sweep_wta
 
     t = time.perf_counter()
-    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt, ideal_chip), progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
 @sweep.command("comparator")
 @click.option("--positions", type=int, default=4, show_default=True)
 @run_options
-def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path):
+def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Coarse comparator: every robot/reference combination, with the biases of the authors'
     comparator experiment (core 2 with DENM_EGAIN_P (4,80), DEGA_IGAIN_P (2,40))."""
     from .experiments.sweeps import sweep_comparator
 
     t = time.perf_counter()
-    result = sweep_comparator(positions, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_comparator(positions, _settings(seed, mismatch, dt, ideal_chip), progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
@@ -109,12 +112,13 @@ def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path):
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--fine-threshold", type=int, default=None, help="Fine position that requests the next point [ceil(F/2)-1].")
 @run_options
-def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path):
+def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Full network: robot sweeps coarse × fine; the reference advances on `signal`."""
     from .experiments.sweeps import sweep_interpolator
 
     t = time.perf_counter()
-    result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt, ideal_chip),
+                                progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
@@ -206,7 +210,7 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
     rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
                       count=2) if range_deg else None
     gain = _comma_list(shunt_gain, int, f"comparator SHUNT gain {shunt_gain!r} must be a bias pair COARSE,FINE, "
-                                        "e.g. 0,20", count=2) if shunt_gain else None
+                                        "e.g. 0,80", count=2) if shunt_gain else None
     return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold,
                       comparator_shunt_gain=gain)]
 
@@ -240,7 +244,7 @@ loop_options = _options(
     click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
     JOINT_OPTIONS["file"], JOINT_OPTIONS["seed"], JOINT_OPTIONS["mismatch"],
     click.option("--comparator-shunt-gain", "shunt_gain",
-                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
+                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [deployed set 0,80]; `spikearm tune` "
                       "finds one for a chip instance."),
 )
 
@@ -358,20 +362,11 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_
                "comparator_shunt_gain = [C, F] per joint")
 
 
-def _interpolators(coarse, fine, offset, joints, repeat):
-    from .network import topologies
-
-    nets = [topologies.interpolator(coarse, fine, offset, repeat=repeat) for _ in range(joints)]
-    return nets[0] if joints == 1 else topologies.joints(nets)
-
-
 def board_options(f):
     for opt in reversed([
         click.option("--coarse", type=int, default=4, show_default=True),
         click.option("--fine", type=int, default=4, show_default=True),
         click.option("--joints", type=click.IntRange(min=1), default=1, show_default=True),
-        click.option("--repeat", type=click.IntRange(1, 64), default=16, show_default=True,
-                     help="CAM entries per synapse (the authors used 16)."),
         click.option("--chips", type=click.IntRange(1, 4), default=1, show_default=True),
         click.option("--no-monitor", is_flag=True, help="Use all 4 SRAM destinations (no monitoring)."),
     ]):
@@ -381,13 +376,14 @@ def board_options(f):
 
 @cli.command("capacity")
 @board_options
-def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
-    """Chip resources the paper's interpolator uses, and the largest C, F, joints that fit."""
+def capacity_cmd(coarse, fine, joints, chips, no_monitor):
+    """Chip resources the closed loop's network uses (as `spikearm run` builds it, offset 1), and
+    the largest C, F, joints that fit."""
     from .hardware import capacity
     from .hardware.placement import Board, place
 
-    placement = place(_interpolators(coarse, fine, 1, joints, repeat), Board(chips, not no_monitor))
-    click.echo(f"C={coarse} F={fine} joints={joints} repeat={repeat} on {chips} chip(s): "
+    placement = place(capacity.network(coarse, fine, joints, min(1, coarse - 2)), Board(chips, not no_monitor))
+    click.echo(f"C={coarse} F={fine} joints={joints} on {chips} chip(s): "
                f"{placement.table.n_neurons} neurons, {len(placement.usage())} cores")
     click.echo(f"{'chip':>4} {'core':>4} {'neurons':>7} {'CAM max':>7} {'CAM total':>9} {'SRAM max':>8}")
     for u in placement.usage():
@@ -395,26 +391,33 @@ def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
     for n_chips in (1, 4):
         parts = []
         for vary in ("coarse", "fine", "joints"):
-            v = capacity.largest(vary, coarse, fine, joints, n_chips, repeat)
+            v = capacity.largest(vary, coarse, fine, joints, n_chips, not no_monitor)
             parts.append(f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}")
         click.echo(f"largest that fit {n_chips} chip(s), the others held: " + ", ".join(parts))
 
 
 @cli.command("export")
 @board_options
-@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0).")
+@click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point.")
+@click.option("--file", type=click.Path(dir_okay=False), help="Export the network of this trajectory file's run "
+                                                              "(TOML, as `spikearm run --file`).")
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
 @click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
               help="spikearm: the readable file; samna: samna's own JSON (Dynapse2Configuration.from_json).")
-def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out, fmt):
-    """Place the interpolator(s) on a board and write its DYNAP-SE2 configuration."""
-    from .hardware import configuration
+def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt):
+    """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
+    network `spikearm run` simulates with the same --file, or --joints joints of --coarse × --fine."""
+    from .hardware import capacity, configuration
     from .hardware.placement import Board, place
+    from .loop.task import network
 
-    placement = place(_interpolators(coarse, fine, offset, joints, repeat), Board(chips, not no_monitor))
+    net = (network(_tasks(None, None, coarse, fine, offset, None, fine_threshold, file)) if file
+           else capacity.network(coarse, fine, joints, offset, fine_threshold))
+    placement = place(net, Board(chips, not no_monitor))
     configuration.write(out, configuration.export(placement), fmt)
     click.echo(f"wrote {out} ({fmt}): {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "
-               f"{int(placement.table.repeat.sum())} CAM entries")
+               f"{int(placement.table.repeat.sum())} CAM entries, at most {int(placement.cam_used.max())} per neuron")
 
 
 @cli.command("twin")

@@ -79,3 +79,12 @@ def current_A(name: str, pair: BiasPair) -> float:
     kind = name[-1]
     raw = I_MAX_A[kind][pair.coarse] * pair.fine / limits.FINE_MAX
     return PARAMETERS[name][1] * max(raw, I_FLOOR_A)
+
+
+
+def nearest(name: str, target_A: float) -> BiasPair:
+    """The (coarse, fine) pair whose current for parameter `name` is closest to `target_A` (A)."""
+    check_name(name)
+    pairs = [BiasPair(c, f) for c in range(limits.COARSE_MIN, limits.COARSE_MAX + 1)
+             for f in range(1, limits.FINE_MAX + 1)]
+    return min(pairs, key=lambda pair: abs(current_A(name, pair) - target_A))

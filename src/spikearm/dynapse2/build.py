@@ -112,6 +112,15 @@ class ChipTable:
         """CAM entries used per neuron."""
         return np.bincount(self.post, weights=self.repeat, minlength=self.n_neurons).astype(np.int64)
 
+    def name_of(self, i: int) -> str:
+        """Source id `i` (a neuron, or an input channel when ≥ n_neurons) as the user named it."""
+        for names, base in ((self.neuron_slices, 0), (self.input_slices, self.n_neurons)):
+            for name, sl in names.items():
+                if sl.start <= i - base < sl.stop:
+                    return f"{'population' if base == 0 else 'input'} {name!r} " \
+                           f"{'neuron' if base == 0 else 'channel'} {i - base - sl.start}"
+        return f"source {i}"
+
     def first_slot(self) -> np.ndarray:
         """Each row's first CAM slot in its neuron (rows in table order fill slots 0, 1, ...)."""
         order = np.argsort(self.post, kind="stable")
@@ -120,6 +129,29 @@ class ChipTable:
         first = np.empty(len(order), np.int64)
         first[order] = ends - self.repeat[order] - starts_of_post[self.post[order]]
         return first
+
+
+class ChipLimitError(ValueError):
+    """A network breaks a DYNAP-SE2 limit: the message names where, the count, the limit and the fix."""
+
+
+def check_cam(chip: ChipTable) -> None:
+    """Every neuron's CAM entries fit the chip's CAM_ENTRIES_PER_NEURON, or ChipLimitError."""
+    used = chip.cam_entries()
+    over = np.flatnonzero(used > limits.CAM_ENTRIES_PER_NEURON)
+    if not over.size:
+        return
+    i = over[np.argmax(used[over])]
+    incoming = chip.post == i
+    sources = len(set(zip(chip.pre[incoming].tolist(), chip.dendrite[incoming].tolist())))
+    fit_repeat = limits.CAM_ENTRIES_PER_NEURON // max(sources, 1)
+    fix = (f"use repeat ≤ {fit_repeat} for its {sources} incoming synapses or give it fewer" if fit_repeat >= 1 else
+           f"it has {sources} distinct presynaptic sources, more than {limits.CAM_ENTRIES_PER_NEURON}: "
+           f"reduce its fan-in")
+    raise ChipLimitError(
+        f"CAM full: {chip.name_of(int(i))} needs {used[i]} CAM entries, "
+        f"{used[i] - limits.CAM_ENTRIES_PER_NEURON} more than the {limits.CAM_ENTRIES_PER_NEURON} "
+        f"a neuron has ({len(over)} neuron(s) over); {fix}")
 
 
 COLUMNS = {"pre": np.int32, "post": np.int32, "dendrite": np.int8, "weight_mask": np.int8,
@@ -358,8 +390,18 @@ def _from_table(chip: ChipTable, seed, mismatch_cv, calibration) -> ChipArrays:
 
 
 def from_spec(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
-              calibration: Calibration = CALIBRATION) -> ChipArrays:
-    """Engine arrays of one chip instance of a network spec (mismatch frozen by `seed`)."""
+              calibration: Calibration = CALIBRATION, ideal_chip: bool = False) -> ChipArrays:
+    """Engine arrays of one chip instance of a network spec (mismatch frozen by `seed`).
+
+    The network must fit a board of limits.MAX_CHIPS chips (the placement's checks, ChipLimitError
+    otherwise); `ideal_chip=True` simulates it beyond the hardware's limits."""
+    if not ideal_chip:
+        from ..hardware.placement import Board, place  # the hardware layer places it
+
+        try:
+            place(network, Board(limits.MAX_CHIPS))
+        except ChipLimitError as err:
+            raise ChipLimitError(f"{err} (or simulate beyond the chip: ideal_chip=True, --ideal-chip)") from None
     return _from_table(table(network), seed, mismatch_cv, calibration)
 
 
@@ -369,4 +411,6 @@ def from_configuration(config: dict, seed: int = 0, mismatch_cv: float = mismatc
     programmed with); the same seed gives the same instance as `from_spec` of its network."""
     from ..hardware.configuration import table as configuration_table  # the hardware layer reads it
 
-    return _from_table(configuration_table(config), seed, mismatch_cv, calibration)
+    chip = configuration_table(config)
+    check_cam(chip)
+    return _from_table(chip, seed, mismatch_cv, calibration)

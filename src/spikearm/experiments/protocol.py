@@ -34,16 +34,18 @@ a burst at one instant."""
 
 @dataclass(frozen=True)
 class RunSettings:
-    """What every experiment takes: mismatch seed and CV, time step, calibration table."""
+    """What every experiment takes: mismatch seed and CV, time step, calibration table, and whether
+    to simulate beyond the chip's limits (`ideal_chip`; results made so say it)."""
 
     seed: int = 0
     mismatch_cv: float = mismatch.DEFAULT_CV
     dt_s: float = DEFAULT_DT_S
     calibration: object = CALIBRATION
     protocol: Protocol = HARDWARE
+    ideal_chip: bool = False
 
     def simulator(self, network) -> Simulator:
-        return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
+        return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration, self.ideal_chip), self.dt_s)
 
 
 def case_inputs(chip: ChipArrays, active: dict, start_s: float, protocol: Protocol) -> InputSpikes:

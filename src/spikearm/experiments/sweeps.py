@@ -25,13 +25,18 @@ class SweepResult:
     settings: RunSettings = field(repr=False)
 
     def to_dict(self) -> dict:
+        ideal = {"ideal_chip": True} if self.settings.ideal_chip else {}
         return {**self.header, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
-                "dt_s": self.settings.dt_s, "cases": self.cases}
+                "dt_s": self.settings.dt_s, **ideal, "cases": self.cases}
 
     def plot(self, ax=None):
-        """The sweep's raster, drawn on `ax` (one axes) or a new figure; returns the figure."""
+        """The sweep's raster, drawn on `ax` (one axes) or a new figure; returns the figure (titled
+        "ideal chip" when simulated beyond the chip's limits)."""
         from .. import plots
-        return plots.sweep_raster(self, ax)
+        fig = plots.sweep_raster(self, ax)
+        if self.settings.ideal_chip:
+            fig.suptitle("ideal chip: beyond the DYNAP-SE2's limits", color="tab:red")
+        return fig
 
 
 def _progress(items, label, show):

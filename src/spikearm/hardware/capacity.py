@@ -1,5 +1,6 @@
-"""How large a paper interpolator fits a board: the search behind `spikearm capacity`."""
+"""How large a closed-loop network fits a board: the search behind `spikearm capacity`."""
 
+from ..loop.task import joint_network
 from ..network import topologies
 from .placement import Board, PlacementError, place
 
@@ -7,24 +8,26 @@ SEARCH_MAX = 1024
 """Sizes are searched up to this; larger is reported as "≥ SEARCH_MAX"."""
 
 
-def network(coarse, fine, joints, repeat=topologies.REPEAT):
-    nets = [topologies.interpolator(coarse, fine, 1 if coarse > 2 else 0, repeat=repeat) for _ in range(joints)]
+def network(coarse, fine, joints, offset=1, fine_threshold=None):
+    """`joints` closed-loop joints of C × F positions, composed as `loop.task.network` composes a run's."""
+    nets = [joint_network(coarse, fine, offset, fine_threshold) for _ in range(joints)]
     return nets[0] if joints == 1 else topologies.joints(nets)
 
 
-def fits(coarse, fine, joints, chips, repeat=topologies.REPEAT) -> bool:
+def fits(coarse, fine, joints, chips, monitor=True) -> bool:
+    """Whether `joints` loop joints of C × F (offset 1, or 0 for C = 2) fit a board of `chips` chips."""
     try:
-        place(network(coarse, fine, joints, repeat), Board(chips))
+        place(network(coarse, fine, joints, min(1, coarse - 2)), Board(chips, monitor))
         return True
     except PlacementError:
         return False
 
 
-def largest(vary, coarse, fine, joints, chips, repeat=topologies.REPEAT):
+def largest(vary, coarse, fine, joints, chips, monitor=True):
     """The largest value of `vary` ('coarse', 'fine' or 'joints') that fits, the others held; None if none."""
     sizes = {"coarse": coarse, "fine": fine, "joints": joints}
     low = 2 if vary != "joints" else 1
-    test = lambda v: fits(**{**sizes, vary: v}, chips=chips, repeat=repeat)  # noqa: E731
+    test = lambda v: fits(**{**sizes, vary: v}, chips=chips, monitor=monitor)  # noqa: E731
     if not test(low):
         return None
     hi = low

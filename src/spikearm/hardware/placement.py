@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..dynapse2 import limits
-from ..dynapse2.build import table
+from ..dynapse2.build import ChipLimitError, check_cam, table
 
 RESERVED_CORE, RESERVED_NEURON = 0, 0
 """Neuron 0 of core 0 of every chip stays unused, as the authors' scripts keep it ("not working
@@ -40,7 +40,7 @@ def usable_slots(core: int) -> np.ndarray:
     return np.arange(first, limits.NEURONS_PER_CORE)
 
 
-class PlacementError(ValueError):
+class PlacementError(ChipLimitError):
     """A network does not fit the board: the message names the limit, where, by how much, the fix."""
 
 
@@ -113,9 +113,6 @@ def _assign_cores(network, chip_table, board, pinned):
     core_of = np.empty(chip_table.n_neurons, np.int64)
     slot_of = np.empty(chip_table.n_neurons, np.int64)
     physical_core = {}
-    pop_of = np.empty(chip_table.n_neurons, object)
-    for name, sl in chip_table.neuron_slices.items():
-        pop_of[sl] = name
     for key, logical_cores in groups.items():
         ids = np.flatnonzero(np.isin(chip_table.core_of, logical_cores))
         if key[0] == "pinned":
@@ -138,10 +135,8 @@ def _assign_cores(network, chip_table, board, pinned):
                 cores.append(c)
                 left -= len(usable_slots(c))
             if left > 0:
-                first = ids[len(ids) - left]
-                pop = pop_of[first]
                 raise PlacementError(
-                    f"out of cores: population {pop!r} (neuron {first - chip_table.neuron_slices[pop].start}) "
+                    f"out of cores: {chip_table.name_of(int(ids[len(ids) - left]))} "
                     f"needs {-(-left // limits.NEURONS_PER_CORE)} more core(s) than the {board.n_cores} of a "
                     f"{board.chips}-chip board leave free (each distinct parameter set needs its own cores, "
                     f"{limits.NEURONS_PER_CORE} neurons each, neuron 0 of core 0 reserved); use more chips "
@@ -153,40 +148,17 @@ def _assign_cores(network, chip_table, board, pinned):
         slot_of[ids] = [slot for _, slot in core_slots]
         for lc in logical_cores:
             physical_core[lc] = tuple(cores)
-    return core_of, slot_of, physical_core, pop_of
-
-
-def _where(chip_table, pop_of, i):
-    n = chip_table.n_neurons
-    if i < n:
-        return f"population {pop_of[i]!r} neuron {i - chip_table.neuron_slices[pop_of[i]].start}"
-    for name, sl in chip_table.input_slices.items():
-        if sl.start <= i - n < sl.stop:
-            return f"input {name!r} channel {i - n - sl.start}"
-    return f"source {i}"
+    return core_of, slot_of, physical_core
 
 
 def place(network, board: Board = Board(), pinned=None) -> Placement:
     """Place `network` on `board`; `pinned` = {logical core: physical global core}."""
     pinned = dict(pinned or {})
     chip_table = table(network)
-    core_of, slot_of, physical_core, pop_of = _assign_cores(network, chip_table, board, pinned)
+    core_of, slot_of, physical_core = _assign_cores(network, chip_table, board, pinned)
     n = chip_table.n_neurons
-    # fan-in: CAM entries per neuron
+    check_cam(chip_table)
     cam_used = chip_table.cam_entries()
-    over = np.flatnonzero(cam_used > limits.CAM_ENTRIES_PER_NEURON)
-    if over.size:
-        i = over[np.argmax(cam_used[over])]
-        incoming = chip_table.post == i
-        sources = len(set(zip(chip_table.pre[incoming].tolist(), chip_table.dendrite[incoming].tolist())))
-        fit_repeat = limits.CAM_ENTRIES_PER_NEURON // max(sources, 1)
-        fix = (f"use repeat ≤ {fit_repeat} for its {sources} incoming synapses" if fit_repeat >= 1 else
-               f"it has {sources} distinct presynaptic sources, more than {limits.CAM_ENTRIES_PER_NEURON}: "
-               f"reduce its fan-in")
-        raise PlacementError(
-            f"CAM full: {_where(chip_table, pop_of, i)} needs {cam_used[i]} CAM entries, "
-            f"{cam_used[i] - limits.CAM_ENTRIES_PER_NEURON} more than the {limits.CAM_ENTRIES_PER_NEURON} "
-            f"a neuron has ({len(over)} neuron(s) over); {fix}")
     # fan-out: per source, the physical cores its targets live on, grouped by chip
     post_core = core_of[chip_table.post]
     pairs = np.unique(np.stack([chip_table.pre, post_core], 1), axis=0) if len(post_core) else np.zeros((0, 2), int)
@@ -203,7 +175,7 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
         chips = np.unique(cores // limits.CORES_PER_CHIP)
         if src < n and len(chips) > board.destinations_per_neuron:
             raise PlacementError(
-                f"SRAM full: {_where(chip_table, pop_of, src)} projects to {len(chips)} chips but a neuron has "
+                f"SRAM full: {chip_table.name_of(src)} projects to {len(chips)} chips but a neuron has "
                 f"{board.destinations_per_neuron} destination(s) left "
                 f"({limits.SRAM_DESTINATIONS_PER_NEURON}{' minus one kept for monitoring' if board.monitor else ''}); "
                 f"place its targets on fewer chips" + (" or give up monitoring (monitor=False)" if board.monitor else ""))
@@ -213,7 +185,7 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
             free = np.flatnonzero(~used[on_chip].any(axis=0))
             if not free.size:
                 raise PlacementError(
-                    f"tags exhausted: {_where(chip_table, pop_of, src)} needs a tag free in chip {chip} cores "
+                    f"tags exhausted: {chip_table.name_of(src)} needs a tag free in chip {chip} cores "
                     f"{sorted((on_chip % limits.CORES_PER_CHIP).tolist())}, but all {limits.N_TAGS - 1} usable tags "
                     f"(tag {RESERVED_TAG} is reserved) are taken there; "
                     f"spread the populations that project there over more cores or chips")

@@ -27,8 +27,8 @@ class JointTask:
     fine_threshold: int = None
     start_deg: float = None
     comparator_shunt_gain: tuple = None
-    """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the authors'
-    (network.parameters.COMPARATOR_CORE). `experiments.tune` finds one for a chip instance."""
+    """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the deployed set's
+    (network.parameters.COMPARATOR_CORE, (0, 80)). `experiments.tune` finds one for a chip instance."""
 
     def __post_init__(self):
         topologies.check_positions(self.coarse, "coarse positions")
@@ -64,7 +64,7 @@ class JointTask:
             gain = self.comparator_shunt_gain
             if isinstance(gain, (str, bytes)) or not hasattr(gain, "__len__") or len(gain) != 2:
                 raise ValueError(f"{self.joint.name}: comparator SHUNT gain {gain!r} must be a bias pair "
-                                 f"(coarse, fine), e.g. (0, 20)")
+                                 f"(coarse, fine), e.g. (0, 80)")
             pair = BiasPair(*gain)
             object.__setattr__(self, "comparator_shunt_gain", (pair.coarse, pair.fine))
 
@@ -102,13 +102,17 @@ class JointTask:
         return tuple(out)
 
     def network(self):
-        comparator = parameters.COMPARATOR_CORE
-        if self.comparator_shunt_gain is not None:
-            comparator = comparator.with_values(DESC_IGAIN_P=self.comparator_shunt_gain)
-        return topologies.interpolator(self.coarse, self.fine, self.offset, self.fine_threshold,
-                                       boundary="clamp", bidirectional=True,
-                                       core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
-                                                        comparator))
+        return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain)
+
+
+def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None):
+    """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
+    input, on the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given)."""
+    comparator = parameters.COMPARATOR_CORE
+    if comparator_shunt_gain is not None:
+        comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
+    return topologies.interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
+                                   core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator))
 
 
 class Geometry(NamedTuple):

@@ -1,8 +1,29 @@
-"""The authors' per-core DYNAP-SE2 bias sets, used on the real chip."""
+"""Per-core DYNAP-SE2 bias sets: the authors' (used on the real chip with 16 CAM entries per
+synapse) and the ones spikearm deploys (ENTRIES per synapse, DPI gains raised to match)."""
 
+from ..dynapse2 import biases
 from .spec import ParameterSet
 
-WTA_CORE = ParameterSet({
+AUTHORS_REPEAT = 16
+"""CAM entries per synapse in the authors' scripts (every weight bit set)."""
+ENTRIES = 4
+"""CAM entries per full-strength synapse in spikearm's networks: a 16-ring's inner neuron then
+needs 1 + 15 synapses × 4 = 64 entries, the chip's CAM."""
+
+GAINS = ("DEAM_EGAIN_P", "DENM_EGAIN_P", "DEGA_IGAIN_P", "DESC_IGAIN_P")
+"""The DPI gain of each dendrite: the one per-core knob left to scale a synapse, since the authors'
+base weights SYAM_W0..3_P (5, 250) already sit at the top of the bias range."""
+
+
+def for_entries(authors: ParameterSet, entries: int = ENTRIES) -> ParameterSet:
+    """`authors` with each DPI gain × AUTHORS_REPEAT / `entries` (nearest bias pair), so that a
+    synapse of `entries` CAM entries has the efficacy the authors' 16 gave."""
+    factor = AUTHORS_REPEAT / entries
+    return authors.with_values(**{name: biases.nearest(name, authors.current_A(name) * factor)
+                                  for name in GAINS if authors.current_A(name) > 0})
+
+
+AUTHORS_WTA_CORE = ParameterSet({
     "SOIF_GAIN_N": (3, 80), "SOIF_LEAK_N": (0, 50), "SOIF_REFR_N": (2, 250),
     "SOIF_DC_P": (0, 1), "SOIF_SPKTHR_P": (3, 254),
     "DEAM_ETAU_P": (2, 40), "DEAM_EGAIN_P": (4, 80),
@@ -13,18 +34,24 @@ WTA_CORE = ParameterSet({
 })
 """Core 0 in the paper: the shifted WTA."""
 
-FINE_COMPARATOR_CORE = WTA_CORE.with_values(
+AUTHORS_FINE_COMPARATOR_CORE = AUTHORS_WTA_CORE.with_values(
     DENM_ETAU_P=(2, 40), DENM_EGAIN_P=(4, 120), DEGA_ITAU_P=(2, 40), DEGA_IGAIN_P=(4, 40),
     DESC_ITAU_P=(3, 40), DESC_IGAIN_P=(0, 60),
 )
 """Core 1 in the paper: the fine comparator."""
 
-COMPARATOR_CORE = WTA_CORE.with_values(
+AUTHORS_COMPARATOR_CORE = AUTHORS_WTA_CORE.with_values(
     DENM_ETAU_P=(2, 40), DENM_EGAIN_P=(4, 120), DEGA_ITAU_P=(2, 5), DEGA_IGAIN_P=(2, 47),
     DESC_ITAU_P=(2, 40), DESC_IGAIN_P=(0, 20), SYPD_DLY0_P=(2, 200), SYPD_DLY1_P=(5, 200),
 )
 """Core 2 in the paper: the coarse and output comparators."""
 
-COMPARATOR_RECORDING_CORE = COMPARATOR_CORE.with_values(DENM_EGAIN_P=(4, 80), DEGA_IGAIN_P=(2, 40))
+AUTHORS_COMPARATOR_RECORDING_CORE = AUTHORS_COMPARATOR_CORE.with_values(DENM_EGAIN_P=(4, 80), DEGA_IGAIN_P=(2, 40))
 """Core 2 as the authors set it for their comparator experiment (the paper's comparator sweep, whose
 figure is the shared comparator recording; data/README)."""
+
+WTA_CORE = for_entries(AUTHORS_WTA_CORE)
+FINE_COMPARATOR_CORE = for_entries(AUTHORS_FINE_COMPARATOR_CORE)
+COMPARATOR_CORE = for_entries(AUTHORS_COMPARATOR_CORE)
+COMPARATOR_RECORDING_CORE = for_entries(AUTHORS_COMPARATOR_RECORDING_CORE)
+"""The sets spikearm deploys with ENTRIES per synapse: the authors', DPI gains scaled."""

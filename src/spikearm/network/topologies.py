@@ -9,8 +9,8 @@ from ..dynapse2 import limits
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
-REPEAT = 16
-"""CAM entries per synapse used by the authors on hardware."""
+REPEAT = parameters.ENTRIES
+"""CAM entries per full-strength synapse (the authors used parameters.AUTHORS_REPEAT with their biases)."""
 
 BOUNDARIES = ("wrap", "clamp")
 WTA_CORE, FINE_CORE, COMPARATOR_CORE = 0, 1, 2
@@ -53,15 +53,20 @@ def shifted_wta(positions, offset=1, boundary="wrap", *, core=WTA_CORE,
 
 
 def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None):
-    """Outer ring(s) → one inner WTA ring. `rings` = {(input, outer ring): shift}; by default one ring."""
-    rings = rings or {(reference, "outR"): offset}
-    pops, conns = [], []
-    for (source, outer), shift in rings.items():
-        pops.append(Population(outer, positions, core))
-        targets = shift_targets(positions, shift, boundary)
-        conns += [Connection(source, outer, "AMPA", one_to_one(positions), repeat=repeat),
-                  Connection(outer, "inR", "AMPA", np.stack([np.arange(positions), targets], 1), repeat=repeat)]
-    pops.append(Population("inR", positions, core))
+    """Outer ring → one inner WTA ring, inR all-to-all SHUNT.
+
+    Without `rings`: `reference[i]` → `outR[i]` → `inR[shift(i)]`. With `rings` = {input: shift}
+    (several reference inputs): one outer ring, `input[i]` → `outR[shift(i)]` → `inR[same]`, so an
+    inner neuron's CAM holds one excitatory synapse whatever the number of inputs."""
+    same = one_to_one(positions)
+    outer = lambda shift: np.stack([np.arange(positions), shift_targets(positions, shift, boundary)], 1)  # noqa: E731
+    if rings is None:
+        conns = [Connection(reference, "outR", "AMPA", same, repeat=repeat),
+                 Connection("outR", "inR", "AMPA", outer(offset), repeat=repeat)]
+    else:
+        conns = [Connection(source, "outR", "AMPA", outer(shift), repeat=repeat) for source, shift in rings.items()]
+        conns.append(Connection("outR", "inR", "AMPA", same, repeat=repeat))
+    pops = [Population("outR", positions, core), Population("inR", positions, core)]
     conns.append(Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat))
     return pops, conns
 
@@ -138,9 +143,11 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     interpolated reference) and `signal` (reference reached: send the next one).
 
     `bidirectional=True` (for closed-loop joints with end stops) adds the inputs
-    `reference_down` (outer ring `outR_down`, shift −offset) and `reference_stop` (`outR_stop`,
-    no shift: turning and last points), all three driving the one inner ring and the comparator;
-    the fine comparator then also fires on F−1−f*, the threshold as met when moving down.
+    `reference_down` (shift −offset) and `reference_stop` (no shift: turning and last points);
+    the three drive one outer ring, each at its own shift (`outR[j]` is then the commanded cell j),
+    and the comparator; the fine comparator then also fires on F−1−f*, the threshold as met when
+    moving down, and on any fine cell while `reference_stop` is driven (through the relay `stop`):
+    a turning or last point is reached once the robot is in its coarse cell.
     """
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
@@ -150,15 +157,18 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     refs = list(DIRECTION_INPUTS.values()) if bidirectional else ["reference"]
     inputs = [Population(r, coarse, virtual=True) for r in refs]
     inputs += [Population("robot_coarse", coarse, virtual=True), Population("robot_fine", fine, virtual=True)]
-    rings = ({("reference", "outR"): offset, ("reference_down", "outR_down"): -offset,
-              ("reference_stop", "outR_stop"): 0} if bidirectional else None)
+    rings = dict(zip(refs, (offset, -offset, 0))) if bidirectional else None
     wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
     cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
     # the other reference inputs reach the comparator exactly as `reference` does
     cmp_conns += [replace(c, source=r) for r in refs[1:] for c in cmp_conns if c.source == "reference"]
-    fine_pop = Population("fine", 1, fine_core)
+    fine_pops = [Population("fine", 1, fine_core)]
     thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
-    fine_conn = Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)
+    fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
+    if bidirectional:  # a stop point is reached anywhere in its cell: `stop` meets the fine comparator
+        fine_pops.append(Population("stop", 1, fine_core))
+        fine_conns += [Connection(DIRECTION_INPUTS["stop"], "stop", "AMPA", all_to_all(coarse, 1), repeat=repeat),
+                       Connection("stop", "fine", "AMPA", [[0, 0]], repeat=repeat)]
     gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
     gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
                   Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
@@ -166,8 +176,8 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
                                     "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
     params = dict(zip(cores, core_parameters))
-    return Network(inputs + wta_pops + cmp_pops + [fine_pop] + gate_pops + out_pops,
-                   wta_conns + cmp_conns + [fine_conn] + gate_conns + out_conns, params)
+    return Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
+                   wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params)
 
 
 def joints(networks):
