@@ -8,8 +8,8 @@ import pytest
 
 from spikearm.dynapse2 import limits
 from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec
-from spikearm.engine import Simulator
-from spikearm.experiments.protocol import RunSettings
+from spikearm.engine import Simulator, SpikeRecord
+from spikearm.experiments.protocol import HARDWARE, RunSettings, run_case
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place
@@ -136,9 +136,10 @@ def test_bad_boards_and_pins_are_refused():
         place(topologies.interpolator(), Board(1), pinned={0: 7})
 
 
-@pytest.mark.parametrize("kind,fmt", [("wta", "samna"), ("comparator", "spikearm"), ("interpolator", "samna")])
-def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind, fmt, tmp_path):
-    settings = RunSettings(seed=5, mismatch_cv=0.2)
+@pytest.mark.parametrize("kind,fmt,seed,cv", [("wta", "samna", 5, 0.2), ("comparator", "spikearm", 5, 0.2),
+                                              ("interpolator", "samna", 3, 0.2), ("interpolator", "spikearm", 0, 0.0)])
+def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind, fmt, seed, cv, tmp_path):
+    settings = RunSettings(seed=seed, mismatch_cv=cv)
     run = {"wta": lambda s: sweep_wta(4, 1, "wrap", s), "comparator": lambda s: sweep_comparator(4, s),
            "interpolator": lambda s: sweep_interpolator(4, 4, 1, None, s)}[kind]
     direct = run(settings)
@@ -149,7 +150,7 @@ def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind
             config = configuration.read(tmp_path / "cfg.json")
             return Simulator(from_configuration(config, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
-    via = run(FromConfiguration(seed=5, mismatch_cv=0.2))
+    via = run(FromConfiguration(seed=seed, mismatch_cv=cv))
     assert direct.record.times_s.size > 0
     assert np.array_equal(direct.record.ids, via.record.ids)
     assert np.array_equal(direct.record.times_s, via.record.times_s)
@@ -290,3 +291,37 @@ def test_a_two_chip_configuration_builds_the_same_chip_instance_as_its_descripti
     with pytest.raises(ValueError, match=rf"spikearm\.inputs\.{channel}\.destinations\[0\]: tag \d+ on chip 0 core \d "
                                          r"is sent by two sources"):
         from_configuration(config)
+
+
+LOOP_CASES = (("reference", 2, 3), ("reference_down", 9, 4), ("reference_stop", 15, 0), ("reference", 5, 5))
+"""(reference input, its cell = the robot's coarse cell, robot fine cell) as the loop sends them:
+ahead upwards at f*, ahead downwards at F−1−f*, stop anywhere in the cell, and upwards off f*."""
+
+
+def spikes(chip, joints):
+    """Every joint driven alike through LOOP_CASES, with the hardware protocol."""
+    sim, records = Simulator(chip), []
+    for ref, cell, fine in LOOP_CASES:
+        active = {}
+        for j in range(joints):
+            active.update({f"j{j}.{ref}": cell, f"j{j}.robot_coarse": cell, f"j{j}.robot_fine": fine})
+        records.append(run_case(sim, active, HARDWARE)[0])
+    return SpikeRecord.join(records)
+
+
+@pytest.mark.parametrize("seed,cv", [(0, 0.0), (3, 0.2)])
+def test_the_exported_loop_network_replays_spike_for_spike(seed, cv, tmp_path):
+    """Four closed-loop joints of 16 × 8 on a 4-chip board: exported, read back and simulated,
+    they fire exactly as their description does — and do what the loop needs (the nominal chip:
+    `signal` exactly where the robot is at the reference's threshold or stop cell)."""
+    net = capacity.network(16, 8, 4)
+    configuration.write(tmp_path / "cfg.json", configuration.export_network(net, Board(4)), "samna")
+    via = from_configuration(configuration.read(tmp_path / "cfg.json"), seed, cv)
+    direct = from_spec(net, seed, cv)
+    a, b = spikes(direct, 4), spikes(via, 4)
+    assert np.array_equal(a.ids, b.ids) and np.array_equal(a.times_s, b.times_s)
+    for j in range(4):  # winners 2 + 1, 9 − 1, 15, 5 + 1; `signal` in the first three cases only
+        assert [a.of(direct.ids(f"j{j}.inR")[k]).ids.size > 0 for k in (3, 8, 15, 6)] == [True] * 4
+        signal = a.of(direct.ids(f"j{j}.signal")).times_s
+        assert cv > 0 or [np.any((signal >= k * HARDWARE.case_s) & (signal < (k + 1) * HARDWARE.case_s)) for k in range(4)] \
+            == [True, True, True, False]

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..dynapse2 import limits
+from ..dynapse2.build import table
 from ..io import atomic_path
 from ..network import parameters, topologies
 from ..network.spec import compose
@@ -40,6 +42,12 @@ class Recording:
     fitted: bool
     """True: the calibration table is fitted to it; False: held out, a check that it generalises."""
 
+    @property
+    def ideal_chip(self) -> bool:
+        """True when the network asks more CAM entries of a neuron than the chip has (the authors'
+        16-entry synapses on rings of 8 and 16): replayed beyond the chip (docs/model.md)."""
+        return bool(table(self.network).cam_entries().max() > limits.CAM_ENTRIES_PER_NEURON)
+
     def id_map(self) -> dict:
         """Recorded neuron id → (population, index)."""
         sizes = {p.name: p.size for p in self.network.populations}
@@ -58,7 +66,8 @@ def _wta(file, positions, offsets, joints=1, fitted=False) -> Recording:
         raise ValueError(f"joints {joints!r} must be an integer ≥ 1")
     if not offsets:
         raise ValueError("give at least one offset")
-    nets = [topologies.shifted_wta(positions, offsets[k % len(offsets)]) for k in range(joints)]
+    nets = [topologies.shifted_wta(positions, offsets[k % len(offsets)], core_parameters=parameters.AUTHORS_WTA_CORE,
+                                   repeat=parameters.AUTHORS_REPEAT) for k in range(joints)]
     if joints == 1:
         return Recording(file, nets[0], ("reference",), ("outR", "inR"), fitted)
     return Recording(file, compose({f"j{k}": net for k, net in enumerate(nets)}, core_stride=0),
@@ -68,13 +77,17 @@ def _wta(file, positions, offsets, joints=1, fitted=False) -> Recording:
 
 def _comparator(file, positions, fitted=False) -> Recording:
     """The authors' comparator script, with its biases."""
-    net = topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
+    net = topologies.comparator(positions, core_parameters=parameters.AUTHORS_COMPARATOR_RECORDING_CORE,
+                                repeat=parameters.AUTHORS_REPEAT)
     return Recording(file, net, ("robot", "reference"), ("cmprobp", "cmprefp", "linh", "cmpout"), fitted)
 
 
 def _interpolator(file, coarse, fine, offset, fine_threshold=None, fitted=False) -> Recording:
     """The authors' full network, with the paper's biases."""
-    return Recording(file, topologies.interpolator(coarse, fine, offset, fine_threshold=fine_threshold),
+    net = topologies.interpolator(coarse, fine, offset, fine_threshold=fine_threshold, repeat=parameters.AUTHORS_REPEAT,
+                                  core_parameters=(parameters.AUTHORS_WTA_CORE, parameters.AUTHORS_FINE_COMPARATOR_CORE,
+                                                   parameters.AUTHORS_COMPARATOR_CORE))
+    return Recording(file, net,
                      ("robot_coarse", "robot_fine", "reference"),
                      ("outR", "inR", "cmprobp", "cmprefp", "linh", "cmpout", "fine",
                       "out_inA", "out_inB", "out_cmpA", "out_cmpB", "out_linh", "signal"), fitted)
@@ -216,8 +229,10 @@ def write(recording: Recording, cases) -> None:
 
 
 def replay(name, settings: RunSettings = RunSettings()) -> list:
-    """The recording's cases on the chip model — its stimuli, the hardware protocol — as `read` gives them."""
-    sim = replace(settings, protocol=HARDWARE).simulator(_recording(name).network)
+    """The recording's cases on the chip model — its stimuli, the hardware protocol — as `read`
+    gives them; a network beyond the chip's CAM (`Recording.ideal_chip`) on an ideal chip."""
+    rec = _recording(name)
+    sim = replace(settings, protocol=HARDWARE, ideal_chip=rec.ideal_chip).simulator(rec.network)
     chip = sim.chip
     names = np.empty(chip.n_neurons, dtype=object)
     index = np.empty(chip.n_neurons, dtype=np.int64)
@@ -280,7 +295,8 @@ def compare(name, settings: RunSettings = RunSettings(), replayed=None) -> dict:
     replayed = replay(name, settings) if replayed is None else replayed
     recorded, simulated = load(name), _reduced(replayed)
     same = [r.active() == s.active() for r, s in zip(recorded, simulated)]
-    return {"recording": _label(name), "recorded": summary(recorded), "simulated": summary(simulated),
+    ideal = {"ideal_chip": True} if _recording(name).ideal_chip else {}
+    return {"recording": _label(name), **ideal, "recorded": summary(recorded), "simulated": summary(simulated),
             "cases": len(recorded), "same_responders": float(np.mean(same)),
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
@@ -294,6 +310,6 @@ def plot(name, settings: RunSettings = RunSettings(), replayed=None, ax=None):
     sizes = {p.name: p.size for p in rec.network.populations}
     rows = [(p, sizes[p]) for p in rec.real]
     title = (f"{_label(name)} — {'fitted' if rec.fitted else 'held out'}; model seed {settings.seed}, "
-             f"mismatch CV {settings.mismatch_cv:g}")
+             f"mismatch CV {settings.mismatch_cv:g}{'; ideal chip (CAM beyond 64)' if rec.ideal_chip else ''}")
     replayed = replay(name, settings) if replayed is None else replayed
     return plots.recording_raster(title, rows, read(name), replayed, ax)
