@@ -2,18 +2,22 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from spikearm import trajectory
+from spikearm.cli import main
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec
+from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec, table
 from spikearm.engine import Simulator, SpikeRecord
 from spikearm.experiments.protocol import HARDWARE, RunSettings, run_case
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place
 from spikearm.hardware.samna_model import CLEARED_SYNAPSE
+from spikearm.loop.task import network as loop_network
 from spikearm.network import topologies
 from spikearm.network.spec import Connection, Network, Population, all_to_all
 
@@ -325,3 +329,52 @@ def test_the_exported_loop_network_replays_spike_for_spike(seed, cv, tmp_path):
         signal = a.of(direct.ids(f"j{j}.signal")).times_s
         assert cv > 0 or [np.any((signal >= k * HARDWARE.case_s) & (signal < (k + 1) * HARDWARE.case_s)) for k in range(4)] \
             == [True, True, True, False]
+
+
+ARM = Path(__file__).parents[1] / "docs" / "arm.toml"
+
+
+def test_export_writes_the_network_run_simulates(tmp_path, capsys):
+    """`export --file arm.toml` holds the four joints' loop networks — direction inputs, clamp,
+    stop relay — entry for entry as `spikearm run --file` builds them; `--coarse 16 --fine 8
+    --joints 4 --chips 4` fits every chip limit."""
+    main(["export", "--file", str(ARM), "--out", str(tmp_path / "arm.json")])
+    config = configuration.read(tmp_path / "arm.json")
+    assert_within_limits(config)
+    simulated = table(loop_network(trajectory.load(ARM)))
+    exported = configuration.table(config)
+    assert {n for n in exported.input_slices} >= {f"j{j}.reference_{d}" for j in range(4) for d in ("down", "stop")}
+    assert dict(exported.neuron_slices) == dict(simulated.neuron_slices)
+    for name in ("pre", "post", "dendrite", "weight_mask"):
+        assert sorted(np.repeat(getattr(exported, name), exported.repeat)) == \
+            sorted(np.repeat(getattr(simulated, name), simulated.repeat)), name
+    main(["export", "--coarse", "16", "--fine", "8", "--offset", "1", "--joints", "4", "--chips", "4",
+          "--out", str(tmp_path / "cfg.json")])
+    assert "at most 64 per neuron" in capsys.readouterr().out
+    assert_within_limits(configuration.read(tmp_path / "cfg.json"))
+
+
+@pytest.mark.parametrize("args,words", [
+    (["export", "--coarse", "17", "--fine", "8", "--out", "x.json"],
+     ["population 'inR' neuron 0 needs 68 CAM entries", "than the 64", "repeat ≤ 3"]),
+    (["sweep", "wta", "--positions", "17", "--offset", "3"],
+     ["population 'inR' neuron 0 needs 68 CAM entries", "--ideal-chip"]),
+])
+def test_a_network_that_does_not_fit_is_refused_in_one_line(args, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and err.startswith("spikearm: error: CAM full")
+    assert all(w in err for w in words), err
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_beyond_the_chip_only_when_asked_and_the_results_say_so(tmp_path):
+    main(["sweep", "wta", "--positions", "16", "--offset", "3", "--mismatch", "0", "--json", str(tmp_path / "a.json")])
+    deployed = json.loads((tmp_path / "a.json").read_text())
+    assert "ideal_chip" not in deployed
+    assert [c["inner_counts"].index(max(c["inner_counts"])) for c in deployed["cases"]] == [(i + 3) % 16 for i in range(16)]
+    main(["sweep", "wta", "--positions", "17", "--offset", "3", "--mismatch", "0", "--ideal-chip",
+          "--json", str(tmp_path / "b.json")])
+    assert json.loads((tmp_path / "b.json").read_text())["ideal_chip"] is True

@@ -2,7 +2,8 @@
 
 from ..loop.task import joint_network
 from ..network import topologies
-from .placement import Board, PlacementError, place
+from ..dynapse2.build import ChipLimitError
+from .placement import Board, place
 
 SEARCH_MAX = 1024
 """Sizes are searched up to this; larger is reported as "≥ SEARCH_MAX"."""
@@ -19,7 +20,7 @@ def fits(coarse, fine, joints, chips, monitor=True) -> bool:
     try:
         place(network(coarse, fine, joints, min(1, coarse - 2)), Board(chips, monitor))
         return True
-    except PlacementError:
+    except ChipLimitError:
         return False
 
 
