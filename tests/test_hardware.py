@@ -67,8 +67,8 @@ def test_the_paper_network_lands_on_the_authors_cores():
     cores = {name: set(placement.core_of[sl].tolist()) for name, sl in placement.table.neuron_slices.items()}
     assert cores["inR"] == {0} and cores["fine"] == {1} and cores["signal"] == {2}
     usage = {u["core"]: u for u in placement.usage()}
-    # inR: one excitatory and three inhibitory synapses
-    assert usage[0]["neurons"] == 8 and usage[2]["neurons"] == 22 and usage[0]["cam_max"] == 4 * topologies.REPEAT
+    # inR: one excitatory and three inhibitory synapses of 16 entries, as the authors'
+    assert usage[0]["neurons"] == 8 and usage[2]["neurons"] == 22 and usage[0]["cam_max"] == 64
 
 
 def test_every_source_reaches_exactly_its_targets():

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from spikearm.dynapse2.build import from_spec, table
 from spikearm.network import parameters, topologies
 from spikearm.network.spec import Connection, Network, ParameterSet, Population
 
@@ -12,7 +13,26 @@ def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
     assert cores["outR"] == cores["inR"] == 0
     assert cores["fine"] == 1
     assert {cores[n] for n in ("cmprobp", "cmprefp", "linh", "cmpout", "signal")} == {2}
-    assert all(c.repeat == parameters.ENTRIES for c in net.connections)
+    # every synapse as strong as the authors' 16 full entries, over 16 entries where the CAM has room
+    kicks = [c for c in net.connections if c.dendrite == "SHUNT" and c.target in ("cmpout", "signal")]
+    assert all(c.repeat * bin(c.weight_mask).count("1") == 4 * topologies.REPEAT for c in net.connections
+               if c not in kicks)
+    assert all(c.repeat == 16 for c in net.connections if c not in kicks)
+
+
+def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
+    """Nominal chip: each synapse's current jump with the deployed sets and entries equals the
+    authors' (their biases, 16 entries each) within the bias generator's 1.1 % step — for the
+    paper's network, and for a 16-ring whose inner neurons keep 4 entries per synapse."""
+    for ours, theirs in (
+            (topologies.interpolator(), topologies.interpolator(repeat=parameters.AUTHORS_REPEAT, core_parameters=(
+                parameters.AUTHORS_WTA_CORE, parameters.AUTHORS_FINE_COMPARATOR_CORE, parameters.AUTHORS_COMPARATOR_CORE))),
+            (topologies.shifted_wta(16, 3), topologies.shifted_wta(16, 3, repeat=parameters.AUTHORS_REPEAT,
+                                                                   core_parameters=parameters.AUTHORS_WTA_CORE))):
+        a, b = from_spec(ours, 0, 0.0), from_spec(theirs, 0, 0.0, ideal_chip=True)
+        assert np.array_equal(a.syn_post, b.syn_post) and np.array_equal(a.syn_ptr, b.syn_ptr)
+        assert np.allclose(a.syn_jump_A, b.syn_jump_A, rtol=0.011)
+    assert max(table(ours).cam_entries()) == 64 and max(table(theirs).cam_entries()) == 256
 
 
 def test_the_loop_network_drives_one_outer_ring_at_three_shifts():
@@ -52,8 +72,8 @@ def test_comparator_unit_wiring_follows_the_authors():
     assert ("robot_coarse", "linh", "NMDA") in full and ("reference", "linh", "AMPA") in full
     (gaba,) = [c for c in net.connections if c.dendrite == "GABA"]
     (shunt,) = [c for c in net.connections if c.dendrite == "SHUNT"]
-    assert gaba.precise_delay and gaba.weight_mask == 0b1111
-    assert shunt.weight_mask == 0b0001
+    units = lambda c: c.repeat * bin(c.weight_mask).count("1")  # noqa: E731  (entries × base weights)
+    assert gaba.precise_delay and units(gaba) == 4 * units(shunt)  # the authors': 16 × 0b1111, 16 × 0b0001
 
 
 def test_compose_puts_joints_on_their_own_cores():

@@ -6,11 +6,39 @@ from dataclasses import replace
 import numpy as np
 
 from ..dynapse2 import limits
+from ..dynapse2.build import table
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
 REPEAT = parameters.ENTRIES
-"""CAM entries per full-strength synapse (the authors used parameters.AUTHORS_REPEAT with their biases)."""
+"""CAM entries of a full-strength synapse at the fewest (every weight bit set); `fit_cam` spreads it
+over more where the CAM has room. The authors used parameters.AUTHORS_REPEAT with their biases."""
+SPREAD = (4, 2, 1)
+"""A synapse's entries × m and its weight mask's bits ÷ m, largest first: the core's four base
+weights are equal, so its strength stays and its mismatch averages over m times more entries."""
+
+
+def _lowest_bits(mask, k):
+    """The lowest `k` set bits of `mask`."""
+    bits = [b for b in range(limits.WEIGHT_BITS) if (mask >> b) & 1][:k]
+    return sum(1 << b for b in bits)
+
+
+def fit_cam(network):
+    """`network` with each connection spread over as many CAM entries as each of its target
+    neurons has room for (SPREAD); where even the fewest do not fit, placement refuses it."""
+    chip = table(network)
+    base = chip.cam_entries()
+    room = np.ones(chip.n_neurons, np.int64)  # per neuron, the largest m all its synapses can take
+    for m in SPREAD[::-1]:
+        room[base * m <= limits.CAM_ENTRIES_PER_NEURON] = m
+    conns = []
+    for c in network.connections:
+        targets = c.pairs[:, 1] + chip.neuron_slices[c.target].start
+        bits = bin(c.weight_mask).count("1")
+        m = next(m for m in SPREAD if bits % m == 0 and (not len(targets) or room[targets].min() >= m))
+        conns.append(replace(c, repeat=c.repeat * m, weight_mask=_lowest_bits(c.weight_mask, bits // m)))
+    return Network(network.populations, conns, network.core_parameters)
 
 BOUNDARIES = ("wrap", "clamp")
 WTA_CORE, FINE_CORE, COMPARATOR_CORE = 0, 1, 2
@@ -44,12 +72,20 @@ def shift_targets(positions, offset, boundary):
 
 
 def shifted_wta(positions, offset=1, boundary="wrap", *, core=WTA_CORE,
-                core_parameters=parameters.WTA_CORE, repeat=REPEAT, reference="reference"):
-    """Shifted winner-take-all: `reference[i]` → `outR[i]` → `inR[shift(i)]`, inR all-to-all SHUNT."""
+                core_parameters=parameters.WTA_CORE, repeat=None, reference="reference"):
+    """Shifted winner-take-all: `reference[i]` → `outR[i]` → `inR[shift(i)]`, inR all-to-all SHUNT.
+
+    `repeat`: CAM entries per synapse; None spreads REPEAT over the CAM's room (`fit_cam`)."""
     check_positions(positions)
     check_offset(positions, offset, boundary)
-    pops, conns = _wta_parts(positions, offset, boundary, core, repeat, reference)
-    return Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters})
+    pops, conns = _wta_parts(positions, offset, boundary, core, repeat or REPEAT, reference)
+    return _entries(Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters}),
+                    repeat)
+
+
+def _entries(network, repeat):
+    """The network as built (a given `repeat`) or spread over the CAM's room (None)."""
+    return fit_cam(network) if repeat is None else network
 
 
 def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None):
@@ -99,16 +135,16 @@ def _coarse_parts(positions, core, repeat, robot, reference, robot_to_inhibitor)
 
 
 def comparator(positions, *, core=COMPARATOR_CORE, core_parameters=parameters.COMPARATOR_CORE,
-               repeat=REPEAT):
+               repeat=None):
     """Coarse comparator: `cmpout[i]` fires when `robot[i]` and `reference[i]` are both active.
 
     As the authors ran it alone (their comparator script, the shared recording): both inputs
     drive the local inhibitor through AMPA. In their full network the robot's goes through NMDA
     (`interpolator`)."""
     check_positions(positions)
-    pops, conns = _coarse_parts(positions, core, repeat, "robot", "reference", "AMPA")
+    pops, conns = _coarse_parts(positions, core, repeat or REPEAT, "robot", "reference", "AMPA")
     inputs = [Population("robot", positions, virtual=True), Population("reference", positions, virtual=True)]
-    return Network(inputs + pops, conns, {core: core_parameters})
+    return _entries(Network(inputs + pops, conns, {core: core_parameters}), repeat)
 
 
 def default_fine_threshold(fine):
@@ -134,7 +170,7 @@ DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "refere
 
 
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
-                 bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=REPEAT,
+                 bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=None,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
                                   parameters.COMPARATOR_CORE)):
     """The full network of one joint: shifted WTA + coarse, fine and output comparators.
@@ -154,6 +190,7 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     check_offset(coarse, offset, boundary)
     fine_threshold = check_fine_threshold(fine, fine_threshold)
     wta_core, fine_core, cmp_core = cores
+    given, repeat = repeat, repeat or REPEAT
     refs = list(DIRECTION_INPUTS.values()) if bidirectional else ["reference"]
     inputs = [Population(r, coarse, virtual=True) for r in refs]
     inputs += [Population("robot_coarse", coarse, virtual=True), Population("robot_fine", fine, virtual=True)]
@@ -176,8 +213,8 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
                                     "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
     params = dict(zip(cores, core_parameters))
-    return Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
-                   wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params)
+    return _entries(Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
+                            wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params), given)
 
 
 def joints(networks):
