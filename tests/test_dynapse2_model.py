@@ -91,7 +91,7 @@ def shunted_nmda_response(nmda_repeat):
     peak I_mem / threshold, peak equilibrium I_mem / threshold after the burst)."""
     net = Network([Population("in", 2, virtual=True), Population("n", 1, core=2)],
                   [Connection("in", "n", "NMDA", [[0, 0]], weight_mask=0b1111, repeat=nmda_repeat),
-                   Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)], {2: parameters.COMPARATOR_CORE})
+                   Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)], {2: parameters.AUTHORS_COMPARATOR_CORE})
     chip = from_spec(net, seed=0, mismatch_cv=0.0)
     shunt_times = np.arange(0.0, 0.01, 2e-4)
     rec = Simulator(chip).run(0.01, burst(0, 1e-3) + InputSpikes(shunt_times, np.ones(shunt_times.size, int)),

@@ -13,11 +13,8 @@ def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
     assert cores["outR"] == cores["inR"] == 0
     assert cores["fine"] == 1
     assert {cores[n] for n in ("cmprobp", "cmprefp", "linh", "cmpout", "signal")} == {2}
-    # every synapse as strong as the authors' 16 full entries, over 16 entries where the CAM has room
-    kicks = [c for c in net.connections if c.dendrite == "SHUNT" and c.target in ("cmpout", "signal")]
-    assert all(c.repeat * bin(c.weight_mask).count("1") == 4 * topologies.REPEAT for c in net.connections
-               if c not in kicks)
-    assert all(c.repeat == 16 for c in net.connections if c not in kicks)
+    # every synapse over 16 entries × one base weight, as the authors' over 16 (their efficacy: below)
+    assert all(c.repeat == 16 and c.weight_mask == 0b0001 for c in net.connections)
 
 
 def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
@@ -72,8 +69,10 @@ def test_comparator_unit_wiring_follows_the_authors():
     assert ("robot_coarse", "linh", "NMDA") in full and ("reference", "linh", "AMPA") in full
     (gaba,) = [c for c in net.connections if c.dendrite == "GABA"]
     (shunt,) = [c for c in net.connections if c.dendrite == "SHUNT"]
-    units = lambda c: c.repeat * bin(c.weight_mask).count("1")  # noqa: E731  (entries × base weights)
-    assert gaba.precise_delay and units(gaba) == 4 * units(shunt)  # the authors': 16 × 0b1111, 16 × 0b0001
+    # the kick is a quarter of a synapse: 16 entries × one base weight, on the authors' SHUNT gain
+    assert gaba.precise_delay and gaba.repeat == shunt.repeat == 16 and shunt.weight_mask == 0b0001
+    core = net.core_parameters[topologies.COMPARATOR_CORE].values
+    assert core["DESC_IGAIN_P"] == parameters.AUTHORS_COMPARATOR_CORE.values["DESC_IGAIN_P"]
 
 
 def test_compose_puts_joints_on_their_own_cores():

@@ -210,7 +210,7 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
     rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
                       count=2) if range_deg else None
     gain = _comma_list(shunt_gain, int, f"comparator SHUNT gain {shunt_gain!r} must be a bias pair COARSE,FINE, "
-                                        "e.g. 0,80", count=2) if shunt_gain else None
+                                        "e.g. 0,20", count=2) if shunt_gain else None
     return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold,
                       comparator_shunt_gain=gain)]
 
@@ -244,7 +244,7 @@ loop_options = _options(
     click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
     JOINT_OPTIONS["file"], JOINT_OPTIONS["seed"], JOINT_OPTIONS["mismatch"],
     click.option("--comparator-shunt-gain", "shunt_gain",
-                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [deployed set 0,80]; `spikearm tune` "
+                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
                       "finds one for a chip instance."),
 )
 

@@ -1,7 +1,7 @@
 """Tune a chip instance in closed loop: the comparator core's SHUNT gain at which its AND units work.
 
 The AND units of one instance work in a window of SHUNT gain (their mismatch places it
-differently on each instance; docs/model.md, "Device mismatch"), and the deployed setting misses
+differently on each instance; docs/model.md, "Device mismatch"), and the authors' setting misses
 it on some instances. As one tunes a real chip against the joint's twin, `tune_comparator_shunt` runs
 the closed loop on the simulated joint for each fine value of `DESC_IGAIN_P` (coarse 0) and takes
 the middle of the longest run of values at which every tuning trajectory completes.
@@ -14,9 +14,8 @@ from tqdm import tqdm
 from .. import loop
 from ..dynapse2 import mismatch
 
-FINE_VALUES = tuple(range(40, 161, 4))
-"""`DESC_IGAIN_P` fine values scanned at coarse 0: around the deployed (0, 80), the authors' (0, 20)
-for 16 entries per synapse scaled to 4 (network.parameters)."""
+FINE_VALUES = tuple(range(10, 41))
+"""`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting, also deployed, is (0, 20))."""
 
 
 def tuning_trajectories(coarse: int) -> tuple:

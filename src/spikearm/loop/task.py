@@ -27,8 +27,8 @@ class JointTask:
     fine_threshold: int = None
     start_deg: float = None
     comparator_shunt_gain: tuple = None
-    """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the deployed set's
-    (network.parameters.COMPARATOR_CORE, (0, 80)). `experiments.tune` finds one for a chip instance."""
+    """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the authors'
+    (network.parameters.COMPARATOR_CORE). `experiments.tune` finds one for a chip instance."""
 
     def __post_init__(self):
         topologies.check_positions(self.coarse, "coarse positions")
@@ -64,7 +64,7 @@ class JointTask:
             gain = self.comparator_shunt_gain
             if isinstance(gain, (str, bytes)) or not hasattr(gain, "__len__") or len(gain) != 2:
                 raise ValueError(f"{self.joint.name}: comparator SHUNT gain {gain!r} must be a bias pair "
-                                 f"(coarse, fine), e.g. (0, 80)")
+                                 f"(coarse, fine), e.g. (0, 20)")
             pair = BiasPair(*gain)
             object.__setattr__(self, "comparator_shunt_gain", (pair.coarse, pair.fine))
 

@@ -15,12 +15,12 @@ GAINS = ("DEAM_EGAIN_P", "DENM_EGAIN_P", "DEGA_IGAIN_P", "DESC_IGAIN_P")
 base weights SYAM_W0..3_P (5, 250) already sit at the top of the bias range."""
 
 
-def for_entries(authors: ParameterSet, entries: int = ENTRIES) -> ParameterSet:
-    """`authors` with each DPI gain × AUTHORS_REPEAT / `entries` (nearest bias pair), so that a
-    synapse of `entries` CAM entries has the efficacy the authors' 16 gave."""
-    factor = AUTHORS_REPEAT / entries
+def for_entries(authors: ParameterSet, keep=()) -> ParameterSet:
+    """`authors` with each DPI gain but those in `keep` × AUTHORS_REPEAT / ENTRIES (nearest bias
+    pair), so that a synapse of ENTRIES full CAM entries has the efficacy the authors' 16 gave."""
+    factor = AUTHORS_REPEAT / ENTRIES
     return authors.with_values(**{name: biases.nearest(name, authors.current_A(name) * factor)
-                                  for name in GAINS if authors.current_A(name) > 0})
+                                  for name in GAINS if name not in keep and authors.current_A(name) > 0})
 
 
 AUTHORS_WTA_CORE = ParameterSet({
@@ -50,8 +50,13 @@ AUTHORS_COMPARATOR_RECORDING_CORE = AUTHORS_COMPARATOR_CORE.with_values(DENM_EGA
 """Core 2 as the authors set it for their comparator experiment (the paper's comparator sweep, whose
 figure is the shared comparator recording; data/README)."""
 
+COMPARATOR_SHUNT = ("DESC_IGAIN_P",)
+"""Kept at the authors' value on the comparator cores: their one SHUNT synapse, the AND unit's
+onset kick, is a quarter-strength one (the authors' 16 × 0b0001), which at the authors' gain is
+ENTRIES full entries — and so can spread over 16, as the authors'."""
+
 WTA_CORE = for_entries(AUTHORS_WTA_CORE)
-FINE_COMPARATOR_CORE = for_entries(AUTHORS_FINE_COMPARATOR_CORE)
-COMPARATOR_CORE = for_entries(AUTHORS_COMPARATOR_CORE)
-COMPARATOR_RECORDING_CORE = for_entries(AUTHORS_COMPARATOR_RECORDING_CORE)
+FINE_COMPARATOR_CORE = for_entries(AUTHORS_FINE_COMPARATOR_CORE, COMPARATOR_SHUNT)
+COMPARATOR_CORE = for_entries(AUTHORS_COMPARATOR_CORE, COMPARATOR_SHUNT)
+COMPARATOR_RECORDING_CORE = for_entries(AUTHORS_COMPARATOR_RECORDING_CORE, COMPARATOR_SHUNT)
 """The sets spikearm deploys with ENTRIES per synapse: the authors', DPI gains scaled."""

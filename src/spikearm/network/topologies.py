@@ -123,9 +123,17 @@ def _and_unit(names, a, b, a_to_inh, b_to_inh, pairs_a, pairs_b, n, core, repeat
         Connection(relay_a, out, "NMDA", same, repeat=repeat),
         Connection(relay_b, out, "NMDA", same, repeat=repeat),
         Connection(inh, out, "GABA", same, repeat=repeat, precise_delay=True),
-        Connection(inh, out, "SHUNT", same, weight_mask=0b0001, repeat=repeat),
+        _kick(inh, out, same, repeat),
     ]
     return pops, conns
+
+
+def _kick(inh, out, pairs, repeat):
+    """The AND's SHUNT onset kick: the authors' `repeat` entries × 0b0001; with the deployed sets
+    (comparator SHUNT gain as the authors', parameters.COMPARATOR_SHUNT) ENTRIES full entries."""
+    if repeat == REPEAT:
+        return Connection(inh, out, "SHUNT", pairs, repeat=REPEAT)
+    return Connection(inh, out, "SHUNT", pairs, weight_mask=0b0001, repeat=repeat)
 
 
 def _coarse_parts(positions, core, repeat, robot, reference, robot_to_inhibitor):
