@@ -16,10 +16,11 @@ base weights SYAM_W0..3_P (5, 250) already sit at the top of the bias range."""
 
 
 def for_entries(authors: ParameterSet, keep=()) -> ParameterSet:
-    """`authors` with each DPI gain but those in `keep` × AUTHORS_REPEAT / ENTRIES (nearest bias
-    pair), so that a synapse of ENTRIES full CAM entries has the efficacy the authors' 16 gave."""
+    """`authors` with each DPI gain but those in `keep` × AUTHORS_REPEAT / ENTRIES (the bias pair
+    nearest from below: within 1.5 %), so that a synapse of ENTRIES full CAM entries has the
+    efficacy the authors' 16 gave."""
     factor = AUTHORS_REPEAT / ENTRIES
-    return authors.with_values(**{name: biases.nearest(name, authors.current_A(name) * factor)
+    return authors.with_values(**{name: biases.at_most(name, authors.current_A(name) * factor)
                                   for name in GAINS if name not in keep and authors.current_A(name) > 0})
 
 
