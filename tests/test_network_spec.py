@@ -19,7 +19,7 @@ def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
 
 def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
     """Nominal chip: each synapse's current jump with the deployed sets and entries equals the
-    authors' (their biases, 16 entries each) within the bias generator's step, from below — for the
+    authors' (their biases, 16 entries each) within the bias generator's steps — for the
     paper's network, and for a 16-ring whose inner neurons keep 4 entries per synapse."""
     for ours, theirs in (
             (topologies.interpolator(), topologies.interpolator(repeat=parameters.AUTHORS_REPEAT, core_parameters=(
@@ -28,8 +28,7 @@ def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
                                                                    core_parameters=parameters.AUTHORS_WTA_CORE))):
         a, b = from_spec(ours, 0, 0.0), from_spec(theirs, 0, 0.0, ideal_chip=True)
         assert np.array_equal(a.syn_post, b.syn_post) and np.array_equal(a.syn_ptr, b.syn_ptr)
-        ratio = a.syn_jump_A / b.syn_jump_A
-        assert np.all((ratio > 0.985) & (ratio <= 1.0 + 1e-6)), (ratio.min(), ratio.max())
+        assert np.allclose(a.syn_jump_A, b.syn_jump_A, rtol=0.013)
     assert max(table(ours).cam_entries()) == 64 and max(table(theirs).cam_entries()) == 256
 
 

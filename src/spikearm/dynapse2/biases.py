@@ -82,11 +82,12 @@ def current_A(name: str, pair: BiasPair) -> float:
 
 
 
-def at_most(name: str, target_A: float) -> BiasPair:
-    """The (coarse, fine) pair whose current for parameter `name` comes closest to `target_A` (A)
-    from below (or the smallest there is)."""
+def nearest(name: str, target_A: float, below: bool = False) -> BiasPair:
+    """The (coarse, fine) pair whose current for parameter `name` is closest to `target_A` (A);
+    with `below`, the closest not above it."""
     check_name(name)
     pairs = [BiasPair(c, f) for c in range(limits.COARSE_MIN, limits.COARSE_MAX + 1)
              for f in range(1, limits.FINE_MAX + 1)]
-    below = [p for p in pairs if current_A(name, p) <= target_A]
-    return max(below, key=lambda p: current_A(name, p)) if below else min(pairs, key=lambda p: current_A(name, p))
+    if below:
+        pairs = [p for p in pairs if current_A(name, p) <= target_A] or pairs[:1]
+    return min(pairs, key=lambda pair: abs(current_A(name, pair) - target_A))

@@ -15,13 +15,20 @@ GAINS = ("DEAM_EGAIN_P", "DENM_EGAIN_P", "DEGA_IGAIN_P", "DESC_IGAIN_P")
 base weights SYAM_W0..3_P (5, 250) already sit at the top of the bias range."""
 
 
+BASE_WEIGHTS = tuple(f"SYAM_W{k}_P" for k in range(4))
+
+
 def for_entries(authors: ParameterSet, keep=()) -> ParameterSet:
-    """`authors` with each DPI gain but those in `keep` × AUTHORS_REPEAT / ENTRIES (the bias pair
-    nearest from below: within 1.5 %), so that a synapse of ENTRIES full CAM entries has the
-    efficacy the authors' 16 gave."""
+    """`authors` with a synapse of ENTRIES full CAM entries as strong as the authors' 16: each DPI
+    gain but those in `keep` × AUTHORS_REPEAT / ENTRIES. A coarse step is ×8.09, so ×4 is a fine
+    value halved and 1.1 % over: the base weights go down by 1 % first and the gains make up the
+    rest (every synapse within 0.3 %; a `keep` dendrite's 1.2 % weaker)."""
     factor = AUTHORS_REPEAT / ENTRIES
-    return authors.with_values(**{name: biases.at_most(name, authors.current_A(name) * factor)
-                                  for name in GAINS if name not in keep and authors.current_A(name) > 0})
+    weights = {name: biases.nearest(name, authors.current_A(name) * 0.99, below=True) for name in BASE_WEIGHTS}
+    ratio = ParameterSet(weights).current_A(BASE_WEIGHTS[0]) / authors.current_A(BASE_WEIGHTS[0])
+    gains = {name: biases.nearest(name, authors.current_A(name) * factor / ratio)
+             for name in GAINS if name not in keep and authors.current_A(name) > 0}
+    return authors.with_values(**weights, **gains)
 
 
 AUTHORS_WTA_CORE = ParameterSet({
