@@ -41,7 +41,7 @@ def _network(name, quick):
     positions, joints = {"arm64": (64, 6), "large": (256, 66)}[name]
     part = spec.compose({"wta": topologies.shifted_wta(positions, 1), "cmp": topologies.comparator(positions)})
     net = topologies.joints([part] * joints)
-    chip = from_spec(net, seed=0, mismatch_cv=0.2)
+    chip = from_spec(net, seed=0, mismatch_cv=0.2, ideal_chip=True)  # speed cases: larger than a board
     duration = {"arm64": 2.0 if quick else 10.0, "large": 1.0}[name]
     inputs = poisson(np.arange(chip.n_inputs), 100.0, 0.0, duration, np.random.default_rng(0))
     return chip, inputs, duration, 1e-4
@@ -84,7 +84,8 @@ def _montecarlo(quick):
     per = instances // threads
     sims = []
     for k in range(threads):
-        chip = from_spec(topologies.joints([topologies.interpolator()] * per), seed=k, mismatch_cv=0.2)
+        chip = from_spec(topologies.joints([topologies.interpolator()] * per), seed=k, mismatch_cv=0.2,
+                         ideal_chip=True)  # hundreds of instances: far more than a board holds
         n_in = chip.n_inputs // per
         from spikearm.engine import InputSpikes
         times = np.tile(stim.times_s[first], per)
