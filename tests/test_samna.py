@@ -9,7 +9,7 @@ import pytest
 import strict_samna
 from spikearm import cli
 from spikearm.experiments import recordings
-from spikearm.hardware import configuration, samna_board, samna_json
+from spikearm.hardware import capacity, configuration, samna_board, samna_json
 from spikearm.hardware.placement import Board, place
 from spikearm.network import topologies
 
@@ -109,10 +109,12 @@ def test_samna_json_is_what_rockpools_samna_alias_writes_for_the_same_configurat
     assert json.loads(json.dumps(samna_json.dumps(config)))["value0"] == theirs["value0"]
 
 
-def test_both_file_formats_read_back_into_the_same_configuration(paper, tmp_path):
+def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
+    """`spikearm export` (the closed loop's network, C = F = 4) in either format."""
+    loop_network = json.loads(json.dumps(configuration.export_network(capacity.network(4, 4, 1))))
     for fmt in configuration.FORMATS:
         assert cli.main(["export", "--out", str(tmp_path / f"{fmt}.json"), "--format", fmt]) is None
-        assert configuration.read(tmp_path / f"{fmt}.json") == paper
+        assert configuration.read(tmp_path / f"{fmt}.json") == loop_network
 
 
 @pytest.mark.parametrize("edit,message", [
@@ -166,9 +168,11 @@ def test_apply_writes_every_slot_latch_and_parameter_and_clears_stale_ones(paper
     assert cores[0]["parameters"]["SOIF_CC_N"] == (0, 9)  # left as samna has it
     _, core, slot = where(paper, "inR", 2)
     inr = cores[core]["neurons"][slot]
-    # inR[2]: 16 AMPA entries from outR[1], then 16 SHUNT from each other inR: all 64 slots used
+    # inR[2]: 16 AMPA entries from outR[1], then 16 SHUNT from each other inR, each with one base
+    # weight: all 64 slots used
     assert [s["dendrite"] for s in inr["synapses"]] == ["ampa"] * 16 + ["shunt"] * 48
-    assert len({s["tag"] for s in inr["synapses"]}) == 4 and all(s["weight"] == [True] * 4 for s in inr["synapses"])
+    assert len({s["tag"] for s in inr["synapses"]}) == 4
+    assert all(s["weight"] == [True, False, False, False] for s in inr["synapses"])
     assert inr["latches"] == {name: name == "latch_so_dc" for name in strict_samna.LATCHES}
     _, core, slot = where(paper, "fine")
     fine = cores[core]["neurons"][slot]

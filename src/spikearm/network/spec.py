@@ -2,8 +2,8 @@
 
 A spec holds no simulation state. Indices inside a population are 0-based; a population lives
 on one core (global core index = chip * 4 + core). Hardware capacity (neurons per core, CAM,
-SRAM, chips per board) is checked when a network is placed on a board, not here, so that
-networks larger than a board can still be simulated.
+SRAM, tags, chips per board) is checked where a network is placed or built
+(`hardware.placement.place`, `dynapse2.build.from_spec`), not here.
 """
 
 from dataclasses import dataclass, field, replace
