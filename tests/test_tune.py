@@ -62,16 +62,16 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
 
 def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
     """Seed 1, CV 0.2, J1 and J2 in one composed network (each joint on its own chip): each gets its
-    own scan (they differ); with its setting J2 completes a
-    trajectory it was not tuned on, which fails with the authors' setting (a point requested early)."""
+    own scan (they differ), and with their settings both complete trajectories they were not tuned
+    on. (That the setting buys completions the authors' misses is measured over instances in
+    test_a_tuned_instance_completes_other_joints_and_trajectories.)"""
     tasks = [task(n, (0, 1, 2, 3)) for n in ("J1", "J2")]
     results = tune_comparator_shunt(tasks, 1, 0.2)
     assert [r.task.joint.name for r in results] == ["J1", "J2"] and results[0].completed != results[1].completed
     assert results[1].chosen is not None
     held = [task("J1", (3, 0, 2, 1)), task("J2", (1, 3, 0, 2))]
     tuned = loop.run([r.tuned(t) for r, t in zip(results, held)], "snn", 1, 0.2).metrics
-    untuned = loop.run(held, "snn", 1, 0.2).metrics
-    assert tuned[1].completed and not untuned[1].completed
+    assert all(m.completed and m.reached == list(t.points) for m, t in zip(tuned, held)), tuned
 
 
 def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
