@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from spikearm.dynapse2.build import from_spec, table
 from spikearm.network import parameters, topologies
 from spikearm.network.spec import Connection, Network, ParameterSet, Population
 
@@ -12,7 +13,36 @@ def test_interpolator_has_the_papers_31_neurons_on_the_authors_cores():
     assert cores["outR"] == cores["inR"] == 0
     assert cores["fine"] == 1
     assert {cores[n] for n in ("cmprobp", "cmprefp", "linh", "cmpout", "signal")} == {2}
-    assert all(c.repeat == 16 for c in net.connections)
+    # every synapse over 16 entries × one base weight, as the authors' over 16 (their efficacy: below)
+    assert all(c.repeat == 16 and c.weight_mask == 0b0001 for c in net.connections)
+
+
+def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
+    """Nominal chip: each synapse's current jump with the deployed sets and entries equals the
+    authors' (their biases, 16 entries each) within the bias generator's steps — for the
+    paper's network, and for a 16-ring whose inner neurons keep 4 entries per synapse."""
+    for ours, theirs in (
+            (topologies.interpolator(), topologies.interpolator(repeat=parameters.AUTHORS_REPEAT, core_parameters=(
+                parameters.AUTHORS_WTA_CORE, parameters.AUTHORS_FINE_COMPARATOR_CORE, parameters.AUTHORS_COMPARATOR_CORE))),
+            (topologies.shifted_wta(16, 3), topologies.shifted_wta(16, 3, repeat=parameters.AUTHORS_REPEAT,
+                                                                   core_parameters=parameters.AUTHORS_WTA_CORE))):
+        a, b = from_spec(ours, 0, 0.0), from_spec(theirs, 0, 0.0, ideal_chip=True)
+        assert np.array_equal(a.syn_post, b.syn_post) and np.array_equal(a.syn_ptr, b.syn_ptr)
+        assert np.allclose(a.syn_jump_A, b.syn_jump_A, rtol=0.013)
+    assert max(table(ours).cam_entries()) == 64 and max(table(theirs).cam_entries()) == 256
+
+
+def test_the_loop_network_drives_one_outer_ring_at_three_shifts():
+    """`reference[i]` → outR[i+x], `reference_down[i]` → outR[i−x], `reference_stop[i]` → outR[i]
+    (clamped), outR[j] → inR[j]; the stop input reaches the fine comparator through `stop`."""
+    net = topologies.interpolator(6, 4, 2, boundary="clamp", bidirectional=True)
+    pairs = {(c.source, c.target): [tuple(p) for p in c.pairs] for c in net.connections if c.dendrite == "AMPA"}
+    assert pairs["reference", "outR"] == [(0, 2), (1, 3), (2, 4), (3, 5), (4, 5), (5, 5)]
+    assert pairs["reference_down", "outR"] == [(0, 0), (1, 0), (2, 0), (3, 1), (4, 2), (5, 3)]
+    assert pairs["reference_stop", "outR"] == [(i, i) for i in range(6)]
+    assert pairs["outR", "inR"] == [(i, i) for i in range(6)]
+    assert pairs["reference_stop", "stop"] == [(i, 0) for i in range(6)] and pairs["stop", "fine"] == [(0, 0)]
+    assert pairs["robot_fine", "fine"] == [(1, 0), (2, 0)]
 
 
 @pytest.mark.parametrize("n,x", [(4, 1), (8, 3), (16, 3), (5, -2)])
@@ -39,8 +69,10 @@ def test_comparator_unit_wiring_follows_the_authors():
     assert ("robot_coarse", "linh", "NMDA") in full and ("reference", "linh", "AMPA") in full
     (gaba,) = [c for c in net.connections if c.dendrite == "GABA"]
     (shunt,) = [c for c in net.connections if c.dendrite == "SHUNT"]
-    assert gaba.precise_delay and gaba.weight_mask == 0b1111
-    assert shunt.weight_mask == 0b0001
+    # the kick is a quarter of a synapse: 16 entries × one base weight, on the authors' SHUNT gain
+    assert gaba.precise_delay and gaba.repeat == shunt.repeat == 16 and shunt.weight_mask == 0b0001
+    core = net.core_parameters[topologies.COMPARATOR_CORE].values
+    assert core["DESC_IGAIN_P"] == parameters.AUTHORS_COMPARATOR_CORE.values["DESC_IGAIN_P"]
 
 
 def test_compose_puts_joints_on_their_own_cores():

@@ -35,8 +35,9 @@ a burst at one instant."""
 
 @dataclass(frozen=True)
 class RunSettings:
-    """What every experiment takes: mismatch seed and CV, time step, calibration table, and
-    per-core biases that replace the network's own, as ((core, parameter name), (coarse, fine)) items."""
+    """What every experiment takes: mismatch seed and CV, time step, calibration table, per-core
+    biases that replace the network's own (((core, parameter name), (coarse, fine)) items), and
+    whether to simulate beyond the chip's limits (`ideal_chip`; results made so say it)."""
 
     seed: int = 0
     mismatch_cv: float = mismatch.DEFAULT_CV
@@ -44,10 +45,11 @@ class RunSettings:
     calibration: object = CALIBRATION
     protocol: Protocol = HARDWARE
     biases: tuple = ()
+    ideal_chip: bool = False
 
     def simulator(self, network) -> Simulator:
         network = with_biases(network, self.biases) if self.biases else network
-        return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
+        return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration, self.ideal_chip), self.dt_s)
 
 
 def case_inputs(chip: ChipArrays, active: dict, start_s: float, protocol: Protocol) -> InputSpikes:

@@ -102,13 +102,17 @@ class JointTask:
         return tuple(out)
 
     def network(self):
-        comparator = parameters.COMPARATOR_CORE
-        if self.comparator_shunt_gain is not None:
-            comparator = comparator.with_values(DESC_IGAIN_P=self.comparator_shunt_gain)
-        return topologies.interpolator(self.coarse, self.fine, self.offset, self.fine_threshold,
-                                       boundary="clamp", bidirectional=True,
-                                       core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
-                                                        comparator))
+        return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain)
+
+
+def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None):
+    """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
+    input, on the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given)."""
+    comparator = parameters.COMPARATOR_CORE
+    if comparator_shunt_gain is not None:
+        comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
+    return topologies.interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
+                                   core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator))
 
 
 class Geometry(NamedTuple):
