@@ -130,7 +130,7 @@ def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, br
     # six angles from the encoder counters (count_to_angle): the controllers' own sign, not the command's
     assert len(moved["coordinates"]) == 6 and not moved["error"]
     assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
-    assert twin.executed == [("owner", moved["coordinates"])]
+    assert list(twin.executed) == [("owner", moved["coordinates"])]
 
 
 def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
@@ -228,7 +228,7 @@ def test_motion_during_the_home_search_is_ignored(broker):
         a.connect()
         a.move([-10.0, 0, 0, 0, 0, 0])
         wait_for(lambda: twin.refused, what="the refusal")
-    assert "searching home" in twin.refused[0][2] and twin.executed == []
+    assert "searching home" in twin.refused[0][2] and not twin.executed
 
 
 def test_owner_vanishing_mid_trajectory_stops_the_arm_and_frees_it(twin, broker):
@@ -264,7 +264,7 @@ def test_malformed_messages_are_ignored_and_the_twin_keeps_serving(twin, broker)
     raw.loop_stop()
     with client(broker) as c:
         assert c.metainfo()["name"] == "EDScorbotSim"
-    assert [r[2] for r in twin.refused] == ["ARM_MOVE_TO_POINT needs client: {id}"]
+    assert [r[2] for r in twin.refused] == ["ARM_MOVE_TO_POINT needs client: {id}, a string of 1 to 256 characters"]
 
 
 def test_nothing_answering_is_a_clear_timeout():
@@ -440,7 +440,7 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
         assert twin.angles_deg()[0] == pytest.approx(15.0, abs=1.0)  # on the last point's cell centre
     assert wire.completed and wire.reached == [0, 1, 2, 3]
     assert result.settings["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
-    assert twin.refused == []  # not one move sent while another ran
+    assert not twin.refused  # not one move sent while another ran
     if twin.dialect.readback == "encoder":  # six angles read from the counters
         j1 = [c[0] for _, c in twin.executed]
         start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move

@@ -9,6 +9,7 @@ per point reached. Controllers refuse silently: a refused request gets no answer
 
 import json
 import math
+import reprlib
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -52,6 +53,30 @@ POSITION_STATE = "position"
 
 class ProtocolError(ValueError):
     """A message that breaks the protocol (the text says what and how to fix it)."""
+
+
+MAX_CLIENT_ID = 256
+"""The longest client id taken (characters); a longer one is no id."""
+MAX_WAIT_S = 3600.0
+"""The longest wait a point may ask for; longer (or negative, or not finite) is refused."""
+
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = 60
+
+
+def short(value) -> str:
+    """`repr(value)` cut to a readable length, for error texts about what came off the wire."""
+    return _SHORT.repr(value)
+
+
+def is_number(value) -> bool:
+    """A finite JSON number (not a bool, not a string, not an integer beyond any float)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -106,40 +131,58 @@ def encode(signal: Signal, client_id=None, **fields) -> bytes:
     return json.dumps(msg).encode()
 
 
+def parse(payload: bytes):
+    """The JSON value of a payload; ProtocolError when it is not JSON (or nested too deep to read)."""
+    try:
+        return json.loads(payload)
+    except (ValueError, RecursionError) as err:  # UnicodeDecodeError is a ValueError
+        raise ProtocolError(f"payload is not JSON ({short(str(err))})") from None
+
+
 def decode(payload: bytes) -> dict:
     """A message as a dict with a known `signal`; ProtocolError otherwise."""
-    try:
-        msg = json.loads(payload)
-    except (ValueError, UnicodeDecodeError) as err:
-        raise ProtocolError(f"payload is not JSON ({err})") from None
+    msg = parse(payload)
     if not isinstance(msg, dict) or "signal" not in msg:
         raise ProtocolError("payload must be a JSON object with a 'signal'")
-    try:
-        msg["signal"] = Signal(msg["signal"])
-    except (ValueError, TypeError):
-        raise ProtocolError(f"unknown signal {msg.get('signal')!r}; known: 1..13") from None
+    sig = msg["signal"]
+    if not isinstance(sig, int) or isinstance(sig, bool) or sig not in Signal._value2member_map_:
+        raise ProtocolError(f"unknown signal {short(sig)}; known: 1..13")
+    msg["signal"] = Signal(sig)
     return msg
 
 
 def client_id(msg: dict):
+    """The sender's id: a string of 1 to MAX_CLIENT_ID characters, or None."""
     c = msg.get("client")
-    return c.get("id") if isinstance(c, dict) else None
+    cid = c.get("id") if isinstance(c, dict) else None
+    return cid if isinstance(cid, str) and 0 < len(cid) <= MAX_CLIENT_ID else None
 
 
 def is_error(msg: dict) -> bool:
-    """The error flag, whichever name the controller gives it (`error`, Java: `errorState`)."""
-    return bool(msg.get("error", msg.get("errorState", False)))
+    """The error flag, whichever name the controller gives it (`error`, Java: `errorState`; none:
+    no error); ProtocolError when it is not a boolean."""
+    flag = msg.get("error", msg.get("errorState", False))
+    if not isinstance(flag, bool):
+        raise ProtocolError(f"the error flag must be true or false, got {short(flag)}")
+    return flag
 
 
 def coordinates(point) -> list:
-    """The numbers of a point, `{"coordinates": [...]}` (or a bare list); ProtocolError otherwise."""
+    """The numbers of a point, `{"coordinates": [...]}` (or a bare list, not empty); ProtocolError otherwise."""
     values = point.get("coordinates") if isinstance(point, dict) else point
-    if not isinstance(values, list):
-        raise ProtocolError(f"a point is {{\"coordinates\": [...]}}, got {point!r}")
-    try:
-        return [float(v) for v in values]
-    except (TypeError, ValueError):
-        raise ProtocolError(f"point {point!r} holds a non-number") from None
+    if not isinstance(values, list) or not values:
+        raise ProtocolError(f"a point is {{\"coordinates\": [...]}}, got {short(point)}")
+    if not all(is_number(v) for v in values):
+        raise ProtocolError(f"point {short(values)} holds a value that is not a finite number")
+    return [float(v) for v in values]
+
+
+def point_wait_s(value: float, dia: Dialect) -> float:
+    """A point's wait in seconds; ProtocolError unless 0 ≤ wait ≤ MAX_WAIT_S."""
+    seconds = value * dia.wait_unit_s
+    if not 0 <= seconds <= MAX_WAIT_S:
+        raise ProtocolError(f"a point's wait {value:g} ({dia.name}: {seconds:g} s) must lie in [0, {MAX_WAIT_S:g}] s")
+    return seconds
 
 
 def point(values, wait_s, dia: Dialect) -> dict:
@@ -180,18 +223,23 @@ def reported_to_deg(value: float, joint: J.Joint) -> float:
     return value * _reported_counts_per_deg(joint) / joint.counts_per_deg
 
 
+def metainfo_limits(info: dict) -> list:
+    """Metainfo's joint limits as they stand, [minimum, maximum] per joint (the controller's units);
+    ProtocolError unless every joint has finite numeric ones."""
+    raw = info.get("joints") if isinstance(info, dict) else None
+    if not isinstance(raw, list) or not raw:
+        raise ProtocolError(f"metainfo {short(info)} lists no joints")
+    for lim in raw:
+        if not (isinstance(lim, dict) and is_number(lim.get("minimum")) and is_number(lim.get("maximum"))):
+            raise ProtocolError(f"metainfo joint {short(lim)} needs numeric minimum and maximum")
+    return [[float(lim["minimum"]), float(lim["maximum"])] for lim in raw]
+
+
 def limits_dsr(info: dict, dia: Dialect, joints) -> list:
     """Metainfo joint limits as (low, high) references, DSR: degrees converted, swapped pairs ordered;
     a joint the controller does not convert keeps its own DSR limits."""
-    raw = info.get("joints")
-    if not isinstance(raw, list) or not raw:
-        raise ProtocolError(f"metainfo {info!r} lists no joints")
     out = []
-    for jt, lim in zip(joints, raw):
-        try:
-            pair = [float(lim["minimum"]), float(lim["maximum"])]
-        except (TypeError, KeyError, ValueError):
-            raise ProtocolError(f"metainfo joint {lim!r} needs numeric minimum and maximum") from None
+    for jt, pair in zip(joints, metainfo_limits(info)):
         if converts(jt, dia):
             pair = [v if dia.units == "dsr" else v * jt.controller_dsr_per_deg for v in pair]
             out.append((min(pair), max(pair)))

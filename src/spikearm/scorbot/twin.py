@@ -7,9 +7,9 @@ settled; trajectory points: after each point's wait), one owner at a time, a hom
 J1, J4 (`home_s` in all) after every connect and every disconnect, and silent refusals: a move
 while the arm moves or homes, a second client's connect, a non-owner's command get no answer
 (`refused` lists them). UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references in on
-`udp_ref_port`, the first packet dropped, each `int()`-truncated and applied `udp_apply_s` after
-the previous one; 4 × float32 encoder counters out every `udp_feedback_period_s` to
-`feedback_host` on `udp_feedback_port`.
+`udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet dropped,
+each `int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32 encoder
+counters out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
 
 Extras, only when asked for (`extras`): "position-stream" (where the arm is, on `moved` every
 50 ms with `"state": "position"`), "error-replies" (`error: true` and a `reason` on a refusal).
@@ -21,6 +21,7 @@ import socket
 import struct
 import threading
 import time
+from collections import deque
 
 import numpy as np
 import paho.mqtt.client as mqtt
@@ -46,6 +47,8 @@ HOME_ORDER = ("J3", "J2", "J1", "J4")
 PASS_THROUGH_LIMITS = {"J5": (-360.0, 360.0), "J6": (0.0, 100.0)}
 """Metainfo limits of the joints the degree controllers do not convert (edscorbot-c-cpp's)."""
 EXTRAS = ("position-stream", "error-replies")
+HISTORY = 1000
+"""How many entries `executed`, `refused` and `udp_applied` keep (the newest)."""
 
 
 class Twin:
@@ -76,13 +79,15 @@ class Twin:
         self._stop = threading.Event()
         self.owner = None
         self.homed = False
-        self.executed = []
-        """(client, coordinates) of every `moved` reply sent, in order."""
-        self.refused = []
-        """(signal name, client, reason) of every request ignored, in order."""
-        self.udp_applied = []
-        """(monotonic s, references) of every UDP packet applied, in order."""
+        self.executed = deque(maxlen=HISTORY)
+        """(client, coordinates) of the `moved` replies sent, in order."""
+        self.refused = deque(maxlen=HISTORY)
+        """(signal name, client, reason) of the requests ignored, in order."""
+        self.udp_applied = deque(maxlen=HISTORY)
+        """(monotonic s, references) of the UDP packets applied, in order."""
         self.rejected_udp = 0
+        self.ticks = 0
+        """Physics ticks run so far (TICK_S of simulated time each)."""
         self._udp_first = True
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=f"{name}-controller")
         self._mqtt.on_connect = self._on_connect
@@ -96,6 +101,7 @@ class Twin:
 
     # ----- life cycle
     def start(self):
+        self._controller_ip = socket.gethostbyname(self.feedback_host)
         self._udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._udp.bind((self.udp_host, self.udp_ref_port))
         self._udp.settimeout(0.1)
@@ -144,6 +150,11 @@ class Twin:
     def positions_dsr(self) -> np.ndarray:
         """Where each joint is, in DSR units: the reference its encoder count is the steady state of."""
         return (self.counts() - J.ENCODER_CENTRE) / np.array([j.counts_per_dsr for j in self.joints])
+
+    def references_dsr(self) -> np.ndarray:
+        """The reference each joint's SPID is driven to now, DSR units."""
+        with self._lock:
+            return self._refs.copy()
 
     def counts(self) -> np.ndarray:
         with self._lock:
@@ -223,7 +234,7 @@ class Twin:
         if sig == Signal.ARM_CHECK_STATUS:
             self._reply(Signal.ARM_STATUS, "")
         elif not cid:
-            raise P.ProtocolError(f"{sig.name} needs client: {{id}}")
+            raise P.ProtocolError(f"{sig.name} needs client: {{id}}, a string of 1 to {P.MAX_CLIENT_ID} characters")
         elif sig == Signal.ARM_CONNECT:
             if owner is not None:
                 raise P.ProtocolError(f"the arm is owned by {owner!r}")
@@ -254,15 +265,22 @@ class Twin:
             self._start(("trajectory", cid, [self._point(p) for p in raw]))
 
     def _point(self, point):
-        """(references J1–J4, wait s, coordinates) of a point on the wire; ProtocolError if unusable."""
+        """(references J1–J4, wait s, coordinates) of a point on the wire; ProtocolError if unusable:
+        a reference outside its DSR limits, a joint the controller passes through outside its
+        metainfo limits, a wait outside [0, MAX_WAIT_S]."""
         values = P.coordinates(point)
         if len(values) != len(self.joints) + 1:
-            raise P.ProtocolError(f"a point has {len(self.joints)} joint values and a wait, got {values}")
+            raise P.ProtocolError(f"a point has {len(self.joints)} joint values and a wait, got {P.short(values)}")
+        for v, jt in zip(values, self.joints):
+            if P.converts(jt, self.dialect):
+                ref = P.to_ref(v, jt, self.dialect)
+                if not jt.dsr_min <= ref <= jt.dsr_max:
+                    raise P.ProtocolError(f"{jt.name} reference {ref} DSR is outside its limits "
+                                          f"[{jt.dsr_min}, {jt.dsr_max}]")
+            elif not PASS_THROUGH_LIMITS[jt.name][0] <= v <= PASS_THROUGH_LIMITS[jt.name][1]:
+                raise P.ProtocolError(f"{jt.name} value {v:g} is outside its limits {PASS_THROUGH_LIMITS[jt.name]}")
         refs = [P.to_ref(v, jt, self.dialect) for v, jt in zip(values, self.joints[:len(UDP_JOINTS)])]
-        for jt, ref in zip(self.joints, refs):
-            if not jt.dsr_min <= ref <= jt.dsr_max:
-                raise P.ProtocolError(f"{jt.name} reference {ref} DSR is outside its limits [{jt.dsr_min}, {jt.dsr_max}]")
-        return refs, max(0.0, values[-1] * self.dialect.wait_unit_s), values
+        return refs, P.point_wait_s(values[-1], self.dialect), values
 
     # ----- motion
     def _start(self, job, force=False):
@@ -347,12 +365,13 @@ class Twin:
         n = int(round(TICK_S / M.PHYSICS_DT_S))
         k = len(self.joints)
         th, vo, ds = np.zeros((n, k)), np.zeros((n, k)), np.zeros((n, k))
-        next_t, ticks = time.monotonic(), 0
+        next_t = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
                 refs = np.tile(self._refs, (n, 1))
                 M.advance(self._p, self._s, refs, n, M.PHYSICS_DT_S, th, vo, ds)
-            ticks += 1
+                self.ticks += 1
+                ticks = self.ticks
             if ticks % self._feedback_ticks == 0:
                 self._stream()
             if ticks % 5 == 0 and "position-stream" in self.extras:
@@ -376,8 +395,11 @@ class Twin:
         idx = [names.index(n) for n in UDP_JOINTS]
         while not self._stop.is_set():
             try:
-                data = self._udp.recv(64)
+                data, (ip, _) = self._udp.recvfrom(64)
             except (socket.timeout, OSError):
+                continue
+            if ip != self._controller_ip:  # the host the counters go to drives the arm; no other
+                self.rejected_udp += 1
                 continue
             if self._udp_first:  # the bridge's first packet only starts its clock
                 self._udp_first = False
@@ -388,8 +410,10 @@ class Twin:
             values = struct.unpack(UDP_FORMAT, data)
             refs = [int(v) if math.isfinite(v) else None for v in values]
             ok = all(r is not None and self.limits[i][0] <= r <= self.limits[i][1] for i, r in zip(idx, refs))
-            if not ok or self._job is not None:
-                self.rejected_udp += 1  # out of limits, or an MQTT motion owns the arm now
+            with self._lock:
+                taken = self.owner is not None or self._job is not None
+            if not ok or taken:
+                self.rejected_udp += 1  # out of limits, or an MQTT client owns the arm or moves it now
                 continue
             if self._stop.wait(self.udp_apply_s):
                 return
