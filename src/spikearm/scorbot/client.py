@@ -1,6 +1,5 @@
 """Clients of the ED-Scorbot's host interfaces, for the real robot or the twin alike."""
 
-import json
 import queue
 import socket
 import struct
@@ -10,14 +9,35 @@ import uuid
 
 import paho.mqtt.client as mqtt
 
+from ..robot import joints as J
 from . import protocol as P
 from .protocol import Signal
 
 UDP_FORMAT = "<4f"
+QUEUE_LIMIT = 1000
+"""How many answers and `moved` replies a client keeps unread; beyond, the oldest go."""
+COUNTER_MAX = 2 * J.ENCODER_CENTRE - 1
+"""The 16-bit encoder counters' top value; counters outside [0, COUNTER_MAX] are not positions."""
 
 
 class NoAnswer(TimeoutError):
     """Nothing answered in time: the message says who was asked, where, and what to check."""
+
+
+class Refused(RuntimeError):
+    """The controller answered a request with its error flag (twins with error replies)."""
+
+
+def put_newest(q: queue.Queue, item):
+    """Put `item` on bounded queue `q`, dropping the oldest entries to make room."""
+    while True:
+        try:
+            return q.put_nowait(item)
+        except queue.Full:
+            try:
+                q.get_nowait()
+            except queue.Empty:
+                pass
 
 
 class ArmClient:
@@ -25,14 +45,16 @@ class ArmClient:
 
     Points go out in the controller's units (`dialect`, detected from metainfo unless given);
     silent refusals surface as `NoAnswer` naming what was asked and the likely cause. The client
-    registers an MQTT will that disconnects it from the arm if it vanishes."""
+    registers an MQTT will that disconnects it from the arm if it vanishes. What cannot be one of
+    the controller's answers (not JSON, wrong types, non-finite coordinates, metainfo without numeric
+    limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
 
     def __init__(self, broker=("127.0.0.1", 1883), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
         self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)
         self.dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
-        self._answers = queue.Queue()
-        self.moved = queue.Queue()
+        self._answers = queue.Queue(QUEUE_LIMIT)
+        self.moved = queue.Queue(QUEUE_LIMIT)
         """`moved` replies addressed to this client, in order: {"coordinates", "error", "t"}."""
         self._position = None
         self._position_at = threading.Condition()
@@ -78,34 +100,41 @@ class ArmClient:
     def _on_message(self, client, userdata, message):
         try:
             if message.topic == P.moved_topic(self.robot):
-                self._on_moved(json.loads(message.payload))
+                self._on_moved(P.parse(message.payload))
                 return
             msg = P.decode(message.payload)
-        except (ValueError, P.ProtocolError):
+            sig, cid = msg["signal"], P.client_id(msg)
+            if sig == Signal.ARM_METAINFO:
+                if msg.get("name") == self.robot:
+                    P.metainfo_limits(msg)
+                    put_newest(self._answers, msg)
+            elif sig not in P.REQUESTS and (cid == self.id or (sig == Signal.ARM_STATUS and not cid)):
+                P.is_error(msg)
+                put_newest(self._answers, msg)
+        except P.ProtocolError:
             return
-        sig, cid = msg["signal"], P.client_id(msg)
-        if sig == Signal.ARM_METAINFO:
-            if msg.get("name") == self.robot:
-                self._answers.put(msg)
-        elif sig not in P.REQUESTS and (cid == self.id or (sig == Signal.ARM_STATUS and not cid)):
-            self._answers.put(msg)
 
     def _on_moved(self, msg):
         if not isinstance(msg, dict) or P.client_id(msg) != self.id:
             return
+        error = P.is_error(msg)
         try:
             values = P.coordinates(msg.get("content"))
         except P.ProtocolError:
+            if not error:
+                return  # a success without a position is not a reply
             values = None
-        report = {"coordinates": values, "error": P.is_error(msg), "t": time.monotonic()}
+        report = {"coordinates": values, "error": error, "t": time.monotonic()}
         if msg.get("state") == P.POSITION_STATE:
             with self._position_at:
                 self._position = report
                 self._position_at.notify_all()
         else:
-            self.moved.put(report)
+            put_newest(self.moved, report)
 
     def _send(self, signal, **fields):
+        for _ in iter_queue(self._answers):  # what came before a request cannot answer it
+            pass
         topic = P.METAINFO_TOPIC if signal == Signal.ARM_GET_METAINFO else P.commands_topic(self.robot)
         self._mqtt.publish(topic, P.encode(signal, self.id, **fields), qos=1)
 
@@ -118,6 +147,8 @@ class ArmClient:
             except queue.Empty:
                 break
             if msg["signal"] == signal:
+                if P.is_error(msg):
+                    raise Refused(f"the arm {self.robot!r} refused {hint}: {P.short(msg.get('reason', 'no reason given'))}")
                 return msg
         raise NoAnswer(f"the arm {self.robot!r} on {self.broker[0]}:{self.broker[1]} did not answer "
                        f"{hint} within {timeout_s:g} s: {HINTS[hint]}")
@@ -199,16 +230,25 @@ HINTS = {
 class UdpLink:
     """The lab's UDP bridge (`udp_sendRef.py` on the robot): 4 × float32 references (DSR, whole
     numbers: the bridge `int()`s them) to its port 25000, 4 × float32 encoder counters back to this
-    host's port 26000 at whatever rate the robot publishes them."""
+    host's port 26000 at whatever rate the robot publishes them.
 
-    def __init__(self, host="127.0.0.1", ref_port=25000, feedback_port=26000, limits=None, bind_host="0.0.0.0"):
+    Counters are taken only from the robot's address (`host`; and from `feedback_source_port` when
+    given: the lab bridge sends from a port of its own choosing) and only as 16 bytes of four counters
+    in [0, COUNTER_MAX]; anything else is counted in `ignored`. The listener binds to `bind_host`,
+    by default the local address facing the robot."""
+
+    def __init__(self, host="127.0.0.1", ref_port=25000, feedback_port=26000, limits=None, bind_host=None,
+                 feedback_source_port=None):
         self.robot = (host, ref_port)
         self.limits = limits
-        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._rx.bind((bind_host, feedback_port))
-        self._rx.setblocking(False)
+        self._robot_ip, self._source_port = socket.gethostbyname(host), feedback_source_port
         self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._rx.bind((bind_host or facing(self._robot_ip), feedback_port))
+        self._rx.setblocking(False)
         self._counts, self._t = None, -float("inf")
+        self.ignored = 0
+        """Feedback packets not taken: from elsewhere, of the wrong size, or not counters."""
 
     def send(self, refs):
         """Send 4 references (whole DSR units); a value outside its limits or not whole raises, and
@@ -216,7 +256,7 @@ class UdpLink:
         if len(refs) != 4:
             raise ValueError(f"the UDP link carries 4 joint references, got {len(refs)}")
         for k, v in enumerate(refs):
-            if v != int(v):
+            if not P.is_number(v) or v != int(v):
                 raise ValueError(f"joint {k + 1} reference {v!r} is not a whole DSR value (the bridge truncates it); "
                                  f"round it first; not sent")
             if self.limits and not self.limits[k][0] <= v <= self.limits[k][1]:
@@ -236,7 +276,7 @@ class UdpLink:
                                f"within {max_age_s:g} s; is the robot streaming to this host?")
             self._rx.settimeout(left)
             try:
-                self._take(self._rx.recv(64))
+                self._take(*self._rx.recvfrom(64))
             except socket.timeout:
                 pass
             finally:
@@ -247,14 +287,41 @@ class UdpLink:
     def _drain(self):
         try:
             while True:
-                self._take(self._rx.recv(64))
+                self._take(*self._rx.recvfrom(64))
         except (BlockingIOError, socket.timeout):
             pass
 
-    def _take(self, data):
-        if len(data) == struct.calcsize(UDP_FORMAT):
-            self._counts, self._t = struct.unpack(UDP_FORMAT, data), time.monotonic()
+    def from_robot(self, address) -> bool:
+        """Whether a packet from `address` (ip, port) is the robot's."""
+        ip, port = address
+        return ip == self._robot_ip and self._source_port in (None, port)
+
+    def _take(self, data, address):
+        counts = struct.unpack(UDP_FORMAT, data) if len(data) == struct.calcsize(UDP_FORMAT) else ()
+        if self.from_robot(address) and counts and all(0 <= c <= COUNTER_MAX for c in counts):
+            self._counts, self._t = counts, time.monotonic()
+        else:
+            self.ignored += 1
 
     def close(self):
         self._rx.close()
         self._tx.close()
+
+
+def iter_queue(q):
+    """Everything waiting in queue `q`, without blocking."""
+    while True:
+        try:
+            yield q.get_nowait()
+        except queue.Empty:
+            return
+
+
+def facing(ip: str) -> str:
+    """The local address a packet to `ip` leaves from (nothing is sent)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect((ip, 9))
+        except OSError as err:
+            raise ValueError(f"no route to the robot at {ip} ({err}); check its address and this host's network") from None
+        return s.getsockname()[0]

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..robot import joints as J
 from . import protocol as P
-from .client import ArmClient, NoAnswer, UdpLink
+from .client import ArmClient, NoAnswer, UdpLink, iter_queue
 from .twin import UDP_JOINTS
 
 UDP_MIN_INTERVAL_S = 0.07
@@ -103,6 +103,8 @@ class MqttTransport:
             if report["error"]:
                 raise RuntimeError(f"{self.name} reports its error state in a moved reply: check the arm")
             values = report["coordinates"]
+            if len(values) not in (len(self.values), len(self.values) + 1):
+                continue  # neither six angles nor the point echoed: not a reply to this client's move
             value = values[self.j]
             if len(values) == len(self.values) + 1:  # the point echoed (c-cpp, Java): where the reference settles
                 value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
@@ -134,9 +136,3 @@ class MqttTransport:
         except NoAnswer:
             pass
         self.client.close()
-
-
-def iter_queue(q):
-    """Everything waiting in queue `q`, without blocking."""
-    while not q.empty():
-        yield q.get_nowait()
