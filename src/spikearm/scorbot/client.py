@@ -44,7 +44,8 @@ class ArmClient:
     """The controller protocol over MQTT: metainfo, connect, move, apply, cancel, watch `moved`.
 
     Points go out in the controller's units (`dialect`, detected from metainfo unless given);
-    silent refusals surface as `NoAnswer` naming what was asked and the likely cause. The client
+    silent refusals surface as `NoAnswer` naming what was asked and the likely cause, error answers
+    as `Refused`. The client
     registers an MQTT will that disconnects it from the arm if it vanishes. What cannot be one of
     the controller's answers (not JSON, wrong types, non-finite coordinates, metainfo without numeric
     limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
@@ -65,6 +66,7 @@ class ArmClient:
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
         self._mqtt.reconnect_delay_set(0.1, 1.0)
+        self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
 
     def open(self):
         if self._connected.is_set():
@@ -241,7 +243,7 @@ class UdpLink:
                  feedback_source_port=None):
         self.robot = (host, ref_port)
         self.limits = limits
-        self._robot_ip, self._source_port = socket.gethostbyname(host), feedback_source_port
+        self._robot_ip, self._source_port = P.host_ip(host, "robot host"), feedback_source_port
         self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._rx.bind((bind_host or facing(self._robot_ip), feedback_port))

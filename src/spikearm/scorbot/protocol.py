@@ -10,6 +10,7 @@ per point reached. Controllers refuse silently: a refused request gets no answer
 import json
 import math
 import reprlib
+import socket
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -233,6 +234,14 @@ def metainfo_limits(info: dict) -> list:
         if not (isinstance(lim, dict) and is_number(lim.get("minimum")) and is_number(lim.get("maximum"))):
             raise ProtocolError(f"metainfo joint {short(lim)} needs numeric minimum and maximum")
     return [[float(lim["minimum"]), float(lim["maximum"])] for lim in raw]
+
+
+def host_ip(host: str, what: str) -> str:
+    """The IPv4 address of `host`; ValueError naming `what` it is when it does not resolve."""
+    try:
+        return socket.gethostbyname(host)
+    except (OSError, UnicodeError) as err:
+        raise ValueError(f"{what} {host!r} does not resolve ({err}); give an IP address or a known host name") from None
 
 
 def limits_dsr(info: dict, dia: Dialect, joints) -> list:

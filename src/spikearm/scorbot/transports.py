@@ -12,7 +12,7 @@ import numpy as np
 
 from ..robot import joints as J
 from . import protocol as P
-from .client import ArmClient, NoAnswer, UdpLink, iter_queue
+from .client import ArmClient, NoAnswer, Refused, UdpLink, iter_queue
 from .twin import UDP_JOINTS
 
 UDP_MIN_INTERVAL_S = 0.07
@@ -133,6 +133,6 @@ class MqttTransport:
     def close(self):
         try:
             self.client.disconnect()
-        except NoAnswer:
+        except (NoAnswer, Refused):
             pass
         self.client.close()

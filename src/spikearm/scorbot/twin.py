@@ -69,6 +69,7 @@ class Twin:
         self.home_s, self.udp_apply_s = float(home_s), float(udp_apply_s)
         self.udp_ref_port, self.udp_feedback_port, self.udp_host = udp_ref_port, udp_feedback_port, udp_host
         self.feedback_host = feedback_host
+        self._controller_ip = P.host_ip(feedback_host, "feedback host")
         self._feedback_ticks = max(1, round(udp_feedback_period_s / TICK_S))
         self._p = M.parameters(self.joints)
         self._s = M.initial_state(len(self.joints))
@@ -95,13 +96,13 @@ class Twin:
         self._mqtt.on_subscribe = lambda *a: self.ready.set()
         self._mqtt.on_disconnect = lambda *a: self.ready.clear()
         self._mqtt.reconnect_delay_set(0.1, 1.0)
+        self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
         self.ready = threading.Event()
         """Set once the twin listens on its topics."""
         self._threads = []
 
     # ----- life cycle
     def start(self):
-        self._controller_ip = socket.gethostbyname(self.feedback_host)
         self._udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._udp.bind((self.udp_host, self.udp_ref_port))
         self._udp.settimeout(0.1)
