@@ -141,7 +141,8 @@ class Spy:
         sig, cid = msg.get("signal"), P.client_id(msg)
         sig = sig if isinstance(sig, int) and not isinstance(sig, bool) and sig in Signal._value2member_map_ else None
         if m.topic == P.moved_topic(ROBOT) or (sig in ANSWERS and cid != "spoof"):
-            self.answers.append((m.topic, sig if sig in ANSWERS else None, cid, msg.get("error") is True))
+            error = msg.get("error", msg.get("errorState")) is True
+            self.answers.append((m.topic, sig if sig in ANSWERS else None, cid, error))
         elif sig is not None:
             self.requests.append((sig, cid))
 
@@ -163,10 +164,11 @@ def settle(spy, twin, k, replies):
         wait_for(lambda: sum(cid == f"sentinel-{k}" for _, _, cid, _ in spy.answers) == 2, 60, "the sentinel's answers")
 
 
-@pytest.mark.parametrize("extras", [(), ("error-replies",)], ids=["silent", "error-replies"])
-def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(broker, extras):
+@pytest.mark.parametrize("extras,dialect", [((), "servitization"), (("error-replies",), "servitization"),
+                                            (("error-replies",), "java")], ids=["silent", "error-replies", "java"])
+def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(broker, extras, dialect):
     replies = "error-replies" in extras
-    with running_twin(broker, extras=extras) as twin, client(broker, "owner") as owner:
+    with running_twin(broker, extras=extras, dialect=dialect) as twin, client(broker, "owner") as owner:
         owner.metainfo()
         owner.connect(wait_home_s=20)
         owner.move([-10.0, 0, 0, 0, 0, 0])
@@ -193,7 +195,7 @@ def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(bro
             tracemalloc.stop()
         finally:
             spy.close()
-        print(f"\ntwin ({', '.join(extras) or 'silent'}): kind: cases, expected, answers")
+        print(f"\ntwin ({dialect}, {', '.join(extras) or 'silent'}): kind: cases, expected, answers")
         for kind, row in table.items():
             print(f"  {kind}: {row[0]}, {dict(row[1])}, {dict(row[2])}")
         for kind, (n, expected, answers) in table.items():
@@ -207,8 +209,11 @@ def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(bro
         assert len(reports) == (table["the owner's malformed point"][0] if replies else 0)
         owner.move([-5.0, 0, 0, 0, 0, 0])  # still serving: a good request is answered
         moved = owner.next_moved(30)
-        assert not moved["error"] and moved["coordinates"][0] == pytest.approx(
-            15 * JOINTS["J1"].counts_per_dsr / JOINTS["J1"].counts_per_deg, abs=1.0)
+        j1, dia = JOINTS["J1"], twin.dialect
+        reading = -5.0 if dia.readback == "command" else P.reported_deg(  # echoed, or read from the counter
+            ENCODER_CENTRE + P.to_ref(-5.0, j1, dia) * j1.counts_per_dsr, j1)
+        assert not moved["error"] and moved["coordinates"][0] == pytest.approx(reading, abs=1.0)
+        assert twin.references_dsr()[0] == P.to_ref(-5.0, j1, dia)
         with client(broker) as other:
             assert other.metainfo()["name"] == ROBOT
 
