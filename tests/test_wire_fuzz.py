@@ -253,6 +253,7 @@ def test_the_twin_bridge_applies_no_hostile_packet_and_none_while_an_mqtt_client
                 tx.sendto(struct.pack("<4f", 30 + k, 0, 0, 0), to)
                 wait_for(lambda: twin.rejected_udp == len(cases) + k + 1, 60, "the owner's arm left alone")
             assert len(twin.udp_applied) == 1 and not twin.references_dsr().any()
+        assert twin.from_controller(("127.0.0.1", 50000)) and not twin.from_controller(("10.9.8.7", 50000))
 
 
 # ----- the clients

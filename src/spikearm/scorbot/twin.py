@@ -396,10 +396,10 @@ class Twin:
         idx = [names.index(n) for n in UDP_JOINTS]
         while not self._stop.is_set():
             try:
-                data, (ip, _) = self._udp.recvfrom(64)
+                data, address = self._udp.recvfrom(64)
             except (socket.timeout, OSError):
                 continue
-            if ip != self._controller_ip:  # the host the counters go to drives the arm; no other
+            if not self.from_controller(address):
                 self.rejected_udp += 1
                 continue
             if self._udp_first:  # the bridge's first packet only starts its clock
@@ -421,6 +421,11 @@ class Twin:
             with self._lock:
                 self._refs[idx] = refs
             self.udp_applied.append((time.monotonic(), refs))
+
+    def from_controller(self, address) -> bool:
+        """Whether a reference packet from `address` (ip, port) may drive the arm: the host the
+        counters go to does, from any port (its own choice); no other host."""
+        return address[0] == self._controller_ip
 
     def _stream(self):
         """The J1–J4 counters to the host, as the bridge forwards them (UDP)."""
