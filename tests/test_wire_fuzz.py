@@ -139,7 +139,7 @@ class Spy:
         if not isinstance(msg, dict):
             return
         sig, cid = msg.get("signal"), P.client_id(msg)
-        sig = sig if isinstance(sig, int) and not isinstance(sig, bool) and sig in Signal._value2member_map_ else None
+        sig = sig if isinstance(sig, int) and not isinstance(sig, bool) and sig in set(Signal) else None
         if m.topic == P.moved_topic(ROBOT) or (sig in ANSWERS and cid != "spoof"):
             error = msg.get("error", msg.get("errorState")) is True
             self.answers.append((m.topic, sig if sig in ANSWERS else None, cid, error))

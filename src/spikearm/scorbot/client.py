@@ -45,10 +45,9 @@ class ArmClient:
 
     Points go out in the controller's units (`dialect`, detected from metainfo unless given);
     silent refusals surface as `NoAnswer` naming what was asked and the likely cause, error answers
-    as `Refused`. The client
-    registers an MQTT will that disconnects it from the arm if it vanishes. What cannot be one of
-    the controller's answers (not JSON, wrong types, non-finite coordinates, metainfo without numeric
-    limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
+    as `Refused`. The client registers an MQTT will that disconnects it from the arm if it vanishes.
+    What cannot be one of the controller's answers (not JSON, wrong types, non-finite coordinates,
+    metainfo without numeric limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
 
     def __init__(self, broker=("127.0.0.1", 1883), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
         self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)

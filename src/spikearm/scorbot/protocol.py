@@ -146,7 +146,7 @@ def decode(payload: bytes) -> dict:
     if not isinstance(msg, dict) or "signal" not in msg:
         raise ProtocolError("payload must be a JSON object with a 'signal'")
     sig = msg["signal"]
-    if not isinstance(sig, int) or isinstance(sig, bool) or sig not in Signal._value2member_map_:
+    if not isinstance(sig, int) or isinstance(sig, bool) or sig not in set(Signal):
         raise ProtocolError(f"unknown signal {short(sig)}; known: 1..13")
     msg["signal"] = Signal(sig)
     return msg
