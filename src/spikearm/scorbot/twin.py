@@ -322,6 +322,7 @@ class Twin:
                 return
         with self._lock:
             self.homed, owner = True, self.owner
+        self._done(cancel)
         self._reply(Signal.ARM_HOME_SEARCHED, owner or "")
 
     def _run_move(self, cancel, cid, point):
@@ -329,15 +330,25 @@ class Twin:
         with self._lock:
             self._refs[:len(refs)] = refs
         if self._settle(range(len(refs)), 0.0, MOVE_S, cancel):
+            self._done(cancel)
             self._report(cid, values)
 
     def _run_trajectory(self, cancel, cid, points):
-        for refs, wait_s, values in points:
+        for k, (refs, wait_s, values) in enumerate(points):
             with self._lock:
                 self._refs[:len(refs)] = refs
             if cancel.wait(wait_s) or self._stop.is_set():
                 return
+            if k == len(points) - 1:
+                self._done(cancel)
             self._report(cid, values)
+
+    def _done(self, cancel):
+        """The job of `cancel` is over: the arm takes the next request even before its last answer
+        has gone out (a client may send it the moment that answer arrives)."""
+        with self._lock:
+            if self._job is not None and self._job[1] is cancel:
+                self._job = None
 
     def _report(self, cid, values):
         reading = self.angles_deg() if self.dialect.readback == "encoder" else values
