@@ -12,11 +12,13 @@ import numpy as np
 
 from ..robot import joints as J
 from . import protocol as P
-from .client import ArmClient, NoAnswer, UdpLink
+from .client import ArmClient, NoAnswer, Refused, UdpLink, iter_queue
 from .twin import UDP_JOINTS
 
 UDP_MIN_INTERVAL_S = 0.07
 """The bridge applies a packet in ≈ 68 ms (four `sendRef` runs): references go no faster."""
+UDP_RESEND_S = 1.0
+"""An unchanged reference goes out again this often (s)."""
 
 
 def parse_robot(url: str) -> tuple:
@@ -31,9 +33,10 @@ def parse_robot(url: str) -> tuple:
 
 
 class UdpTransport:
-    """The UDP bridge: counters in at whatever rate they come; whole references out, only when they
-    change and at most every `min_interval_s`; a first packet (the joints where they are) primes
-    the bridge, which drops the first it gets."""
+    """The UDP bridge: counters in at whatever rate they come; whole references out when they
+    change, at most every `min_interval_s`, and again every UDP_RESEND_S while they do not (a packet
+    lost or ignored — while the arm homes — is not lost for good); a first packet (the joints
+    where they are) primes the bridge, which drops the first it gets."""
 
     def __init__(self, task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
                  min_interval_s=UDP_MIN_INTERVAL_S):
@@ -57,7 +60,8 @@ class UdpTransport:
 
     def command(self, dsr):
         ref = int(np.clip(round(dsr), *self.limits[self.j]))
-        if ref != self.sent[self.j] and time.monotonic() - self.sent_at >= self.min_interval_s:
+        since = time.monotonic() - self.sent_at
+        if (ref != self.sent[self.j] and since >= self.min_interval_s) or since >= UDP_RESEND_S:
             self.sent[self.j] = ref
             self.link.send(self.sent)
             self.sent_at = time.monotonic()
@@ -104,6 +108,8 @@ class MqttTransport:
             if report["error"]:
                 raise RuntimeError(f"{self.name} reports its error state in a moved reply: check the arm")
             values = report["coordinates"]
+            if len(values) not in (len(self.values), len(self.values) + 1):
+                continue  # neither six angles nor the point echoed: not a reply to this client's move
             value = values[self.j]
             if len(values) == len(self.values) + 1:  # the point echoed (c-cpp, Java): where the reference settles
                 value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
@@ -132,12 +138,6 @@ class MqttTransport:
     def close(self):
         try:
             self.client.disconnect()
-        except NoAnswer:
+        except (NoAnswer, Refused):
             pass
         self.client.close()
-
-
-def iter_queue(q):
-    """Everything waiting in queue `q`, without blocking."""
-    while not q.empty():
-        yield q.get_nowait()
