@@ -355,6 +355,39 @@ def test_udp_transport_primes_then_sends_whole_references_on_change_at_most_ever
     assert len(sent) <= elapsed / 0.1 + 1
 
 
+def test_udp_transport_sends_an_unchanged_reference_again_every_second():
+    from spikearm import loop
+
+    robot = socket.socket(socket.AF_INET, UDP)
+    robot.bind(("127.0.0.1", 0))
+    fb = free_port(UDP)
+    with socket.socket(socket.AF_INET, UDP) as s:  # one counter packet: the joints at their zeros
+        task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
+        threading.Timer(0.2, lambda: s.sendto(struct.pack("<4f", *[ENCODER_CENTRE] * 4), ("127.0.0.1", fb))).start()
+        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb)
+    robot.settimeout(5.0)
+    try:
+        assert struct.unpack("<4f", robot.recv(64))[0] == 0.0  # the priming packet
+        time.sleep(transports.UDP_MIN_INTERVAL_S)
+        tr.command(30.0)  # a change, once the bridge's interval has passed: out at once
+        assert struct.unpack("<4f", robot.recv(64))[0] == 30.0
+        t0 = time.monotonic()
+        repeats = []
+        while time.monotonic() - t0 < 2.5:
+            tr.command(30.0)  # unchanged
+            robot.settimeout(0.01)
+            try:
+                repeats.append((time.monotonic() - t0, struct.unpack("<4f", robot.recv(64))[0]))
+            except socket.timeout:
+                pass
+    finally:
+        tr.close()
+        robot.close()
+    assert repeats and all(v == 30.0 for _, v in repeats)
+    assert repeats[0][0] >= transports.UDP_RESEND_S - 0.05  # not sooner than the resend period
+    assert len(repeats) <= 2.5 / transports.UDP_RESEND_S + 1
+
+
 @pytest.mark.parametrize("silent_after", [0, 150, 300], ids=["never", "on-the-way", "mid-trajectory"])
 def test_a_silent_robot_ends_the_run_with_the_reason(silent_after):
     # the robot falls silent after a given number of position reads: before the first, while the
