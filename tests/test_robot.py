@@ -20,24 +20,27 @@ def step_response(joint, target_deg, duration_s=1.5, start_deg=0.0):
     return np.rad2deg(theta[:, 0]), volt[:, 0], M.encoder_count(p, s, 0)
 
 
+@pytest.mark.parametrize("target_deg", [20.0, -20.0])
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
-def test_step_settles_at_the_measured_steady_state_count(name):
+def test_a_commanded_angle_is_where_the_joint_settles(name, target_deg):
+    """The authors' DSR per degree, sent to the joint as the lab sends it, lands the joint on the
+    angle: within 1.5° after 3 s (the real arm is up to 2.8° from its target 1 s after a 10° step,
+    J3 in the lab's recordings; tests/test_arm_replay.py checks the model against them)."""
     joint = J.JOINTS[name]
-    dsr = np.round(10.0 * joint.dsr_per_deg)
-    angle, _, count = step_response(joint, 10.0, 2.0)
-    expected = J.ENCODER_CENTRE + dsr * joint.counts_per_dsr
-    # within 0.5° of encoder counts of the measured counts-per-DSR steady state
-    assert abs(count - expected) < 0.5 * joint.counts_per_deg
-    assert abs(angle[-1] - dsr * joint.counts_per_dsr / joint.counts_per_deg) < 0.5
+    angle, _, _ = step_response(joint, target_deg, 3.0)
+    assert abs(angle[-1] - target_deg) < 1.5
 
 
-@pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
-def test_peak_speed_is_realistic(name):
+@pytest.mark.parametrize("name", ["J2", "J3"])
+def test_gravity_slows_the_lift_and_speeds_the_fall(name):
+    """J2 and J3 carry the arm: the same 20° step is slower against gravity than with it, as in the
+    lab's recordings (J3 over 0.25 s: up to 23 °/s lifting, 30 °/s lowering)."""
     joint = J.JOINTS[name]
-    angle, _, _ = step_response(joint, 30.0, 1.0)
-    speed = np.abs(np.gradient(angle, DT_S))
-    # tens of degrees per second, within 25 % of the lab's measured peak speed
-    assert 0.75 * joint.peak_speed_deg_s < speed.max() < 1.25 * joint.peak_speed_deg_s
+    up, _, _ = step_response(joint, 20.0, 1.0)
+    down, _, _ = step_response(joint, -20.0, 1.0)
+    lift_first = np.sign(joint.gravity_Nm) > 0  # gravity torque along −angle: raising the angle lifts
+    slow, fast = (up, -down) if lift_first else (-down, up)
+    assert np.argmax(slow > 10.0) > 1.2 * np.argmax(fast > 10.0)
 
 
 def test_drive_saturates_at_the_supply_and_the_end_stop_holds():

@@ -246,6 +246,7 @@ loop_options = _options(
 
 
 METRIC_COLUMNS = (("completed", "done"), ("completion_s", "time s"), ("stops", "stops"),
+                  ("stops_beyond_turns", "stops off turns"),
                   ("final_error_deg", "final err °"), ("max_overshoot_deg", "overshoot °"),
                   ("rms_jerk_deg_s3", "RMS jerk °/s³"), ("limit_violations", "limit viol."))
 
@@ -316,7 +317,7 @@ def run_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, 
               help="Write the side-by-side figure (PNG) here.")
 def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, seed, mismatch, shunt_gain,
                 json_path, plot):
-    """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
+    """Every controller (snn, lookahead, direct, stepped) on one trajectory, metrics side by side."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
@@ -328,6 +329,86 @@ def compare_cmd(joint, trajectory, coarse, fine, offset, range_deg, fine_thresho
     if plot:
         plots.save(plots.side_by_side(results), plot)
     click.echo(metrics_table(results))
+
+
+def _interval(v) -> str:
+    return "-" if v["mean"] is None else f"{v['mean']:.3g} [{v['ci95'][0]:.3g}, {v['ci95'][1]:.3g}]"
+
+
+def evaluation_table(evaluation) -> str:
+    """One row per controller: completion rate and the mean [95 % interval] of each metric."""
+    from .experiments.evaluate import METRICS
+
+    rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in METRICS)]
+    for c, row in evaluation.to_dict()["controllers"].items():
+        rows.append(f"{c:10s} {row['completion_rate']:5.0%} " + " ".join(f"{_interval(row[k]):>26s}" for k in METRICS))
+    return "\n".join(rows)
+
+
+@cli.command("evaluate")
+@click.option("--trajectories", type=click.IntRange(min=1), default=20, show_default=True,
+              help="Random trajectories (each with a turning point) per joint, seeded 0..N-1.")
+@click.option("--seeds", type=click.IntRange(min=1), default=4, show_default=True,
+              help="Chip instances (mismatch seeds 1..K) the snn controller runs each trajectory on.")
+@click.option("--joints", default="J1", show_default=True, help="Joints, comma-separated, e.g. J1,J2.")
+@JOINT_OPTIONS["coarse"]
+@JOINT_OPTIONS["fine"]
+@JOINT_OPTIONS["offset"]
+@MISMATCH
+@click.option("--tuned", is_flag=True, help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the summary (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the distributions (PNG) here.")
+def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, json_path, plot):
+    """Every controller on many random trajectories; snn on several chip instances."""
+    from .dynapse2.mismatch import check_cv
+    from .experiments.evaluate import evaluate
+
+    check_cv(mismatch)
+    names = _comma_list(joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2")
+    result = evaluate(names, trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch, progress=True)
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        plots.save(result.plot(), plot)
+    click.echo(evaluation_table(result))
+
+
+@cli.command("arm-replay")
+@click.option("--references", required=True, multiple=True, type=click.Path(dir_okay=False),
+              help="References the host sent (SR file: m1..m4, elapsed_1, elapsed_2, exec_time).")
+@click.option("--counters", required=True, multiple=True, type=click.Path(dir_okay=False),
+              help="Encoder counters the arm reported (COUNT file: m1..m6, timestamp), one per --references.")
+@click.option("--joints", default="J1,J2,J3,J4", show_default=True, help="Joints to replay, comma-separated.")
+@click.option("--fit", is_flag=True, help="Fit the joints' table entries to every recording given (minutes) and "
+                                          "print them.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the errors (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write recorded against simulated angles (PNG) here.")
+def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
+    """The joint model against a recording of the real arm: RMS and maximum angle error per joint."""
+    from .experiments import arm_replay
+
+    names = arm_replay.check_joints(_comma_list(
+        joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2"))
+    if len(references) != len(counters) or (len(references) > 1 and not fit):
+        raise ValueError(f"{len(references)} --references and {len(counters)} --counters: give one of each "
+                         f"(several pairs only with --fit)")
+    recordings = [arm_replay.Recording.read(r, c) for r, c in zip(references, counters)]
+    if fit:
+        for name in names:
+            entry, before, after = arm_replay.fit(recordings, name)
+            fields = arm_replay.FITTED + (("gravity_Nm",) if name in arm_replay.GRAVITY_JOINTS else ())
+            click.echo(f"{name}: mean RMS error {before:.2f}° → {after:.2f}°; "
+                       + ", ".join(f"{f} = {getattr(entry, f):.3g}" for f in fields))
+        return
+    result = arm_replay.replay(recordings[0], names)
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        plots.save(result.plot(), plot)
+    for name, e in result.errors().items():
+        click.echo(f"{name}: RMS error {e['rms_error_deg']:.2f}°, max {e['max_error_deg']:.2f}°")
 
 
 @cli.command("tune")

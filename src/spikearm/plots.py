@@ -270,6 +270,9 @@ def loop_figure(result, ax=None):
     return fig
 
 
+CONTROLLER_COLOURS = {"snn": "tab:green", "lookahead": "tab:olive", "direct": "tab:purple", "stepped": "tab:gray"}
+
+
 def side_by_side(results, ax=None):
     """Runs of one trajectory under several controllers: each run's joint angle against the
     points, one panel per joint. Drawn on `ax` (one axes per joint), or a new figure; returns the figure."""
@@ -281,7 +284,7 @@ def side_by_side(results, ax=None):
         raise ValueError(f"the {', '.join(other)} run(s) followed other tasks than the {results[0].controller} run; "
                          "side by side compares runs of the same tasks")
     fig, axes = _figure(ax, (len(tasks), 1), "the comparison (a panel per joint)", (10, 2.6 * len(tasks) + 0.6), 110)
-    colours = {"snn": "tab:green", "direct": "tab:purple", "stepped": "tab:gray"}
+    colours = CONTROLLER_COLOURS
     for j, (task, ax) in enumerate(zip(tasks, axes)):
         for r in results:
             m = r.metrics[j]
@@ -294,6 +297,49 @@ def side_by_side(results, ax=None):
         ax.legend(fontsize=7, loc="best")
         ax.set_title(f"{task.joint.name}: points {list(task.points)} (dotted: cell centres)", fontsize=8, loc="left")
     axes[-1].set_xlabel("time (s)")
+    return fig
+
+
+def arm_replay_figure(replay, ax=None):
+    """The real arm's recorded angles (dots) against the joint model's replay (line), a panel per
+    joint. Drawn on `ax` (one axes per joint), or a new figure; returns the figure."""
+    n = len(replay.joints)
+    fig, axes = _figure(ax, (n, 1), "the replay (a panel per joint)", (10, 2.4 * n + 0.6), 110, sharex=True)
+    errors = replay.errors()
+    for k, (name, ax) in enumerate(zip(replay.joints, axes)):
+        ax.plot(replay.t_s, replay.simulated_deg[:, k], color="tab:orange", lw=1.2, label="joint model")
+        ax.plot(replay.t_s, replay.recorded_deg[:, k], ".", color="k", ms=3, label="real arm (encoder)")
+        e = errors[name]
+        ax.set_title(f"{name}: RMS error {e['rms_error_deg']:.2f}°, max {e['max_error_deg']:.2f}°", fontsize=8,
+                     loc="left")
+        ax.set_ylabel(f"{name} (deg)")
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    return fig
+
+
+def evaluation_figure(evaluation, ax=None):
+    """Per metric, its distribution under each controller (box: quartiles, whiskers 5–95 %,
+    diamond: mean), completion rates in the labels. Drawn on `ax` (one axes per metric), or a new
+    figure; returns the figure."""
+    from .experiments.evaluate import METRICS
+
+    fig, axes = _figure(ax, (2, 3), "the evaluation (a panel per metric)", (12, 6.5), 110)
+    names = list(evaluation.runs)
+    labels = [f"{c}\n{np.mean([m.completed for m in evaluation.runs[c]]):.0%} done" for c in names]
+    for key, ax in zip(METRICS, axes):
+        data = [[getattr(m, key) for m in evaluation.runs[c] if getattr(m, key) is not None
+                 and (m.completed or key != "completion_s")] for c in names]
+        data = [d if d else [np.nan] for d in data]
+        box = ax.boxplot(data, whis=(5, 95), showfliers=False, patch_artist=True, showmeans=True,
+                         meanprops={"marker": "D", "markerfacecolor": "k", "markeredgecolor": "k", "markersize": 4})
+        for patch, c in zip(box["boxes"], names):
+            patch.set_facecolor(CONTROLLER_COLOURS.get(c, "0.8"))
+            patch.set_alpha(0.6)
+        ax.set_xticks(range(1, len(names) + 1), labels, fontsize=7)
+        ax.set_title(key + (" (completed runs)" if key == "completion_s" else ""), fontsize=9)
+    fig.suptitle(f"{', '.join(evaluation.joints)}: {evaluation.trajectories} random trajectories, snn on "
+                 f"{evaluation.seeds} chip instances", fontsize=10)
     return fig
 
 

@@ -2,7 +2,8 @@
 
 Sources: RTC-research-group ED-Scorbot and Py-EDScorbotTool repositories (counts and DSR per
 degree, DSR limits, software angle bounds, tuned SPID dividers, DH parameters); lab accuracy
-tests (steady-state counts per DSR unit, peak speeds); Pittman GM9434 data sheet (motor).
+tests (their recordings: steady-state counts per DSR unit, drive train); Pittman GM9434 data sheet
+(motor resistance, inductance, rotor inertia).
 J5 and J6 have no published counts/DSR calibration: their entries are marked `estimated`
 (J4's wrist encoder and drive train; steady-state gain 4.6·(EI_FD+1) counts per DSR unit, as the
 SPID structure gives for J1–J4; DSR per degree = counts per degree / that gain, so that a
@@ -23,12 +24,14 @@ STOP_SPEED_DEG_S = 2.0
 """A joint slower than this counts as stopped (°/s)."""
 
 
+ENCODER_COUNTS_PER_MOTOR_REV = 96.0
+"""Motor-shaft encoder (96 ppr × 480 gear = 46080 counts per joint revolution, nominal)."""
+
+
 @dataclass(frozen=True)
 class Motor:
-    """Pittman GM9434-class DC motor (SI units)."""
+    """Pittman GM9434-class DC motor (SI units); its torque constant is per joint (Joint)."""
 
-    kt_Nm_per_A: float = 0.0365
-    ke_V_s_per_rad: float = 0.0365
     resistance_ohm: float = 2.96
     inductance_H: float = 2.51e-3
     rotor_inertia_kg_m2: float = 4.17e-6
@@ -49,8 +52,8 @@ class Joint:
     i_fd: int
     se: int
     counts_per_dsr: float  # measured steady state (encoder counts per DSR unit)
-    peak_speed_deg_s: float  # measured, 10° steps every 0.25 s (NOT_MEASURED for J5, J6)
-    gear_ratio: float  # motor revolutions per joint revolution
+    torque_constant_Nm_per_A: float  # = back-EMF constant (V·s/rad)
+    gravity_Nm: float  # gravity torque at the motor shaft at 0°, times cos(angle)
     viscous_Nm_s_per_rad: float  # at the motor shaft
     coulomb_Nm: float  # at the motor shaft
     load_inertia_kg_m2: float  # reflected to the motor shaft
@@ -58,6 +61,11 @@ class Joint:
     dh_d_m: float
     dh_a_m: float
     estimated: bool = False
+
+    @property
+    def gear_ratio(self) -> float:
+        """Motor revolutions per joint revolution, as the motor encoder's counts per degree give."""
+        return self.counts_per_deg * 360.0 / ENCODER_COUNTS_PER_MOTOR_REV
 
     @property
     def dsr_range_deg(self) -> tuple:
@@ -72,25 +80,25 @@ class Joint:
 
 
 MOTOR = Motor()
-NOT_MEASURED = float("nan")
 
-# Drive-train values: the gear ratio is fitted so that the simulated joint under its tuned SPID
-# reaches the measured peak speed for 10° steps every 0.25 s (96 ppr × 480 nominal gives a 12 V
-# no-load speed of 39 °/s, below the measured 50 °/s of J1); friction and load are estimates
-# that keep the measured settling (≈ 0.3° error 1 s after a command). Checked in tests/test_robot.py.
+# The gear ratio follows from the counts per degree (motor encoder). Counts per DSR unit, torque
+# constant, gravity, viscous and Coulomb friction and load inertia of J1–J3 are fitted by least
+# squares to the lab's single-joint recordings (1°, 5° and 10° steps every 0.25, 0.5 and 1 s; the
+# 2° and 8° ones held out): `spikearm arm-replay --fit` (docs/robot.md). J4's fit left its former
+# estimates as they were (mean RMS error 0.42°). Checked in tests/test_arm_replay.py.
 JOINTS = {j.name: j for j in (
-    Joint("J1", 125.5, 3.0506, -450, 500, -155.0, 155.0, 8, 1260, 2500, 40.35, 50.0,
-          345.0, 2.0e-5, 2.0e-3, 2.0e-5, -90.0, 0.3585, 0.05),
-    Joint("J2", 131.0, 9.5329, -950, 800, -85.0, 85.0, 2, 2674, 1000, 14.77, 47.0,
-          366.0, 2.0e-5, 2.0e-3, 3.0e-5, 0.0, -0.098, 0.30),
-    Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 41.68, 38.0,
-          466.0, 2.0e-5, 2.0e-3, 2.5e-5, 0.0, 0.065, 0.25),
-    Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58, 54.0,
-          324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22),
-    Joint("J5", 80.7, 80.7 / (4.6 * 13), -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13, NOT_MEASURED,
-          324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
-    Joint("J6", 80.7, 80.7 / (4.6 * 52), -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52, NOT_MEASURED,
-          324.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
+    Joint("J1", 125.5, 3.0506, -450, 500, -155.0, 155.0, 8, 1260, 2500, 41.1,
+          0.0233, 0.0, 6.8e-6, 0.0518, 6.1e-6, -90.0, 0.3585, 0.05),
+    Joint("J2", 131.0, 9.5329, -950, 800, -85.0, 85.0, 2, 2674, 1000, 13.97,
+          0.0164, -0.0072, 2.8e-5, 0.0374, 6.4e-6, 0.0, -0.098, 0.30),
+    Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 42.2,
+          0.0474, 0.0299, 4.7e-6, 0.0418, 4.6e-5, 0.0, 0.065, 0.25),
+    Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58,
+          0.039, 0.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22),
+    Joint("J5", 80.7, 80.7 / (4.6 * 13), -1500, 1600, -90.0, 90.0, 12, 1022, 107, 4.6 * 13,
+          0.039, 0.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
+    Joint("J6", 80.7, 80.7 / (4.6 * 52), -1500, 1600, -90.0, 90.0, 51, 4863, 833, 4.6 * 52,
+          0.039, 0.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.0, estimated=True),
 )}
 
 

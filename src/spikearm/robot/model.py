@@ -16,8 +16,8 @@ from . import joints as J
 class JointParams(NamedTuple):
     """Per joint (arrays, one entry a joint): motor, drive train, encoder, limits, SPID gains."""
 
-    kt_Nm_per_A: np.ndarray
-    ke_V_s_per_rad: np.ndarray
+    kt_Nm_per_A: np.ndarray  # also the back-EMF constant (V·s/rad)
+    gravity_Nm: np.ndarray  # at the motor shaft at 0°, times cos(angle)
     resistance_ohm: np.ndarray
     inductance_H: np.ndarray
     inertia_kg_m2: np.ndarray  # rotor + load, at the motor shaft
@@ -65,7 +65,7 @@ def parameters(joints, motor: J.Motor = J.MOTOR) -> JointParams:
 
     fb = col(lambda j: J.F_CLK_HZ / ((j.ei_fd + 1) * 2.0**FEEDBACK_BITS))
     return JointParams(
-        kt_Nm_per_A=col(lambda j: motor.kt_Nm_per_A), ke_V_s_per_rad=col(lambda j: motor.ke_V_s_per_rad),
+        kt_Nm_per_A=col(lambda j: j.torque_constant_Nm_per_A), gravity_Nm=col(lambda j: j.gravity_Nm),
         resistance_ohm=col(lambda j: motor.resistance_ohm), inductance_H=col(lambda j: motor.inductance_H),
         inertia_kg_m2=col(lambda j: motor.rotor_inertia_kg_m2 + j.load_inertia_kg_m2),
         viscous_Nm_s_per_rad=col(lambda j: j.viscous_Nm_s_per_rad), coulomb_Nm=col(lambda j: j.coulomb_Nm),
@@ -116,13 +116,13 @@ def spid_step(p, s, j, dsr_ref, count, dt_s):
 
 @jit
 def joint_step(p, s, j, voltage, dt_s):
-    """DC motor + gearbox + friction + end stops of joint j over dt_s (electrical pole exact)."""
+    """DC motor + gearbox + friction + gravity + end stops of joint j over dt_s (electrical pole exact)."""
     gear = p.gear_ratio[j]
     omega_m = s.omega_rad_s[j] * gear
     tau_e = p.inductance_H[j] / p.resistance_ohm[j]
-    i_ss = (voltage - p.ke_V_s_per_rad[j] * omega_m) / p.resistance_ohm[j]
+    i_ss = (voltage - p.kt_Nm_per_A[j] * omega_m) / p.resistance_ohm[j]
     i = i_ss + (s.current_A[j] - i_ss) * np.exp(-dt_s / tau_e)
-    torque = p.kt_Nm_per_A[j] * i - p.viscous_Nm_s_per_rad[j] * omega_m
+    torque = p.kt_Nm_per_A[j] * i - p.viscous_Nm_s_per_rad[j] * omega_m - p.gravity_Nm[j] * np.cos(s.theta_rad[j])
     tc = p.coulomb_Nm[j]
     if omega_m == 0.0 and abs(torque) <= tc:
         omega_m = 0.0  # stiction holds

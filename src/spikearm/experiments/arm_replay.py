@@ -1,0 +1,158 @@
+"""The joint model against recordings of the real arm: the references a host sent (SR file:
+`m1..m4, elapsed_1, elapsed_2, exec_time`) replayed into the model at their times, the model's
+angles compared with the encoder counters the arm reported (COUNT file: `m1..m6, timestamp`).
+
+The recording host logs a COUNT row (the counters it last received) when a reference arrives
+(`elapsed_1`), then applies the reference and logs `elapsed_2` when all four SPIDs have it. The
+arm's counters fall as the DSR rises: angle = (32768 − count) / counts per degree."""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..robot import joints as J
+from ..robot import model as M
+
+REFERENCE_COLUMNS = ("m1", "m2", "m3", "m4", "elapsed_1", "elapsed_2", "exec_time")
+COUNTER_COLUMNS = ("m1", "m2", "m3", "m4", "m5", "m6", "timestamp")
+REPLAY_JOINTS = ("J1", "J2", "J3", "J4")
+"""The joints an SR file references (columns m1..m4)."""
+FITTED = ("counts_per_dsr", "torque_constant_Nm_per_A", "viscous_Nm_s_per_rad", "coulomb_Nm", "load_inertia_kg_m2")
+"""The joint table's entries `fit` adjusts (all > 0, fitted on a log scale) ..."""
+GRAVITY_JOINTS = ("J2", "J3")
+"""... and, for the joints that carry the arm, gravity_Nm."""
+GRAVITY_SCALE_NM = 0.02
+"""The step size of gravity_Nm in the fit (N·m at the motor)."""
+
+
+def _read(path, columns, what) -> np.ndarray:
+    try:
+        with open(path) as f:
+            header = f.readline().strip().split(",")
+            if tuple(header) != columns:
+                raise ValueError(f"{path}: header {','.join(header)!r} is not a {what} file's "
+                                 f"{','.join(columns)!r}; give the {what} file here")
+            rows = [line.split(",") for line in f if line.strip()]
+    except FileNotFoundError:
+        raise ValueError(f"{what} file {str(path)!r} does not exist") from None
+    try:
+        data = np.array(rows, float)
+    except ValueError:
+        raise ValueError(f"{path}: a row is not {len(columns)} numbers; the file is damaged") from None
+    if data.ndim != 2 or data.shape[1] != len(columns) or len(data) < 2:
+        raise ValueError(f"{path}: needs at least 2 rows of {len(columns)} numbers, has {len(data)}")
+    return data
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One recorded run: references (DSR, (rows, 4)) and their apply times (s); counters
+    ((samples, 6)) and their times (s)."""
+
+    dsr: np.ndarray
+    applied_s: np.ndarray
+    counts: np.ndarray
+    counted_s: np.ndarray
+
+    @staticmethod
+    def read(references, counters) -> "Recording":
+        sr = _read(references, REFERENCE_COLUMNS, "references (SR)")
+        ct = _read(counters, COUNTER_COLUMNS, "counters (COUNT)")
+        applied = sr[:, 5]
+        if np.any(np.diff(applied) < 0) or np.any(np.diff(ct[:, 6]) < 0):
+            raise ValueError(f"{references} / {counters}: times go backwards; the files are not one run's")
+        return Recording(sr[:, :4], applied, ct[:, :6], ct[:, 6])
+
+    def angle_deg(self, joint: J.Joint, j: int) -> np.ndarray:
+        """Joint j's recorded angle (deg) at each counter sample, in the model's sign."""
+        return (J.ENCODER_CENTRE - self.counts[:, j]) / joint.counts_per_deg
+
+
+@dataclass(frozen=True)
+class Replay:
+    """The model's angle (deg) next to the recorded one at each counter sample, per joint."""
+
+    joints: tuple
+    t_s: np.ndarray
+    recorded_deg: np.ndarray
+    simulated_deg: np.ndarray
+
+    def errors(self) -> dict:
+        """Per joint: RMS and maximum |simulated − recorded| (deg)."""
+        err = self.simulated_deg - self.recorded_deg
+        return {name: {"rms_error_deg": float(np.sqrt(np.mean(err[:, k] ** 2))),
+                       "max_error_deg": float(np.max(np.abs(err[:, k])))} for k, name in enumerate(self.joints)}
+
+    def to_dict(self) -> dict:
+        return {"joints": self.errors()}
+
+    def plot(self, ax=None):
+        """Recorded against simulated angles (`plots.arm_replay_figure`); returns the figure."""
+        from .. import plots
+        return plots.arm_replay_figure(self, ax)
+
+
+def check_joints(names) -> tuple:
+    """The replayable joints `names` (J1..J4), validated."""
+    out = tuple(J.joint(n).name for n in names)
+    bad = [n for n in out if n not in REPLAY_JOINTS]
+    if bad or not out:
+        raise ValueError(f"joints {','.join(out) or '(none)'}: a recording references {', '.join(REPLAY_JOINTS)} only; "
+                         f"choose among them")
+    return out
+
+
+def replay(recording: Recording, joints=REPLAY_JOINTS, table=None) -> Replay:
+    """Each of `joints` from its recorded first count at rest, under the recorded references from
+    their apply times (0 before the first), sampled at the counter times. `table` maps joint
+    names to Joint entries (default the joint table)."""
+    joints = check_joints(joints)
+    table = J.JOINTS if table is None else table
+    specs = [table[n] for n in joints]
+    cols = [REPLAY_JOINTS.index(n) for n in joints]
+    dt = M.PHYSICS_DT_S
+    t_end = max(recording.counted_s[-1], recording.applied_s[-1]) + dt
+    n = int(np.ceil(t_end / dt)) + 1
+    step_t = np.arange(n) * dt
+    row = np.searchsorted(recording.applied_s, step_t, side="right") - 1
+    refs = np.where(row[:, None] >= 0, recording.dsr[np.maximum(row, 0)][:, cols], 0.0)
+    recorded = np.stack([recording.angle_deg(s, c) for s, c in zip(specs, cols)], axis=1)
+    params = M.parameters(specs)
+    state = M.initial_state(len(specs), recorded[0])
+    theta, volt, dsr = (np.zeros((n, len(specs))) for _ in range(3))
+    M.advance(params, state, refs, n, dt, theta, volt, dsr)
+    at = np.minimum(np.round(recording.counted_s / dt).astype(int), n - 1)
+    return Replay(joints, recording.counted_s, recorded, np.rad2deg(theta[at]))
+
+
+def fit(recordings, name, max_evaluations=40):
+    """Joint `name`'s table entry fitted (FITTED, gravity) by least squares to `recordings`, each
+    recording weighing the same; returns (entry, mean RMS error before, after) in deg."""
+    from scipy.optimize import least_squares
+
+    (name,) = check_joints([name])
+    start = J.JOINTS[name]
+    x0 = np.array([getattr(start, f) for f in FITTED])
+    gravity = name in GRAVITY_JOINTS
+
+    def entry(z):
+        values = dict(zip(FITTED, x0 * np.exp(z[:len(FITTED)])))
+        if gravity:
+            values["gravity_Nm"] = start.gravity_Nm + z[-1] * GRAVITY_SCALE_NM
+        return replace(start, **values)
+
+    def residuals(z):
+        table = {name: entry(z)}
+        out = []
+        for r in recordings:
+            result = replay(r, [name], table)
+            err = (result.simulated_deg - result.recorded_deg)[:, 0]
+            out.append(err / np.sqrt(len(err)))
+        return np.concatenate(out)
+
+    def mean_rms(table):
+        return float(np.mean([replay(r, [name], table).errors()[name]["rms_error_deg"] for r in recordings]))
+
+    z0 = np.zeros(len(FITTED) + gravity)
+    z = least_squares(residuals, z0, diff_step=0.03, max_nfev=max_evaluations).x
+    return entry(z), mean_rms(J.JOINTS), mean_rms({name: entry(z)})
