@@ -26,38 +26,75 @@ def fine_cell_deg(t):
     return t.fine_width_deg
 
 
-@pytest.fixture(scope="module")
-def ascending_direct():
-    return loop.run([task()], "direct").metrics[0]
+SPIKING_COST_S = 0.1
+"""On a nominal chip the spiking interpolator completes within this of `lookahead`, its policy
+computed exactly (measured: within 0.015 s on J1–J4, both trajectories)."""
 
 
-@pytest.mark.parametrize("name,seed,cv", [("J1", 0, 0.0), ("J2", 0, 0.0), ("J3", 0, 0.0), ("J4", 0, 0.0)])
-def test_snn_follows_the_ascending_trajectory_smoothly(name, seed, cv):
+@pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
+def test_snn_follows_the_ascending_trajectory_as_its_exact_policy_does(name):
     t = task(name)
-    snn = loop.run([t], "snn", seed=seed, mismatch_cv=cv).metrics[0]
-    direct = loop.run([t], "direct").metrics[0]
+    snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0).metrics[0]
+    exact = loop.run([t], "lookahead").metrics[0]
     assert snn.completed and snn.premature_advances == 0, snn
     assert snn.reached == [0, 1, 2, 3]
     assert snn.final_error_deg < fine_cell_deg(t)
     assert snn.limit_violations == 0
-    # moving on before arriving: faster than point-to-point control, and stopping only at the end
-    assert snn.completion_s < direct.completion_s
-    assert snn.stops < direct.stops
+    # moving on before arriving: one stop, at the end
+    assert snn.stops == 1 and snn.stops_beyond_turns == 0
+    assert abs(snn.completion_s - exact.completion_s) < SPIKING_COST_S
 
 
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_snn_stops_only_where_the_direction_changes(name):
     t = task(name, (0, 3, 1, 2))
     snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
-    direct = loop.run([t], "direct").metrics[0]
+    exact = loop.run([t], "lookahead").metrics[0]
+    stepped = loop.run([t], "stepped").metrics[0]
     m = snn.metrics[0]
     assert m.premature_advances == 0, m
     assert m.completed and m.reached == [0, 3, 1, 2]
-    assert m.stops <= STOPS_ALLOWED[(0, 3, 1, 2)]
+    assert m.stops <= STOPS_ALLOWED[(0, 3, 1, 2)] and m.stops_beyond_turns == 0
     assert m.final_error_deg < fine_cell_deg(t)
-    assert m.completion_s < direct.completion_s and m.stops < direct.stops
+    assert abs(m.completion_s - exact.completion_s) < SPIKING_COST_S
     # the commanded cell never leaves the range
     assert snn.command_cell.min() >= 0 and snn.command_cell.max() <= 3
+    # ordered: it turns at the turning points; the open-loop host tool, issuing a point every 250 ms
+    # whatever the joint does, misses them by a cell (measured 30° on J1-J4)
+    assert m.max_overshoot_deg < fine_cell_deg(t) and stepped.max_overshoot_deg > 2 * fine_cell_deg(t)
+
+
+def test_lookahead_commands_one_cell_ahead_and_asks_at_the_threshold():
+    t = task("J1", (0, 1, 2, 3))
+    r = loop.run([t], "lookahead")
+    times, cells = r.advances[0]
+    # once the coupling's next burst carries a new reference (≤ min_gap_s), the command follows it
+    since = r.t_s - times[np.maximum(np.searchsorted(times, r.t_s, side="right") - 1, 0)]
+    settled = since > loop.Coupling().min_gap_s + 2e-3
+    moving = settled & (r.reference_cell[:, 0] >= 1) & (r.reference_cell[:, 0] <= 2)
+    assert moving.sum() > 1000 and np.all(r.command_cell[moving, 0] == r.reference_cell[moving, 0] + 1)
+    last = settled & (r.reference_cell[:, 0] == 3)
+    assert last.sum() > 1000 and np.all(r.command_cell[last, 0] == 3)  # the last point: no shift
+    # each point requested once the joint is on a fine threshold (f* = 1 or F-1-f* = 2) of its cell
+    at = np.searchsorted(r.t_s, times)
+    fine = np.floor((r.angle_deg[at, 0] - RANGE[0]) / t.fine_width_deg) - np.asarray(cells) * t.fine
+    assert list(cells) == [0, 1, 2, 3] and set(fine[1:].astype(int)) <= {1, 2}, fine
+
+
+def test_direct_does_not_stop_on_its_way():
+    direct = loop.run([task()], "direct").metrics[0]
+    assert direct.completed and direct.reached == [0, 1, 2, 3]
+    assert direct.stops == 1  # only at the end: within a fine cell of a point is enough to move on
+
+
+def test_a_stop_between_points_is_a_stop_beyond_turns():
+    t = task("J1", (0, 3))
+    t_s = np.arange(0, 4.0, 1e-3)
+    lo, mid, hi = t.cell_centre_deg(0), -10.0, t.cell_centre_deg(3)
+    angle = np.interp(t_s, [0.0, 1.0, 1.6, 2.6, 4.0], [lo, mid, mid, hi, hi])
+    m = loop.metrics.measure(t, "direct", t_s, angle, np.zeros_like(t_s), (np.array([0.0, 2.6]), np.array([0, 3])),
+                             loop.Status.COMPLETED, 0, loop.Coupling())
+    assert m.stops == 2 and m.stops_beyond_turns == 1
 
 
 def test_a_loop_that_stops_advancing_ends_cleanly_inside_the_range():
@@ -97,7 +134,7 @@ def test_stepped_baseline_issues_a_point_every_250_ms():
     (lambda: task(offset=-1), ["offset -1", "≥ 0"]),
     (lambda: task(coarse=4, offset=3), ["offset 3", "≤ 2"]),
     (lambda: loop.Coupling(burst_interval_s=1e-3, min_gap_s=0.005), ["does not fit", "min_gap_s"]),
-    (lambda: loop.run([task()], "pid"), ["unknown controller 'pid'", "snn, direct, stepped"]),
+    (lambda: loop.run([task()], "pid"), ["unknown controller 'pid'", "snn, lookahead, direct, stepped"]),
     (lambda: loop.run([task(), task()], "direct"), ["joint listed twice"]),
 ])
 def test_bad_runs_are_refused_before_anything_runs(make, words):
@@ -149,14 +186,13 @@ def test_cli_bad_trajectory_is_one_line(capsys):
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(name, points):
     """CV 0.2, 8 chip instances: a run that completes does what the paper claims (every point in
-    order, faster and with fewer stops than `direct`, within one fine cell of the last point). A
+    order, stopping only at turns and the end, within one fine cell of the last point). A
     run whose AND units miss (see the experiments' mismatch test) is not counted as completed and
     says why: it stalled and held, or a point was requested before the joint was there. No run
     touches a limit. With the authors' SHUNT gain the yield is a floor against regressions:
     measured 4 to 8 of 8 per joint and trajectory, 50 of 64 (the rest request a point early);
     tuning each instance (tests/test_tune.py) completes every held-out run on these seeds."""
     t = task(name, points)
-    direct = loop.run([t], "direct").metrics[0]
     outcomes = []
     for seed in range(1, 9):
         m = loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
@@ -164,8 +200,7 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
         assert m.reached == list(points[:len(m.reached)]), (seed, m)
         if m.completed:
             assert m.premature_advances == 0 and m.final_error_deg < fine_cell_deg(t), (seed, m)
-            assert m.stops <= STOPS_ALLOWED[points], (seed, m)
-            assert m.completion_s < direct.completion_s and m.stops < direct.stops, (seed, m)
+            assert m.stops <= STOPS_ALLOWED[points] and m.stops_beyond_turns == 0, (seed, m)
             outcomes.append("completed")
         else:
             assert m.reason, (seed, m)

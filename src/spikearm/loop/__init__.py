@@ -9,9 +9,9 @@
 
 from .controllers import CONTROLLERS, run
 from .coupling import Coupling, Status
-from .metrics import Metrics, count_stops
+from .metrics import Metrics, stop_angles_deg
 from .results import LoopResult
 from .task import MODE_INPUTS, JointTask
 
-__all__ = ["CONTROLLERS", "Coupling", "JointTask", "LoopResult", "MODE_INPUTS", "Metrics", "Status", "count_stops",
-           "run"]
+__all__ = ["CONTROLLERS", "Coupling", "JointTask", "LoopResult", "MODE_INPUTS", "Metrics", "Status", "run",
+           "stop_angles_deg"]

@@ -1,7 +1,11 @@
 """The controllers of a simulated closed loop, all driving the same joint model (SPID + motor):
 
 - `snn`: the spiking interpolator on the chip model, through the coupling (coupling.py);
-- `direct`: each point as the reference until the joint has settled on it, then the next;
+- `lookahead`: the same policy computed exactly at each burst the coupling sends — the commanded
+  cell one offset ahead in the direction of motion (none at turns and the end), the next point
+  once the robot is in the reference's coarse cell on a fine threshold — no spikes;
+- `direct`: each point as the reference until the joint is within one fine cell of it (settled,
+  for the last point), then the next;
 - `stepped`: the stock host tool — the next point every 250 ms, open loop.
 """
 
@@ -22,7 +26,7 @@ from .metrics import RECORD_DT_S, STOP_MIN_S, measure
 from .results import LoopResult
 from .task import geometry, network, trajectory
 
-CONTROLLERS = ("snn", "direct", "stepped")
+CONTROLLERS = ("snn", "lookahead", "direct", "stepped")
 STEPPED_PERIOD_S = 0.25
 """The stock host tool's wait between trajectory points (open loop)."""
 
@@ -54,6 +58,15 @@ class Traces(NamedTuple):
     @staticmethod
     def empty(n_samples, n_joints) -> "Traces":
         return Traces(*(np.zeros((n_samples, n_joints)) for _ in range(4)))
+
+
+class Policy(NamedTuple):
+    """`lookahead`, per joint: the shift ahead (cells) and the two fine thresholds that request
+    the next point (f* and F−1−f*, as the bidirectional network's fine comparator)."""
+
+    offset: np.ndarray
+    threshold_up: np.ndarray
+    threshold_down: np.ndarray
 
 
 class BaselineRule(NamedTuple):
@@ -116,9 +129,41 @@ def _snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, sp
 
 
 @jit
+def _decide(j, t, geo, traj, policy, cs, flow):
+    """`lookahead` at a burst of joint j: command its reference shifted by its mode, and request
+    the next point when the robot is in the reference's coarse cell on a fine threshold."""
+    k = min(flow.k_point[j], traj.n_points[j] - 1)
+    ref = traj.points[j, k]
+    flow.command[j] = min(max(ref + traj.modes[j, k] * policy.offset[j], 0), geo.n_coarse[j] - 1)
+    on_threshold = flow.rf[j] == policy.threshold_up[j] or flow.rf[j] == policy.threshold_down[j]
+    if flow.status[j] == Status.RUNNING and flow.rc[j] == ref and on_threshold:
+        C.on_signal(j, t, traj, cs, flow)
+
+
+@jit
+def _lookahead_loop(clock, joints, geo, wires, traj, policy, cs, flow, traces):
+    """As `_snn_loop`, with `_decide` in place of the network; returns steps run."""
+    p, s = joints
+    finished_at = -1
+    for t in range(clock.n_steps):
+        for j in range(flow.k_point.shape[0]):
+            cell = C.fine_cell(M.encoder_count(p, s, j), p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
+                               geo.n_coarse[j] * geo.n_fine[j])
+            C.observe(j, t, cell, geo, wires, traj, cs, flow)
+            if flow.burst_at[j] == t:
+                _decide(j, t, geo, traj, policy, cs, flow)
+        _joint_physics(t, clock, joints, geo, flow, traces)
+        _record(t, clock, joints, traj, flow, traces)
+        finished_at, over = C.end_of_step(t, cs, flow, finished_at)
+        if over:
+            return t + 1
+    return clock.n_steps
+
+
+@jit
 def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
-    """`direct`: next point once settled within rule.tol_deg (records what it reached); `stepped`:
-    next point every period, open loop (records what it issued; the first point at t = 0). Both
+    """`direct`: next point once within rule.tol_deg (records what it reached); `stepped`: next
+    point every period, open loop (records what it issued; the first point at t = 0). Both
     complete once settled on the last point."""
     p, s = joints
     n_joints = flow.k_point.shape[0]
@@ -144,7 +189,7 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
                 flow.advance_step[j, flow.n_adv[j]], flow.advance_cell[j, flow.n_adv[j]] = t, traj.points[j, k + 1]
                 flow.n_adv[j] += 1
                 last_adv[j], calm[j] = t, 0
-            elif settled and (last or not rule.stepped):
+            elif (settled if last else near and not rule.stepped):
                 if not rule.stepped:
                     flow.advance_step[j, flow.n_adv[j]], flow.advance_cell[j, flow.n_adv[j]] = t, traj.points[j, k]
                     flow.n_adv[j] += 1
@@ -168,6 +213,20 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
         if over:
             return t + 1
     return clock.n_steps
+
+
+def _references_only(tasks) -> C.Wiring:
+    """A Wiring whose reference channels only tell references apart (what `observe` needs)."""
+    n_j, max_c = len(tasks), max(t.coarse for t in tasks)
+    codes = np.arange(3 * max_c, dtype=np.int64).reshape(3, max_c)
+    none = np.zeros(0, np.int64)
+    return C.Wiring(np.repeat(codes[None], n_j, axis=0), np.zeros((n_j, max_c), np.int64),
+                    np.zeros((n_j, max(t.fine for t in tasks)), np.int64), none, none, none)
+
+
+def _policy(tasks) -> Policy:
+    return Policy(np.array([t.offset for t in tasks], np.int64), np.array([t.fine_threshold for t in tasks], np.int64),
+                  np.array([t.fine - 1 - t.fine_threshold for t in tasks], np.int64))
 
 
 def _checked(tasks) -> tuple:
@@ -209,6 +268,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                           buffer)
         n = buffer.n[0]
         spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
+    elif controller == "lookahead":
+        steps = _lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow, traces)
     else:
         targets = np.zeros(traj.points.shape)
         for j, t in enumerate(tasks):

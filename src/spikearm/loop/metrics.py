@@ -32,6 +32,7 @@ class Metrics:
     premature_advances: int
     completion_s: float | None
     stops: int
+    stops_beyond_turns: int
     final_error_deg: float | None
     max_overshoot_deg: float
     rms_jerk_deg_s3: float
@@ -47,10 +48,11 @@ class Metrics:
         return asdict(self)
 
 
-def count_stops(t_s, angle_deg):
-    """Intervals slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S, not counting the start."""
+def stop_angles_deg(t_s, angle_deg) -> np.ndarray:
+    """The mean angle (deg) of each interval slower than STOP_SPEED_DEG_S for ≥ STOP_MIN_S,
+    not counting the start."""
     if len(t_s) < 3:
-        return 0
+        return np.zeros(0)
     speed = np.abs(np.gradient(angle_deg, t_s))
     slow = speed < J.STOP_SPEED_DEG_S
     edges = np.flatnonzero(np.diff(np.concatenate([[0], slow.astype(int), [0]])))
@@ -58,7 +60,18 @@ def count_stops(t_s, angle_deg):
     long_enough = (t_s[np.minimum(ends, len(t_s)) - 1] - t_s[starts]) >= STOP_MIN_S
     moved = np.flatnonzero(np.abs(angle_deg - angle_deg[0]) > START_MOVE_DEG)
     first_move = moved[0] if moved.size else len(t_s)
-    return int(np.sum(long_enough & (ends > first_move) & (starts > 0)))
+    keep = long_enough & (ends > first_move) & (starts > 0)
+    return np.array([angle_deg[a:b].mean() for a, b in zip(starts[keep], ends[keep])])
+
+
+def _beyond_turns(task, stops_deg) -> int:
+    """Stops outside the coarse cells (± one fine cell) of the turning points and the last point."""
+    n = len(task.points)
+    cells = [p for k, (p, m) in enumerate(zip(task.points, task.modes())) if m == 0 and (k > 0 or n == 1)]
+    lo = task.range_deg[0] + np.asarray(cells) * task.coarse_width_deg - task.fine_width_deg
+    hi = lo + task.coarse_width_deg + 2 * task.fine_width_deg
+    inside = (stops_deg[:, None] >= lo[None]) & (stops_deg[:, None] <= hi[None])
+    return int(np.sum(~inside.any(axis=1)))
 
 
 def _reason(status: Status, coupling: Coupling, early: int) -> str:
@@ -114,11 +127,12 @@ def measure(task, controller, t_s, angle, command, advances, status: Status, lim
     tail = end + int(STOP_TAIL_S / RECORD_DT_S)
     lo, hi = task.range_deg
     outside = int(np.sum((command < 0) | (command >= task.coarse))) + int(limit_hits)
+    stops = stop_angles_deg(t_s[:tail], angle[:tail])
     return Metrics(
         joint=task.joint.name, trajectory=list(task.points), controller=controller,
         completed=completed, status=status.label, reason=None if completed else (reason or _reason(status, coupling, early)),
         reached=[int(c) for c in adv_cells], premature_advances=early, completion_s=completion,
-        stops=count_stops(t_s[:tail], angle[:tail]),
+        stops=len(stops), stops_beyond_turns=_beyond_turns(task, stops),
         final_error_deg=float(abs(angle[-1] - last)) if len(angle) else None,
         max_overshoot_deg=_max_overshoot_deg(task, t_s, angle, adv_t, coupling.settle_s),
         rms_jerk_deg_s3=float(np.sqrt(np.mean(jerk**2))), limit_violations=outside,

@@ -1,0 +1,100 @@
+"""Every controller on many seeded random trajectories (each with a turning point) and, for `snn`,
+on several chip instances: completion rate and the mean and 95 % interval of each metric."""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from tqdm import tqdm
+
+from .. import loop
+from ..dynapse2 import mismatch
+from ..robot import joints as J
+
+METRICS = ("completion_s", "stops", "stops_beyond_turns", "max_overshoot_deg", "rms_jerk_deg_s3", "final_error_deg")
+"""Summarised per controller (completion_s over the completed runs only)."""
+MIN_POINTS, MAX_POINTS = 3, 6
+"""Length of a random trajectory."""
+RANGE_DEG = (-60.0, 60.0)
+"""Each joint's range in the evaluation (inside every joint's limits)."""
+
+
+def random_trajectory(rng, coarse: int) -> tuple:
+    """Points (coarse cells) with no repeat back to back and at least one change of direction."""
+    while True:
+        n = int(rng.integers(MIN_POINTS, MAX_POINTS + 1))
+        pts = [int(rng.integers(coarse))]
+        while len(pts) < n:
+            p = int(rng.integers(coarse))
+            if p != pts[-1]:
+                pts.append(p)
+        steps = np.sign(np.diff(pts))
+        if np.any(steps[1:] != steps[:-1]):
+            return tuple(pts)
+
+
+def summary(values) -> dict:
+    """Mean and 95 % interval of the mean (normal approximation; a single value is its own interval)."""
+    v = np.asarray([x for x in values if x is not None], float)
+    if v.size == 0:
+        return {"mean": None, "ci95": [None, None]}
+    half = 1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0
+    return {"mean": float(v.mean()), "ci95": [float(v.mean() - half), float(v.mean() + half)]}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per controller, the Metrics of every run (snn: each trajectory on each chip instance; the
+    others have no chip: each trajectory once)."""
+
+    joints: tuple
+    trajectories: int
+    seeds: int
+    runs: dict
+
+    def controller_summary(self, controller) -> dict:
+        runs = self.runs[controller]
+        out = {"completion_rate": float(np.mean([m.completed for m in runs])), "runs": len(runs)}
+        for key in METRICS:
+            out[key] = summary(getattr(m, key) for m in runs if m.completed or key != "completion_s")
+        return out
+
+    def to_dict(self) -> dict:
+        return {"controllers": {c: self.controller_summary(c) for c in self.runs},
+                "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints)}
+
+    def plot(self, ax=None):
+        """The distributions side by side (`plots.evaluation_figure`); returns the figure."""
+        from .. import plots
+        return plots.evaluation_figure(self, ax)
+
+
+def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=1, tuned=False, first_seed=1,
+             mismatch_cv=mismatch.DEFAULT_CV, progress=False) -> Evaluation:
+    """`trajectories` random trajectories per joint (seeded by their index) under every controller;
+    snn on chip instances first_seed … first_seed + seeds − 1 (`tuned`: each instance's comparator
+    SHUNT gain tuned first, experiments.tune)."""
+    if trajectories < 1 or seeds < 1:
+        raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
+    from .tune import tune_comparator_shunt
+
+    names = tuple(J.joint(n).name for n in joints)
+    runs = {c: [] for c in loop.CONTROLLERS}
+    bar = tqdm(total=len(names) * trajectories * (seeds + len(loop.CONTROLLERS) - 1), desc="evaluate", unit="run",
+               disable=not progress)
+    for name in names:
+        base = loop.JointTask(J.JOINTS[name], (0,), coarse, fine, offset, RANGE_DEG)
+        chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv)[0] if tuned else None)
+                 for seed in range(first_seed, first_seed + seeds)]
+        for k in range(trajectories):
+            task = replace(base, points=random_trajectory(np.random.default_rng(k), coarse), start_deg=None)
+            for controller in loop.CONTROLLERS:
+                if controller != "snn":
+                    runs[controller].append(loop.run([task], controller).metrics[0])
+                    bar.update()
+                    continue
+                for seed, tuning in chips:
+                    t = task if tuning is None else tuning.tuned(task)
+                    runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv).metrics[0])
+                    bar.update()
+    bar.close()
+    return Evaluation(names, trajectories, seeds, runs)
