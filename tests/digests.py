@@ -52,7 +52,7 @@ def loops():
     out = {}
     for pts in ((0, 1, 2, 3), (0, 3, 1, 2)):
         task = loop.JointTask(JOINTS["J1"], pts, range_deg=(-60.0, 60.0))
-        for controller in ("snn", "direct", "stepped"):
+        for controller in loop.CONTROLLERS:
             r = loop.run([task], controller, seed=0, mismatch_cv=0.0)
             d = {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg))}
             if r.spikes is not None:
