@@ -83,7 +83,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
                disable=not progress)
     for name in names:
         base = loop.JointTask(J.JOINTS[name], (0,), coarse, fine, offset, RANGE_DEG)
-        chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv)[0] if tuned else None)
+        chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv, progress=progress)[0] if tuned else None)
                  for seed in range(first_seed, first_seed + seeds)]
         for k in range(trajectories):
             task = replace(base, points=random_trajectory(np.random.default_rng(k), coarse), start_deg=None)

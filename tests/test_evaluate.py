@@ -1,0 +1,58 @@
+"""`spikearm evaluate`: every controller on seeded random trajectories, snn on several chip instances."""
+
+import json
+
+import numpy as np
+import pytest
+
+from spikearm import loop
+from spikearm.cli import main
+from spikearm.experiments import evaluate as E
+
+
+def test_random_trajectories_turn_and_never_repeat_a_point():
+    for k in range(200):
+        pts = E.random_trajectory(np.random.default_rng(k), 4)
+        steps = np.sign(np.diff(pts))
+        assert E.MIN_POINTS <= len(pts) <= E.MAX_POINTS and np.all(steps != 0)
+        assert np.any(steps[1:] != steps[:-1]), pts
+    assert E.random_trajectory(np.random.default_rng(3), 4) == E.random_trajectory(np.random.default_rng(3), 4)
+
+
+def test_summary_is_the_mean_and_its_interval():
+    s = E.summary([1.0, 2.0, 3.0, None])
+    assert s["mean"] == pytest.approx(2.0)
+    assert s["ci95"] == pytest.approx([2.0 - 1.96 / np.sqrt(3), 2.0 + 1.96 / np.sqrt(3)])
+    assert E.summary([None]) == {"mean": None, "ci95": [None, None]}
+
+
+@pytest.fixture(scope="module")
+def evaluation():
+    return E.evaluate(("J1",), trajectories=8, seeds=2, mismatch_cv=0.0)
+
+
+def test_every_controller_runs_every_trajectory_snn_on_each_chip(evaluation):
+    assert {c: len(r) for c, r in evaluation.runs.items()} == {"snn": 16, "lookahead": 8, "direct": 8, "stepped": 8}
+    assert [m.trajectory for m in evaluation.runs["snn"][::2]] == [m.trajectory for m in evaluation.runs["direct"]]
+
+
+def test_on_a_nominal_chip_snn_is_its_exact_policy(evaluation):
+    """No mismatch: the spiking interpolator does what `lookahead` computes — same completions, the
+    same stops, none beyond a turn — on every trajectory."""
+    snn, exact = evaluation.runs["snn"][::2], evaluation.runs["lookahead"]
+    for s, e in zip(snn, exact):
+        assert s.completed == e.completed and s.stops == e.stops and s.stops_beyond_turns == 0, (s, e)
+        if s.completed:
+            assert abs(s.completion_s - e.completion_s) < 0.1, (s, e)
+
+
+def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
+    out, png = tmp_path / "e.json", tmp_path / "e.png"
+    main(["evaluate", "--trajectories", "2", "--seeds", "1", "--mismatch", "0", "--json", str(out), "--plot", str(png)])
+    data = json.loads(out.read_text())
+    assert data["trajectories"] == 2 and data["seeds"] == 1 and list(data["controllers"]) == list(loop.CONTROLLERS)
+    for row in data["controllers"].values():
+        assert 0.0 <= row["completion_rate"] <= 1.0
+        for key in E.METRICS:
+            assert set(row[key]) == {"mean", "ci95"} and len(row[key]["ci95"]) == 2
+    assert png.stat().st_size > 10_000
