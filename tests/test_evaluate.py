@@ -56,3 +56,10 @@ def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
         for key in E.METRICS:
             assert set(row[key]) == {"mean", "ci95"} and len(row[key]["ci95"]) == 2
     assert png.stat().st_size > 10_000
+
+
+def test_snn_is_no_less_smooth_than_direct(evaluation):
+    """RMS jerk, trajectory by trajectory: snn / direct measured 0.92–0.97 on these 8 (J1, nominal
+    chip); both reverse at speed at the turns (docs/robot.md, "Smoothness at turns")."""
+    ratios = [s.rms_jerk_deg_s3 / d.rms_jerk_deg_s3 for s, d in zip(evaluation.runs["snn"][::2], evaluation.runs["direct"])]
+    assert np.mean(ratios) < 1.0 and np.max(ratios) < 1.05, ratios
