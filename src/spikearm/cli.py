@@ -350,7 +350,8 @@ def evaluation_table(evaluation) -> str:
               help="Random trajectories (each with a turning point) per joint, seeded 0..N-1.")
 @click.option("--seeds", type=click.IntRange(min=1), default=4, show_default=True,
               help="Chip instances (mismatch seeds 1..K) the snn controller runs each trajectory on.")
-@click.option("--joints", default="J1", show_default=True, help="Joints, comma-separated, e.g. J1,J2.")
+@click.option("--joints", default="J1", show_default=True,
+              help="Joints, comma-separated, e.g. J1,J2 (their runs pooled).")
 @JOINT_OPTIONS["coarse"]
 @JOINT_OPTIONS["fine"]
 @JOINT_OPTIONS["offset"]
