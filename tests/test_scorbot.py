@@ -21,6 +21,9 @@ from spikearm.scorbot.twin import HOME_ORDER, UDP_APPLY_S, Twin
 
 J1 = JOINTS["J1"]
 UDP = socket.SOCK_DGRAM
+DEAD_BAND_DEG = 2.5
+"""Where a joint comes to rest around its reference: the friction dead band, 1–2° on the real arm
+and in the joint model fitted to it (docs/robot.md), with margin."""
 C_CPP_METAINFO = {  # what edscorbot-c-cpp's simulated_server publishes (ref_to_angle of the DSR limits)
     "signal": 2, "name": "EDScorbotSim", "joints": [
         {"maximum": -166.66666666666666, "minimum": 150.0}, {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
@@ -126,10 +129,12 @@ def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, br
         moved = c.next_moved(30)
     ref_j1, ref_j2 = int(-3 * -10.0), int(-9.4 * 5.0)
     assert (ref_j1, ref_j2) == (30, -47)
-    assert twin.positions_dsr()[:2] == pytest.approx([ref_j1, ref_j2], abs=3)
+    # within the joints' friction dead band (1–2° on the real arm, and in the joint model)
+    angles = twin.positions_dsr()[:2] / [J1.dsr_per_deg, JOINTS["J2"].dsr_per_deg]
+    assert angles == pytest.approx([ref_j1 / J1.dsr_per_deg, ref_j2 / JOINTS["J2"].dsr_per_deg], abs=DEAD_BAND_DEG)
     # six angles from the encoder counters (count_to_angle): the controllers' own sign, not the command's
     assert len(moved["coordinates"]) == 6 and not moved["error"]
-    assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
     assert list(twin.executed) == [("owner", moved["coordinates"])]
 
 
@@ -150,8 +155,8 @@ def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
         ("ARM_CONNECT", "intruder", "the arm is owned by 'owner'"),
         ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"),
         ("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
-    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
-    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
+    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
     assert len(twin.executed) == 2
 
 
@@ -205,12 +210,11 @@ def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
             a.next_moved(30)
             a.disconnect()
             back = {}
-            counts_per_dsr = [JOINTS[n].counts_per_dsr for n in ("J1", "J2", "J3", "J4")]
 
             def all_home():
                 counts = link.latest(2.0)
-                for name, c, g in zip(("J1", "J2", "J3", "J4"), counts, counts_per_dsr):
-                    if abs(c - ENCODER_CENTRE) / g < 3 and name not in back:
+                for name, c in zip(("J1", "J2", "J3", "J4"), counts):
+                    if abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG and name not in back:
                         back[name] = time.monotonic()
                 return len(back) == 4
 
@@ -468,7 +472,7 @@ def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
     task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
     m = remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, seed=0, mismatch_cv=0.0).metrics[0]
     stopper.join()
-    assert not m.completed and "no feedback for 0.5 s" in m.reason
+    assert not m.completed and m.status == "no feedback" and "within 0.5 s" in m.reason
 
 
 @pytest.mark.parametrize("dialect", ["servitization", "mocked", "java"])
@@ -488,5 +492,5 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
     if twin.dialect.readback == "encoder":  # six angles read from the counters
         j1 = [c[0] for _, c in twin.executed]
         start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
-        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=1.0)
+        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=DEAD_BAND_DEG)
         assert np.all(np.diff(j1[:start + 1]) < 0) and wire.limit_violations == 0

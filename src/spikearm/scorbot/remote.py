@@ -112,7 +112,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         try:
             _go_to_start(link, task, coupling, pacer)
             task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
-            t = _ticks(link, task, coupling, clock, sim, st, pacer)
+            t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
         finally:
             link.close()
     except NoAnswer as err:  # silent from the start
@@ -136,18 +136,19 @@ def _compile(task, sim, st):
     C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, st.cs, scratch, st.spikes, -1)
 
 
-def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
+def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
     """The loop itself, tick by tick, until the run is over, its time is up or feedback stops;
-    returns the network steps run."""
+    returns the network steps run and, if the robot fell silent, why."""
     geo, wiring, traj, cs, flow, spikes, traces = st
     t, finished_at, over = 0, -1, False
     pacer.start()
     while not over and t < clock.n_steps:
         try:
             angle = link.angle_deg(coupling.feedback_gap_s)
-        except NoAnswer:
+        except NoAnswer as err:
             if flow.status[0] == Status.RUNNING:
                 flow.status[0] = Status.NO_FEEDBACK
+                return t, str(err)
             break
         count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
         if C.sense(0, t, count, 0.0, cs, flow):  # the robot's drive is not seen here: no stuck-encoder watch
@@ -162,4 +163,4 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
         traces.reference[r, 0] = traj.points[0, min(flow.k_point[0], traj.n_points[0] - 1)]
         t += done
         pacer.wait(t * sim.dt_s)
-    return t
+    return t, None
