@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from spikearm import loop
-from spikearm.cli import main
 from spikearm.loop.faults import Faults
 from spikearm.robot.joints import JOINTS
 
@@ -80,9 +79,5 @@ def test_faults_apply_to_the_snn_loop_only():
     ("encoder_stuck_s=1.0", "fault encoder_stuck_s=(1.0,) must be DURATION@START"),
     ("spurious_hz=x", "give a number"),
 ])
-def test_a_bad_fault_is_one_line(capsys, text, message):
-    with pytest.raises(SystemExit) as code:
-        main(["run", "--trajectory", "0,3", "--faults", text])
-    assert code.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err
+def test_a_bad_fault_is_one_line(one_line_error, text, message):
+    assert message in one_line_error(["run", "--trajectory", "0,3", "--faults", text])

@@ -46,12 +46,8 @@ def test_wilson_interval_against_its_tabulated_values():
     ("2:DESC_IGAIN_P=0,250:260:5", "fine value 260 is out of range"),
     ("40:DESC_IGAIN_P=0,10", "core 40 does not exist"),
 ])
-def test_a_bad_bias_axis_is_one_line(capsys, text, message):
-    with pytest.raises(SystemExit) as code:
-        main(["yield", "--bias", text, "--instances", "2"])
-    assert code.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err
+def test_a_bad_bias_axis_is_one_line(one_line_error, text, message):
+    assert message in one_line_error(["yield", "--bias", text, "--instances", "2"])
 
 
 def test_a_bias_on_a_core_the_network_does_not_use_is_refused():
