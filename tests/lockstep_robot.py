@@ -7,9 +7,7 @@ import numpy as np
 from spikearm.robot import joints as J
 from spikearm.robot import model as M
 from spikearm.scorbot.client import NoAnswer
-
-TICK_S = 0.01
-PHYSICS_DT_S = 1e-4
+from spikearm.scorbot.remote import TICK_S
 
 
 class LockstepRobot:
@@ -21,7 +19,7 @@ class LockstepRobot:
         self.s = M.initial_state(1, start_deg)
         self.dsr = round(start_deg * joint.dsr_per_deg)
         self.reads, self.silent_after = 0, silent_after
-        n = int(round(TICK_S / PHYSICS_DT_S))
+        n = int(round(TICK_S / M.PHYSICS_DT_S))
         self._out = [np.zeros((n, 1)) for _ in range(3)]
 
     def angle_deg(self, timeout_s):
@@ -29,7 +27,7 @@ class LockstepRobot:
             raise NoAnswer(f"no feedback from {self.name} within {timeout_s:g} s")
         self.reads += 1
         n = self._out[0].shape[0]
-        M.advance(self.p, self.s, np.full((n, 1), float(self.dsr)), n, PHYSICS_DT_S, *self._out)
+        M.advance(self.p, self.s, np.full((n, 1), float(self.dsr)), n, M.PHYSICS_DT_S, *self._out)
         return (M.encoder_count(self.p, self.s, 0) - J.ENCODER_CENTRE) / self.joint.counts_per_deg
 
     def command(self, dsr):
