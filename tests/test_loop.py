@@ -76,10 +76,12 @@ def test_lookahead_commands_one_cell_ahead_and_asks_at_the_threshold():
     assert moving.sum() > 1000 and np.all(r.command_cell[moving, 0] == r.reference_cell[moving, 0] + 1)
     last = settled & (r.reference_cell[:, 0] == 3)
     assert last.sum() > 1000 and np.all(r.command_cell[last, 0] == 3)  # the last point: no shift
-    # each point requested once the joint is on a fine threshold (f* = 1 or F-1-f* = 2) of its cell
+    # each point passed through requested once the joint is on a fine threshold (f* = 1 or
+    # F-1-f* = 2) of its cell; the last, where it stops, anywhere in its cell (the stop relay's rule)
     at = np.searchsorted(r.t_s, times)
     fine = np.floor((r.angle_deg[at, 0] - RANGE[0]) / t.fine_width_deg) - np.asarray(cells) * t.fine
-    assert list(cells) == [0, 1, 2, 3] and set(fine[1:].astype(int)) <= {1, 2}, fine
+    assert list(cells) == [0, 1, 2, 3] and set(fine[1:-1].astype(int)) <= {1, 2}, fine
+    assert 0 <= fine[-1] < t.fine, fine
 
 
 def test_direct_does_not_stop_on_its_way():
