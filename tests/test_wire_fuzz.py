@@ -207,12 +207,17 @@ def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(bro
         reports = list(transports.iter_queue(owner.moved))
         assert all(r["error"] and r["coordinates"] is None for r in reports)
         assert len(reports) == (table["the owner's malformed point"][0] if replies else 0)
+        before = twin.angles_deg()[0]
         owner.move([-5.0, 0, 0, 0, 0, 0])  # still serving: a good request is answered
         moved = owner.next_moved(30)
         j1, dia = JOINTS["J1"], twin.dialect
-        reading = -5.0 if dia.readback == "command" else P.reported_deg(  # echoed, or read from the counter
-            ENCODER_CENTRE + P.to_ref(-5.0, j1, dia) * j1.counts_per_dsr, j1)
-        assert not moved["error"] and moved["coordinates"][0] == pytest.approx(reading, abs=1.0)
+        assert not moved["error"]
+        if dia.readback == "command":  # the point echoed
+            assert moved["coordinates"][0] == -5.0
+        else:  # read from the counter: where the arm is, on its way to the reading at the target
+            on_target = P.reported_deg(ENCODER_CENTRE + P.to_ref(-5.0, j1, dia) * j1.counts_per_dsr, j1)
+            assert moved["coordinates"][0] == pytest.approx(twin.angles_deg()[0], abs=0.5)
+            assert abs(moved["coordinates"][0] - on_target) < 0.8 * abs(before - on_target)
         assert twin.references_dsr()[0] == P.to_ref(-5.0, j1, dia)
         with client(broker) as other:
             assert other.metainfo()["name"] == ROBOT

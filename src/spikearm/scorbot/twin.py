@@ -364,18 +364,20 @@ class Twin:
 
     def _settle(self, joints, at_least_s, at_most_s, cancel) -> bool:
         """Wait `at_least_s`, then until `joints` are on their references and still, or `at_most_s`
-        in all; False when cancelled or stopped."""
+        in all, in the arm's own time (ticks run, so a starved machine slows the arm, not the move);
+        False when cancelled or stopped."""
         joints = list(joints)
-        start = time.monotonic()
+        with self._lock:
+            start = self.ticks
         while not self._stop.is_set() and not cancel.is_set():
-            now = time.monotonic()
-            if now - start >= at_most_s:
-                return True
             with self._lock:
+                elapsed_s = (self.ticks - start) * TICK_S
                 omega = np.abs(np.rad2deg(self._s.omega_rad_s[joints]))
                 refs = self._refs[joints].copy()
+            if elapsed_s >= at_most_s:
+                return True
             near = np.all(np.abs(self.positions_dsr()[joints] - refs) <= ARRIVED_DSR)
-            if near and np.all(omega < J.STOP_SPEED_DEG_S) and now - start >= at_least_s:
+            if near and np.all(omega < J.STOP_SPEED_DEG_S) and elapsed_s >= at_least_s:
                 return True
             time.sleep(0.005)
         return False
