@@ -2,24 +2,28 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from spikearm import trajectory
+from spikearm.cli import main
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import from_configuration, from_spec
-from spikearm.engine import Simulator
-from spikearm.experiments.protocol import RunSettings
+from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec, table
+from spikearm.engine import Simulator, SpikeRecord
+from spikearm.experiments.protocol import HARDWARE, RunSettings, run_case
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
-from spikearm.hardware import configuration
+from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place
 from spikearm.hardware.samna_model import CLEARED_SYNAPSE
+from spikearm.loop.task import network as loop_network
 from spikearm.network import topologies
 from spikearm.network.spec import Connection, Network, Population, all_to_all
 
 
-def interpolators(coarse, fine, joints, repeat=16):
-    nets = [topologies.interpolator(coarse, fine, 1, repeat=repeat) for _ in range(joints)]
+def interpolators(coarse, fine, joints):
+    nets = [topologies.interpolator(coarse, fine, 1) for _ in range(joints)]
     return nets[0] if joints == 1 else topologies.joints(nets)
 
 
@@ -43,9 +47,10 @@ def assert_within_limits(config):
         assert chip["cores"][0]["neurons"][0] == {"latches": [], "synapses": [], "destinations": []}  # reserved
 
 
-@pytest.mark.parametrize("coarse,fine,joints,repeat,chips", [(4, 4, 1, 16, 1), (4, 4, 4, 16, 1), (16, 8, 4, 4, 4)])
-def test_networks_place_and_export_within_every_limit(coarse, fine, joints, repeat, chips):
-    net = interpolators(coarse, fine, joints, repeat)
+@pytest.mark.parametrize("coarse,fine,joints,chips", [(4, 4, 1, 1), (4, 4, 4, 1), (16, 8, 4, 4), (16, 8, 4, 1)])
+def test_loop_networks_place_and_export_within_every_limit(coarse, fine, joints, chips):
+    """The closed loop's network (both directions, clamp, stop), up to 16 × 8 for four joints."""
+    net = capacity.network(coarse, fine, joints)
     placement = place(net, Board(chips))
     config = json.loads(json.dumps(configuration.export(placement)))
     assert_within_limits(config)
@@ -62,6 +67,7 @@ def test_the_paper_network_lands_on_the_authors_cores():
     cores = {name: set(placement.core_of[sl].tolist()) for name, sl in placement.table.neuron_slices.items()}
     assert cores["inR"] == {0} and cores["fine"] == {1} and cores["signal"] == {2}
     usage = {u["core"]: u for u in placement.usage()}
+    # inR: one excitatory and three inhibitory synapses of 16 entries, as the authors'
     assert usage[0]["neurons"] == 8 and usage[2]["neurons"] == 22 and usage[0]["cam_max"] == 64
 
 
@@ -80,8 +86,16 @@ def test_every_source_reaches_exactly_its_targets():
 
 
 def test_cam_overflow_names_the_neuron_and_the_fix():
-    with pytest.raises(PlacementError, match=r"CAM full: population 'inR' neuron 0 needs 128 CAM entries, 64 more.*repeat ≤ 8"):
-        place(topologies.shifted_wta(8, 1))
+    """A 17-ring's inner neuron: 1 + 16 synapses × 4 entries. Placing, simulating and reading a
+    configuration back are refused alike, in one line."""
+    message = r"CAM full: population 'inR' neuron 0 needs 68 CAM entries, 4 more than the 64.*repeat ≤ 3"
+    with pytest.raises(ChipLimitError, match=message):
+        place(topologies.shifted_wta(17, 1))
+    with pytest.raises(ChipLimitError, match=message + r".*ideal_chip=True") as err:
+        from_spec(topologies.shifted_wta(17, 1), 0, 0.0)
+    assert "\n" not in str(err.value)
+    assert from_spec(topologies.shifted_wta(17, 1), 0, 0.0, ideal_chip=True).n_neurons == 34
+    assert from_spec(topologies.shifted_wta(16, 3), 0, 0.0).n_neurons == 32  # 1 + 15 synapses × 4 = 64
 
 
 def test_out_of_cores_says_how_many_more_and_suggests_chips():
@@ -126,9 +140,10 @@ def test_bad_boards_and_pins_are_refused():
         place(topologies.interpolator(), Board(1), pinned={0: 7})
 
 
-@pytest.mark.parametrize("kind,fmt", [("wta", "samna"), ("comparator", "spikearm"), ("interpolator", "samna")])
-def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind, fmt, tmp_path):
-    settings = RunSettings(seed=5, mismatch_cv=0.2)
+@pytest.mark.parametrize("kind,fmt,seed,cv", [("wta", "samna", 5, 0.2), ("comparator", "spikearm", 5, 0.2),
+                                              ("interpolator", "samna", 3, 0.2), ("interpolator", "spikearm", 0, 0.0)])
+def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind, fmt, seed, cv, tmp_path):
+    settings = RunSettings(seed=seed, mismatch_cv=cv)
     run = {"wta": lambda s: sweep_wta(4, 1, "wrap", s), "comparator": lambda s: sweep_comparator(4, s),
            "interpolator": lambda s: sweep_interpolator(4, 4, 1, None, s)}[kind]
     direct = run(settings)
@@ -139,7 +154,7 @@ def test_round_trip_through_a_file_gives_the_same_spikes_as_the_description(kind
             config = configuration.read(tmp_path / "cfg.json")
             return Simulator(from_configuration(config, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
 
-    via = run(FromConfiguration(seed=5, mismatch_cv=0.2))
+    via = run(FromConfiguration(seed=seed, mismatch_cv=cv))
     assert direct.record.times_s.size > 0
     assert np.array_equal(direct.record.ids, via.record.ids)
     assert np.array_equal(direct.record.times_s, via.record.times_s)
@@ -280,3 +295,86 @@ def test_a_two_chip_configuration_builds_the_same_chip_instance_as_its_descripti
     with pytest.raises(ValueError, match=rf"spikearm\.inputs\.{channel}\.destinations\[0\]: tag \d+ on chip 0 core \d "
                                          r"is sent by two sources"):
         from_configuration(config)
+
+
+LOOP_CASES = (("reference", 2, 3), ("reference_down", 9, 4), ("reference_stop", 15, 0), ("reference", 5, 5))
+"""(reference input, its cell = the robot's coarse cell, robot fine cell) as the loop sends them:
+ahead upwards at f*, ahead downwards at F−1−f*, stop anywhere in the cell, and upwards off f*."""
+
+
+def spikes(chip, joints):
+    """Every joint driven alike through LOOP_CASES, with the hardware protocol."""
+    sim, records = Simulator(chip), []
+    for ref, cell, fine in LOOP_CASES:
+        active = {}
+        for j in range(joints):
+            active.update({f"j{j}.{ref}": cell, f"j{j}.robot_coarse": cell, f"j{j}.robot_fine": fine})
+        records.append(run_case(sim, active, HARDWARE)[0])
+    return SpikeRecord.join(records)
+
+
+@pytest.mark.parametrize("seed,cv", [(0, 0.0), (3, 0.2)])
+def test_the_exported_loop_network_replays_spike_for_spike(seed, cv, tmp_path):
+    """Four closed-loop joints of 16 × 8 on a 4-chip board: exported, read back and simulated,
+    they fire exactly as their description does — and do what the loop needs (the nominal chip:
+    `signal` exactly where the robot is at the reference's threshold or stop cell)."""
+    net = capacity.network(16, 8, 4)
+    configuration.write(tmp_path / "cfg.json", configuration.export_network(net, Board(4)), "samna")
+    via = from_configuration(configuration.read(tmp_path / "cfg.json"), seed, cv)
+    direct = from_spec(net, seed, cv)
+    a, b = spikes(direct, 4), spikes(via, 4)
+    assert np.array_equal(a.ids, b.ids) and np.array_equal(a.times_s, b.times_s)
+    for j in range(4):  # winners 2 + 1, 9 − 1, 15, 5 + 1; `signal` in the first three cases only
+        assert [a.of(direct.ids(f"j{j}.inR")[k]).ids.size > 0 for k in (3, 8, 15, 6)] == [True] * 4
+        signal = a.of(direct.ids(f"j{j}.signal")).times_s
+        assert cv > 0 or [np.any((signal >= k * HARDWARE.case_s) & (signal < (k + 1) * HARDWARE.case_s)) for k in range(4)] \
+            == [True, True, True, False]
+
+
+ARM = Path(__file__).parents[1] / "docs" / "arm.toml"
+
+
+def test_export_writes_the_network_run_simulates(tmp_path, capsys):
+    """`export --file arm.toml` holds the four joints' loop networks — direction inputs, clamp,
+    stop relay — entry for entry as `spikearm run --file` builds them; `--coarse 16 --fine 8
+    --joints 4 --chips 4` fits every chip limit."""
+    main(["export", "--file", str(ARM), "--out", str(tmp_path / "arm.json")])
+    config = configuration.read(tmp_path / "arm.json")
+    assert_within_limits(config)
+    simulated = table(loop_network(trajectory.load(ARM)))
+    exported = configuration.table(config)
+    assert {n for n in exported.input_slices} >= {f"j{j}.reference_{d}" for j in range(4) for d in ("down", "stop")}
+    assert dict(exported.neuron_slices) == dict(simulated.neuron_slices)
+    for name in ("pre", "post", "dendrite", "weight_mask"):
+        assert sorted(np.repeat(getattr(exported, name), exported.repeat)) == \
+            sorted(np.repeat(getattr(simulated, name), simulated.repeat)), name
+    main(["export", "--coarse", "16", "--fine", "8", "--offset", "1", "--joints", "4", "--chips", "4",
+          "--out", str(tmp_path / "cfg.json")])
+    assert "at most 64 per neuron" in capsys.readouterr().out
+    assert_within_limits(configuration.read(tmp_path / "cfg.json"))
+
+
+@pytest.mark.parametrize("args,words", [
+    (["export", "--coarse", "17", "--fine", "8", "--out", "x.json"],
+     ["population 'inR' neuron 0 needs 68 CAM entries", "than the 64", "repeat ≤ 3"]),
+    (["sweep", "wta", "--positions", "17", "--offset", "3"],
+     ["population 'inR' neuron 0 needs 68 CAM entries", "--ideal-chip"]),
+])
+def test_a_network_that_does_not_fit_is_refused_in_one_line(args, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and err.startswith("spikearm: error: CAM full")
+    assert all(w in err for w in words), err
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_beyond_the_chip_only_when_asked_and_the_results_say_so(tmp_path):
+    main(["sweep", "wta", "--positions", "16", "--offset", "3", "--mismatch", "0", "--json", str(tmp_path / "a.json")])
+    deployed = json.loads((tmp_path / "a.json").read_text())
+    assert "ideal_chip" not in deployed
+    assert [c["inner_counts"].index(max(c["inner_counts"])) for c in deployed["cases"]] == [(i + 3) % 16 for i in range(16)]
+    main(["sweep", "wta", "--positions", "17", "--offset", "3", "--mismatch", "0", "--ideal-chip",
+          "--json", str(tmp_path / "b.json")])
+    assert json.loads((tmp_path / "b.json").read_text())["ideal_chip"] is True

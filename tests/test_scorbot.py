@@ -21,6 +21,9 @@ from spikearm.scorbot.twin import HOME_ORDER, UDP_APPLY_S, Twin
 
 J1 = JOINTS["J1"]
 UDP = socket.SOCK_DGRAM
+DEAD_BAND_DEG = 2.5
+"""Where a joint comes to rest around its reference: the friction dead band, 1–2° on the real arm
+and in the joint model fitted to it (docs/robot.md), with margin."""
 C_CPP_METAINFO = {  # what edscorbot-c-cpp's simulated_server publishes (ref_to_angle of the DSR limits)
     "signal": 2, "name": "EDScorbotSim", "joints": [
         {"maximum": -166.66666666666666, "minimum": 150.0}, {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
@@ -126,11 +129,13 @@ def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, br
         moved = c.next_moved(30)
     ref_j1, ref_j2 = int(-3 * -10.0), int(-9.4 * 5.0)
     assert (ref_j1, ref_j2) == (30, -47)
-    assert twin.positions_dsr()[:2] == pytest.approx([ref_j1, ref_j2], abs=3)
+    # within the joints' friction dead band (1–2° on the real arm, and in the joint model)
+    angles = twin.positions_dsr()[:2] / [J1.dsr_per_deg, JOINTS["J2"].dsr_per_deg]
+    assert angles == pytest.approx([ref_j1 / J1.dsr_per_deg, ref_j2 / JOINTS["J2"].dsr_per_deg], abs=DEAD_BAND_DEG)
     # six angles from the encoder counters (count_to_angle): the controllers' own sign, not the command's
     assert len(moved["coordinates"]) == 6 and not moved["error"]
-    assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
-    assert twin.executed == [("owner", moved["coordinates"])]
+    assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
+    assert list(twin.executed) == [("owner", moved["coordinates"])]
 
 
 def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
@@ -150,8 +155,8 @@ def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
         ("ARM_CONNECT", "intruder", "the arm is owned by 'owner'"),
         ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"),
         ("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
-    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
-    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=1.0)
+    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
+    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
     assert len(twin.executed) == 2
 
 
@@ -205,12 +210,11 @@ def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
             a.next_moved(30)
             a.disconnect()
             back = {}
-            counts_per_dsr = [JOINTS[n].counts_per_dsr for n in ("J1", "J2", "J3", "J4")]
 
             def all_home():
                 counts = link.latest(2.0)
-                for name, c, g in zip(("J1", "J2", "J3", "J4"), counts, counts_per_dsr):
-                    if abs(c - ENCODER_CENTRE) / g < 3 and name not in back:
+                for name, c in zip(("J1", "J2", "J3", "J4"), counts):
+                    if abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG and name not in back:
                         back[name] = time.monotonic()
                 return len(back) == 4
 
@@ -228,7 +232,7 @@ def test_motion_during_the_home_search_is_ignored(broker):
         a.connect()
         a.move([-10.0, 0, 0, 0, 0, 0])
         wait_for(lambda: twin.refused, what="the refusal")
-    assert "searching home" in twin.refused[0][2] and twin.executed == []
+    assert "searching home" in twin.refused[0][2] and not twin.executed
 
 
 def test_owner_vanishing_mid_trajectory_stops_the_arm_and_frees_it(twin, broker):
@@ -264,7 +268,7 @@ def test_malformed_messages_are_ignored_and_the_twin_keeps_serving(twin, broker)
     raw.loop_stop()
     with client(broker) as c:
         assert c.metainfo()["name"] == "EDScorbotSim"
-    assert [r[2] for r in twin.refused] == ["ARM_MOVE_TO_POINT needs client: {id}"]
+    assert [r[2] for r in twin.refused] == ["ARM_MOVE_TO_POINT needs client: {id}, a string of 1 to 256 characters"]
 
 
 def test_nothing_answering_is_a_clear_timeout():
@@ -355,6 +359,39 @@ def test_udp_transport_primes_then_sends_whole_references_on_change_at_most_ever
     assert len(sent) <= elapsed / 0.1 + 1
 
 
+def test_udp_transport_sends_an_unchanged_reference_again_every_second():
+    from spikearm import loop
+
+    robot = socket.socket(socket.AF_INET, UDP)
+    robot.bind(("127.0.0.1", 0))
+    fb = free_port(UDP)
+    with socket.socket(socket.AF_INET, UDP) as s:  # one counter packet: the joints at their zeros
+        task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
+        threading.Timer(0.2, lambda: s.sendto(struct.pack("<4f", *[ENCODER_CENTRE] * 4), ("127.0.0.1", fb))).start()
+        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb)
+    robot.settimeout(5.0)
+    try:
+        assert struct.unpack("<4f", robot.recv(64))[0] == 0.0  # the priming packet
+        time.sleep(transports.UDP_MIN_INTERVAL_S)
+        tr.command(30.0)  # a change, once the bridge's interval has passed: out at once
+        assert struct.unpack("<4f", robot.recv(64))[0] == 30.0
+        t0 = time.monotonic()
+        repeats = []
+        while time.monotonic() - t0 < 2.5:
+            tr.command(30.0)  # unchanged
+            robot.settimeout(0.01)
+            try:
+                repeats.append((time.monotonic() - t0, struct.unpack("<4f", robot.recv(64))[0]))
+            except socket.timeout:
+                pass
+    finally:
+        tr.close()
+        robot.close()
+    assert repeats and all(v == 30.0 for _, v in repeats)
+    assert repeats[0][0] >= transports.UDP_RESEND_S - 0.05  # not sooner than the resend period
+    assert len(repeats) <= 2.5 / transports.UDP_RESEND_S + 1
+
+
 @pytest.mark.parametrize("silent_after", [0, 150, 300], ids=["never", "on-the-way", "mid-trajectory"])
 def test_a_silent_robot_ends_the_run_with_the_reason(silent_after):
     # the robot falls silent after a given number of position reads: before the first, while the
@@ -384,6 +421,17 @@ def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():
     m = result.metrics[0]
     assert result.status == ("no feedback",) and not m.completed and m.reached == []
     assert "no feedback from 127.0.0.1" in m.reason
+
+
+def test_an_mqtt_robot_that_never_answers_ends_the_run_with_the_reason():
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
+    result = remote.run_mqtt(task, "127.0.0.1", free_port(), "EDScorbot", seed=0, mismatch_cv=0.0)
+    m = result.metrics[0]
+    assert result.status == ("no feedback",) and not m.completed and m.reached == []
+    assert "no MQTT broker at 127.0.0.1" in m.reason
 
 
 def test_robot_address():
@@ -424,7 +472,7 @@ def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
     task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
     m = remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, seed=0, mismatch_cv=0.0).metrics[0]
     stopper.join()
-    assert not m.completed and "no feedback for 0.5 s" in m.reason
+    assert not m.completed and m.status == "no feedback" and "within 0.5 s" in m.reason
 
 
 @pytest.mark.parametrize("dialect", ["servitization", "mocked", "java"])
@@ -440,9 +488,9 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
         assert twin.angles_deg()[0] == pytest.approx(15.0, abs=1.0)  # on the last point's cell centre
     assert wire.completed and wire.reached == [0, 1, 2, 3]
     assert result.settings["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
-    assert twin.refused == []  # not one move sent while another ran
+    assert not twin.refused  # not one move sent while another ran
     if twin.dialect.readback == "encoder":  # six angles read from the counters
         j1 = [c[0] for _, c in twin.executed]
         start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
-        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=1.0)
+        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=DEAD_BAND_DEG)
         assert np.all(np.diff(j1[:start + 1]) < 0) and wire.limit_violations == 0

@@ -10,7 +10,7 @@ from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
-from .experiments import montecarlo, recordings
+from .experiments import montecarlo, recordings, robustness
 from .loop.controllers import CONTROLLERS
 from .loop.task import JointTask
 from .network import topologies
@@ -18,12 +18,12 @@ from .scorbot import protocol as P
 from .scorbot import twin
 
 
-def _settings(seed, mismatch, dt):
+def _settings(seed, mismatch, dt, ideal_chip=False):
     from .experiments.protocol import RunSettings
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
-    return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt)
+    return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt, ideal_chip=ideal_chip)
 
 
 SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
@@ -44,6 +44,8 @@ def run_options(f):
     f = click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
                      help="Write the raster plot (PNG) here.")(f)
     f = click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results (JSON) here.")(f)
+    f = click.option("--ideal-chip", is_flag=True, help="Simulate beyond the chip's limits (CAM, cores, tags); "
+                                                        "the results say so.")(f)
     return f
 
 
@@ -53,7 +55,8 @@ def _finish(result, plot, json_path, elapsed_s):
     if plot:
         plots.save(result.plot(), plot)
     click.echo(summarise(result))
-    click.echo(f"simulated {result.record.stop_s:.1f} s in {elapsed_s:.2f} s wall time")
+    ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if result.settings.ideal_chip else ""
+    click.echo(f"simulated {result.record.stop_s:.1f} s{ideal} in {elapsed_s:.2f} s wall time")
 
 
 def summarise(result) -> str:
@@ -86,25 +89,25 @@ def sweep():
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--boundary", type=click.Choice(topologies.BOUNDARIES), default="wrap", show_default=True)
 @run_options
-def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path):
+def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Shifted WTA: one burst per input position."""
     from .experiments.sweeps import sweep_wta
 
     t = time.perf_counter()
-    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt, ideal_chip), progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
 @sweep.command("comparator")
 @click.option("--positions", type=int, default=4, show_default=True)
 @run_options
-def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path):
+def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Coarse comparator: every robot/reference combination, with the biases of the authors'
     comparator experiment (core 2 with DENM_EGAIN_P (4,80), DEGA_IGAIN_P (2,40))."""
     from .experiments.sweeps import sweep_comparator
 
     t = time.perf_counter()
-    result = sweep_comparator(positions, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_comparator(positions, _settings(seed, mismatch, dt, ideal_chip), progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
@@ -114,12 +117,13 @@ def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path):
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--fine-threshold", type=int, default=None, help="Fine position that requests the next point [ceil(F/2)-1].")
 @run_options
-def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path):
+def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path, ideal_chip):
     """Full network: robot sweeps coarse × fine; the reference advances on `signal`."""
     from .experiments.sweeps import sweep_interpolator
 
     t = time.perf_counter()
-    result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt), progress=True)
+    result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt, ideal_chip),
+                                progress=True)
     _finish(result, plot, json_path, time.perf_counter() - t)
 
 
@@ -252,6 +256,7 @@ loop_options = _options(
 
 
 METRIC_COLUMNS = (("completed", "done"), ("completion_s", "time s"), ("stops", "stops"),
+                  ("stops_beyond_turns", "stops off turns"),
                   ("final_error_deg", "final err °"), ("max_overshoot_deg", "overshoot °"),
                   ("rms_jerk_deg_s3", "RMS jerk °/s³"), ("limit_violations", "limit viol."))
 
@@ -283,12 +288,16 @@ def metrics_table(results) -> str:
                                "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismatch, **joints):
+@click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
+                               "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
+    from .loop.faults import Faults
 
     check_cv(mismatch)
+    faults = Faults.parse(faults or "", seed=seed)
     tasks = _tasks(**joints)
     t = time.perf_counter()
     if robot:
@@ -298,11 +307,11 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismat
         if controller != "snn" or len(tasks) != 1:
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if kind == "udp":
-            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch)
+            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults)
         else:
-            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch)
+            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults)
     else:
-        result = loop.run(tasks, controller, seed, mismatch)
+        result = loop.run(tasks, controller, seed, mismatch, faults=faults)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())
@@ -320,7 +329,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, seed, mismat
 @click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
               help="Write the side-by-side figure (PNG) here.")
 def compare_cmd(json_path, plot, seed, mismatch, **joints):
-    """The three controllers (snn, direct, stepped) on one trajectory, metrics side by side."""
+    """Every controller (snn, lookahead, direct, stepped) on one trajectory, metrics side by side."""
     from . import loop
     from .dynapse2.mismatch import check_cv
 
@@ -332,6 +341,87 @@ def compare_cmd(json_path, plot, seed, mismatch, **joints):
     if plot:
         plots.save(plots.side_by_side(results), plot)
     click.echo(metrics_table(results))
+
+
+def _interval(v) -> str:
+    return "-" if v["mean"] is None else f"{v['mean']:.3g} [{v['ci95'][0]:.3g}, {v['ci95'][1]:.3g}]"
+
+
+def evaluation_table(evaluation) -> str:
+    """One row per controller: completion rate and the mean [95 % interval] of each metric."""
+    from .experiments.evaluate import METRICS
+
+    rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in METRICS)]
+    for c, row in evaluation.to_dict()["controllers"].items():
+        rows.append(f"{c:10s} {row['completion_rate']:5.0%} " + " ".join(f"{_interval(row[k]):>26s}" for k in METRICS))
+    return "\n".join(rows)
+
+
+@cli.command("evaluate")
+@click.option("--trajectories", type=click.IntRange(min=1), default=20, show_default=True,
+              help="Random trajectories (each with a turning point) per joint, seeded 0..N-1.")
+@click.option("--seeds", type=click.IntRange(min=1), default=4, show_default=True,
+              help="Chip instances (mismatch seeds 1..K) the snn controller runs each trajectory on.")
+@click.option("--joints", default="J1", show_default=True,
+              help="Joints, comma-separated, e.g. J1,J2 (their runs pooled).")
+@JOINT_OPTIONS["coarse"]
+@JOINT_OPTIONS["fine"]
+@JOINT_OPTIONS["offset"]
+@MISMATCH
+@click.option("--tuned", is_flag=True, help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the summary (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the distributions (PNG) here.")
+def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, json_path, plot):
+    """Every controller on many random trajectories; snn on several chip instances."""
+    from .dynapse2.mismatch import check_cv
+    from .experiments.evaluate import evaluate
+
+    check_cv(mismatch)
+    names = _comma_list(joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2")
+    result = evaluate(names, trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch, progress=True)
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        plots.save(result.plot(), plot)
+    click.echo(evaluation_table(result))
+
+
+@cli.command("arm-replay")
+@click.option("--references", required=True, multiple=True, type=click.Path(dir_okay=False),
+              help="References the host sent (SR file: m1..m4, elapsed_1, elapsed_2, exec_time).")
+@click.option("--counters", required=True, multiple=True, type=click.Path(dir_okay=False),
+              help="Encoder counters the arm reported (COUNT file: m1..m6, timestamp), one per --references.")
+@click.option("--joints", default="J1,J2,J3,J4", show_default=True, help="Joints to replay, comma-separated.")
+@click.option("--fit", is_flag=True, help="Fit the joints' table entries to every recording given (minutes) and "
+                                          "print them.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the errors (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write recorded against simulated angles (PNG) here.")
+def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
+    """The joint model against a recording of the real arm: RMS and maximum angle error per joint."""
+    from .experiments import arm_replay
+
+    names = arm_replay.check_joints(_comma_list(
+        joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2"))
+    if len(references) != len(counters) or (len(references) > 1 and not fit):
+        raise ValueError(f"{len(references)} --references and {len(counters)} --counters: give one of each "
+                         f"(several pairs only with --fit)")
+    recordings = [arm_replay.Recording.read(r, c) for r, c in zip(references, counters)]
+    if fit:
+        for name in names:
+            entry, before, after = arm_replay.fit(recordings, name)
+            fields = arm_replay.FITTED + (("gravity_Nm",) if name in arm_replay.GRAVITY_JOINTS else ())
+            click.echo(f"{name}: mean RMS error {before:.2f}° → {after:.2f}°; "
+                       + ", ".join(f"{f} = {getattr(entry, f):.3g}" for f in fields))
+        return
+    result = arm_replay.replay(recordings[0], names)
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        plots.save(result.plot(), plot)
+    for name, e in result.errors().items():
+        click.echo(f"{name}: RMS error {e['rms_error_deg']:.2f}°, max {e['max_error_deg']:.2f}°")
 
 
 @cli.command("tune")
@@ -362,20 +452,11 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_
                "comparator_shunt_gain = [C, F] per joint")
 
 
-def _interpolators(coarse, fine, offset, joints, repeat):
-    from .network import topologies
-
-    nets = [topologies.interpolator(coarse, fine, offset, repeat=repeat) for _ in range(joints)]
-    return nets[0] if joints == 1 else topologies.joints(nets)
-
-
 def board_options(f):
     for opt in reversed([
         click.option("--coarse", type=int, default=4, show_default=True),
         click.option("--fine", type=int, default=4, show_default=True),
         click.option("--joints", type=click.IntRange(min=1), default=1, show_default=True),
-        click.option("--repeat", type=click.IntRange(1, 64), default=16, show_default=True,
-                     help="CAM entries per synapse (the authors used 16)."),
         click.option("--chips", type=click.IntRange(1, 4), default=1, show_default=True),
         click.option("--no-monitor", is_flag=True, help="Use all 4 SRAM destinations (no monitoring)."),
     ]):
@@ -385,13 +466,14 @@ def board_options(f):
 
 @cli.command("capacity")
 @board_options
-def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
-    """Chip resources the paper's interpolator uses, and the largest C, F, joints that fit."""
+def capacity_cmd(coarse, fine, joints, chips, no_monitor):
+    """Chip resources the closed loop's network uses (as `spikearm run` builds it, offset 1), and
+    the largest C, F, joints that fit."""
     from .hardware import capacity
     from .hardware.placement import Board, place
 
-    placement = place(_interpolators(coarse, fine, 1, joints, repeat), Board(chips, not no_monitor))
-    click.echo(f"C={coarse} F={fine} joints={joints} repeat={repeat} on {chips} chip(s): "
+    placement = place(capacity.network(coarse, fine, joints, min(1, coarse - 2)), Board(chips, not no_monitor))
+    click.echo(f"C={coarse} F={fine} joints={joints} on {chips} chip(s): "
                f"{placement.table.n_neurons} neurons, {len(placement.usage())} cores")
     click.echo(f"{'chip':>4} {'core':>4} {'neurons':>7} {'CAM max':>7} {'CAM total':>9} {'SRAM max':>8}")
     for u in placement.usage():
@@ -399,26 +481,33 @@ def capacity_cmd(coarse, fine, joints, repeat, chips, no_monitor):
     for n_chips in (1, 4):
         parts = []
         for vary in ("coarse", "fine", "joints"):
-            v = capacity.largest(vary, coarse, fine, joints, n_chips, repeat)
+            v = capacity.largest(vary, coarse, fine, joints, n_chips, not no_monitor)
             parts.append(f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}")
         click.echo(f"largest that fit {n_chips} chip(s), the others held: " + ", ".join(parts))
 
 
 @cli.command("export")
 @board_options
-@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--offset", type=int, default=1, show_default=True, help="Cells commanded ahead (≥ 0).")
+@click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point.")
+@click.option("--file", type=click.Path(dir_okay=False), help="Export the network of this trajectory file's run "
+                                                              "(TOML, as `spikearm run --file`).")
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
 @click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
               help="spikearm: the readable file; samna: samna's own JSON (Dynapse2Configuration.from_json).")
-def export_cmd(coarse, fine, joints, repeat, chips, no_monitor, offset, out, fmt):
-    """Place the interpolator(s) on a board and write its DYNAP-SE2 configuration."""
-    from .hardware import configuration
+def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt):
+    """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
+    network `spikearm run` simulates with the same --file, or --joints joints of --coarse × --fine."""
+    from .hardware import capacity, configuration
     from .hardware.placement import Board, place
+    from .loop.task import network
 
-    placement = place(_interpolators(coarse, fine, offset, joints, repeat), Board(chips, not no_monitor))
+    net = (network(_tasks(None, None, coarse, fine, offset, None, fine_threshold, file)) if file
+           else capacity.network(coarse, fine, joints, offset, fine_threshold))
+    placement = place(net, Board(chips, not no_monitor))
     configuration.write(out, configuration.export(placement), fmt)
     click.echo(f"wrote {out} ({fmt}): {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "
-               f"{int(placement.table.repeat.sum())} CAM entries")
+               f"{int(placement.table.repeat.sum())} CAM entries, at most {int(placement.cam_used.max())} per neuron")
 
 
 @cli.command("twin")
@@ -482,6 +571,55 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch, json_
         click.echo(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
                    f"over {row['instances']} instances")
     click.echo(f"({time.perf_counter() - t:.1f} s)")
+
+
+@cli.command("robustness")
+@click.option("--trajectories", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Random trajectories (3-6 points, with turns; trajectory k is the same in every campaign).")
+@click.option("--seeds", type=click.IntRange(min=1), default=4, show_default=True, help="Chip instances (seeds 0 …).")
+@click.option("--faults", "levels", multiple=True,
+              help="A fault level, e.g. loss=0.05,spurious_hz=2 (repeat for several) [none].")
+@click.option("--sweep", type=click.Choice(sorted(robustness.SWEEPS)),
+              help="Sweep event loss (0-20 %) or spurious events (0-10 Hz) on top of the first --faults.")
+@click.option("--tuned", is_flag=True, help="Tune each chip instance's comparator first (spikearm tune).")
+@click.option("--joint", default=robustness.Campaign.joint, show_default=True)
+@click.option("--coarse", type=int, default=robustness.Campaign.coarse, show_default=True)
+@click.option("--fine", type=int, default=robustness.Campaign.fine, show_default=True)
+@click.option("--offset", type=int, default=robustness.Campaign.offset, show_default=True)
+@click.option("--range", "range_deg", default="-60,60", show_default=True, help="LOW,HIGH in deg.")
+@MISMATCH
+@click.option("--scheduler", default="local", show_default=True, help="local or tcp://HOST:8786.")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes of the local cluster [one per core].")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False),
+              help="Write the report (JSON) here; finished runs are kept beside it until it is written (resume).")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write completion rate per fault level (PNG) here.")
+def robustness_cmd(levels, sweep, json_path, plot, scheduler, workers, trajectories, seeds, range_deg, mismatch,
+                   **cells):
+    """A robustness campaign: random trajectories × chip instances per fault level, on Dask."""
+    from .dynapse2.mismatch import check_cv
+    from .loop.faults import Faults
+
+    check_cv(mismatch)
+    rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
+                      count=2)
+    faults = [Faults.parse(text) for text in levels] or [Faults()]
+    if sweep:
+        faults = robustness.swept(faults[0], sweep) + faults[1:]
+    campaign = robustness.Campaign(range_deg=rng, mismatch_cv=mismatch, **cells)
+    checkpoint = f"{json_path}.runs.jsonl" if json_path else None
+    report = robustness.run_campaign(faults, trajectories, seeds, campaign, scheduler, workers, True, checkpoint)
+    if json_path:
+        write_json(json_path, report)
+        Path(checkpoint).unlink()
+    if plot:
+        plots.save(plots.robustness_figure(report), plot)
+    for level in report.get("levels", [report]):
+        text = ",".join(f"{k}={v}" for k, v in level.get("faults", {}).items() if v not in (0, 0.0, None) and k != "seed")
+        click.echo(f"{text or 'no faults':40s} completed {level['completion_rate']:.1%} "
+                   f"(95 % {level['ci95'][0]:.1%}-{level['ci95'][1]:.1%}) of {level['runs']}; limit violations "
+                   f"{level['limit_violations']}, premature {level['premature_advances']}, stopped {level['stalls']}, "
+                   f"hangs {level['hangs']}")
 
 
 @cli.command()

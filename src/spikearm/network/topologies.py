@@ -6,11 +6,39 @@ from dataclasses import replace
 import numpy as np
 
 from ..dynapse2 import limits
+from ..dynapse2.build import table
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
-REPEAT = 16
-"""CAM entries per synapse used by the authors on hardware."""
+REPEAT = parameters.ENTRIES
+"""CAM entries of a full-strength synapse at the fewest (every weight bit set); `fit_cam` spreads it
+over more where the CAM has room. The authors used parameters.AUTHORS_REPEAT with their biases."""
+SPREAD = (4, 2, 1)
+"""A synapse's entries × m and its weight mask's bits ÷ m, largest first: the core's four base
+weights are equal, so its strength stays and its mismatch averages over m times more entries."""
+
+
+def _lowest_bits(mask, k):
+    """The lowest `k` set bits of `mask`."""
+    bits = [b for b in range(limits.WEIGHT_BITS) if (mask >> b) & 1][:k]
+    return sum(1 << b for b in bits)
+
+
+def fit_cam(network):
+    """`network` with each connection spread over as many CAM entries as each of its target
+    neurons has room for (SPREAD); where even the fewest do not fit, placement refuses it."""
+    chip = table(network)
+    base = chip.cam_entries()
+    room = np.ones(chip.n_neurons, np.int64)  # per neuron, the largest m all its synapses can take
+    for m in SPREAD[::-1]:
+        room[base * m <= limits.CAM_ENTRIES_PER_NEURON] = m
+    conns = []
+    for c in network.connections:
+        targets = c.pairs[:, 1] + chip.neuron_slices[c.target].start
+        bits = bin(c.weight_mask).count("1")
+        m = next(m for m in SPREAD if bits % m == 0 and (not len(targets) or room[targets].min() >= m))
+        conns.append(replace(c, repeat=c.repeat * m, weight_mask=_lowest_bits(c.weight_mask, bits // m)))
+    return Network(network.populations, conns, network.core_parameters)
 
 BOUNDARIES = ("wrap", "clamp")
 WTA_CORE, FINE_CORE, COMPARATOR_CORE = 0, 1, 2
@@ -44,24 +72,37 @@ def shift_targets(positions, offset, boundary):
 
 
 def shifted_wta(positions, offset=1, boundary="wrap", *, core=WTA_CORE,
-                core_parameters=parameters.WTA_CORE, repeat=REPEAT, reference="reference"):
-    """Shifted winner-take-all: `reference[i]` → `outR[i]` → `inR[shift(i)]`, inR all-to-all SHUNT."""
+                core_parameters=parameters.WTA_CORE, repeat=None, reference="reference"):
+    """Shifted winner-take-all: `reference[i]` → `outR[i]` → `inR[shift(i)]`, inR all-to-all SHUNT.
+
+    `repeat`: CAM entries per synapse; None spreads REPEAT over the CAM's room (`fit_cam`)."""
     check_positions(positions)
     check_offset(positions, offset, boundary)
-    pops, conns = _wta_parts(positions, offset, boundary, core, repeat, reference)
-    return Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters})
+    pops, conns = _wta_parts(positions, offset, boundary, core, repeat or REPEAT, reference)
+    return _entries(Network([Population(reference, positions, virtual=True), *pops], conns, {core: core_parameters}),
+                    repeat)
+
+
+def _entries(network, repeat):
+    """The network as built (a given `repeat`) or spread over the CAM's room (None)."""
+    return fit_cam(network) if repeat is None else network
 
 
 def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None):
-    """Outer ring(s) → one inner WTA ring. `rings` = {(input, outer ring): shift}; by default one ring."""
-    rings = rings or {(reference, "outR"): offset}
-    pops, conns = [], []
-    for (source, outer), shift in rings.items():
-        pops.append(Population(outer, positions, core))
-        targets = shift_targets(positions, shift, boundary)
-        conns += [Connection(source, outer, "AMPA", one_to_one(positions), repeat=repeat),
-                  Connection(outer, "inR", "AMPA", np.stack([np.arange(positions), targets], 1), repeat=repeat)]
-    pops.append(Population("inR", positions, core))
+    """Outer ring → one inner WTA ring, inR all-to-all SHUNT.
+
+    Without `rings`: `reference[i]` → `outR[i]` → `inR[shift(i)]`. With `rings` = {input: shift}
+    (several reference inputs): one outer ring, `input[i]` → `outR[shift(i)]` → `inR[same]`, so an
+    inner neuron's CAM holds one excitatory synapse whatever the number of inputs."""
+    same = one_to_one(positions)
+    outer = lambda shift: np.stack([np.arange(positions), shift_targets(positions, shift, boundary)], 1)  # noqa: E731
+    if rings is None:
+        conns = [Connection(reference, "outR", "AMPA", same, repeat=repeat),
+                 Connection("outR", "inR", "AMPA", outer(offset), repeat=repeat)]
+    else:
+        conns = [Connection(source, "outR", "AMPA", outer(shift), repeat=repeat) for source, shift in rings.items()]
+        conns.append(Connection("outR", "inR", "AMPA", same, repeat=repeat))
+    pops = [Population("outR", positions, core), Population("inR", positions, core)]
     conns.append(Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat))
     return pops, conns
 
@@ -82,9 +123,17 @@ def _and_unit(names, a, b, a_to_inh, b_to_inh, pairs_a, pairs_b, n, core, repeat
         Connection(relay_a, out, "NMDA", same, repeat=repeat),
         Connection(relay_b, out, "NMDA", same, repeat=repeat),
         Connection(inh, out, "GABA", same, repeat=repeat, precise_delay=True),
-        Connection(inh, out, "SHUNT", same, weight_mask=0b0001, repeat=repeat),
+        _kick(inh, out, same, repeat),
     ]
     return pops, conns
+
+
+def _kick(inh, out, pairs, repeat):
+    """The AND's SHUNT onset kick: the authors' `repeat` entries × 0b0001; with the deployed sets
+    (comparator SHUNT gain as the authors', parameters.COMPARATOR_SHUNT) ENTRIES full entries."""
+    if repeat == REPEAT:
+        return Connection(inh, out, "SHUNT", pairs, repeat=REPEAT)
+    return Connection(inh, out, "SHUNT", pairs, weight_mask=0b0001, repeat=repeat)
 
 
 def _coarse_parts(positions, core, repeat, robot, reference, robot_to_inhibitor):
@@ -94,16 +143,16 @@ def _coarse_parts(positions, core, repeat, robot, reference, robot_to_inhibitor)
 
 
 def comparator(positions, *, core=COMPARATOR_CORE, core_parameters=parameters.COMPARATOR_CORE,
-               repeat=REPEAT):
+               repeat=None):
     """Coarse comparator: `cmpout[i]` fires when `robot[i]` and `reference[i]` are both active.
 
     As the authors ran it alone (their comparator script, the shared recording): both inputs
     drive the local inhibitor through AMPA. In their full network the robot's goes through NMDA
     (`interpolator`)."""
     check_positions(positions)
-    pops, conns = _coarse_parts(positions, core, repeat, "robot", "reference", "AMPA")
+    pops, conns = _coarse_parts(positions, core, repeat or REPEAT, "robot", "reference", "AMPA")
     inputs = [Population("robot", positions, virtual=True), Population("reference", positions, virtual=True)]
-    return Network(inputs + pops, conns, {core: core_parameters})
+    return _entries(Network(inputs + pops, conns, {core: core_parameters}), repeat)
 
 
 def default_fine_threshold(fine):
@@ -129,7 +178,7 @@ DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "refere
 
 
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
-                 bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=REPEAT,
+                 bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=None,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
                                   parameters.COMPARATOR_CORE)):
     """The full network of one joint: shifted WTA + coarse, fine and output comparators.
@@ -138,27 +187,33 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     interpolated reference) and `signal` (reference reached: send the next one).
 
     `bidirectional=True` (for closed-loop joints with end stops) adds the inputs
-    `reference_down` (outer ring `outR_down`, shift −offset) and `reference_stop` (`outR_stop`,
-    no shift: turning and last points), all three driving the one inner ring and the comparator;
-    the fine comparator then also fires on F−1−f*, the threshold as met when moving down.
+    `reference_down` (shift −offset) and `reference_stop` (no shift: turning and last points);
+    the three drive one outer ring, each at its own shift (`outR[j]` is then the commanded cell j),
+    and the comparator; the fine comparator then also fires on F−1−f*, the threshold as met when
+    moving down, and on any fine cell while `reference_stop` is driven (through the relay `stop`):
+    a turning or last point is reached once the robot is in its coarse cell.
     """
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
     check_offset(coarse, offset, boundary)
     fine_threshold = check_fine_threshold(fine, fine_threshold)
     wta_core, fine_core, cmp_core = cores
+    given, repeat = repeat, repeat or REPEAT
     refs = list(DIRECTION_INPUTS.values()) if bidirectional else ["reference"]
     inputs = [Population(r, coarse, virtual=True) for r in refs]
     inputs += [Population("robot_coarse", coarse, virtual=True), Population("robot_fine", fine, virtual=True)]
-    rings = ({("reference", "outR"): offset, ("reference_down", "outR_down"): -offset,
-              ("reference_stop", "outR_stop"): 0} if bidirectional else None)
+    rings = dict(zip(refs, (offset, -offset, 0))) if bidirectional else None
     wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
     cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
     # the other reference inputs reach the comparator exactly as `reference` does
     cmp_conns += [replace(c, source=r) for r in refs[1:] for c in cmp_conns if c.source == "reference"]
-    fine_pop = Population("fine", 1, fine_core)
+    fine_pops = [Population("fine", 1, fine_core)]
     thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
-    fine_conn = Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)
+    fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
+    if bidirectional:  # a stop point is reached anywhere in its cell: `stop` meets the fine comparator
+        fine_pops.append(Population("stop", 1, fine_core))
+        fine_conns += [Connection(DIRECTION_INPUTS["stop"], "stop", "AMPA", all_to_all(coarse, 1), repeat=repeat),
+                       Connection("stop", "fine", "AMPA", [[0, 0]], repeat=repeat)]
     gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
     gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
                   Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
@@ -166,8 +221,8 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
                                     "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
     params = dict(zip(cores, core_parameters))
-    return Network(inputs + wta_pops + cmp_pops + [fine_pop] + gate_pops + out_pops,
-                   wta_conns + cmp_conns + [fine_conn] + gate_conns + out_conns, params)
+    return _entries(Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
+                            wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params), given)
 
 
 def joints(networks):

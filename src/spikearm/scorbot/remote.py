@@ -15,6 +15,7 @@ from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces, result
 from ..loop.coupling import Coupling, Status
+from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
@@ -86,21 +87,23 @@ def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", **kw) -> LoopResul
 
 
 def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),
-               max_s=None, paced=True) -> LoopResult:
+               max_s=None, paced=True, faults=NO_FAULTS) -> LoopResult:
     """The `snn` closed loop over `transport` (positions in, DSR references out; or a function that
-    opens one), paced to the wall clock. A robot that never answers, or falls silent, ends the run
-    with status "no feedback" and the reason."""
+    opens one), paced to the wall clock, with `faults` injected on this side of the link. A robot
+    that never answers, or falls silent, ends the run with status "no feedback" and the reason."""
     tasks = (task,)
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
     steps_per_tick = int(round(TICK_S / sim.dt_s))
     max_s = max_s or coupling.max_s(len(task.points))
     clock = Clock(int(round(max_s / sim.dt_s)), sim.dt_s, steps_per_tick, steps_per_tick)
-    cs = coupling.steps(sim.dt_s)
+    cs = coupling.steps(sim.dt_s, faults)
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
                 C.new_flow([task.start_cell], len(task.points), cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
-    C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, cs, st.flow, st.spikes, -1)  # compile now
+    _compile(task, sim, st)
+    if faults.any:
+        C.seed_faults(faults.seed)
     pacer = Pacer(paced)
     t, reason, name = 0, None, "?"
     try:
@@ -109,34 +112,49 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         try:
             _go_to_start(link, task, coupling, pacer)
             task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
-            t = _ticks(link, task, coupling, clock, sim, st, pacer)
+            t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
         finally:
             link.close()
     except NoAnswer as err:  # silent from the start
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling,
-                  dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name), record, chip, reason)
+    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name)
+    if faults.any:
+        settings["faults"] = faults.to_dict()
+    return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
+                  reason)
 
 
-def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
+def _compile(task, sim, st):
+    """Compile (or load) every compiled step the ticks call, on scratch state, before the real-time loop."""
+    scratch = C.new_flow([task.start_cell], len(task.points), st.cs)
+    cell = C.fine_cell(float(J.ENCODER_CENTRE), task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
+                       task.coarse * task.fine)
+    C.sense(0, 0, float(J.ENCODER_CENTRE), 0.0, st.cs, scratch)
+    C.observe(0, 0, cell, st.geo, st.wiring, st.traj, st.cs, scratch)
+    C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, st.cs, scratch, st.spikes, -1)
+
+
+def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
     """The loop itself, tick by tick, until the run is over, its time is up or feedback stops;
-    returns the network steps run."""
+    returns the network steps run and, if the robot fell silent, why."""
     geo, wiring, traj, cs, flow, spikes, traces = st
     t, finished_at, over = 0, -1, False
     pacer.start()
     while not over and t < clock.n_steps:
         try:
             angle = link.angle_deg(coupling.feedback_gap_s)
-        except NoAnswer:
+        except NoAnswer as err:
             if flow.status[0] == Status.RUNNING:
                 flow.status[0] = Status.NO_FEEDBACK
+                return t, str(err)
             break
         count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
-        cell = C.fine_cell(count, task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
-                           task.coarse * task.fine)
-        C.observe(0, t, cell, geo, wiring, traj, cs, flow)
+        if C.sense(0, t, count, 0.0, cs, flow):  # the robot's drive is not seen here: no stuck-encoder watch
+            cell = C.fine_cell(flow.sensed[0], task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
+                               task.coarse * task.fine)
+            C.observe(0, t, cell, geo, wiring, traj, cs, flow)
         done, finished_at, over = C.coupled_steps(t, clock.joint_every, sim.dt_s, sim.net, sim.state, wiring, traj,
                                                   cs, flow, spikes, finished_at)
         link.command(round(task.cell_centre_deg(flow.command[0]) * task.joint.dsr_per_deg))
@@ -145,4 +163,4 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> int:
         traces.reference[r, 0] = traj.points[0, min(flow.k_point[0], traj.n_points[0] - 1)]
         t += done
         pacer.wait(t * sim.dt_s)
-    return t
+    return t, None
