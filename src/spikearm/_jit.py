@@ -58,8 +58,15 @@ def _numba(name):
 _numba("CacheImpl")._locator_classes[:0] = [
     _locator(_numba(name)) for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
 
-jit = njit(cache=True, nogil=True)
-"""The decorator of every compiled function in spikearm."""
+jit = njit(cache=True, nogil=True, _nrt=False)
+"""The decorator of every compiled function in spikearm. They only index the arrays they are
+given (one that makes arrays is `jit_arrays`), so they are compiled without reference counting:
+otherwise each call increments and decrements the count of every array in every tuple it is
+passed, atomically — a closed-loop step passes about 200 (chip, state, flow, wiring), which cost
+the loop five times its own work."""
 
-jit_inline = njit(cache=True, nogil=True, inline="always")
+jit_inline = njit(cache=True, nogil=True, inline="always", _nrt=False)
 """As `jit`, inlined into its callers."""
+
+jit_arrays = njit(cache=True, nogil=True)
+"""As `jit`, with reference counting: for a compiled function that makes arrays."""

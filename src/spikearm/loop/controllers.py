@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import jit
+from .._jit import jit, jit_arrays
 from ..dynapse2 import mismatch
 from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
@@ -166,7 +166,7 @@ def _lookahead_loop(clock, joints, geo, wires, traj, policy, cs, flow, traces):
     return clock.n_steps
 
 
-@jit
+@jit_arrays
 def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
     """`direct`: next point once within rule.tol_deg (records what it reached); `stepped`: next
     point every period, open loop (records what it issued; the first point at t = 0). Both
