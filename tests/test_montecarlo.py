@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from spikearm.cli import main
-from spikearm.experiments.montecarlo import BiasAxis, instance_ok, run_yield, wilson_ci95
+from spikearm.experiments.montecarlo import LOOP_SUITE, BiasAxis, instance_ok, loop_suite_completed, run_yield, wilson_ci95
+from spikearm.experiments.protocol import RunSettings
 
 # core 2's SHUNT gain: the authors' (0, 20) and a tenth of it, at which the AND answers one input alone
 SHUNT = BiasAxis.parse("2:DESC_IGAIN_P=0,2:20:18")
@@ -33,6 +34,21 @@ def test_a_shunt_gain_too_weak_for_the_and_gate_yields_nothing(two_workers):
     assert report["best"] == authors and weak["instances"] == INSTANCES
     lo, hi = weak["ci95"]
     assert lo == 0.0 and 0.3 < hi < 0.5  # no success in 6 is no proof of a zero yield
+
+
+def test_a_loop_instance_counts_when_it_completes_every_trajectory_of_the_suite_for_any_worker_count():
+    """The closed loop's yield at the authors' SHUNT gain (0, 20) and at (0, 28), seeds 0 and 1
+    (measured: neither at the authors', seed 1 at 28)."""
+    shunt = BiasAxis.parse("2:DESC_IGAIN_P=0,20:28:8")
+    two = run_yield("loop", [shunt], 2, 0.2, "local", workers=2)
+    one = run_yield("loop", [shunt], 2, 0.2, "local", workers=1)
+    assert np.array_equal(one.ok, two.ok)
+    runs = [[loop_suite_completed(RunSettings(seed=seed, mismatch_cv=0.2, biases=point)) for seed in range(2)]
+            for point in two.points]
+    assert all(len(r) == len(LOOP_SUITE) for row in runs for r in row)
+    assert np.array_equal(two.ok, [[all(r) for r in row] for row in runs])
+    authors, stronger = two.to_dict()["points"]
+    assert authors["yield"] == 0.0 and stronger["yield"] == 0.5
 
 
 def test_wilson_interval_against_its_tabulated_values():

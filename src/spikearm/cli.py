@@ -544,7 +544,8 @@ def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_ho
 
 @cli.command("yield")
 @click.option("--network", type=click.Choice(montecarlo.NETWORKS), default="comparator", show_default=True,
-              help="The paper's network whose sweep every instance must get right (C = F = 4, offset 1).")
+              help="The paper's network whose sweep every instance must get right (C = F = 4, offset 1); loop: "
+                   "J1's closed loop, every trajectory of a fixed suite (up, down, 0-3-1-2) completed in order.")
 @click.option("--instances", type=click.IntRange(min=1), default=100, show_default=True,
               help="Mismatched chip instances per bias point (seeds 0 …).")
 @click.option("--bias", "bias_axes", multiple=True, metavar="CORE:NAME=COARSE,LO:HI:STEP",

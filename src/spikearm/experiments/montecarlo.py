@@ -11,15 +11,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import loop
 from ..dynapse2 import biases, limits, mismatch
+from ..robot.joints import joint
 from . import cluster
 from .protocol import RunSettings
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
+from .tune import tuning_trajectories
 
 MIN_WINNER_SPIKES = 10
 """A WTA's winner must fire at least this often in its case."""
-NETWORKS = ("wta", "comparator", "interpolator")
-"""The networks a yield is measured on: the paper's (C = F = 4, offset 1)."""
+NETWORKS = ("wta", "comparator", "interpolator", "loop")
+"""The networks a yield is measured on: the paper's (C = F = 4, offset 1); `loop` is the closed
+loop's network driving J1, whose cases are the trajectories of LOOP_SUITE."""
+LOOP_SUITE = tuning_trajectories(4)
+"""The closed loop's cases: J1 (C = F = 4, offset 1, −60° … 60°) up through every cell, down, and
+0-3-1-2; each must complete every point in order (loop metrics' `completed`)."""
 Z_95 = 1.959963984540054
 
 
@@ -59,8 +66,17 @@ def sweep_of(network: str, settings: RunSettings):
     raise ValueError(f"network {network!r}: use one of {', '.join(NETWORKS)}")
 
 
+def loop_suite_completed(settings: RunSettings) -> list:
+    """Per trajectory of LOOP_SUITE: did J1's closed loop on the instance `settings` makes complete it?"""
+    return [loop.run([loop.JointTask(joint("J1"), points, 4, 4, 1, (-60.0, 60.0))], "snn", settings.seed,
+                     settings.mismatch_cv, dt_s=settings.dt_s, biases=settings.biases).metrics[0].completed
+            for points in LOOP_SUITE]
+
+
 def wrong_cases(network: str, settings: RunSettings) -> int:
-    """How many cases of `network`'s sweep the instance gets wrong."""
+    """How many cases of `network`'s sweep (for `loop`: trajectories of LOOP_SUITE) the instance gets wrong."""
+    if network == "loop":
+        return len(LOOP_SUITE) - sum(loop_suite_completed(settings))
     result = sweep_of(network, settings)
     if network == "wta":
         ok = [wta_case_correct(c, 4, 1) for c in result.cases]

@@ -18,6 +18,7 @@ from ..dynapse2 import mismatch
 from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..engine.simulator import DEFAULT_DT_S
+from ..network.spec import with_biases
 from ..robot import joints as J
 from ..robot import model as M
 from . import coupling as C
@@ -247,10 +248,11 @@ def _checked(tasks) -> tuple:
 
 
 def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None, faults=NO_FAULTS) -> LoopResult:
+        max_s=None, faults=NO_FAULTS, biases=()) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
-    `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s), `faults`
-    are injected into the snn loop (loop.faults)."""
+    `seed` and `mismatch_cv` make the chip instance (snn), `biases` replace some of its per-core
+    biases (network.spec.with_biases), `max_s` bounds the run (s), `faults` are injected into the
+    snn loop (loop.faults)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
@@ -271,7 +273,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
     if controller == "snn":
-        chip = from_spec(network(tasks), seed, mismatch_cv)
+        chip = from_spec(with_biases(network(tasks), biases), seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
         if faults.any:
@@ -295,6 +297,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
     if faults.any:
         settings["faults"] = faults.to_dict()
+    if biases:
+        settings["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(biases).items()}
     return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
 
