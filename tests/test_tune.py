@@ -6,10 +6,13 @@ import pytest
 
 from spikearm import loop, trajectory
 from spikearm.cli import main
-from spikearm.experiments.tune import tune_comparator_shunt, tuning_trajectories
+from spikearm.experiments.tune import FINE_VALUES, tune_comparator_shunt, tuning_trajectories
 from spikearm.robot.joints import JOINTS
 
 RANGE = (-60.0, 60.0)
+SCAN = FINE_VALUES[::2]
+"""Every other fine value of the CLI's scan: the windows are ≥ 4 values wide (docs/model.md), and
+half the runs keep the suite short."""
 HELD_OUT = (("J2", (3, 0, 2, 1)), ("J3", (1, 3, 0, 2)), ("J4", (0, 2, 1, 3)), ("J2", (2, 0, 3)),
             ("J3", (0, 3, 1, 2)), ("J4", (0, 1, 2, 3)))
 """Other joints and trajectories than the tuning ones (J1: up, down, 0-3-1-2)."""
@@ -39,7 +42,7 @@ def test_a_tuned_instance_completes_other_joints_and_trajectories():
     fails about a quarter (measured 35 of 48 complete; docs/model.md)."""
     tuned_done = untuned_done = 0
     for seed in range(1, 9):
-        (result,) = tune_comparator_shunt([task("J1", (0, 1, 2, 3))], seed, 0.2)
+        (result,) = tune_comparator_shunt([task("J1", (0, 1, 2, 3))], seed, 0.2, SCAN)
         assert result.chosen is not None, result.to_dict()
         assert all(result.completed[result.fine_values.index(result.chosen[1])])
         for name, points in HELD_OUT:
@@ -63,7 +66,7 @@ def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
     on. (That the setting buys completions the authors' misses is measured over instances in
     test_a_tuned_instance_completes_other_joints_and_trajectories.)"""
     tasks = [task(n, (0, 1, 2, 3)) for n in ("J1", "J2")]
-    results = tune_comparator_shunt(tasks, 1, 0.2)
+    results = tune_comparator_shunt(tasks, 1, 0.2, SCAN)
     assert [r.task.joint.name for r in results] == ["J1", "J2"] and results[0].completed != results[1].completed
     assert results[1].chosen is not None
     held = [task("J1", (3, 0, 2, 1)), task("J2", (1, 3, 0, 2))]
