@@ -13,7 +13,7 @@ demo: $(STAMP)
 	$(VENV)/bin/spikearm demo --out demo-output
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,bench]'

@@ -6,58 +6,13 @@ import pytest
 
 from spikearm import loop, trajectory
 from spikearm.cli import main
-from spikearm.experiments.tune import FINE_VALUES, tune_comparator_shunt, tuning_trajectories
-from spikearm.robot.joints import JOINTS
-
-RANGE = (-60.0, 60.0)
-SCAN = FINE_VALUES[::2]
-"""Every other fine value of the CLI's scan: the windows are ≥ 4 values wide (docs/model.md), and
-half the runs keep the suite short."""
-HELD_OUT = (("J2", (3, 0, 2, 1)), ("J3", (1, 3, 0, 2)), ("J4", (0, 2, 1, 3)), ("J2", (2, 0, 3)),
-            ("J3", (0, 3, 1, 2)), ("J4", (0, 1, 2, 3)))
-"""Other joints and trajectories than the tuning ones (J1: up, down, 0-3-1-2)."""
-
-
-def task(name, points):
-    return loop.JointTask(JOINTS[name], points, range_deg=RANGE)
-
-
-def stops_allowed(points):
-    """At the end and where the direction changes."""
-    steps = [b - a for a, b in zip(points, points[1:])]
-    return 1 + sum((x > 0) != (y > 0) for x, y in zip(steps, steps[1:]))
-
+from spikearm.experiments.tune import tune_comparator_shunt, tuning_trajectories
+from test_tune_held_out import SCAN, stops_allowed, task
 
 def test_tuning_trajectories_cover_both_directions_and_a_turn():
     assert tuning_trajectories(4) == ((0, 1, 2, 3), (3, 2, 1, 0), (0, 3, 1, 2))
     assert tuning_trajectories(2) == ((0, 1), (1, 0), (0, 1, 0))
     assert [stops_allowed(p) for p in tuning_trajectories(4)] == [1, 1, 3]
-
-
-def test_a_tuned_instance_completes_other_joints_and_trajectories():
-    """CV 0.2, seeds 1-8 (the loop tests' instances): tuned on J1 alone, every instance gets a
-    setting; with it the held-out runs complete as the paper claims — every point in order, none
-    early, stops only at direction changes and the end, within one fine cell of the last point,
-    no limit touched — where the authors' setting
-    fails about a quarter (measured 35 of 48 complete; docs/model.md)."""
-    tuned_done = untuned_done = 0
-    for seed in range(1, 9):
-        (result,) = tune_comparator_shunt([task("J1", (0, 1, 2, 3))], seed, 0.2, SCAN)
-        assert result.chosen is not None, result.to_dict()
-        assert all(result.completed[result.fine_values.index(result.chosen[1])])
-        for name, points in HELD_OUT:
-            t = task(name, points)
-            m = loop.run([result.tuned(t)], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
-            assert m.limit_violations == 0 and m.reached == list(points[:len(m.reached)]), (seed, m)
-            if m.completed:
-                assert m.premature_advances == 0 and m.final_error_deg < t.fine_width_deg, (seed, m)
-                assert m.stops <= stops_allowed(points) and m.stops_beyond_turns == 0, (seed, m)
-            tuned_done += m.completed
-            untuned_done += loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0].completed
-    runs = 8 * len(HELD_OUT)
-    print(f"\nheld-out runs that complete, CV 0.2, seeds 1-8: tuned {tuned_done}/{runs}, "
-          f"authors' setting {untuned_done}/{runs}")
-    assert tuned_done >= runs - 2 and tuned_done > untuned_done + 8
 
 
 def test_joints_run_together_are_tuned_together_each_on_its_own_chip():
