@@ -17,7 +17,9 @@ from .._jit import jit
 from ..dynapse2 import mismatch
 from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
+from ..engine.kernel import deliver
 from ..engine.simulator import DEFAULT_DT_S
+from ..network import memory
 from ..robot import joints as J
 from ..robot import model as M
 from . import coupling as C
@@ -247,13 +249,16 @@ def _checked(tasks) -> tuple:
 
 
 def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None, faults=NO_FAULTS) -> LoopResult:
+        max_s=None, faults=NO_FAULTS, memories=None) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
     `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s), `faults`
-    are injected into the snn loop (loop.faults)."""
+    are injected into the snn loop (loop.faults). `memories` (snn; one experiments.memory.Memory
+    per task): each joint's references come from its memory on the chip, the host sends its cue."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
+    if memories is not None:
+        _check_memories(tasks, memories, controller)
     traj = trajectory(tasks)
     if max_s is None:
         max_s = coupling.max_s(int(traj.n_points.max()))
@@ -271,15 +276,21 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
     if controller == "snn":
-        chip = from_spec(network(tasks), seed, mismatch_cv)
+        spec = network(tasks) if memories is None else memory.with_memories(
+            [t.network() for t in tasks], [m.network() for m in memories])
+        chip = from_spec(spec, seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
         if faults.any:
             C.seed_faults(faults.seed)
+        if memories is not None:
+            _cue(chip, sim, len(tasks))
         steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
                           buffer)
         n = buffer.n[0]
         spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
+        if memories is not None:
+            _recalled_cells(flow, spikes, chip, memories)
     elif controller == "lookahead":
         steps = _lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow, traces)
     else:
@@ -297,6 +308,40 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         settings["faults"] = faults.to_dict()
     return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
+
+
+def _check_memories(tasks, memories, controller):
+    if controller != "snn":
+        raise ValueError(f"a memory drives the snn controller's network; drop --memory or use --controller snn")
+    if len(memories) != len(tasks):
+        raise ValueError(f"{len(memories)} memories for {len(tasks)} joints; give one memory per joint")
+    for t, m in zip(tasks, memories):
+        if (m.points, m.coarse, m.modes) != (t.points, t.coarse, t.modes()):
+            raise ValueError(f"{t.joint.name}: the memory holds points {list(m.points)} of C={m.coarse} "
+                             f"(modes {list(m.modes)}), the run {list(t.points)} of C={t.coarse} (modes "
+                             f"{list(t.modes())}); run the memory's own trajectory (loop.memory_tasks)")
+
+
+def _cue(chip, sim, n_joints):
+    """The host's only message to the memories: one burst on each joint's `cue` at step 0."""
+    for j in range(n_joints):
+        channel = chip.channels(f"j{j}.cue" if n_joints > 1 else "cue")[0]
+        for _ in range(memory.CUE_SPIKES):
+            deliver(chip.n_neurons + channel, 0, sim.net, sim.state)
+
+
+def _recalled_cells(flow, spikes, chip, memories, window_s=0.02):
+    """Each advance's cell as the memory had it: the cell of the point whose population fired
+    most in the `window_s` before the signal (−1: none fired) — not the host's count."""
+    n_joints = len(memories)
+    for j, m in enumerate(memories):
+        ids = chip.ids(f"j{j}.mem" if n_joints > 1 else "mem")
+        mine = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
+        t, point = spikes.times_s[mine], (spikes.ids[mine] - ids[0]) // m.neurons
+        for a in range(flow.n_adv[j]):
+            at = flow.advance_step[j, a] * spikes.dt_s
+            recent = point[(t < at) & (t >= at - window_s)]
+            flow.advance_cell[j, a] = m.points[np.bincount(recent).argmax()] if recent.size else -1
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -290,7 +290,8 @@ def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
         for _ in range(n_now):
             _input(wiring.ch_rc[j, flow.rc[j]], t, net, state, cs)
             _input(wiring.ch_rf[j, flow.rf[j]], t, net, state, cs)
-            _input(flow.ref_ch[j], t, net, state, cs)
+            if flow.ref_ch[j] >= 0:  # −1: a memory on the chip drives the reference
+                _input(flow.ref_ch[j], t, net, state, cs)
         _spurious(j, t, net, state, wiring, cs, flow)
     network_step(t, dt_s, limits.I0_A, net, state)
     for s in range(state.n_spiked[0]):
@@ -389,7 +390,8 @@ def wiring(chip, tasks) -> Wiring:
     for j, t in enumerate(tasks):
         pre = f"j{j}." if n_j > 1 else ""
         for m, name in MODE_INPUTS.items():
-            w.ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name)
+            driven = pre + name in chip.input_slices  # else a memory's relay neurons (network.memory)
+            w.ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name) if driven else -1
         w.ch_rc[j, :t.coarse] = chip.channels(pre + "robot_coarse")
         w.ch_rf[j, :t.fine] = chip.channels(pre + "robot_fine")
         ids = chip.ids(pre + "inR")
@@ -397,5 +399,6 @@ def wiring(chip, tasks) -> Wiring:
         sid = chip.ids(pre + "signal")
         w.role[sid], w.joint_of[sid] = Role.SIGNAL, j
         mine = np.concatenate([w.ch_ref[j, :, :t.coarse].ravel(), w.ch_rc[j, :t.coarse], w.ch_rf[j, :t.fine]])
+        mine = mine[mine >= 0]
         w.inputs[j, :len(mine)], w.n_inputs[j] = mine, len(mine)
     return w

@@ -1,0 +1,236 @@
+"""The trajectory memory: learning from a demonstration, recall on a chip instance, and its
+robustness to Poisson noise and device mismatch (docs/memory.md)."""
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..dynapse2.build import from_spec
+from ..engine import Simulator
+from ..engine.inputs import InputSpikes, burst, poisson
+from ..engine.simulator import DEFAULT_DT_S
+from ..io import write_json
+from ..network import memory as M
+from ..network.spec import Connection, Network, Population, one_to_one
+
+RULE = ("one-shot Hebbian: one presentation, binary CAM entries between co-active (hold, relay), "
+        "successive (next) and, inhibitory, reversed (inhibit) and second-next (block) point populations")
+"""Why not triplet STDP (the authors' on DYNAP-SE1 learning hardware): DYNAP-SE2 has no on-chip
+learning, the host writes the CAM, and a CAM entry is present or not — so the rule's outcome is
+binary anyway, and one presentation of a trajectory suffices to write it."""
+KIND = "spikearm.memory"
+SIGNAL_PERIOD_S = 0.3
+"""Recall on its own: one `signal` burst this often (the loop's point time is 0.2–0.3 s)."""
+SIGNAL_SPIKES, SIGNAL_INTERVAL_S = 2, 0.8e-3
+"""The comparator's `signal` as the closed loop sees it: two spikes 0.8 ms apart per reach."""
+NOISE_TARGETS = ("cue", "memory", "signal")
+NOISE_RATES_HZ = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0)
+"""Poisson noise rates: per cue or signal channel, or per memory neuron (through a signal-strength
+AMPA synapse); the authors' noise analysis ran Poisson generators up to 100 Hz."""
+PATH_LENGTHS = (4, 8, 16)
+
+
+@dataclass(frozen=True)
+class Memory:
+    """A learned trajectory memory of one joint: its points (coarse cells) and modes, the cells
+    it was learned for, neurons per point, the learned synapses (role → (pre, post) pairs) and
+    where the demonstration came from."""
+
+    points: tuple
+    modes: tuple
+    coarse: int
+    fine: int
+    neurons: int = M.NEURONS_PER_POINT
+    synapses: dict = field(default_factory=dict)
+    source: str = "points"
+    joint: str = "J1"
+
+    def network(self) -> Network:
+        return M.sequence_memory(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
+
+    def to_dict(self) -> dict:
+        return {"kind": KIND, "joint": self.joint, "points": list(self.points), "modes": list(self.modes),
+                "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "rule": RULE,
+                "source": self.source,
+                "synapses": {role: np.asarray(p).tolist() for role, p in self.synapses.items()}}
+
+    def save(self, path) -> None:
+        write_json(path, self.to_dict())
+
+    @staticmethod
+    def load(path) -> "Memory":
+        try:
+            with open(path) as f:
+                d = json.load(f)
+        except FileNotFoundError:
+            raise ValueError(f"memory file {str(path)!r} does not exist; make one with `spikearm memory learn`") from None
+        except json.JSONDecodeError as err:
+            raise ValueError(f"memory file {str(path)!r} is not JSON ({err.msg}); make one with `spikearm memory learn`") from None
+        if not isinstance(d, dict) or d.get("kind") != KIND:
+            raise ValueError(f"{path}: not a spikearm memory (kind {KIND!r}); make one with `spikearm memory learn`")
+        syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in M.ROLES}
+        return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
+                      int(d["neurons_per_point"]), syn, d.get("source", "points"), d.get("joint", "J1"))
+
+
+def learn(task, neurons=M.NEURONS_PER_POINT, source="points") -> Memory:
+    """The memory of a JointTask's points (its cells and modes), by the one-shot rule (RULE)."""
+    syn = M.learn(task.points, task.modes(), task.coarse, neurons)
+    return Memory(task.points, task.modes(), task.coarse, task.fine, neurons, syn, source, task.joint.name)
+
+
+def demonstrated_points(task, t_s, angle_deg) -> tuple:
+    """The points a recorded motion (times s, angles deg) demonstrates in `task`'s cells: where it
+    starts, each place it stops (loop.metrics.stop_angles_deg) and where it ends, repeats merged."""
+    from ..loop.metrics import stop_angles_deg
+
+    t_s, angle_deg = np.asarray(t_s, float), np.asarray(angle_deg, float)
+    if len(t_s) < 3 or len(t_s) != len(angle_deg) or not np.all(np.isfinite(angle_deg)):
+        raise ValueError(f"a demonstration needs ≥ 3 finite samples of time and angle, has {len(angle_deg)}")
+    angles = [angle_deg[0], *stop_angles_deg(t_s, angle_deg), angle_deg[-1]]
+    cells = [task.cell_of_deg(a) for a in angles]
+    return tuple(c for k, c in enumerate(cells) if k == 0 or c != cells[k - 1])
+
+
+def points_from_run(path, joint) -> tuple:
+    """The points a run's JSON (`spikearm run --json`) reached for `joint`, in order."""
+    try:
+        with open(path) as f:
+            run = json.load(f)
+        rows = [m for m in run["joints"] if m["joint"] == joint]
+    except FileNotFoundError:
+        raise ValueError(f"run file {str(path)!r} does not exist; write one with `spikearm run --json`") from None
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise ValueError(f"{path}: not a run's JSON (`spikearm run --json`): no joints with their reached points") from None
+    if not rows or not rows[0]["reached"]:
+        raise ValueError(f"{path}: joint {joint} reached no points there; learn from another run or give --trajectory")
+    return tuple(int(c) for c in rows[0]["reached"])
+
+
+def angles_from_counts(path, joint):
+    """(times s, angles deg) of `joint` in a real arm's COUNT file (m1..m6, timestamp)."""
+    from ..robot import joints as J
+    from .arm_replay import COUNTER_COLUMNS, _read
+
+    data = _read(path, COUNTER_COLUMNS, "counters (COUNT)")
+    j = int(joint.name[1:]) - 1
+    return data[:, 6] - data[0, 6], (J.ENCODER_CENTRE - data[:, j]) / joint.counts_per_deg
+
+
+@dataclass(frozen=True)
+class Recall:
+    """One recall: per point the index of the signal burst after which it started (−1: never;
+    0 the cue), and whether every point started in order, one per signal."""
+
+    started_after: tuple
+    hit: bool
+    spikes: object = None
+    chip: object = None
+
+
+def recall_network(memory: Memory) -> Network:
+    """The memory alone with a `noise` input: one channel per memory neuron (signal-strength AMPA)."""
+    net = memory.network()
+    n = net.population("mem").size
+    dendrite, mask, repeat = M.SYNAPSES["signal"]
+    return Network(list(net.populations) + [Population("noise", n, virtual=True)],
+                   list(net.connections) + [Connection("noise", "mem", dendrite, one_to_one(n), mask, repeat)],
+                   net.core_parameters)
+
+
+def recall(memory: Memory, seed=0, mismatch_cv=0.2, noise_hz=None, dt_s=DEFAULT_DT_S, keep=False,
+           chip=None) -> Recall:
+    """Cue the memory, then one `signal` burst every SIGNAL_PERIOD_S per remaining point, with
+    Poisson noise (`noise_hz`: NOISE_TARGETS → Hz) on a chip instance (`seed`, `mismatch_cv`)."""
+    noise_hz = dict(noise_hz or {})
+    for name, rate in noise_hz.items():
+        if name not in NOISE_TARGETS or not (np.isfinite(rate) and rate >= 0):
+            raise ValueError(f"noise {name}={rate!r}: give rates ≥ 0 Hz for {', '.join(NOISE_TARGETS)}")
+    chip = chip or from_spec(recall_network(memory), seed, mismatch_cv)
+    sim = Simulator(chip, dt_s)
+    k = len(memory.points)
+    t0 = 0.02
+    edges = t0 + SIGNAL_PERIOD_S * np.arange(k)  # the cue, then each signal burst
+    stop = edges[-1] + SIGNAL_PERIOD_S
+    inp = burst(chip.channels("cue")[0], t0, M.CUE_SPIKES, 0.0)
+    for t in edges[1:]:
+        inp = inp + burst(chip.channels("signal")[0], t, SIGNAL_SPIKES, SIGNAL_INTERVAL_S)
+    rng = np.random.default_rng([seed, 7])
+    for name, channels in (("cue", chip.channels("cue")), ("signal", chip.channels("signal")),
+                           ("memory", chip.channels("noise"))):
+        if noise_hz.get(name, 0) > 0:
+            inp = inp + poisson(channels, noise_hz[name], 0.0, stop, rng)
+    rec = sim.run(stop, inp)
+    started = tuple(int(v) for v in started_after(rec, chip, memory, edges))
+    hit = started == tuple(range(k))
+    return Recall(started, hit, rec if keep else None, chip if keep else None)
+
+
+def started_after(spikes, chip, memory, edges) -> np.ndarray:
+    """Per point, the last of `edges` (times s) before its population's first spike (−1: it
+    never fired `neurons` spikes)."""
+    ids = chip.ids("mem")
+    sel = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
+    point = (spikes.ids[sel] - ids[0]) // memory.neurons
+    t = spikes.times_s[sel]
+    out = np.full(len(memory.points), -1)
+    for k in range(len(memory.points)):
+        mine = t[point == k]
+        if len(mine) >= memory.neurons:
+            out[k] = np.searchsorted(edges, mine[0], side="right") - 1
+    return out
+
+
+def path(k, coarse=4) -> tuple:
+    """A test trajectory of `k` points over `coarse` cells (0, 1, .., C−1, C−2, .., 0, 1, ..)."""
+    cycle = list(range(coarse)) + list(range(coarse - 2, 0, -1))
+    return tuple(cycle[i % len(cycle)] for i in range(k))
+
+
+def hit_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cv=0.2, noise=None, seed0=0, coarse=4, fine=4):
+    """Hit rate (every point, in order) per path length over `instances` chip instances; `noise`
+    as recall's noise_hz. Returns {length: hit rate}."""
+    from ..loop.task import JointTask
+    from ..robot.joints import joint
+
+    out = {}
+    for k in lengths:
+        mem = learn(JointTask(joint("J1"), path(k, coarse), coarse, fine))
+        net = recall_network(mem)
+        hits = [recall(mem, s, mismatch_cv, noise, chip=from_spec(net, s, mismatch_cv)).hit
+                for s in range(seed0, seed0 + instances)]
+        out[k] = float(np.mean(hits))
+    return out
+
+
+@dataclass(frozen=True)
+class NoiseAnalysis:
+    """Hit rates by noise target, rate (Hz) and path length; and at CV `mismatch_cv` alone."""
+
+    rates_hz: tuple
+    lengths: tuple
+    instances: int
+    mismatch_cv: float
+    by_target: dict  # target → {rate: {length: hit rate}}
+
+    def to_dict(self) -> dict:
+        return {"rates_hz": list(self.rates_hz), "path_lengths": list(self.lengths), "instances": self.instances,
+                "mismatch_cv": self.mismatch_cv, "rule": RULE,
+                "hit_rate": {t: {str(r): {str(k): v for k, v in row.items()} for r, row in d.items()}
+                             for t, d in self.by_target.items()}}
+
+    def plot(self):
+        from .. import plots
+        return plots.memory_noise_figure(self)
+
+
+def noise_analysis(rates_hz=NOISE_RATES_HZ, lengths=PATH_LENGTHS, instances=20, mismatch_cv=0.2) -> NoiseAnalysis:
+    """Recall hit rate against Poisson noise on each of NOISE_TARGETS, by path length, each point
+    over `instances` chip instances at `mismatch_cv` (rate 0: mismatch alone)."""
+    base = hit_rates(lengths, instances, mismatch_cv)
+    by_target = {}
+    for target in NOISE_TARGETS:
+        by_target[target] = {r: (base if r == 0 else hit_rates(lengths, instances, mismatch_cv, {target: r}))
+                             for r in rates_hz}
+    return NoiseAnalysis(tuple(rates_hz), tuple(lengths), instances, mismatch_cv, by_target)

@@ -1,0 +1,163 @@
+"""A spiking sequence memory on the DYNAP-SE2 model: a chain of point populations that holds one
+trajectory point at a time and steps to the next on each `signal` spike (docs/memory.md).
+
+Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on the memory core:
+- `hold`: all-to-all AMPA (τ ≈ 30 ms) inside the point keeps it firing once started, at the rate
+  its refractory period (≈ 16 ms) caps;
+- `next`: point k → point k+1 through NMDA, strong but voltage-gated (`DENM_NMREV_N`): it passes
+  only into a membrane already above the gate, so alone it does nothing, however strong;
+- `signal` (AMPA, every point, through `signal_relay`, which answers one or two comparator
+  spikes with one: its own GABA quenches it): lifts every membrane above the NMDA gate, far below threshold
+  alone; where `next` waits behind the gate (point k+1 of the active k) the neuron fires — an AND;
+- `inhibit`: point k+1 shuts point k (GABA); `block`: point k holds point k+2 (GABA, τ ≈ 20 ms)
+  so that the signal that starts k+1 cannot also start k+2 through k+1;
+- `cue` (a host input) starts point 0; point k drives the reference relay of its point
+  (`reference`, `reference_down` or `reference_stop`, cell c): the neurons that stand where the
+  host's reference inputs stood.
+"""
+
+import numpy as np
+
+from ..dynapse2 import limits
+from . import parameters
+from .spec import Connection, Network, Population, all_to_all
+from .topologies import DIRECTION_INPUTS, check_positions, joints
+
+MEMORY_CORE = 3
+"""The core of a joint's chip its interpolator leaves free (it uses 0, 1, 2)."""
+NEURONS_PER_POINT = 8
+MODE_RELAYS = {1: DIRECTION_INPUTS["up"], -1: DIRECTION_INPUTS["down"], 0: DIRECTION_INPUTS["stop"]}
+"""The reference relay a point drives, by its mode (+1 ahead up, −1 ahead down, 0 stop)."""
+RELAYS = tuple(MODE_RELAYS[m] for m in sorted(MODE_RELAYS))
+ROLES = ("hold", "next", "inhibit", "block", "relay")
+"""The learned connections (memory.learn), besides the fixed cue and signal ones."""
+
+SYNAPSES = {"cue": ("AMPA", 0b1000, 4), "hold": ("AMPA", 0b0100, 2), "next": ("NMDA", 0b0001, 2),
+            "inhibit": ("GABA", 0b1000, 1), "block": ("GABA", 0b0100, 1), "signal": ("AMPA", 0b0010, 4),
+            "relay": ("NMDA", 0b0100, 2), "clock": ("AMPA", 0b0010, 1), "quench": ("GABA", 0b1000, 4),
+            "trigger": ("AMPA", 0b1000, 1)}
+"""Per role of a synapse: dendrite, weight mask, CAM entries. The core's base weights are W0 the
+gated priming's, W1 the signal's, W2 the hold's (and the block's), W3 a full one."""
+
+MEMORY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(
+    SOIF_REFR_N=(1, 60),  # refractory ≈ 16 ms: an active point fires ≤ ~60 Hz
+    DEAM_ETAU_P=(1, 38),  # AMPA τ ≈ 30 ms: holds a point between its spikes
+    DENM_ETAU_P=(1, 40), DENM_EGAIN_P=(3, 100), DENM_NMREV_N=(0, 10),  # NMDA gate ≈ 2.8 pA
+    DEGA_ITAU_P=(1, 59), DEGA_IGAIN_P=(1, 180),  # GABA τ ≈ 20 ms
+    SYAM_W0_P=(4, 40), SYAM_W1_P=(3, 150), SYAM_W2_P=(3, 220),
+)
+"""The memory core's biases: the WTA core's, with the memory's synapses. The signal weight W1 is
+in the middle (geometric) of the range that steps exactly one point at CV 0: 45..130 of coarse 3."""
+RELAY_CORE = 0
+"""The relays sit on the joint's WTA core: its fast refractory period lets them answer a robot
+burst with a burst (the comparator's AND wants the reference's and the robot's at once)."""
+RELAY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(DENM_NMREV_N=(0, 2), DENM_EGAIN_P=(4, 100),
+                                                       SYAM_W1_P=(3, 200), SYAM_W2_P=(5, 247))
+"""The WTA core's set with an NMDA gate: the shifted WTA uses no NMDA, the relays' gated input does."""
+RELAY_SOURCES = 2
+"""Neurons of each point that drive its relay (CAM: a relay may serve half the points)."""
+CUE_SPIKES = 10
+"""The cue is one host burst, as the hardware protocol's."""
+
+
+def check_points(points, coarse):
+    """`points` as a tuple of coarse cells, or a one-line error."""
+    check_positions(coarse, "coarse positions")
+    pts = tuple(points)
+    if not pts:
+        raise ValueError("the trajectory to learn is empty; give at least one point, e.g. 0,3,1,2")
+    for p in pts:
+        if not isinstance(p, (int, np.integer)) or isinstance(p, bool) or not 0 <= p < coarse:
+            raise ValueError(f"trajectory point {p!r} is not a coarse cell 0..{coarse - 1}; give cell indices")
+    return tuple(int(p) for p in pts)
+
+
+def capacity(neurons=NEURONS_PER_POINT, coarse=4) -> int:
+    """Points one memory core holds: its neurons less the 3·C relays, `neurons` per point."""
+    return (limits.NEURONS_PER_CORE - len(RELAYS) * coarse) // neurons
+
+
+def check_size(n_points, neurons, coarse):
+    if not isinstance(neurons, int) or isinstance(neurons, bool) or neurons < 2:
+        raise ValueError(f"neurons per point {neurons!r} must be an integer ≥ 2 (a point holds itself by recurrence)")
+    k_max = capacity(neurons, coarse)
+    if n_points > k_max:
+        raise ValueError(f"{n_points} points need {n_points * neurons + len(RELAYS) * coarse} neurons, more than the "
+                         f"{limits.NEURONS_PER_CORE} of a core: at most {k_max} points of {neurons} neurons; "
+                         f"use fewer points or neurons per point")
+
+
+def learn(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
+    """One-shot Hebbian learning from one presentation of the trajectory `points` (coarse cells)
+    with `modes` (+1/−1/0 per point, JointTask.modes). During the demonstration point k's neurons
+    and its relay (mode, cell) are active in step k; a binary synapse (a CAM entry) is written
+    from pre to post where both were active in one step (`hold`, `relay`), pre one step before
+    post (`next`), and — anti-Hebbian, inhibitory — post one step before pre (`inhibit`) and pre
+    two steps before post (`block`). Returns role → (pre, post) pairs (post indexes the relays as
+    mode·C + cell for `relay`)."""
+    pts = check_points(points, coarse)
+    if len(modes) != len(pts) or any(m not in MODE_RELAYS for m in modes):
+        raise ValueError(f"modes {list(modes)} must give +1, -1 or 0 for each of the {len(pts)} points")
+    check_size(len(pts), neurons, coarse)
+    x = np.kron(np.eye(len(pts), dtype=np.int64), np.ones((1, neurons), np.int64))  # (steps, neurons)
+    r = np.zeros((len(pts), len(RELAYS) * coarse), np.int64)
+    r[np.arange(len(pts)), [RELAYS.index(MODE_RELAYS[m]) * coarse + c for c, m in zip(pts, modes)]] = 1
+    hold = x.T @ x
+    np.fill_diagonal(hold, 0)
+    drivers = x * (np.arange(x.shape[1]) % neurons < RELAY_SOURCES)
+    weights = {"hold": hold, "next": x[:-1].T @ x[1:], "inhibit": x[1:].T @ x[:-1], "block": x[:-2].T @ x[2:],
+               "relay": drivers.T @ r}
+    return {role: np.argwhere(w > 0) for role, w in weights.items()}
+
+
+def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT, *, core=MEMORY_CORE,
+                    core_parameters=MEMORY_CORE_PARAMETERS, relay_core=RELAY_CORE,
+                    relay_parameters=RELAY_CORE_PARAMETERS):
+    """The memory network of `n_points` learned `synapses` (learn): inputs `cue[1]`, `signal[1]`
+    and `robot_fine[fine]` (virtual), the population `mem` (points × neurons) on `core` and the
+    three reference relays of `coarse` cells on `relay_core`. A relay fires when a robot burst
+    (`clock`, any fine cell) opens the NMDA gate its active point's `relay` synapses wait behind."""
+    check_size(n_points, neurons, coarse)
+    n = n_points * neurons
+    pops = [Population("cue", 1, virtual=True), Population("signal", 1, virtual=True),
+            Population("robot_fine", fine, virtual=True), Population("mem", n, core),
+            Population("signal_relay", 1, core)]
+    pops += [Population(name, coarse, relay_core) for name in RELAYS]
+
+    def conn(role, source, target, pairs):
+        dendrite, mask, repeat = SYNAPSES[role]
+        return Connection(source, target, dendrite, pairs, weight_mask=mask, repeat=repeat)
+
+    conns = [conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
+             conn("trigger", "signal", "signal_relay", [[0, 0]]), conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
+             conn("signal", "signal_relay", "mem", all_to_all(1, n))]
+    conns += [conn(role, "mem", "mem", synapses[role]) for role in ROLES[:-1] if len(synapses[role])]
+    relay = np.asarray(synapses["relay"]).reshape(-1, 2)
+    for k, name in enumerate(RELAYS):
+        mine = relay[:, 1] // coarse == k
+        if mine.any():
+            conns.append(conn("relay", "mem", name, np.stack([relay[mine, 0], relay[mine, 1] % coarse], 1)))
+        conns.append(conn("clock", "robot_fine", name, all_to_all(fine, coarse)))
+    return Network(pops, conns, {core: core_parameters, relay_core: relay_parameters})
+
+
+def attach(joint, memory) -> Network:
+    """A joint's network (loop.task.joint_network) with `memory` driving its reference inputs: the
+    memory's relays take the place of the joint's virtual `reference*` inputs and its `signal`
+    input is the joint's `signal` neuron."""
+    taken = set(RELAYS) | {"signal", "robot_fine"}
+    pops = [p for p in joint.populations if p.name not in RELAYS]
+    pops += [p for p in memory.populations if p.name not in ("signal", "robot_fine")]
+    missing = taken - {p.name for p in joint.populations}
+    if missing:
+        raise ValueError(f"the joint's network has no {', '.join(sorted(missing))}: a memory drives the "
+                         f"bidirectional interpolator of a closed-loop joint (loop.task.joint_network)")
+    return Network(pops, joint.connections + memory.connections,
+                   {**joint.core_parameters, **memory.core_parameters})
+
+
+def with_memories(joint_networks, memory_networks) -> Network:
+    """Joints' networks each with its memory attached (`attach`), one joint per chip as
+    topologies.joints places them (`jK.` names): the memory on the core its joint leaves free."""
+    nets = [attach(j, m) for j, m in zip(joint_networks, memory_networks)]
+    return joints(nets) if len(nets) > 1 else nets[0]
