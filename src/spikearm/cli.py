@@ -5,6 +5,7 @@ import time
 from pathlib import Path
 
 import click
+import numpy as np
 
 from . import plots
 from .dynapse2.mismatch import DEFAULT_CV
@@ -214,10 +215,14 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
                          f"trajectory {trajectory!r} must be comma-separated coarse cell indices, e.g. 0,3,1,2")
     rng = _comma_list(range_deg, float, f"range {range_deg!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
                       count=2) if range_deg else None
-    gain = _comma_list(shunt_gain, int, f"comparator SHUNT gain {shunt_gain!r} must be a bias pair COARSE,FINE, "
-                                        "e.g. 0,20", count=2) if shunt_gain else None
+    gain = _gain(shunt_gain)
     return [JointTask(joint_named(joint), points, coarse, fine, offset, rng, fine_threshold,
                       comparator_shunt_gain=gain)]
+
+
+def _gain(text):
+    return _comma_list(text, int, f"comparator SHUNT gain {text!r} must be a bias pair COARSE,FINE, e.g. 0,20",
+                       count=2) if text else None
 
 
 def _options(*options):
@@ -290,7 +295,10 @@ def metrics_table(results) -> str:
               help="Local UDP port the robot streams its counters to (with --robot).")
 @click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
                                "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, seed, mismatch, **joints):
+@click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="A memory file (`spikearm memory learn`) per joint: its memory on the chip gives the references, "
+                   "the host sends only the cue. Without --trajectory/--file the memories' points are run.")
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, memory_paths, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
@@ -298,7 +306,20 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, seed
 
     check_cv(mismatch)
     faults = Faults.parse(faults or "", seed=seed)
-    tasks = _tasks(**joints)
+    from .experiments.memory import Memory
+
+    memories = [Memory.load(p) for p in memory_paths] or None
+    tasks = [m.task(joints["offset"], joints["fine_threshold"], _gain(joints["shunt_gain"])) for m in memories] \
+        if memories and not (joints["trajectory"] or joints["file"]) else _tasks(**joints)
+    if memories:
+        by_joint = {m.joint: m for m in memories}
+        missing = [t.joint.name for t in tasks if t.joint.name not in by_joint]
+        if missing or len(by_joint) != len(memories):
+            raise ValueError(f"--memory: give one memory per joint of the run ({', '.join(t.joint.name for t in tasks)}); "
+                             f"the memories are for {', '.join(m.joint for m in memories)}")
+        memories = [by_joint[t.joint.name] for t in tasks]
+        if robot:
+            raise ValueError("--memory runs on the simulated joints; drop --robot")
     t = time.perf_counter()
     if robot:
         from .scorbot import remote, transports
@@ -311,12 +332,12 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, seed
         else:
             result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults)
     else:
-        result = loop.run(tasks, controller, seed, mismatch, faults=faults)
+        result = loop.run(tasks, controller, seed, mismatch, faults=faults, memories=memories)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())
     if plot:
-        plots.save(result.plot(), plot)
+        plots.save(plots.memory_loop_figure(result) if memories else result.plot(), plot)
     if gif:
         plots.save(plots.arm_animation(result), gif)
     click.echo(metrics_table([result]))
@@ -685,6 +706,105 @@ def calibrate(fit, generations, json_path, plot_dir, own, network, positions, of
                f"chip {chip:.1%}, model {model:.1%}")
     if json_path:
         write_json(json_path, {"recordings": report, "unit_spread": {"chip": chip, "model": model}})
+
+
+@cli.group()
+def memory():
+    """A spiking trajectory memory on the chip: learn it from a demonstration, measure its recall."""
+
+
+@memory.command("learn")
+@JOINT_OPTIONS["joint"]
+@click.option("--trajectory", help="Points as coarse cells, e.g. 0,3,1,2.")
+@click.option("--from-run", "from_run", type=click.Path(dir_okay=False),
+              help="Learn the points a run reached (its JSON, `spikearm run --json`).")
+@click.option("--from-counts", "from_counts", type=click.Path(dir_okay=False),
+              help="Learn from the real arm's recorded motion (COUNT_*.csv: m1..m6, timestamp).")
+@JOINT_OPTIONS["coarse"]
+@JOINT_OPTIONS["fine"]
+@JOINT_OPTIONS["range"]
+@click.option("--neurons", type=int, default=None, help="Neurons per point [8].")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Memory file (JSON) to write.")
+def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, range_deg, neurons, out):
+    """One-shot Hebbian learning of a demonstration into the memory's CAM entries."""
+    from .experiments import memory as E
+    from .network.memory import NEURONS_PER_POINT
+    from .robot.joints import joint as joint_named
+
+    given = [name for name, v in (("--trajectory", trajectory), ("--from-run", from_run),
+                                  ("--from-counts", from_counts)) if v]
+    if len(given) != 1:
+        raise ValueError(f"give exactly one demonstration (--trajectory 0,3,1,2, --from-run RUN.json or "
+                         f"--from-counts COUNT.csv), not {len(given) or 'none'}")
+    template = _tasks(joint, "0,1", coarse, fine, JointTask.offset, range_deg, None, None)[0]
+    if trajectory:
+        points = _tasks(joint, trajectory, coarse, fine, JointTask.offset, range_deg, None, None)[0].points
+    elif from_run:
+        points = E.points_from_run(from_run, joint)
+    else:
+        points = E.demonstrated_points(template, *E.angles_from_counts(from_counts, joint_named(joint)))
+    task = JointTask(template.joint, points, coarse, fine, range_deg=template.range_deg)
+    mem = E.learn(task, neurons or NEURONS_PER_POINT, source=given[0][2:])
+    net = mem.network()
+    from .dynapse2.build import check_cam, table
+
+    check_cam(table(net))
+    mem.save(out)
+    click.echo(f"wrote {out}: {task.joint.name} points {list(points)} (C={coarse}, F={fine}), "
+               f"{net.population('mem').size} memory neurons ({mem.neurons} per point), "
+               f"{int(table(net).repeat.sum())} CAM entries; rule: {E.RULE}")
+
+
+@memory.command("recall")
+@click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
+@click.option("--instances", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Chip instances (mismatch seeds 0..N-1) per length.")
+@MISMATCH
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the hit rates (JSON) here.")
+def memory_recall_cmd(lengths, instances, mismatch, json_path):
+    """Recall hit rate (every point, in order, one per signal) without noise, by path length."""
+    from .dynapse2.mismatch import check_cv
+    from .experiments import memory as E
+
+    check_cv(mismatch)
+    ks = _comma_list(lengths, int, f"lengths {lengths!r} must be comma-separated point counts, e.g. 4,8,16")
+    rates = E.hit_rates(ks, instances, mismatch)
+    if json_path:
+        write_json(json_path, {"instances": instances, "mismatch_cv": mismatch,
+                               "hit_rate": {str(k): v for k, v in rates.items()}})
+    for k, v in rates.items():
+        click.echo(f"{k:3d} points: hit rate {100 * v:.1f} % over {instances} instances at CV {mismatch:g}")
+
+
+@memory.command("noise")
+@click.option("--rates", default=",".join(f"{r:g}" for r in (0, 1, 2, 5, 10, 20)), show_default=True,
+              help="Poisson noise rates (Hz), comma-separated.")
+@click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
+@click.option("--instances", type=click.IntRange(min=1), default=20, show_default=True,
+              help="Chip instances per point of the curves.")
+@MISMATCH
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the analysis (JSON) here.")
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write the hit-rate figure (PNG) here.")
+def memory_noise_cmd(rates, lengths, instances, mismatch, json_path, plot):
+    """Recall hit rate against Poisson noise on the cue, the memory and the signal, by path length."""
+    from .dynapse2.mismatch import check_cv
+    from .experiments import memory as E
+
+    check_cv(mismatch)
+    hz = _comma_list(rates, float, f"rates {rates!r} must be comma-separated rates in Hz, e.g. 0,1,5,20")
+    if any(not (np.isfinite(r) and r >= 0) for r in hz):
+        raise ValueError(f"rates {rates!r}: every rate must be a finite number of Hz ≥ 0")
+    ks = _comma_list(lengths, int, f"lengths {lengths!r} must be comma-separated point counts, e.g. 4,8,16")
+    analysis = E.noise_analysis(hz, ks, instances, mismatch)
+    if json_path:
+        write_json(json_path, analysis.to_dict())
+    if plot:
+        plots.save(analysis.plot(), plot)
+    for target, by_rate in analysis.by_target.items():
+        click.echo(f"{target:>7s} noise: " + "; ".join(
+            f"{r:g} Hz " + "/".join(f"{100 * v:.0f}" for v in row.values()) for r, row in by_rate.items())
+            + f" % (lengths {'/'.join(map(str, ks))})")
 
 
 def main(argv=None):

@@ -455,3 +455,56 @@ def robustness_figure(report, ax=None):
     a.set_title(f"{report['joint']}: {report['trajectories']} trajectories x {report['seeds']} chip instances "
                 f"(CV {report['mismatch_cv']:g}{', tuned' if report['tuned'] else ''})", fontsize=9, loc="left")
     return fig
+
+
+def memory_loop_figure(result):
+    """A closed-loop run whose references came from memories on the chip: each joint's memory
+    raster (its point populations, labelled with their cells) above `loop_figure`'s panels."""
+    n_loop = len(result.tasks) + 2
+    heights = [2.0] + [2.2] * len(result.tasks) + [2.6, 1.4]
+    fig = _pyplot().figure(figsize=(10, sum(heights) + 0.8), dpi=110, layout="tight")
+    axes = fig.subplots(n_loop + 1, 1, sharex=True, gridspec_kw={"height_ratios": heights})
+    loop_figure(result, axes[1:])
+    ax, chip, spikes = axes[0], result.chip, result.spikes
+    many = len(result.tasks) > 1
+    row, ticks, labels = 0, [], []
+    cmap = _pyplot().get_cmap("tab10")
+    for j, (task, memory) in enumerate(zip(result.tasks, result.settings["memories"])):
+        ids = chip.ids(f"j{j}.mem" if many else "mem")
+        per = len(ids) // len(task.points)
+        m = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
+        point = (spikes.ids[m] - ids[0]) // per
+        ax.scatter(spikes.times_s[m], row + spikes.ids[m] - ids[0], s=2, marker="|", linewidths=0.5,
+                   color=[cmap(p % 10) for p in point], rasterized=True)
+        ticks += [row + per * (k + 0.5) for k in range(len(task.points))]
+        labels += [f"{task.joint.name} p{k}: cell {c}" for k, c in enumerate(task.points)]
+        row += len(ids)
+    ax.set_yticks(ticks, labels, fontsize=6)
+    ax.set_ylim(-1, row)
+    ax.set_ylabel("memory")
+    ax.set_title("trajectory memory on the chip (the host sent only the cue at t = 0)", fontsize=8, loc="left")
+    return fig
+
+
+def memory_noise_figure(analysis, ax=None):
+    """Recall hit rate against Poisson noise rate (Hz), a panel per noise target, a line per path
+    length. Drawn on `ax` (one axes per target) or a new figure; returns the figure."""
+    targets = list(analysis.by_target)
+    fig, axes = _figure(ax, (1, len(targets)), "the noise figure (a panel per noise target)",
+                        (4 * len(targets), 3.4), 110, sharey=True)
+    rates = np.array(analysis.rates_hz, float)
+    x = np.where(rates > 0, rates, rates[rates > 0].min() / 2 if (rates > 0).any() else 1.0)
+    for ax, target in zip(axes, targets):
+        for k in analysis.lengths:
+            ax.plot(x, [100 * analysis.by_target[target][r][k] for r in analysis.rates_hz], "o-", ms=4,
+                    label=f"{k} points")
+        ax.set_xscale("log")
+        ax.set_xticks(x, [f"{r:g}" for r in rates])
+        ax.set_xlabel(f"Poisson noise on the {target} (Hz{' per neuron' if target == 'memory' else ''})")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("recall hit rate (%)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Trajectory memory: every point in order, {analysis.instances} chip instances per point, "
+                 f"mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
+    return fig

@@ -45,12 +45,14 @@ class Memory:
     synapses: dict = field(default_factory=dict)
     source: str = "points"
     joint: str = "J1"
+    range_deg: tuple = None
 
     def network(self) -> Network:
         return M.sequence_memory(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
 
     def to_dict(self) -> dict:
-        return {"kind": KIND, "joint": self.joint, "points": list(self.points), "modes": list(self.modes),
+        return {"kind": KIND, "joint": self.joint, "range_deg": list(self.range_deg), "points": list(self.points),
+                "modes": list(self.modes),
                 "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "rule": RULE,
                 "source": self.source,
                 "synapses": {role: np.asarray(p).tolist() for role, p in self.synapses.items()}}
@@ -69,15 +71,27 @@ class Memory:
             raise ValueError(f"memory file {str(path)!r} is not JSON ({err.msg}); make one with `spikearm memory learn`") from None
         if not isinstance(d, dict) or d.get("kind") != KIND:
             raise ValueError(f"{path}: not a spikearm memory (kind {KIND!r}); make one with `spikearm memory learn`")
-        syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in M.ROLES}
-        return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
-                      int(d["neurons_per_point"]), syn, d.get("source", "points"), d.get("joint", "J1"))
+        try:
+            syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in M.ROLES}
+            return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
+                          int(d["neurons_per_point"]), syn, d["source"], d["joint"], tuple(d["range_deg"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{path}: a damaged memory file ({err}); learn it again with `spikearm memory learn`") from None
+
+    def task(self, offset=1, fine_threshold=None, comparator_shunt_gain=None):
+        """The JointTask this memory recalls: its joint, cells, range and points."""
+        from ..loop.task import JointTask
+        from ..robot.joints import joint
+
+        return JointTask(joint(self.joint), self.points, self.coarse, self.fine, offset, self.range_deg, fine_threshold,
+                         comparator_shunt_gain=comparator_shunt_gain)
 
 
 def learn(task, neurons=M.NEURONS_PER_POINT, source="points") -> Memory:
     """The memory of a JointTask's points (its cells and modes), by the one-shot rule (RULE)."""
     syn = M.learn(task.points, task.modes(), task.coarse, neurons)
-    return Memory(task.points, task.modes(), task.coarse, task.fine, neurons, syn, source, task.joint.name)
+    return Memory(task.points, task.modes(), task.coarse, task.fine, neurons, syn, source, task.joint.name,
+                  task.range_deg)
 
 
 def demonstrated_points(task, t_s, angle_deg) -> tuple:

@@ -290,7 +290,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         n = buffer.n[0]
         spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
         if memories is not None:
-            _recalled_cells(flow, spikes, chip, memories)
+            recalled = _recalled_cells(flow, spikes, chip, memories)
     elif controller == "lookahead":
         steps = _lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow, traces)
     else:
@@ -304,6 +304,9 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                             int(round(STEPPED_PERIOD_S / step_s)))
         steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
     settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
+    if memories is not None:
+        settings["memories"] = [{"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
+                                 "points_started": order} for t, m, order in zip(tasks, memories, recalled)]
     if faults.any:
         settings["faults"] = faults.to_dict()
     return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
@@ -332,8 +335,9 @@ def _cue(chip, sim, n_joints):
 
 def _recalled_cells(flow, spikes, chip, memories, window_s=0.02):
     """Each advance's cell as the memory had it: the cell of the point whose population fired
-    most in the `window_s` before the signal (−1: none fired) — not the host's count."""
-    n_joints = len(memories)
+    most in the `window_s` before the signal (−1: none fired) — not the host's count. Returns
+    per joint the memory's points in the order they started."""
+    n_joints, orders = len(memories), []
     for j, m in enumerate(memories):
         ids = chip.ids(f"j{j}.mem" if n_joints > 1 else "mem")
         mine = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
@@ -342,6 +346,9 @@ def _recalled_cells(flow, spikes, chip, memories, window_s=0.02):
             at = flow.advance_step[j, a] * spikes.dt_s
             recent = point[(t < at) & (t >= at - window_s)]
             flow.advance_cell[j, a] = m.points[np.bincount(recent).argmax()] if recent.size else -1
+        first = {int(k): t[point == k][0] for k in np.unique(point)}
+        orders.append(sorted(first, key=first.get))
+    return orders
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -1,0 +1,127 @@
+"""The trajectory memory on the chip: learning, recall (who fires after which signal), the closed
+loop it drives with the host sending only the cue, chip limits, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from spikearm import loop
+from spikearm.dynapse2.build import from_spec
+from spikearm.engine import Simulator
+from spikearm.engine.inputs import burst
+from spikearm.experiments import memory as E
+from spikearm.hardware.placement import Board, place
+from spikearm.loop import JointTask
+from spikearm.network import memory as M
+from spikearm.robot.joints import joint
+
+
+def _memory(points, coarse=4):
+    return E.learn(JointTask(joint("J1"), tuple(points), coarse, 4))
+
+
+def test_one_shot_rule_chains_the_points_and_maps_each_to_its_relay():
+    mem = _memory((0, 3, 1, 2))
+    n = mem.neurons
+    point = {role: np.asarray(p) // n for role, p in mem.synapses.items() if role != "relay"}
+    assert {tuple(r) for r in point["next"]} == {(0, 1), (1, 2), (2, 3)}
+    assert {tuple(r) for r in point["inhibit"]} == {(1, 0), (2, 1), (3, 2)}
+    assert {tuple(r) for r in point["block"]} == {(0, 2), (1, 3)}
+    assert np.all(point["hold"][:, 0] == point["hold"][:, 1])
+    relay = np.asarray(mem.synapses["relay"])
+    stop = M.RELAYS.index("reference_stop") * 4  # 0,3,1,2 from the first point's cell: every point a stop
+    assert {(p // n, c - stop) for p, c in relay} == {(0, 0), (1, 3), (2, 1), (3, 2)}
+
+
+def test_each_signal_starts_exactly_the_next_point():
+    mem = _memory(E.path(8))
+    r = E.recall(mem, seed=0, mismatch_cv=0.0)
+    assert r.started_after == tuple(range(8)) and r.hit
+
+
+def test_signal_without_cue_starts_no_point():
+    mem = _memory(E.path(8))
+    chip = from_spec(mem.network(), 0, 0.0)
+    sim = Simulator(chip)
+    inp = burst(chip.channels("signal")[0], 0.05, 2, 0.8e-3)
+    for t in (0.35, 0.65):
+        inp = inp + burst(chip.channels("signal")[0], t, 2, 0.8e-3)
+    rec = sim.run(0.9, inp)
+    assert np.isin(chip.ids("mem"), rec.ids).sum() == 0
+
+
+def test_recall_survives_mismatch_at_sixteen_points():
+    mem = _memory(E.path(16))
+    net = E.recall_network(mem)
+    hits = [E.recall(mem, s, 0.2, chip=from_spec(net, s, 0.2)).hit for s in range(10)]
+    assert np.mean(hits) >= 0.9  # measured: 40 of 40 instances
+
+
+def test_noise_on_the_signal_advances_the_memory_early():
+    rates = E.hit_rates((8,), instances=4, mismatch_cv=0.2, noise={"signal": 20.0})
+    assert rates[8] <= 0.5  # every spurious signal is a step: measured 0 of 10
+
+
+def test_one_memory_fits_each_chip_of_a_four_joint_board():
+    from spikearm.loop.task import network
+
+    tasks = [JointTask(joint(name), E.path(16)) for name in ("J1", "J2", "J3", "J4")]
+    spec = M.with_memories([t.network() for t in tasks], [E.learn(t).network() for t in tasks])
+    placement = place(spec, Board(4))
+    assert int(placement.cam_used.max()) <= 64
+    relays = len(M.RELAYS) * 4  # the host inputs they replace were no neurons
+    assert placement.table.n_neurons == network(tasks).n_neurons + 4 * (16 * M.NEURONS_PER_POINT + 1 + relays)
+
+
+def test_too_many_points_for_a_core_is_refused():
+    k = M.capacity() + 1
+    with pytest.raises(ValueError, match=f"at most {M.capacity()} points"):
+        M.learn(E.path(k), [0] * k, 4)
+
+
+def test_closed_loop_memory_reaches_every_point_with_only_the_cue():
+    task = JointTask(joint("J1"), (0, 3, 1, 2))
+    mem = E.learn(task)
+    r = loop.run([task], "snn", seed=0, mismatch_cv=0.0, memories=[mem])
+    m = r.metrics[0]
+    assert m.reached == [0, 3, 1, 2] and m.completed and m.premature_advances == 0
+    assert not any(name.startswith("reference") for name in r.chip.input_slices)  # no host reference input
+    assert r.settings["memories"][0]["points_started"] == [0, 1, 2, 3]
+    assert abs(r.angle_deg[-1, 0] - task.cell_centre_deg(2)) < task.fine_width_deg
+
+
+def test_demonstration_points_are_its_stops():
+    task = JointTask(joint("J1"), (0, 1))
+    t = np.arange(0, 6, 1e-3)
+    centres = task.cell_centre_deg(np.array([0, 3, 1, 2]))
+    angle = np.interp(t, [0, 0.5, 1.5, 2.0, 3.0, 3.5, 4.0, 6.0], np.repeat(centres, 2))
+    assert E.demonstrated_points(task, t, angle) == (0, 3, 1, 2)
+
+
+def test_memory_file_round_trip(tmp_path):
+    mem = _memory((0, 3, 1, 2))
+    mem.save(tmp_path / "m.json")
+    back = E.Memory.load(tmp_path / "m.json")
+    assert back.points == mem.points and back.modes == mem.modes
+    assert all(np.array_equal(back.synapses[r], mem.synapses[r]) for r in M.ROLES)
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["memory", "learn", "--trajectory", "0,9", "--out", "m.json"], "0..3"),
+    (["memory", "learn", "--out", "m.json"], "--trajectory"),
+    (["run", "--memory", "missing.json"], "does not exist"),
+    (["memory", "noise", "--rates", "0,-1"], "≥ 0"),
+])
+def test_cli_memory_errors_are_one_line(one_line_error, tmp_path, monkeypatch, argv, names):
+    monkeypatch.chdir(tmp_path)
+    assert names in one_line_error(argv)
+
+
+def test_cli_learn_from_a_run(tmp_path, capsys):
+    from spikearm.cli import main
+
+    run = tmp_path / "run.json"
+    run.write_text(json.dumps({"joints": [{"joint": "J1", "reached": [0, 2, 1]}]}))
+    main(["memory", "learn", "--from-run", str(run), "--out", str(tmp_path / "m.json")])
+    assert E.Memory.load(tmp_path / "m.json").points == (0, 2, 1)
