@@ -516,15 +516,25 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor):
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
 @click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
               help="spikearm: the readable file; samna: samna's own JSON (Dynapse2Configuration.from_json).")
-def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt):
+@click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="Memory files (`spikearm memory learn`), one per joint: export each joint with its memory, "
+                   "as `spikearm run --memory` simulates it.")
+def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt, memory_paths):
     """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
-    network `spikearm run` simulates with the same --file, or --joints joints of --coarse × --fine."""
+    network `spikearm run` simulates with the same --file (or --memory), or --joints joints of --coarse × --fine."""
+    from .experiments.memory import Memory
     from .hardware import capacity, configuration
     from .hardware.placement import Board, place
     from .loop.task import network
+    from .network.memory import with_memories
 
-    net = (network(_tasks(None, None, coarse, fine, offset, None, fine_threshold, file)) if file
-           else capacity.network(coarse, fine, joints, offset, fine_threshold))
+    memories = [Memory.load(p) for p in memory_paths]
+    if memories:
+        net = with_memories([m.task(offset, fine_threshold).network() for m in memories],
+                            [m.network() for m in memories])
+    else:
+        net = (network(_tasks(None, None, coarse, fine, offset, None, fine_threshold, file)) if file
+               else capacity.network(coarse, fine, joints, offset, fine_threshold))
     placement = place(net, Board(chips, not no_monitor))
     configuration.write(out, configuration.export(placement), fmt)
     click.echo(f"wrote {out} ({fmt}): {placement.table.n_neurons} neurons on {len(placement.usage())} cores, "

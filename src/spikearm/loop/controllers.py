@@ -333,10 +333,11 @@ def _cue(chip, sim, n_joints):
             deliver(chip.n_neurons + channel, 0, sim.net, sim.state)
 
 
-def _recalled_cells(flow, spikes, chip, memories, window_s=0.02):
+def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
     """Each advance's cell as the memory had it: the cell of the point whose population fired
-    most in the `window_s` before the signal (−1: none fired) — not the host's count. Returns
-    per joint the memory's points in the order they started."""
+    most in the `window_s` before the signal (−1: none fired; an active point fires every
+    ≈ 16–25 ms) — not the host's count. Returns per joint the memory's points in the order they
+    started."""
     n_joints, orders = len(memories), []
     for j, m in enumerate(memories):
         ids = chip.ids(f"j{j}.mem" if n_joints > 1 else "mem")

@@ -290,7 +290,7 @@ def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
         for _ in range(n_now):
             _input(wiring.ch_rc[j, flow.rc[j]], t, net, state, cs)
             _input(wiring.ch_rf[j, flow.rf[j]], t, net, state, cs)
-            if flow.ref_ch[j] >= 0:  # −1: a memory on the chip drives the reference
+            if flow.ref_ch[j] >= 0:  # < 0: a memory on the chip drives the reference
                 _input(flow.ref_ch[j], t, net, state, cs)
         _spurious(j, t, net, state, wiring, cs, flow)
     network_step(t, dt_s, limits.I0_A, net, state)
@@ -390,8 +390,11 @@ def wiring(chip, tasks) -> Wiring:
     for j, t in enumerate(tasks):
         pre = f"j{j}." if n_j > 1 else ""
         for m, name in MODE_INPUTS.items():
-            driven = pre + name in chip.input_slices  # else a memory's relay neurons (network.memory)
-            w.ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name) if driven else -1
+            if pre + name in chip.input_slices:
+                w.ch_ref[j, m + 1, :t.coarse] = chip.channels(pre + name)
+            else:  # a memory's relays (network.memory): a code < 0 per reference, never sent, still
+                # tells `observe` the trajectory moved on, so the next burst of the robot's position comes
+                w.ch_ref[j, m + 1, :t.coarse] = -2 - ((m + 1) * t.coarse + np.arange(t.coarse))
         w.ch_rc[j, :t.coarse] = chip.channels(pre + "robot_coarse")
         w.ch_rf[j, :t.fine] = chip.channels(pre + "robot_fine")
         ids = chip.ids(pre + "inR")

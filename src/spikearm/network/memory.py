@@ -51,8 +51,8 @@ in the middle (geometric) of the range that steps exactly one point at CV 0: 45.
 RELAY_CORE = 0
 """The relays sit on the joint's WTA core: its fast refractory period lets them answer a robot
 burst with a burst (the comparator's AND wants the reference's and the robot's at once)."""
-RELAY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(DENM_NMREV_N=(0, 2), DENM_EGAIN_P=(4, 100),
-                                                       SYAM_W1_P=(3, 200), SYAM_W2_P=(5, 247))
+RELAY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(DENM_NMREV_N=(0, 2), DENM_EGAIN_P=(5, 60),
+                                                       SYAM_W1_P=(4, 30), SYAM_W2_P=(5, 247))
 """The WTA core's set with an NMDA gate: the shifted WTA uses no NMDA, the relays' gated input does."""
 RELAY_SOURCES = 2
 """Neurons of each point that drive its relay (CAM: a relay may serve half the points)."""
