@@ -8,7 +8,7 @@ import numpy as np
 
 from ..dynapse2.build import from_spec
 from ..engine import Simulator
-from ..engine.inputs import InputSpikes, burst, poisson
+from ..engine.inputs import burst, poisson
 from ..engine.simulator import DEFAULT_DT_S
 from ..io import write_json
 from ..network import memory as M

@@ -315,7 +315,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
 
 def _check_memories(tasks, memories, controller):
     if controller != "snn":
-        raise ValueError(f"a memory drives the snn controller's network; drop --memory or use --controller snn")
+        raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
     if len(memories) != len(tasks):
         raise ValueError(f"{len(memories)} memories for {len(tasks)} joints; give one memory per joint")
     for t, m in zip(tasks, memories):
