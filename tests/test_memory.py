@@ -125,3 +125,23 @@ def test_cli_learn_from_a_run(tmp_path, capsys):
     run.write_text(json.dumps({"joints": [{"joint": "J1", "reached": [0, 2, 1]}]}))
     main(["memory", "learn", "--from-run", str(run), "--out", str(tmp_path / "m.json")])
     assert E.Memory.load(tmp_path / "m.json").points == (0, 2, 1)
+
+
+def test_the_exported_memory_replays_spike_for_spike(tmp_path):
+    """A joint with its memory, exported as samna JSON and read back, fires as its description:
+    the cue starts point 0 and a robot burst fires point 0's relay (`reference_stop` cell 0)."""
+    from spikearm.dynapse2.build import from_configuration
+    from spikearm.hardware import configuration
+
+    task = JointTask(joint("J1"), (0, 3, 1, 2))
+    net = M.with_memories([task.network()], [E.learn(task).network()])
+    configuration.write(tmp_path / "cfg.json", configuration.export_network(net, Board(1)), "samna")
+    records = []
+    for chip in (from_spec(net, 3, 0.2), from_configuration(configuration.read(tmp_path / "cfg.json"), 3, 0.2)):
+        inp = burst(chip.channels("cue")[0], 0.0, 10, 0.0) + burst(chip.channels("robot_fine")[1], 0.1, 10, 0.0) \
+            + burst(chip.channels("robot_coarse")[0], 0.1, 10, 0.0)
+        records.append((Simulator(chip).run(0.2, inp), chip))
+    (a, chip), (b, _) = records
+    assert np.array_equal(a.ids, b.ids) and np.array_equal(a.times_s, b.times_s)
+    assert a.of(chip.ids("mem")[:M.NEURONS_PER_POINT]).ids.size > 0
+    assert a.window(0.1, 0.12).of(chip.ids("reference_stop")[0]).ids.size >= 5

@@ -787,7 +787,7 @@ def memory_recall_cmd(lengths, instances, mismatch, json_path):
 
 
 @memory.command("noise")
-@click.option("--rates", default=",".join(f"{r:g}" for r in (0, 1, 2, 5, 10, 20)), show_default=True,
+@click.option("--rates", default="0,0.1,0.3,1,3,10", show_default=True,
               help="Poisson noise rates (Hz), comma-separated.")
 @click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
 @click.option("--instances", type=click.IntRange(min=1), default=20, show_default=True,

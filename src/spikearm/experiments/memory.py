@@ -25,9 +25,10 @@ SIGNAL_PERIOD_S = 0.3
 SIGNAL_SPIKES, SIGNAL_INTERVAL_S = 2, 0.8e-3
 """The comparator's `signal` as the closed loop sees it: two spikes 0.8 ms apart per reach."""
 NOISE_TARGETS = ("cue", "memory", "signal")
-NOISE_RATES_HZ = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0)
-"""Poisson noise rates: per cue or signal channel, or per memory neuron (through a signal-strength
-AMPA synapse); the authors' noise analysis ran Poisson generators up to 100 Hz."""
+NOISE_RATES_HZ = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
+"""Poisson noise rates (Hz): per cue or signal channel, or per memory neuron (through a
+signal-strength AMPA synapse). The authors' analysis ran generators up to 100 Hz; this memory is
+gone by 10 Hz, so the rates resolve where it breaks."""
 PATH_LENGTHS = (4, 8, 16)
 
 
