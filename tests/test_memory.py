@@ -112,6 +112,7 @@ def test_memory_file_round_trip(tmp_path):
     (["memory", "learn", "--out", "m.json"], "--trajectory"),
     (["run", "--memory", "missing.json"], "does not exist"),
     (["memory", "noise", "--rates", "0,-1"], "≥ 0"),
+    (["memory", "recall", "--mismatch", "0,1.5"], "[0, 1)"),
 ])
 def test_cli_memory_errors_are_one_line(one_line_error, tmp_path, monkeypatch, argv, names):
     monkeypatch.chdir(tmp_path)
@@ -145,3 +146,11 @@ def test_the_exported_memory_replays_spike_for_spike(tmp_path):
     assert np.array_equal(a.ids, b.ids) and np.array_equal(a.times_s, b.times_s)
     assert a.of(chip.ids("mem")[:M.NEURONS_PER_POINT]).ids.size > 0
     assert a.window(0.1, 0.12).of(chip.ids("reference_stop")[0]).ids.size >= 5
+
+
+def test_cli_recall_writes_its_hit_rates(tmp_path, capsys):
+    from spikearm.cli import main
+
+    main(["memory", "recall", "--lengths", "4", "--instances", "2", "--mismatch", "0.2",
+          "--json", str(tmp_path / "h.json")])
+    assert json.loads((tmp_path / "h.json").read_text())["hit_rate"] == {"0.2": {"4": 1.0}}

@@ -12,6 +12,7 @@ from .dynapse2.mismatch import DEFAULT_CV
 from .engine.simulator import DEFAULT_DT_S
 from .io import write_json
 from .experiments import montecarlo, recordings, robustness
+from .experiments.memory import NOISE_RATES_HZ
 from .loop.controllers import CONTROLLERS
 from .loop.task import JointTask
 from .network import topologies
@@ -768,26 +769,34 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
 @memory.command("recall")
 @click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
 @click.option("--instances", type=click.IntRange(min=1), default=100, show_default=True,
-              help="Chip instances (mismatch seeds 0..N-1) per length.")
-@MISMATCH
+              help="Chip instances (mismatch seeds 0..N-1) per length and CV.")
+@click.option("--mismatch", "cvs", default=f"{DEFAULT_CV:g}", show_default=True,
+              help="Mismatch CVs, comma-separated, each in [0, 1).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the hit rates (JSON) here.")
-def memory_recall_cmd(lengths, instances, mismatch, json_path):
-    """Recall hit rate (every point, in order, one per signal) without noise, by path length."""
+@click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+              help="Write hit rate against mismatch (PNG) here.")
+def memory_recall_cmd(lengths, instances, cvs, json_path, plot):
+    """Recall hit rate (every point, in order, one per signal) without noise, by path length and mismatch."""
     from .dynapse2.mismatch import check_cv
     from .experiments import memory as E
 
-    check_cv(mismatch)
+    levels = _comma_list(cvs, float, f"mismatch {cvs!r} must be comma-separated CVs, e.g. 0,0.1,0.2")
+    for cv in levels:
+        check_cv(cv)
     ks = _comma_list(lengths, int, f"lengths {lengths!r} must be comma-separated point counts, e.g. 4,8,16")
-    rates = E.hit_rates(ks, instances, mismatch)
+    rates = {cv: E.hit_rates(ks, instances, cv) for cv in levels}
     if json_path:
-        write_json(json_path, {"instances": instances, "mismatch_cv": mismatch,
-                               "hit_rate": {str(k): v for k, v in rates.items()}})
-    for k, v in rates.items():
-        click.echo(f"{k:3d} points: hit rate {100 * v:.1f} % over {instances} instances at CV {mismatch:g}")
+        write_json(json_path, {"instances": instances, "hit_rate": {
+            f"{cv:g}": {str(k): v for k, v in row.items()} for cv, row in rates.items()}})
+    if plot:
+        plots.save(plots.memory_mismatch_figure(rates, instances), plot)
+    for cv, row in rates.items():
+        for k, v in row.items():
+            click.echo(f"{k:3d} points: hit rate {100 * v:.1f} % over {instances} instances at CV {cv:g}")
 
 
 @memory.command("noise")
-@click.option("--rates", default="0,0.1,0.3,1,3,10", show_default=True,
+@click.option("--rates", default=",".join(f"{r:g}" for r in NOISE_RATES_HZ), show_default=True,
               help="Poisson noise rates (Hz), comma-separated.")
 @click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
 @click.option("--instances", type=click.IntRange(min=1), default=20, show_default=True,

@@ -508,3 +508,19 @@ def memory_noise_figure(analysis, ax=None):
     fig.suptitle(f"Trajectory memory: every point in order, {analysis.instances} chip instances per point, "
                  f"mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
     return fig
+
+
+def memory_mismatch_figure(rates, instances, ax=None):
+    """Recall hit rate (%) against mismatch CV, a line per path length: `rates` maps CV →
+    {length: hit rate}. Drawn on `ax` or a new figure; returns the figure."""
+    fig, (ax,) = _figure(ax, (1, 1), "the mismatch figure", (5, 3.4), 110)
+    cvs = sorted(rates)
+    for k in next(iter(rates.values())):
+        ax.plot(cvs, [100 * rates[cv][k] for cv in cvs], "o-", ms=4, label=f"{k} points")
+    ax.set_xlabel("device mismatch CV")
+    ax.set_ylabel("recall hit rate (%)")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Trajectory memory without noise, {instances} chip instances per point", fontsize=9)
+    return fig
