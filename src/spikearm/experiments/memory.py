@@ -182,18 +182,24 @@ def recall(memory: Memory, seed=0, mismatch_cv=0.2, noise_hz=None, dt_s=DEFAULT_
     return Recall(started, hit, rec if keep else None, chip if keep else None)
 
 
+ONSET_S = 0.05
+"""A point has started when its population fires `neurons` spikes within this long (a stray
+spike of one neuron, which noise can cause without recruiting the point, is no start)."""
+
+
 def started_after(spikes, chip, memory, edges) -> np.ndarray:
-    """Per point, the last of `edges` (times s) before its population's first spike (−1: it
-    never fired `neurons` spikes)."""
+    """Per point, the last of `edges` (times s) before its population started (ONSET_S; −1: never)."""
     ids = chip.ids("mem")
     sel = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
     point = (spikes.ids[sel] - ids[0]) // memory.neurons
     t = spikes.times_s[sel]
+    n = memory.neurons
     out = np.full(len(memory.points), -1)
     for k in range(len(memory.points)):
         mine = t[point == k]
-        if len(mine) >= memory.neurons:
-            out[k] = np.searchsorted(edges, mine[0], side="right") - 1
+        onset = np.flatnonzero(mine[n - 1:] - mine[:len(mine) - n + 1] < ONSET_S)
+        if onset.size:
+            out[k] = np.searchsorted(edges, mine[onset[0]], side="right") - 1
     return out
 
 
