@@ -72,17 +72,18 @@ def check_points(points, coarse):
     return tuple(int(p) for p in pts)
 
 
-def capacity(neurons=NEURONS_PER_POINT, coarse=4) -> int:
-    """Points one memory core holds: its neurons less the 3·C relays, `neurons` per point."""
-    return (limits.NEURONS_PER_CORE - len(RELAYS) * coarse) // neurons
+def capacity(neurons=NEURONS_PER_POINT) -> int:
+    """Points one memory core holds: its neurons less the signal relay, `neurons` per point (the
+    reference relays sit on the WTA core)."""
+    return (limits.NEURONS_PER_CORE - 1) // neurons
 
 
-def check_size(n_points, neurons, coarse):
+def check_size(n_points, neurons):
     if not isinstance(neurons, int) or isinstance(neurons, bool) or neurons < 2:
         raise ValueError(f"neurons per point {neurons!r} must be an integer ≥ 2 (a point holds itself by recurrence)")
-    k_max = capacity(neurons, coarse)
+    k_max = capacity(neurons)
     if n_points > k_max:
-        raise ValueError(f"{n_points} points need {n_points * neurons + len(RELAYS) * coarse} neurons, more than the "
+        raise ValueError(f"{n_points} points need {n_points * neurons + 1} neurons, more than the "
                          f"{limits.NEURONS_PER_CORE} of a core: at most {k_max} points of {neurons} neurons; "
                          f"use fewer points or neurons per point")
 
@@ -98,7 +99,7 @@ def learn(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
     pts = check_points(points, coarse)
     if len(modes) != len(pts) or any(m not in MODE_RELAYS for m in modes):
         raise ValueError(f"modes {list(modes)} must give +1, -1 or 0 for each of the {len(pts)} points")
-    check_size(len(pts), neurons, coarse)
+    check_size(len(pts), neurons)
     x = np.kron(np.eye(len(pts), dtype=np.int64), np.ones((1, neurons), np.int64))  # (steps, neurons)
     r = np.zeros((len(pts), len(RELAYS) * coarse), np.int64)
     r[np.arange(len(pts)), [RELAYS.index(MODE_RELAYS[m]) * coarse + c for c, m in zip(pts, modes)]] = 1
@@ -117,7 +118,7 @@ def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT,
     and `robot_fine[fine]` (virtual), the population `mem` (points × neurons) on `core` and the
     three reference relays of `coarse` cells on `relay_core`. A relay fires when a robot burst
     (`clock`, any fine cell) opens the NMDA gate its active point's `relay` synapses wait behind."""
-    check_size(n_points, neurons, coarse)
+    check_size(n_points, neurons)
     n = n_points * neurons
     pops = [Population("cue", 1, virtual=True), Population("signal", 1, virtual=True),
             Population("robot_fine", fine, virtual=True), Population("mem", n, core),
