@@ -154,3 +154,28 @@ def test_cli_recall_writes_its_hit_rates(tmp_path, capsys):
     main(["memory", "recall", "--lengths", "4", "--instances", "2", "--mismatch", "0.2",
           "--json", str(tmp_path / "h.json")])
     assert json.loads((tmp_path / "h.json").read_text())["hit_rate"] == {"0.2": {"4": 1.0}}
+
+
+def test_learn_from_the_arms_counters(tmp_path):
+    """A COUNT file (m1..m6, timestamp) of J1 resting in cell 0, then 3, then 1: those points."""
+    j1 = joint("J1")
+    task = JointTask(j1, (0, 1))
+    t = np.arange(0, 4, 0.01)
+    angle = np.interp(t, [0, 0.5, 1.0, 2.0, 2.5, 4.0], task.cell_centre_deg(np.array([0, 0, 3, 3, 1, 1])))
+    from spikearm.robot import joints as J
+
+    counts = np.round(J.ENCODER_CENTRE - angle * j1.counts_per_deg)
+    rows = ["m1,m2,m3,m4,m5,m6,timestamp"] + [f"{c:.0f},32768,32768,32768,32768,32768,{s:.3f}" for c, s in zip(counts, t)]
+    (tmp_path / "COUNT.csv").write_text("\n".join(rows) + "\n")
+    assert E.demonstrated_points(task, *E.angles_from_counts(tmp_path / "COUNT.csv", j1)) == (0, 3, 1)
+
+
+def test_cli_run_with_a_memory(tmp_path, capsys):
+    from spikearm.cli import main
+
+    main(["memory", "learn", "--trajectory", "0,3,1,2", "--out", str(tmp_path / "m.json")])
+    main(["run", "--joint", "J1", "--memory", str(tmp_path / "m.json"), "--mismatch", "0",
+          "--json", str(tmp_path / "r.json")])
+    run = json.loads((tmp_path / "r.json").read_text())
+    assert run["joints"][0]["reached"] == [0, 3, 1, 2] and run["joints"][0]["completed"]
+    assert run["settings"]["memories"][0]["host_sends"] == "cue only"
