@@ -63,7 +63,7 @@ def test_noise_on_the_signal_advances_the_memory_early():
     assert rates[8] <= 0.5  # every spurious signal is a step: measured 0 of 10
 
 
-def test_one_memory_fits_each_chip_of_a_four_joint_board():
+def test_four_joints_with_sixteen_point_memories_fit_a_four_chip_board():
     from spikearm.loop.task import network
 
     tasks = [JointTask(joint(name), E.path(16)) for name in ("J1", "J2", "J3", "J4")]
