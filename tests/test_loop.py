@@ -101,14 +101,25 @@ def test_a_stop_between_points_is_a_stop_beyond_turns():
 
 
 def test_a_loop_that_stops_advancing_ends_cleanly_inside_the_range():
-    # a far first point with a stall time shorter than the move: no signal in time
+    # a stall time shorter than the joint takes to cross a 30° coarse cell: no progress in time
     t = task("J1", (0, 3), start_deg=-50.0)
     result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stall_s=0.3))
     m = result.metrics[0]
     assert not m.completed and m.status == "stalled"
-    assert "no signal for 0.3 s" in m.reason
+    assert "no signal and no progress for 0.3 s" in m.reason
     assert m.limit_violations == 0
     assert result.t_s[-1] < 3.0  # ended, did not run on
+
+
+def test_a_move_longer_than_the_stall_time_completes_while_it_makes_progress():
+    # 15° cells crossed in ~0.6 s each, a 105° move of ~4 s: only progress keeps it going
+    t = task("J1", (0, 7), coarse=8, start_deg=-52.5)
+    coupling = loop.Coupling(stall_s=1.5)
+    result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=coupling)
+    m = result.metrics[0]
+    assert m.status == "completed" and m.reached == [0, 7] and m.limit_violations == 0
+    assert m.segment_s[1] > 2 * coupling.stall_s
+    assert result.t_s[-1] <= coupling.max_s(2, 8)
 
 
 def test_four_joints_at_once_each_on_its_own_network():

@@ -34,7 +34,7 @@ def runs(draw):
 def test_any_run_ends_inside_the_limits(case):
     task, seed, faults = case
     coupling = loop.Coupling(stall_s=2.0)
-    max_s = coupling.max_s(len(task.points))
+    max_s = coupling.max_s(len(task.points), task.coarse)
     r = loop.run([task], "snn", seed=seed, mismatch_cv=0.2, coupling=coupling, faults=faults, max_s=max_s)
     m = r.metrics[0]
     dsr = task.cell_centre_deg(r.command_cell[:, 0]) * task.joint.dsr_per_deg

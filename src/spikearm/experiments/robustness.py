@@ -61,7 +61,7 @@ def one_run(campaign: Campaign, k: int, seed: int, faults: Faults, shunt_gain) -
     """Trajectory `k` on chip instance `seed` under `faults` (their draws seeded by k and seed)."""
     task = campaign.task(random_trajectory(k, campaign.coarse), shunt_gain)
     coupling = loop.Coupling()
-    max_s = coupling.max_s(len(task.points))
+    max_s = coupling.max_s(len(task.points), task.coarse)
     r = loop.run([task], "snn", seed, campaign.mismatch_cv, coupling, faults=replace(faults, seed=k * 1000 + seed),
                  max_s=max_s)
     m = r.metrics[0]

@@ -256,7 +256,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     tasks = _checked(tasks)
     traj = trajectory(tasks)
     if max_s is None:
-        max_s = coupling.max_s(int(traj.n_points.max()))
+        max_s = coupling.max_s(int(traj.n_points.max()), max(t.coarse for t in tasks))
     if not (np.isfinite(max_s) and max_s > 0):
         raise ValueError(f"max_s {max_s!r} must be a finite duration > 0 (s)")
     joints = Joints(M.parameters([t.joint for t in tasks]), M.initial_state(len(tasks), [t.start_deg for t in tasks]))

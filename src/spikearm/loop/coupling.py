@@ -59,7 +59,8 @@ class Coupling:
     holdoff_s: float = 0.1
     """After an advance, further `signal` spikes are ignored for this long."""
     stall_s: float = 5.0
-    """No advance for this long ends the run: `completed: false`, joint held where it is commanded."""
+    """No progress for this long ends the run (`completed: false`, joint held where it is commanded):
+    no advance, and the joint's coarse cell no closer to its reference's than it has been since."""
     settle_s: float = 2.0
     """Simulated after the last point is reached, to measure the final error."""
     feedback_gap_s: float = 0.5
@@ -79,9 +80,11 @@ class Coupling:
         if self.refresh_s < self.min_gap_s:
             raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
 
-    def max_s(self, n_points: int) -> float:
-        """The longest a run of `n_points` may take: a stall's time per point, plus settling (s)."""
-        return self.stall_s * (n_points + 1) + self.settle_s
+    def max_s(self, n_points: int, coarse: int) -> float:
+        """The longest a run of `n_points` on `coarse` cells may take (s): per point, a stall's time
+        for each coarse cell the joint may come closer by (progress restarts the stall clock), plus
+        one more and settling."""
+        return self.stall_s * (n_points * coarse + 1) + self.settle_s
 
     def steps(self, dt_s: float, faults: Faults = NO_FAULTS) -> "CouplingSteps":
         """This timing, and `faults`, in steps of `dt_s`."""
@@ -120,10 +123,14 @@ class Wiring(NamedTuple):
     n_inputs: np.ndarray
 
 
+NOT_YET = 1 << 30
+"""`Flow.closest` before the joint's first position after an advance: any distance is progress."""
+
+
 class Flow(NamedTuple):
     """Per joint, what the coupling and the trajectory source know: point index, commanded cell,
-    Status, what the last burst sent and when, the last advance, and the advances so far
-    (step and point, (joints, points + 1))."""
+    Status, what the last burst sent and when, the last advance and the last progress towards the
+    reference, and the advances so far (step and point, (joints, points + 1))."""
 
     k_point: np.ndarray
     command: np.ndarray
@@ -132,6 +139,8 @@ class Flow(NamedTuple):
     sent_ref: np.ndarray
     burst_at: np.ndarray
     last_adv: np.ndarray
+    progress_at: np.ndarray  # step the joint last came closer to its reference's coarse cell
+    closest: np.ndarray  # the fewest coarse cells between joint and reference since the last advance
     rc: np.ndarray
     rf: np.ndarray
     ref_ch: np.ndarray
@@ -155,7 +164,7 @@ def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
     full = lambda v: np.full(n, v, np.int64)  # noqa: E731
     return Flow(k_point=full(0), command=np.array(start_cells, np.int64), status=full(Status.RUNNING),
                 sent_cell=full(-1), sent_ref=full(-1), burst_at=full(-cs.refresh), last_adv=full(-cs.holdoff),
-                rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
+                progress_at=full(0), closest=full(NOT_YET), rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
                 advance_step=np.full((n, max_points + 1), -1, np.int64),
                 advance_cell=np.full((n, max_points + 1), -1, np.int64),
                 sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0),
@@ -184,12 +193,16 @@ def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
 
 @jit
 def observe(j, t, cell, geo, wiring, traj, cs, flow):
-    """Joint j is in fine cell `cell` at step t: start a burst if one is due — once the minimum gap
-    has passed, on a new cell or reference, or to refresh."""
+    """Joint j is in fine cell `cell` at step t: progress if its coarse cell is closer to the
+    reference's than it has been since the last advance; start a burst if one is due — once the
+    minimum gap has passed, on a new cell or reference, or to refresh."""
+    k = min(flow.k_point[j], traj.n_points[j] - 1)
+    distance = abs(cell // geo.n_fine[j] - traj.points[j, k])
+    if distance < flow.closest[j]:
+        flow.closest[j], flow.progress_at[j] = distance, t
     since = t - flow.burst_at[j]
     if since < cs.gap:
         return
-    k = min(flow.k_point[j], traj.n_points[j] - 1)
     ref = wiring.ch_ref[j, traj.modes[j, k] + 1, traj.points[j, k]]
     if cell != flow.sent_cell[j] or ref != flow.sent_ref[j] or since >= cs.refresh:
         n_fine = geo.n_fine[j]
@@ -207,7 +220,7 @@ def on_signal(j, t, traj, cs, flow):
     flow.advance_step[j, flow.n_adv[j]] = t
     flow.advance_cell[j, flow.n_adv[j]] = traj.points[j, k]
     flow.n_adv[j] += 1
-    flow.last_adv[j] = t
+    flow.last_adv[j], flow.closest[j] = t, NOT_YET
     if k + 1 >= traj.n_points[j]:
         flow.status[j] = Status.COMPLETED
     else:
@@ -350,7 +363,7 @@ def run_over(all_done, t, finished_at, after_steps):
 
 @jit
 def end_of_step(t, cs, flow, finished_at):
-    """After step t: a running joint without an advance for `cs.stall` steps has STALLED;
+    """After step t: a running joint without an advance or progress for `cs.stall` steps has STALLED;
     returns run_over's (finished_at, stop?). A stuck encoder stops the run at once (its SPID
     would drive the joint into an end stop)."""
     all_done = True
@@ -358,7 +371,7 @@ def end_of_step(t, cs, flow, finished_at):
         if flow.status[j] == Status.ENCODER_STUCK:
             return t, True
         if flow.status[j] == Status.RUNNING:
-            if t - flow.last_adv[j] > cs.stall:
+            if t - max(flow.last_adv[j], flow.progress_at[j]) > cs.stall:
                 flow.status[j] = Status.STALLED
             else:
                 all_done = False

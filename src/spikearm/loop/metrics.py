@@ -76,7 +76,7 @@ def _beyond_turns(task, stops_deg) -> int:
 
 def _reason(status: Status, coupling: Coupling, early: int) -> str:
     if status == Status.STALLED:
-        return f"no signal for {coupling.stall_s:g} s: held at its last reference"
+        return f"no signal and no progress for {coupling.stall_s:g} s: held at its last reference"
     if status == Status.NO_FEEDBACK:
         return f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference"
     if status == Status.ENCODER_STUCK:

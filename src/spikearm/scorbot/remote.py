@@ -95,7 +95,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
     steps_per_tick = int(round(TICK_S / sim.dt_s))
-    max_s = max_s or coupling.max_s(len(task.points))
+    max_s = max_s or coupling.max_s(len(task.points), task.coarse)
     clock = Clock(int(round(max_s / sim.dt_s)), sim.dt_s, steps_per_tick, steps_per_tick)
     cs = coupling.steps(sim.dt_s, faults)
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
