@@ -68,11 +68,24 @@ def test_every_reference_update_lost_keeps_the_joint_where_it_started():
     assert r.status == ("stalled",) and r.metrics[0].limit_violations == 0
 
 
-def test_faults_apply_to_the_snn_loop_only():
-    with pytest.raises(ValueError, match="baseline runs without them"):
-        loop.run([task()], "direct", faults=Faults(loss=0.1))
+def test_a_controller_without_a_chip_meets_the_faults_off_the_aer_link():
+    lost = loop.run([task()], "direct", faults=Faults(loss=0.5, drop_ref=1.0))
+    assert lost.settings["faults"]["loss"] == 0.0 and lost.settings["faults"]["drop_ref"] == 1.0
+    assert np.max(np.abs(lost.angle_deg[:, 0] - task().start_deg)) < task().fine_width_deg  # never told to move
+    assert lost.status == ("stalled",)
+    for controller in ("lookahead", "direct", "stepped"):
+        stuck = loop.run([task()], controller, faults=Faults(encoder_stuck_s=(5.0, 0.3)))
+        assert stuck.status == ("encoder stuck",) and stuck.metrics[0].limit_violations == 0, controller
+        assert stuck.t_s[-1] < 1.5, controller  # frozen at 0.3 s while driving: stopped, not run into a stop
 
 
+def test_evaluate_injects_the_faults_into_every_controllers_runs():
+    from spikearm.experiments.evaluate import evaluate
+
+    e = evaluate(("J1",), trajectories=1, seeds=1, mismatch_cv=0.0, faults=Faults(encoder_stuck_s=(5.0, 0.3)))
+    assert {c: [m.status for m in runs] for c, runs in e.runs.items()} == {
+        c: ["encoder stuck"] for c in loop.CONTROLLERS}
+    assert e.to_dict()["faults"]["encoder_stuck_s"] == (5.0, 0.3)
 @pytest.mark.parametrize("text,message", [
     ("lost=0.1", "unknown fault 'lost'"),
     ("loss=1.5", "loss=1.5 is a probability"),

@@ -494,3 +494,50 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
         start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
         assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=DEAD_BAND_DEG)
         assert np.all(np.diff(j1[:start + 1]) < 0) and wire.limit_violations == 0
+
+
+def test_the_twin_reports_its_encoder_through_the_fault_model_reproducibly():
+    """Its counters as the simulated loop's encoder faults have them: frozen in the stuck window,
+    none in the feedback gap, noisy with the same draws for the same seed."""
+    from spikearm.loop import coupling as C
+    from spikearm.loop.faults import Faults
+
+    faults = Faults(encoder_stuck_s=(0.2, 0.1), feedback_gap_s=(0.1, 0.5))  # ticks 10-30 stuck, 50-60 silent
+    t = Twin(udp_feedback_port=free_port(UDP), udp_ref_port=free_port(UDP), faults=faults)
+    reported, reached = [], []
+    for tick in range(70):
+        t._s.theta_rad[0] = np.deg2rad(tick * 0.1)  # J1 turning 10 °/s
+        reached.append(t._sense(tick))
+        reported.append(t.reported_counts()[0])
+    true = [t.counts()[0]]
+    assert reported[8] < reported[9] == reported[29] < reported[30]  # frozen from tick 10 to 29, as at tick 9
+    assert len(set(reported[9:30])) == 1 and reported[69] == true[0]
+    assert reached.index(False) == 50 and reached[50:60] == [False] * 10 and all(reached[60:])
+
+    def noisy(seed):
+        n = Twin(udp_feedback_port=free_port(UDP), udp_ref_port=free_port(UDP),
+                 faults=Faults(encoder_noise_counts=3.0, seed=seed))
+        C.seed_faults(n.faults.seed)
+        return [(n._sense(tick), n.reported_counts()[0] - n.counts()[0])[1] for tick in range(50)]
+
+    a, b, c = noisy(1), noisy(1), noisy(2)
+    assert a == b and a != c and 1.5 < np.std(a) < 4.5
+
+
+def test_the_twin_refuses_faults_of_the_aer_link(one_line_error):
+    err = one_line_error(["twin", "--faults", "spurious_hz=2"])
+    assert "fault spurious_hz is on the AER link" in err and "the twin takes encoder_noise_counts" in err
+
+
+def test_a_twin_losing_every_reference_packet_never_moves(broker):
+    from spikearm.loop.faults import Faults
+
+    with running_twin(broker, faults=Faults(drop_ref=1.0)) as t:
+        tx = socket.socket(socket.AF_INET, UDP)
+        try:
+            for refs in ([100, 0, 0, 0], [100, 0, 0, 0], [200, 0, 0, 0], [300, 0, 0, 0]):
+                tx.sendto(struct.pack("<4f", *refs), ("127.0.0.1", t.udp_ref_port))
+            wait_for(lambda: t.lost_refs == 3, what="three packets lost")  # the first one only starts the clock
+        finally:
+            tx.close()
+        assert not t.udp_applied and abs(t.positions_dsr()[0]) < 1

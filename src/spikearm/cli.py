@@ -369,17 +369,22 @@ def evaluation_table(evaluation) -> str:
 @JOINT_OPTIONS["offset"]
 @MISMATCH
 @click.option("--tuned", is_flag=True, help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
+@click.option("--faults", help="Inject faults into every run (seeded per run), as spikearm run --faults; the "
+                               "controllers without a chip meet those off the AER link.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the summary (JSON) here.")
 @click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
               help="Write the distributions (PNG) here.")
-def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, json_path, plot):
+def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, faults, json_path, plot):
     """Every controller on many random trajectories; snn on several chip instances."""
     from .dynapse2.mismatch import check_cv
     from .experiments.evaluate import evaluate
+    from .loop.faults import Faults
 
     check_cv(mismatch)
+    injected = Faults.parse(faults or "")
     names = _comma_list(joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2")
-    result = evaluate(names, trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch, progress=True)
+    result = evaluate(names, trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch, progress=True,
+                      faults=injected)
     if json_path:
         write_json(json_path, result.to_dict())
     if plot:
@@ -527,16 +532,22 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, 
               help="Home search time (J3, J2, J1, J4) after each connect and disconnect; the real arm takes 15 s or more.")
 @click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")
 @click.option("--error-replies", is_flag=True, help="Extra: answer refusals with error: true and a reason.")
+@click.option("--faults", help="Faults on the arm's side (seeded by --seed): encoder_noise_counts, encoder_stuck_s, "
+                               "feedback_gap_s (DURATION@START from the twin's start), drop_ref, jitter_ms.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the faults' draws.")
 def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_host, udp_feedback_ms, udp_apply_ms,
-             home_s, position_stream, error_replies):
+             home_s, position_stream, error_replies, faults, seed):
     """Serve a simulated ED-Scorbot on the MQTT controller protocol and the UDP link, in real time."""
+    from .loop.faults import Faults
+
+    injected = Faults.parse(faults or "", seed=seed).on_the_arm()
     host, _, port = broker.rpartition(":")
     if not host or not port.isdigit():
         raise ValueError(f"broker {broker!r} must be HOST:PORT, e.g. 127.0.0.1:1883")
     extras = [e for e, on in zip(twin.EXTRAS, (position_stream, error_replies)) if on]
     served = twin.Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s, feedback_host=feedback_host,
                       dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
-                      udp_feedback_period_s=udp_feedback_ms / 1e3).start()
+                      udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected).start()
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
                f"UDP references on :{udp_ref_port}, counters to {feedback_host}:{udp_feedback_port}; Ctrl-C stops")
     served.serve_forever()

@@ -8,6 +8,7 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
+from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 
 METRICS = ("completion_s", "stops", "stops_beyond_turns", "max_overshoot_deg", "rms_jerk_deg_s3", "final_error_deg")
@@ -50,6 +51,8 @@ class Evaluation:
     trajectories: int
     seeds: int
     runs: dict
+    faults: dict = None
+    """The faults injected (Faults.to_dict, without their seed), None for none."""
 
     def controller_summary(self, controller) -> dict:
         runs = self.runs[controller]
@@ -59,8 +62,11 @@ class Evaluation:
         return out
 
     def to_dict(self) -> dict:
-        return {"controllers": {c: self.controller_summary(c) for c in self.runs},
-                "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints)}
+        out = {"controllers": {c: self.controller_summary(c) for c in self.runs},
+               "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints)}
+        if self.faults:
+            out["faults"] = self.faults
+        return out
 
     def plot(self, ax=None):
         """The distributions side by side (`plots.evaluation_figure`); returns the figure."""
@@ -69,10 +75,11 @@ class Evaluation:
 
 
 def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=1, tuned=False, first_seed=1,
-             mismatch_cv=mismatch.DEFAULT_CV, progress=False) -> Evaluation:
+             mismatch_cv=mismatch.DEFAULT_CV, progress=False, faults=NO_FAULTS) -> Evaluation:
     """`trajectories` random trajectories per joint (seeded by their index) under every controller;
     snn on chip instances first_seed … first_seed + seeds − 1 (`tuned`: each instance's comparator
-    SHUNT gain tuned first, experiments.tune)."""
+    SHUNT gain tuned first, experiments.tune); `faults` injected into every run, their draws seeded
+    by the trajectory and the chip instance (0 for the controllers without a chip)."""
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
     from .tune import tune_comparator_shunt
@@ -89,12 +96,15 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
             task = replace(base, points=random_trajectory(np.random.default_rng(k), coarse), start_deg=None)
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
-                    runs[controller].append(loop.run([task], controller).metrics[0])
+                    drawn = replace(faults, seed=k * 1000)
+                    runs[controller].append(loop.run([task], controller, faults=drawn).metrics[0])
                     bar.update()
                     continue
                 for seed, tuning in chips:
                     t = task if tuning is None else tuning.tuned(task)
-                    runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv).metrics[0])
+                    drawn = replace(faults, seed=k * 1000 + seed)
+                    runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv, faults=drawn).metrics[0])
                     bar.update()
     bar.close()
-    return Evaluation(names, trajectories, seeds, runs)
+    injected = {k: v for k, v in faults.to_dict().items() if k != "seed"} if faults.any else None
+    return Evaluation(names, trajectories, seeds, runs, injected)

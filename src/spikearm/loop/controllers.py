@@ -180,12 +180,16 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
         for j in range(n_joints):
             k = flow.k_point[j]
             target = rule.targets_deg[j, k]
-            v = M.spid_step(p, s, j, target * geo.dsr_per_deg[j], M.encoder_count(p, s, j), clock.dt_s)
+            C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow)
+            flow.command[j] = k  # the SPID's reference: the point it last got (faults may lose one)
+            sent = rule.targets_deg[j, C.spid_reference(j, t, cs, flow)]
+            v = M.spid_step(p, s, j, sent * geo.dsr_per_deg[j], flow.sensed[j], clock.dt_s)
             M.joint_step(p, s, j, v, clock.dt_s)
             traces.drive_V[t // clock.record_every, j] += v / clock.record_every
             if flow.status[j] != Status.RUNNING:
                 continue
-            near = abs(np.rad2deg(s.theta_rad[j]) - target) < rule.tol_deg
+            sensed_deg = (flow.sensed[j] - M.J_ENCODER_CENTRE) / p.counts_per_deg[j]
+            near = abs(sensed_deg - target) < rule.tol_deg
             slow = abs(np.rad2deg(s.omega_rad_s[j])) < J.STOP_SPEED_DEG_S
             calm[j] = calm[j] + 1 if near and slow else 0
             settled = calm[j] >= rule.settle_steps
@@ -214,6 +218,8 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
                 traces.reference[r, j] = traj.points[j, flow.k_point[j]]
         all_done = True
         for j in range(n_joints):
+            if flow.status[j] == Status.ENCODER_STUCK:
+                return t + 1
             all_done = all_done and flow.status[j] != Status.RUNNING
         finished_at, over = C.run_over(all_done, t, finished_at, cs.settle)
         if over:
@@ -250,7 +256,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         max_s=None, faults=NO_FAULTS) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
     `seed` and `mismatch_cv` make the chip instance (snn), `max_s` bounds the run (s), `faults`
-    are injected into the snn loop (loop.faults)."""
+    are injected (loop.faults; a controller without a chip meets those off the AER link)."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
@@ -265,17 +271,17 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
     clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),
                   max(1, int(round(RECORD_DT_S / step_s))))
-    if faults.any and controller != "snn":
-        raise ValueError(f"faults are injected into the snn loop; the {controller} baseline runs without them")
+    if controller != "snn":
+        faults = faults.without_aer()
     cs = coupling.steps(step_s, faults)
     flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
+    if faults.any:
+        C.seed_faults(faults.seed)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
     if controller == "snn":
         chip = from_spec(network(tasks), seed, mismatch_cv)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
-        if faults.any:
-            C.seed_faults(faults.seed)
         steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
                           buffer)
         n = buffer.n[0]
@@ -289,6 +295,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         tol = np.min([t.fine_width_deg for t in tasks])  # within one fine cell, as the metrics
         if controller == "stepped":  # the first point is issued at t = 0
             flow.advance_step[:, 0], flow.advance_cell[:, 0], flow.n_adv[:] = 0, traj.points[:, 0], 1
+        flow.spid_cell[:] = 0  # a baseline's SPID reference is a point's index: the first, to begin with
         rule = BaselineRule(controller == "stepped", targets, float(tol), int(round(STOP_MIN_S / step_s)),
                             int(round(STEPPED_PERIOD_S / step_s)))
         steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)

@@ -234,14 +234,21 @@ def seed_faults(seed):
 
 
 @jit
-def _lost(p):
+def lost(p):
+    """Whether an event lost with probability `p` is lost (this thread's generator)."""
     return p > 0.0 and np.random.random() < p
+
+
+@jit
+def late_s(jitter_ms):
+    """How late an event with up to `jitter_ms` of jitter arrives (s, uniform)."""
+    return np.random.random() * jitter_ms * 1e-3
 
 
 @jit
 def _input(channel, t, net, state, cs):
     """An input event to the chip at step t, unless the AER link loses it."""
-    if not _lost(cs.faults.loss):
+    if not lost(cs.faults.loss):
         deliver(state.imem.shape[0] + channel, t, net, state)
 
 
@@ -263,7 +270,7 @@ def _spurious(j, t, net, state, wiring, cs, flow):
 def _read(i, t, wiring, traj, cs, flow):
     """The loop reads neuron i's spike at step t (lost, late by the jitter, or at once)."""
     role = wiring.role[i]
-    if role == Role.OTHER or _lost(cs.faults.loss):
+    if role == Role.OTHER or lost(cs.faults.loss):
         return
     j = wiring.joint_of[i]
     if cs.faults.jitter > 0:
@@ -346,7 +353,7 @@ def spid_reference(j, t, cs, flow):
     each change and at least every refresh; each send may be lost (the SPID keeps the last)."""
     if flow.command[j] != flow.spid_cell[j] or t - flow.ref_sent_at[j] >= cs.refresh:
         flow.ref_sent_at[j] = t
-        if not _lost(cs.faults.drop_ref):
+        if not lost(cs.faults.drop_ref):
             flow.spid_cell[j] = flow.command[j]
     return flow.spid_cell[j]
 

@@ -6,7 +6,7 @@ encoder, a feedback gap, lost reference updates. Seeded: a fault run is reproduc
 encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02` — a window is DURATION@START (s).
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -72,6 +72,21 @@ class Faults:
     def any(self) -> bool:
         return self != Faults(seed=self.seed)
 
+    def without_aer(self) -> "Faults":
+        """These faults but those of the AER link (loss, spurious events, jitter of the chip's
+        output): what a controller without a chip (lookahead, direct, stepped) meets."""
+        return replace(self, loss=0.0, spurious_hz=0.0, jitter_ms=0.0)
+
+    def on_the_arm(self) -> "Faults":
+        """These faults as a robot (the twin) serves them: its encoder's (noise, stuck), its feedback
+        (a gap, packets late by the jitter), its reference packets (lost); an error for the AER
+        link's, which are between chip and host."""
+        aer = [name for name in AER_FAULTS if getattr(self, name)]
+        if aer:
+            raise ValueError(f"fault {', '.join(aer)} is on the AER link between chip and host, not on the arm; "
+                             f"the twin takes {', '.join(n for n in ROBOT_FAULTS)}")
+        return self
+
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
@@ -99,5 +114,10 @@ class FaultSteps(NamedTuple):
     gap_to: int
     drop_ref: float
 
+
+AER_FAULTS = ("loss", "spurious_hz")
+"""Faults of the AER link between the chip and the host."""
+ROBOT_FAULTS = ("encoder_noise_counts", "encoder_stuck_s", "feedback_gap_s", "drop_ref", "jitter_ms")
+"""Faults on a robot's side of the link (the twin applies these)."""
 
 NO_FAULTS = Faults()

@@ -26,6 +26,9 @@ from collections import deque
 import numpy as np
 import paho.mqtt.client as mqtt
 
+from ..loop import coupling as C
+from ..loop.coupling import Coupling
+from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 from ..robot import model as M
 from . import protocol as P
@@ -63,7 +66,7 @@ class Twin:
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=HOME_S, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=UDP_APPLY_S, udp_feedback_period_s=TICK_S):
+                 udp_apply_s=UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
@@ -107,6 +110,14 @@ class Twin:
         self.ready = threading.Event()
         """Set once the twin listens on its topics."""
         self._threads = []
+        self.faults = faults.on_the_arm()
+        """What goes wrong on this arm (loop.faults, as the simulated loop has it), seeded: noise on
+        or a frozen encoder count and a gap in what it reports, late counters, lost reference packets."""
+        self._fault_steps = Coupling().steps(TICK_S, self.faults)
+        self._sensed = C.new_flow([0] * len(self.joints), 1, self._fault_steps)
+        self._reported = None  # the counts as last reported (faults included), per joint
+        self.lost_refs = 0
+        """Reference packets lost to the fault drop_ref."""
 
     # ----- life cycle
     def start(self):
@@ -175,7 +186,24 @@ class Twin:
 
     def angles_deg(self) -> list:
         """The joints' angles as the controllers read them back (`count_to_angle`)."""
-        return [P.reported_deg(float(c), j) for c, j in zip(self.counts(), self.joints)]
+        return [P.reported_deg(float(c), j) for c, j in zip(self.reported_counts(), self.joints)]
+
+    def reported_counts(self) -> np.ndarray:
+        """The encoder counts as the arm reports them: with its encoder's faults, once it has run."""
+        with self._lock:
+            reported = self._reported
+        return self.counts() if reported is None else reported.copy()
+
+    def _sense(self, tick) -> bool:
+        """The encoder counts at physics tick `tick` through the fault model (loop.coupling.sense,
+        its draws on this thread's generator); whether they reach the host (not in a feedback gap)."""
+        counts = self.counts()
+        reach = True
+        for k, c in enumerate(counts):
+            reach = C.sense(k, tick, float(c), 0.0, self._fault_steps, self._sensed) and reach
+        with self._lock:
+            self._reported = self._sensed.sensed.copy()
+        return reach
 
     # ----- MQTT
     def _on_connect(self, client, userdata, flags, reason, properties):
@@ -383,6 +411,7 @@ class Twin:
         return False
 
     def _physics(self):
+        C.seed_faults(self.faults.seed)
         n = int(round(TICK_S / M.PHYSICS_DT_S))
         k = len(self.joints)
         th, vo, ds = np.zeros((n, k)), np.zeros((n, k)), np.zeros((n, k))
@@ -393,7 +422,8 @@ class Twin:
                 M.advance(self._p, self._s, refs, n, M.PHYSICS_DT_S, th, vo, ds)
                 self.ticks += 1
                 ticks = self.ticks
-            if ticks % self._feedback_ticks == 0:
+            reach = self._sense(ticks) if self.faults.any else True
+            if ticks % self._feedback_ticks == 0 and reach:
                 self._stream()
             if ticks % 5 == 0 and "position-stream" in self.extras:
                 self._report_position()
@@ -412,6 +442,7 @@ class Twin:
 
     # ----- UDP
     def _udp_receiver(self):
+        C.seed_faults(self.faults.seed + 1)
         names = [j.name for j in self.joints]
         idx = [names.index(n) for n in UDP_JOINTS]
         while not self._stop.is_set():
@@ -436,6 +467,9 @@ class Twin:
             if not ok or taken:
                 self.rejected_udp += 1  # out of limits, or an MQTT client owns the arm or moves it now
                 continue
+            if C.lost(self.faults.drop_ref):
+                self.lost_refs += 1  # a reference packet lost on the way (fault drop_ref)
+                continue
             if self._stop.wait(self.udp_apply_s):
                 return
             with self._lock:
@@ -449,9 +483,11 @@ class Twin:
 
     def _stream(self):
         """The J1–J4 counters to the host, as the bridge forwards them (UDP)."""
-        counts = self.counts()
+        counts = self.reported_counts()
         names = [j.name for j in self.joints]
         udp = [counts[names.index(n)] for n in UDP_JOINTS]
+        if self.faults.jitter_ms > 0 and self._stop.wait(C.late_s(self.faults.jitter_ms)):
+            return
         try:
             self._out.sendto(struct.pack(UDP_FORMAT, *udp), (self.feedback_host, self.udp_feedback_port))
         except OSError:
