@@ -126,7 +126,7 @@ def test_four_joints_at_once_each_on_its_own_network():
     tasks = [task(n, pts) for n, pts in
              (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]
     result = loop.run(tasks, "snn", seed=0, mismatch_cv=0.0)
-    assert result.chip.n_neurons == 4 * 32  # four bidirectional interpolators (one outer ring, stop relay)
+    assert result.chip.n_neurons == 4 * 38  # four bidirectional interpolators (one outer ring; input relays: 4 + 2 + stop)
     for t, m in zip(tasks, result.metrics):
         assert m.completed and m.premature_advances == 0, m
         assert m.reached == list(t.points)

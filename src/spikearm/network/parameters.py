@@ -68,3 +68,10 @@ FINE_COMPARATOR_CORE = for_entries(AUTHORS_FINE_COMPARATOR_CORE, COMPARATOR_SHUN
 COMPARATOR_CORE = for_entries(AUTHORS_COMPARATOR_CORE, COMPARATOR_SHUNT)
 COMPARATOR_RECORDING_CORE = for_entries(AUTHORS_COMPARATOR_RECORDING_CORE, COMPARATOR_SHUNT)
 """The sets spikearm deploys with ENTRIES per synapse: the authors', DPI gains scaled."""
+
+RELAY_LEAK = (4, 50)
+"""`SOIF_LEAK_N` of the input relay core: a leak of ~4000 times the WTA core's, so a relay fires on
+a burst (10 coincident events: 7–9 spikes at CV 0.2) and never on 1–3 stray events (0 spikes;
+4 events: 0–2). Measured on the closed loop's outer ring, 12 instances at CV 0.2."""
+RELAY_CORE = WTA_CORE.with_values(SOIF_LEAK_N=RELAY_LEAK)
+"""The closed loop's input relays (the outer ring): the WTA core's set with RELAY_LEAK."""

@@ -43,6 +43,8 @@ def fit_cam(network):
 BOUNDARIES = ("wrap", "clamp")
 WTA_CORE, FINE_CORE, COMPARATOR_CORE = 0, 1, 2
 """The authors' core layout."""
+RELAY_CORE = 3
+"""The closed loop's input relays (its outer ring), on the chip's fourth core."""
 
 
 def check_positions(n, what="positions"):
@@ -88,8 +90,8 @@ def _entries(network, repeat):
     return fit_cam(network) if repeat is None else network
 
 
-def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None):
-    """Outer ring → one inner WTA ring, inR all-to-all SHUNT.
+def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None, outer_core=None):
+    """Outer ring → one inner WTA ring, inR all-to-all SHUNT (the outer ring on `outer_core` if given).
 
     Without `rings`: `reference[i]` → `outR[i]` → `inR[shift(i)]`. With `rings` = {input: shift}
     (several reference inputs): one outer ring, `input[i]` → `outR[shift(i)]` → `inR[same]`, so an
@@ -102,7 +104,7 @@ def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None)
     else:
         conns = [Connection(source, "outR", "AMPA", outer(shift), repeat=repeat) for source, shift in rings.items()]
         conns.append(Connection("outR", "inR", "AMPA", same, repeat=repeat))
-    pops = [Population("outR", positions, core), Population("inR", positions, core)]
+    pops = [Population("outR", positions, core if outer_core is None else outer_core), Population("inR", positions, core)]
     conns.append(Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat))
     return pops, conns
 
@@ -180,7 +182,7 @@ DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "refere
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
                  bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=None,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
-                                  parameters.COMPARATOR_CORE)):
+                                  parameters.COMPARATOR_CORE), relay=None):
     """The full network of one joint: shifted WTA + coarse, fine and output comparators.
 
     Inputs: `reference[C]`, `robot_coarse[C]`, `robot_fine[F]`. Outputs: `inR[C]` (the
@@ -192,6 +194,11 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     and the comparator; the fine comparator then also fires on F−1−f*, the threshold as met when
     moving down, and on any fine cell while `reference_stop` is driven (through the relay `stop`):
     a turning or last point is reached once the robot is in its coarse cell.
+
+    `relay` = (core, parameters): the outer ring, a relay `refR` per cell between the reference
+    inputs and the comparator, relays `fineR` between the fine thresholds and the fine comparator
+    and `stop`, on a core of their own (parameters.RELAY_CORE: a relay needs a burst, so stray
+    input events reach neither the WTA nor the comparators).
     """
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
@@ -203,15 +210,29 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     inputs = [Population(r, coarse, virtual=True) for r in refs]
     inputs += [Population("robot_coarse", coarse, virtual=True), Population("robot_fine", fine, virtual=True)]
     rings = dict(zip(refs, (offset, -offset, 0))) if bidirectional else None
-    wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings)
-    cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
-    # the other reference inputs reach the comparator exactly as `reference` does
-    cmp_conns += [replace(c, source=r) for r in refs[1:] for c in cmp_conns if c.source == "reference"]
-    fine_pops = [Population("fine", 1, fine_core)]
+    wta_pops, wta_conns = _wta_parts(coarse, offset, boundary, wta_core, repeat, "reference", rings,
+                                     None if relay is None else relay[0])
+    if relay is None:
+        cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "reference", "NMDA")
+        # the other reference inputs reach the comparator exactly as `reference` does
+        cmp_conns += [replace(c, source=r) for r in refs[1:] for c in cmp_conns if c.source == "reference"]
+    else:  # every reference input reaches the comparator through one relay per cell, as the WTA's
+        cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "refR", "NMDA")
+        cmp_pops.append(Population("refR", coarse, relay[0]))
+        cmp_conns += [Connection(r, "refR", "AMPA", one_to_one(coarse), repeat=repeat) for r in refs]
+    # with relays the fine comparator, which has AMPA inputs only (where the fine core's set is the
+    # WTA core's), joins the WTA core, and the joint keeps to a chip's four cores
+    fine_pops = [Population("fine", 1, fine_core if relay is None else wta_core)]
     thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
-    fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
+    if relay is None:
+        fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
+    else:  # the thresholds reach the fine comparator through relays
+        fine_pops.append(Population("fineR", len(thresholds), relay[0]))
+        fine_conns = [Connection("robot_fine", "fineR", "AMPA", [[f, k] for k, f in enumerate(thresholds)],
+                                 repeat=repeat),
+                      Connection("fineR", "fine", "AMPA", all_to_all(len(thresholds), 1), repeat=repeat)]
     if bidirectional:  # a stop point is reached anywhere in its cell: `stop` meets the fine comparator
-        fine_pops.append(Population("stop", 1, fine_core))
+        fine_pops.append(Population("stop", 1, fine_core if relay is None else relay[0]))
         fine_conns += [Connection(DIRECTION_INPUTS["stop"], "stop", "AMPA", all_to_all(coarse, 1), repeat=repeat),
                        Connection("stop", "fine", "AMPA", [[0, 0]], repeat=repeat)]
     gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
@@ -221,6 +242,8 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
                                     "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
     params = dict(zip(cores, core_parameters))
+    if relay is not None:
+        params[relay[0]] = relay[1]
     return _entries(Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
                             wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params), given)
 
