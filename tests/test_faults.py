@@ -32,12 +32,18 @@ def test_every_event_lost_leaves_the_chip_silent_and_the_run_stalls():
     assert r.status == ("stalled",) and not m.completed and m.reached == [] and m.limit_violations == 0
 
 
-def test_spurious_events_drive_the_chip_even_when_no_burst_arrives():
+def test_stray_events_alone_never_pass_the_input_relays():
+    """Every burst lost, 20 stray events a second on each input: the relays of the reference and the
+    fine thresholds (each needs a burst of coincident events) stay silent, so neither the WTA nor a
+    comparator fires — only the robot's coarse relays of the AND units, which need the reference's
+    — and the joint is never moved."""
     r = run("loss=1.0,spurious_hz=20")
     chip = r.chip
-    outer = np.isin(r.spikes.ids, chip.ids("outR"))
-    assert outer.sum() > 0  # spurious reference events reach the outer ring
-    assert r.metrics[0].limit_violations == 0
+    fired = {name for name in ("outR", "inR", "refR", "fineR", "stop", "fine", "cmprobp", "linh", "cmpout", "signal")
+             if np.isin(r.spikes.ids, chip.ids(name)).any()}
+    assert fired == {"cmprobp", "linh"}
+    assert np.max(np.abs(r.angle_deg[:, 0] - task().start_deg)) < task().fine_width_deg
+    assert r.status == ("stalled",) and r.metrics[0].limit_violations == 0
 
 
 def test_jitter_delays_the_advances_but_the_run_completes():
@@ -94,3 +100,43 @@ def test_evaluate_injects_the_faults_into_every_controllers_runs():
 ])
 def test_a_bad_fault_is_one_line(one_line_error, text, message):
     assert message in one_line_error(["run", "--trajectory", "0,3", "--faults", text])
+
+
+def answer_reader(coarse=4):
+    """The coupling's read of one joint's spikes: inner ring neurons 0..coarse-1 (winners), then
+    the signal; a burst started at step 0."""
+    from spikearm.loop import coupling as C
+
+    role = np.array([C.Role.WINNER] * coarse + [C.Role.SIGNAL], np.int64)
+    none = np.zeros((1, 0), np.int64)
+    wiring = C.Wiring(none, none, none, role, np.zeros(coarse + 1, np.int64), np.r_[np.arange(coarse), 0],
+                      none, np.zeros(1, np.int64))
+    traj = loop.task.Trajectory(np.array([[0, 3]]), np.zeros((1, 2), np.int64), np.array([2]))
+    cs = loop.Coupling().steps(1e-3)
+    flow = C.new_flow([0], 2, coarse, cs)
+    flow.burst_at[0] = 0
+    return (lambda neuron, step: C._read(neuron, step, wiring, traj, cs, flow)), flow, cs
+
+
+def test_the_command_is_the_answer_to_a_burst_and_a_stray_spike_is_outvoted():
+    read, flow, cs = answer_reader()
+    for step in (1, 2, 3):
+        read(2, step)  # the burst's winner, three spikes
+    read(1, 4)  # a stray spike in the answer: fewer votes
+    assert flow.command[0] == 2
+    read(1, 5), read(1, 6)  # now as many votes: the latest leads
+    assert flow.command[0] == 1
+    read(3, cs.answer)  # after the answer (a stray event between bursts): not read
+    read(4, cs.answer + 1)  # nor is a signal
+    assert flow.command[0] == 1 and flow.n_adv[0] == 0
+    read(4, 7)  # the signal in the answer advances
+    assert flow.n_adv[0] == 1 and flow.k_point[0] == 1
+
+
+def test_spurious_reference_events_between_bursts_do_not_move_the_command():
+    """J1 1,0,1 (stops only) under 10 Hz of stray events per input: the joint is only ever commanded
+    to the cells the bursts ask for, and completes in order."""
+    r = loop.run([task((1, 0, 1))], "snn", seed=0, mismatch_cv=0.0, faults=Faults(spurious_hz=10.0, seed=3))
+    m = r.metrics[0]
+    assert m.completed and m.reached == [1, 0, 1] and m.premature_advances == 0
+    assert set(np.unique(r.command_cell[:, 0])) <= {0, 1}

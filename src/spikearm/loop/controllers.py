@@ -274,7 +274,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     if controller != "snn":
         faults = faults.without_aer()
     cs = coupling.steps(step_s, faults)
-    flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), cs)
+    flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), max(t.coarse for t in tasks), cs)
     if faults.any:
         C.seed_faults(faults.seed)
     traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))

@@ -58,6 +58,10 @@ class Coupling:
     """Longest time without a burst: the input rate while nothing changes is 1/refresh_s bursts/s."""
     holdoff_s: float = 0.1
     """After an advance, further `signal` spikes are ignored for this long."""
+    answer_s: float = 0.04
+    """The network's answer to a burst: its winner and `signal` spikes are read only this long after
+    the burst starts, and the commanded cell is the inner-ring neuron with the most spikes in it
+    so far — a stray input event between bursts, or one in a burst's answer, is outvoted."""
     stall_s: float = 5.0
     """No progress for this long ends the run (`completed: false`, joint held where it is commanded):
     no advance, and the joint's coarse cell no closer to its reference's than it has been since."""
@@ -67,7 +71,7 @@ class Coupling:
     """On a robot: longer without feedback ends the run, holding the last reference."""
 
     def __post_init__(self):
-        for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "stall_s", "settle_s",
+        for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "answer_s", "stall_s", "settle_s",
                      "feedback_gap_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
@@ -77,6 +81,9 @@ class Coupling:
         if self.burst_spikes * self.burst_interval_s >= self.min_gap_s:
             raise ValueError(f"a burst of {self.burst_spikes} spikes {self.burst_interval_s * 1e3:g} ms apart does not "
                              f"fit in min_gap_s = {self.min_gap_s * 1e3:g} ms; lengthen min_gap_s or shorten the burst")
+        if self.answer_s > self.min_gap_s:
+            raise ValueError(f"answer_s = {self.answer_s:g} s must be ≤ min_gap_s = {self.min_gap_s:g} s: "
+                             f"a burst's answer ends before the next burst")
         if self.refresh_s < self.min_gap_s:
             raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
 
@@ -91,8 +98,8 @@ class Coupling:
         def n(v):
             return int(round(v / dt_s))
         return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
-                             n(self.holdoff_s), n(self.stall_s), n(self.settle_s), n(self.feedback_gap_s),
-                             faults.steps(dt_s))
+                             n(self.holdoff_s), n(self.answer_s), n(self.stall_s), n(self.settle_s),
+                             n(self.feedback_gap_s), faults.steps(dt_s))
 
 
 class CouplingSteps(NamedTuple):
@@ -103,6 +110,7 @@ class CouplingSteps(NamedTuple):
     burst_spikes: int
     burst_every: int
     holdoff: int
+    answer: int
     stall: int
     settle: int
     watch: int  # a silent or frozen encoder this long ends the run
@@ -149,17 +157,19 @@ class Flow(NamedTuple):
     advance_cell: np.ndarray
     sensed: np.ndarray  # the encoder count as the coupling and the SPID read it (faults included)
     last_count: np.ndarray
-    still_since: np.ndarray  # step the sensed count last changed
+    still_since: np.ndarray  # step the sensed count last changed, or the drive was below STUCK_DRIVE_V
     spid_cell: np.ndarray  # the cell whose centre the SPID has as its reference
     ref_sent_at: np.ndarray
+    votes: np.ndarray  # per joint and coarse cell, inner-ring spikes in the answer to the last burst
     pend_cmd: np.ndarray  # a winner delayed by jitter, due at pend_cmd_due (−1: none)
     pend_cmd_due: np.ndarray
     pend_sig_due: np.ndarray  # a signal delayed by jitter (−1: none)
     next_spurious: np.ndarray  # step of the joint's next spurious input event (−1: not drawn yet)
 
 
-def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
-    """The flow before the first step: nothing sent, the first signal counts at once."""
+def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -> Flow:
+    """The flow before the first step (joints of up to `max_coarse` cells): nothing sent, the
+    first signal counts at once."""
     n = len(start_cells)
     full = lambda v: np.full(n, v, np.int64)  # noqa: E731
     return Flow(k_point=full(0), command=np.array(start_cells, np.int64), status=full(Status.RUNNING),
@@ -168,7 +178,8 @@ def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
                 advance_step=np.full((n, max_points + 1), -1, np.int64),
                 advance_cell=np.full((n, max_points + 1), -1, np.int64),
                 sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0),
-                spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh), pend_cmd=full(-1),
+                spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh),
+                votes=np.zeros((n, max_coarse), np.int64), pend_cmd=full(-1),
                 pend_cmd_due=full(-1), pend_sig_due=full(-1), next_spurious=full(-1))
 
 
@@ -208,6 +219,7 @@ def observe(j, t, cell, geo, wiring, traj, cs, flow):
         n_fine = geo.n_fine[j]
         flow.rc[j], flow.rf[j], flow.ref_ch[j] = cell // n_fine, cell % n_fine, ref
         flow.sent_cell[j], flow.sent_ref[j], flow.burst_at[j] = cell, ref, t
+        flow.votes[j, :] = 0
 
 
 @jit
@@ -267,12 +279,24 @@ def _spurious(j, t, net, state, wiring, cs, flow):
 
 
 @jit
+def _voted(j, cell, flow):
+    """An inner-ring spike of `cell` in joint j's answer: whether `cell` now has the most votes."""
+    flow.votes[j, cell] += 1
+    return flow.votes[j, cell] >= flow.votes[j].max()
+
+
+@jit
 def _read(i, t, wiring, traj, cs, flow):
-    """The loop reads neuron i's spike at step t (lost, late by the jitter, or at once)."""
+    """The loop reads neuron i's spike at step t (lost, outside the answer to the last burst, late
+    by the jitter, or at once)."""
     role = wiring.role[i]
     if role == Role.OTHER or lost(cs.faults.loss):
         return
     j = wiring.joint_of[i]
+    if t - flow.burst_at[j] >= cs.answer:
+        return
+    if role == Role.WINNER and not _voted(j, wiring.index_of[i], flow):
+        return
     if cs.faults.jitter > 0:
         due = t + np.random.randint(0, cs.faults.jitter + 1)
         if role == Role.WINNER:
@@ -330,14 +354,15 @@ STUCK_DRIVE_V = 6.0
 def sense(j, t, count, drive_V, cs, flow):
     """Joint j's encoder `count` at step t as the loop reads it (noise, a frozen window); returns
     whether a position reaches the coupling (not in a feedback gap). A count frozen for `cs.watch`
-    steps while the drive is at STUCK_DRIVE_V or more, or a gap that long, ends the joint's run."""
+    steps while the drive stays at STUCK_DRIVE_V or more all along (a joint resting in its friction
+    while its integrator winds up is not stuck), or a gap that long, ends the joint's run."""
     f = cs.faults
     if f.stuck_from <= t < f.stuck_to and flow.last_count[j] >= 0.0:
         count = flow.last_count[j]
     elif f.noise_counts > 0.0:
         count = float(np.round(count + np.random.normal(0.0, f.noise_counts)))
     flow.sensed[j] = count
-    if count != flow.last_count[j]:
+    if count != flow.last_count[j] or abs(drive_V) < STUCK_DRIVE_V:
         flow.last_count[j], flow.still_since[j] = count, t
     elif flow.status[j] == Status.RUNNING and t - flow.still_since[j] >= cs.watch and abs(drive_V) >= STUCK_DRIVE_V:
         flow.status[j] = Status.ENCODER_STUCK

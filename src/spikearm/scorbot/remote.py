@@ -99,7 +99,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     clock = Clock(int(round(max_s / sim.dt_s)), sim.dt_s, steps_per_tick, steps_per_tick)
     cs = coupling.steps(sim.dt_s, faults)
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
-                C.new_flow([task.start_cell], len(task.points), cs), C.SpikeBuffer.empty(),
+                C.new_flow([task.start_cell], len(task.points), task.coarse, cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
     _compile(task, sim, st)
     if faults.any:
@@ -128,7 +128,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
 
 def _compile(task, sim, st):
     """Compile (or load) every compiled step the ticks call, on scratch state, before the real-time loop."""
-    scratch = C.new_flow([task.start_cell], len(task.points), st.cs)
+    scratch = C.new_flow([task.start_cell], len(task.points), task.coarse, st.cs)
     cell = C.fine_cell(float(J.ENCODER_CENTRE), task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
                        task.coarse * task.fine)
     C.sense(0, 0, float(J.ENCODER_CENTRE), 0.0, st.cs, scratch)

@@ -114,7 +114,7 @@ class Twin:
         """What goes wrong on this arm (loop.faults, as the simulated loop has it), seeded: noise on
         or a frozen encoder count and a gap in what it reports, late counters, lost reference packets."""
         self._fault_steps = Coupling().steps(TICK_S, self.faults)
-        self._sensed = C.new_flow([0] * len(self.joints), 1, self._fault_steps)
+        self._sensed = C.new_flow([0] * len(self.joints), 1, 1, self._fault_steps)
         self._reported = None  # the counts as last reported (faults included), per joint
         self.lost_refs = 0
         """Reference packets lost to the fault drop_ref."""
