@@ -58,15 +58,20 @@ class Coupling:
     """Longest time without a burst: the input rate while nothing changes is 1/refresh_s bursts/s."""
     holdoff_s: float = 0.1
     """After an advance, further `signal` spikes are ignored for this long."""
+    answer_s: float = 0.04
+    """The network's answer to a burst: its winner and `signal` spikes are read only this long after
+    the burst starts, and the commanded cell is the inner-ring neuron with the most spikes in it
+    so far — a stray input event between bursts, or one in a burst's answer, is outvoted."""
     stall_s: float = 5.0
-    """No advance for this long ends the run: `completed: false`, joint held where it is commanded."""
+    """No progress for this long ends the run (`completed: false`, joint held where it is commanded):
+    no advance, and the joint's coarse cell no closer to its reference's than it has been since."""
     settle_s: float = 2.0
     """Simulated after the last point is reached, to measure the final error."""
     feedback_gap_s: float = 0.5
     """On a robot: longer without feedback ends the run, holding the last reference."""
 
     def __post_init__(self):
-        for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "stall_s", "settle_s",
+        for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "answer_s", "stall_s", "settle_s",
                      "feedback_gap_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
@@ -76,20 +81,25 @@ class Coupling:
         if self.burst_spikes * self.burst_interval_s >= self.min_gap_s:
             raise ValueError(f"a burst of {self.burst_spikes} spikes {self.burst_interval_s * 1e3:g} ms apart does not "
                              f"fit in min_gap_s = {self.min_gap_s * 1e3:g} ms; lengthen min_gap_s or shorten the burst")
+        if self.answer_s > self.min_gap_s:
+            raise ValueError(f"answer_s = {self.answer_s:g} s must be ≤ min_gap_s = {self.min_gap_s:g} s: "
+                             f"a burst's answer ends before the next burst")
         if self.refresh_s < self.min_gap_s:
             raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
 
-    def max_s(self, n_points: int) -> float:
-        """The longest a run of `n_points` may take: a stall's time per point, plus settling (s)."""
-        return self.stall_s * (n_points + 1) + self.settle_s
+    def max_s(self, n_points: int, coarse: int) -> float:
+        """The longest a run of `n_points` on `coarse` cells may take (s): per point, a stall's time
+        for each coarse cell the joint may come closer by (progress restarts the stall clock), plus
+        one more and settling."""
+        return self.stall_s * (n_points * coarse + 1) + self.settle_s
 
     def steps(self, dt_s: float, faults: Faults = NO_FAULTS) -> "CouplingSteps":
         """This timing, and `faults`, in steps of `dt_s`."""
         def n(v):
             return int(round(v / dt_s))
         return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
-                             n(self.holdoff_s), n(self.stall_s), n(self.settle_s), n(self.feedback_gap_s),
-                             faults.steps(dt_s))
+                             n(self.holdoff_s), n(self.answer_s), n(self.stall_s), n(self.settle_s),
+                             n(self.feedback_gap_s), faults.steps(dt_s))
 
 
 class CouplingSteps(NamedTuple):
@@ -100,6 +110,7 @@ class CouplingSteps(NamedTuple):
     burst_spikes: int
     burst_every: int
     holdoff: int
+    answer: int
     stall: int
     settle: int
     watch: int  # a silent or frozen encoder this long ends the run
@@ -120,10 +131,14 @@ class Wiring(NamedTuple):
     n_inputs: np.ndarray
 
 
+NOT_YET = 1 << 30
+"""`Flow.closest` before the joint's first position after an advance: any distance is progress."""
+
+
 class Flow(NamedTuple):
     """Per joint, what the coupling and the trajectory source know: point index, commanded cell,
-    Status, what the last burst sent and when, the last advance, and the advances so far
-    (step and point, (joints, points + 1))."""
+    Status, what the last burst sent and when, the last advance and the last progress towards the
+    reference, and the advances so far (step and point, (joints, points + 1))."""
 
     k_point: np.ndarray
     command: np.ndarray
@@ -132,6 +147,8 @@ class Flow(NamedTuple):
     sent_ref: np.ndarray
     burst_at: np.ndarray
     last_adv: np.ndarray
+    progress_at: np.ndarray  # step the joint last came closer to its reference's coarse cell
+    closest: np.ndarray  # the fewest coarse cells between joint and reference since the last advance
     rc: np.ndarray
     rf: np.ndarray
     ref_ch: np.ndarray
@@ -140,26 +157,29 @@ class Flow(NamedTuple):
     advance_cell: np.ndarray
     sensed: np.ndarray  # the encoder count as the coupling and the SPID read it (faults included)
     last_count: np.ndarray
-    still_since: np.ndarray  # step the sensed count last changed
+    still_since: np.ndarray  # step the sensed count last changed, or the drive was below STUCK_DRIVE_V
     spid_cell: np.ndarray  # the cell whose centre the SPID has as its reference
     ref_sent_at: np.ndarray
+    votes: np.ndarray  # per joint and coarse cell, inner-ring spikes in the answer to the last burst
     pend_cmd: np.ndarray  # a winner delayed by jitter, due at pend_cmd_due (−1: none)
     pend_cmd_due: np.ndarray
     pend_sig_due: np.ndarray  # a signal delayed by jitter (−1: none)
     next_spurious: np.ndarray  # step of the joint's next spurious input event (−1: not drawn yet)
 
 
-def new_flow(start_cells, max_points: int, cs: CouplingSteps) -> Flow:
-    """The flow before the first step: nothing sent, the first signal counts at once."""
+def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -> Flow:
+    """The flow before the first step (joints of up to `max_coarse` cells): nothing sent, the
+    first signal counts at once."""
     n = len(start_cells)
     full = lambda v: np.full(n, v, np.int64)  # noqa: E731
     return Flow(k_point=full(0), command=np.array(start_cells, np.int64), status=full(Status.RUNNING),
                 sent_cell=full(-1), sent_ref=full(-1), burst_at=full(-cs.refresh), last_adv=full(-cs.holdoff),
-                rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
+                progress_at=full(0), closest=full(NOT_YET), rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
                 advance_step=np.full((n, max_points + 1), -1, np.int64),
                 advance_cell=np.full((n, max_points + 1), -1, np.int64),
                 sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0),
-                spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh), pend_cmd=full(-1),
+                spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh),
+                votes=np.zeros((n, max_coarse), np.int64), pend_cmd=full(-1),
                 pend_cmd_due=full(-1), pend_sig_due=full(-1), next_spurious=full(-1))
 
 
@@ -184,17 +204,22 @@ def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
 
 @jit
 def observe(j, t, cell, geo, wiring, traj, cs, flow):
-    """Joint j is in fine cell `cell` at step t: start a burst if one is due — once the minimum gap
-    has passed, on a new cell or reference, or to refresh."""
+    """Joint j is in fine cell `cell` at step t: progress if its coarse cell is closer to the
+    reference's than it has been since the last advance; start a burst if one is due — once the
+    minimum gap has passed, on a new cell or reference, or to refresh."""
+    k = min(flow.k_point[j], traj.n_points[j] - 1)
+    distance = abs(cell // geo.n_fine[j] - traj.points[j, k])
+    if distance < flow.closest[j]:
+        flow.closest[j], flow.progress_at[j] = distance, t
     since = t - flow.burst_at[j]
     if since < cs.gap:
         return
-    k = min(flow.k_point[j], traj.n_points[j] - 1)
     ref = wiring.ch_ref[j, traj.modes[j, k] + 1, traj.points[j, k]]
     if cell != flow.sent_cell[j] or ref != flow.sent_ref[j] or since >= cs.refresh:
         n_fine = geo.n_fine[j]
         flow.rc[j], flow.rf[j], flow.ref_ch[j] = cell // n_fine, cell % n_fine, ref
         flow.sent_cell[j], flow.sent_ref[j], flow.burst_at[j] = cell, ref, t
+        flow.votes[j, :] = 0
 
 
 @jit
@@ -207,7 +232,7 @@ def on_signal(j, t, traj, cs, flow):
     flow.advance_step[j, flow.n_adv[j]] = t
     flow.advance_cell[j, flow.n_adv[j]] = traj.points[j, k]
     flow.n_adv[j] += 1
-    flow.last_adv[j] = t
+    flow.last_adv[j], flow.closest[j] = t, NOT_YET
     if k + 1 >= traj.n_points[j]:
         flow.status[j] = Status.COMPLETED
     else:
@@ -221,14 +246,21 @@ def seed_faults(seed):
 
 
 @jit
-def _lost(p):
+def lost(p):
+    """Whether an event lost with probability `p` is lost (this thread's generator)."""
     return p > 0.0 and np.random.random() < p
+
+
+@jit
+def late_s(jitter_ms):
+    """How late an event with up to `jitter_ms` of jitter arrives (s, uniform)."""
+    return np.random.random() * jitter_ms * 1e-3
 
 
 @jit
 def _input(channel, t, net, state, cs):
     """An input event to the chip at step t, unless the AER link loses it."""
-    if not _lost(cs.faults.loss):
+    if not lost(cs.faults.loss):
         deliver(state.imem.shape[0] + channel, t, net, state)
 
 
@@ -247,12 +279,27 @@ def _spurious(j, t, net, state, wiring, cs, flow):
 
 
 @jit
+def _voted(j, cell, flow):
+    """An inner-ring spike of `cell` in joint j's answer: whether `cell` now has the most votes."""
+    flow.votes[j, cell] += 1
+    for other in range(flow.votes.shape[1]):  # a plain loop: compiled without reference counting
+        if flow.votes[j, other] > flow.votes[j, cell]:
+            return False
+    return True
+
+
+@jit
 def _read(i, t, wiring, traj, cs, flow):
-    """The loop reads neuron i's spike at step t (lost, late by the jitter, or at once)."""
+    """The loop reads neuron i's spike at step t (lost, outside the answer to the last burst, late
+    by the jitter, or at once)."""
     role = wiring.role[i]
-    if role == Role.OTHER or _lost(cs.faults.loss):
+    if role == Role.OTHER or lost(cs.faults.loss):
         return
     j = wiring.joint_of[i]
+    if t - flow.burst_at[j] >= cs.answer:
+        return
+    if role == Role.WINNER and not _voted(j, wiring.index_of[i], flow):
+        return
     if cs.faults.jitter > 0:
         due = t + np.random.randint(0, cs.faults.jitter + 1)
         if role == Role.WINNER:
@@ -303,22 +350,25 @@ def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
         _read(i, t, wiring, traj, cs, flow)
 
 
-STUCK_DRIVE_V = 6.0
-"""An encoder frozen while its SPID drives at least this hard (half the supply) is stuck."""
+STUCK_DRIVE_V = 10.0
+"""An encoder frozen while its SPID drives at least this hard is stuck: above every joint's
+breakaway drive (Coulomb friction and gravity over the torque per volt: J1 6.6 V, J2 8.0 V, J3
+4.5 V, J4 0.1 V), below the 12 V a SPID reaches while its error grows."""
 
 
 @jit
 def sense(j, t, count, drive_V, cs, flow):
     """Joint j's encoder `count` at step t as the loop reads it (noise, a frozen window); returns
     whether a position reaches the coupling (not in a feedback gap). A count frozen for `cs.watch`
-    steps while the drive is at STUCK_DRIVE_V or more, or a gap that long, ends the joint's run."""
+    steps while the drive stays at STUCK_DRIVE_V or more all along (a joint resting in its friction
+    while its integrator winds up is not stuck), or a gap that long, ends the joint's run."""
     f = cs.faults
     if f.stuck_from <= t < f.stuck_to and flow.last_count[j] >= 0.0:
         count = flow.last_count[j]
     elif f.noise_counts > 0.0:
         count = float(np.round(count + np.random.normal(0.0, f.noise_counts)))
     flow.sensed[j] = count
-    if count != flow.last_count[j]:
+    if count != flow.last_count[j] or abs(drive_V) < STUCK_DRIVE_V:
         flow.last_count[j], flow.still_since[j] = count, t
     elif flow.status[j] == Status.RUNNING and t - flow.still_since[j] >= cs.watch and abs(drive_V) >= STUCK_DRIVE_V:
         flow.status[j] = Status.ENCODER_STUCK
@@ -334,7 +384,7 @@ def spid_reference(j, t, cs, flow):
     each change and at least every refresh; each send may be lost (the SPID keeps the last)."""
     if flow.command[j] != flow.spid_cell[j] or t - flow.ref_sent_at[j] >= cs.refresh:
         flow.ref_sent_at[j] = t
-        if not _lost(cs.faults.drop_ref):
+        if not lost(cs.faults.drop_ref):
             flow.spid_cell[j] = flow.command[j]
     return flow.spid_cell[j]
 
@@ -351,7 +401,7 @@ def run_over(all_done, t, finished_at, after_steps):
 
 @jit
 def end_of_step(t, cs, flow, finished_at):
-    """After step t: a running joint without an advance for `cs.stall` steps has STALLED;
+    """After step t: a running joint without an advance or progress for `cs.stall` steps has STALLED;
     returns run_over's (finished_at, stop?). A stuck encoder stops the run at once (its SPID
     would drive the joint into an end stop)."""
     all_done = True
@@ -359,7 +409,7 @@ def end_of_step(t, cs, flow, finished_at):
         if flow.status[j] == Status.ENCODER_STUCK:
             return t, True
         if flow.status[j] == Status.RUNNING:
-            if t - flow.last_adv[j] > cs.stall:
+            if t - max(flow.last_adv[j], flow.progress_at[j]) > cs.stall:
                 flow.status[j] = Status.STALLED
             else:
                 all_done = False

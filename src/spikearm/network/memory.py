@@ -16,15 +16,18 @@ Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on th
   host's reference inputs stood.
 """
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..dynapse2 import limits
 from . import parameters
-from .spec import Connection, Network, Population, all_to_all
-from .topologies import DIRECTION_INPUTS, check_positions, joints
+from .spec import Connection, Network, Population, all_to_all, compose
+from .topologies import DIRECTION_INPUTS, check_positions
 
-MEMORY_CORE = 3
-"""The core of a joint's chip its interpolator leaves free (it uses 0, 1, 2)."""
+MEMORY_CORE = limits.CORES_PER_CHIP
+"""The memory's (logical) core: the first of the chip after its joint's, whose network uses all four
+(interpolator 0, comparators 1 and 2, input relays 3); placement packs memories onto shared cores."""
 NEURONS_PER_POINT = 8
 MODE_RELAYS = {1: DIRECTION_INPUTS["up"], -1: DIRECTION_INPUTS["down"], 0: DIRECTION_INPUTS["stop"]}
 """The reference relay a point drives, by its mode (+1 ahead up, −1 ahead down, 0 stop)."""
@@ -144,10 +147,13 @@ def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT,
 
 def attach(joint, memory) -> Network:
     """A joint's network (loop.task.joint_network) with `memory` driving its reference inputs: the
-    memory's relays take the place of the joint's virtual `reference*` inputs and its `signal`
-    input is the joint's `signal` neuron."""
+    memory's relays take the place of the joint's virtual `reference*` inputs, the joint's relays of
+    those (which need a host burst's coincident events) move to the WTA core, where the memory
+    relays' bursts drive them spike by spike, and the memory's `signal` input is the joint's
+    `signal` neuron."""
     taken = set(RELAYS) | {"signal", "robot_fine"}
-    pops = [p for p in joint.populations if p.name not in RELAYS]
+    fed = {c.target for c in joint.connections if c.source in RELAYS}  # the joint's input relays
+    pops = [replace(p, core=RELAY_CORE) if p.name in fed else p for p in joint.populations if p.name not in RELAYS]
     pops += [p for p in memory.populations if p.name not in ("signal", "robot_fine")]
     missing = taken - {p.name for p in joint.populations}
     if missing:
@@ -158,7 +164,7 @@ def attach(joint, memory) -> Network:
 
 
 def with_memories(joint_networks, memory_networks) -> Network:
-    """Joints' networks each with its memory attached (`attach`), one joint per chip as
-    topologies.joints places them (`jK.` names): the memory on the core its joint leaves free."""
+    """Joints' networks each with its memory attached (`attach`), `jK.` names: joint k on logical
+    chip 2k, its memory on chip 2k + 1 (placement packs them onto a board)."""
     nets = [attach(j, m) for j, m in zip(joint_networks, memory_networks)]
-    return joints(nets) if len(nets) > 1 else nets[0]
+    return compose({f"j{k}": net for k, net in enumerate(nets)}, 2 * limits.CORES_PER_CHIP) if len(nets) > 1 else nets[0]
