@@ -37,9 +37,9 @@ def test_a_shunt_gain_too_weak_for_the_and_gate_yields_nothing(two_workers):
 
 
 def test_a_loop_instance_counts_when_it_completes_every_trajectory_of_the_suite_for_any_worker_count():
-    """The closed loop's yield at the authors' SHUNT gain (0, 20) and at (0, 28), seeds 0 and 1
-    (measured: neither at the authors', seed 1 at 28)."""
-    shunt = BiasAxis.parse("2:DESC_IGAIN_P=0,20:28:8")
+    """The closed loop's yield at SHUNT gain (0, 16) and at the recommended (0, 24), seeds 0 and 1
+    (measured: neither instance completes the suite at 16, both at 24)."""
+    shunt = BiasAxis.parse("2:DESC_IGAIN_P=0,16:24:8")
     two = run_yield("loop", [shunt], 2, 0.2, "local", workers=2)
     one = run_yield("loop", [shunt], 2, 0.2, "local", workers=1)
     assert np.array_equal(one.ok, two.ok)
@@ -47,8 +47,8 @@ def test_a_loop_instance_counts_when_it_completes_every_trajectory_of_the_suite_
             for point in two.points]
     assert all(len(r) == len(LOOP_SUITE) for row in runs for r in row)
     assert np.array_equal(two.ok, [[all(r) for r in row] for row in runs])
-    authors, stronger = two.to_dict()["points"]
-    assert authors["yield"] == 0.0 and stronger["yield"] == 0.5
+    weak, recommended = two.to_dict()["points"]
+    assert weak["yield"] == 0.0 and recommended["yield"] == 1.0
 
 
 def test_wilson_interval_against_its_tabulated_values():

@@ -90,12 +90,7 @@ class Twin:
         self._stop = threading.Event()
         self.owner = None
         self.homed = False
-        self.executed = deque(maxlen=HISTORY)
-        """(client, coordinates) of the `moved` replies sent, in order."""
-        self.refused = deque(maxlen=HISTORY)
-        """(signal name, client, reason) of the requests ignored, in order."""
-        self.udp_applied = deque(maxlen=HISTORY)
-        """(monotonic s, references) of the UDP packets applied, in order."""
+        self._executed, self._refused, self._udp_applied = (deque(maxlen=HISTORY) for _ in range(3))
         self.rejected_udp = 0
         self.ticks = 0
         """Physics ticks run so far (TICK_S of simulated time each)."""
@@ -215,13 +210,29 @@ class Twin:
     def _reply(self, signal, cid, error=False, **fields):
         self._publish(P.commands_topic(self.name), P.encode(signal, cid, **{self.dialect.error_field: error}, **fields))
 
+    @property
+    def executed(self) -> list:
+        """(client, coordinates) of the `moved` replies sent, in order: a copy, safe to read while
+        the twin serves (list() of a deque is one step under the GIL)."""
+        return list(self._executed)
+
+    @property
+    def refused(self) -> list:
+        """(signal name, client, reason) of the requests ignored, in order: a copy."""
+        return list(self._refused)
+
+    @property
+    def udp_applied(self) -> list:
+        """(monotonic s, references) of the UDP packets applied, in order: a copy."""
+        return list(self._udp_applied)
+
     def _moved(self, cid, values, error=False, **fields):
         msg = {"client": {"id": cid or ""}, self.dialect.error_field: error,
                "content": {"coordinates": values} if values is not None else None, **fields}
         self._publish(P.moved_topic(self.name), json.dumps(msg).encode())
 
     def _refuse(self, sig, cid, reason):
-        self.refused.append((sig.name, cid, reason))
+        self._refused.append((sig.name, cid, reason))
         if "error-replies" not in self.extras:
             return
         if sig in (Signal.ARM_MOVE_TO_POINT, Signal.ARM_APPLY_TRAJECTORY):
@@ -387,7 +398,7 @@ class Twin:
 
     def _report(self, cid, values):
         reading = self.angles_deg() if self.dialect.readback == "encoder" else values
-        self.executed.append((cid, reading))
+        self._executed.append((cid, reading))
         self._moved(cid, reading)
 
     def _settle(self, joints, at_least_s, at_most_s, cancel) -> bool:
@@ -474,7 +485,7 @@ class Twin:
                 return
             with self._lock:
                 self._refs[idx] = refs
-            self.udp_applied.append((time.monotonic(), refs))
+            self._udp_applied.append((time.monotonic(), refs))
 
     def from_controller(self, address) -> bool:
         """Whether a reference packet from `address` (ip, port) may drive the arm: the host the
