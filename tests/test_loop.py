@@ -221,3 +221,20 @@ def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(nam
             outcomes.append("early" if m.premature_advances else "stalled")
     print(f"\nCV 0.2, {name} {points}, seeds 1-8: " + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
     assert outcomes.count("completed") >= 4
+
+
+def test_a_loop_beyond_the_chip_is_refused_unless_asked_and_then_says_so(one_line_error, tmp_path):
+    """C = 32 needs 128 CAM entries on an inner-ring neuron (the chip has 64): `run` refuses it with
+    the fix; with --ideal-chip it runs, its interpolator spikes and its JSON says ideal_chip."""
+    args = ["run", "--joint", "J1", "--trajectory", "0,1", "--coarse", "32", "--fine", "2", "--range", "-90,90",
+            "--mismatch", "0"]
+    err = one_line_error(args)
+    assert "needs 128 CAM entries" in err and "--ideal-chip" in err
+    task = loop.JointTask(JOINTS["J1"], (0, 1), 32, 2, 1, (-90.0, 90.0))
+    result = loop.run([task], "snn", 0, 0.0, max_s=0.3, ideal_chip=True)
+    inner = result.chip.neuron_slices["inR"]
+    assert result.settings["ideal_chip"] is True
+    assert np.count_nonzero((result.spikes.ids >= inner.start) & (result.spikes.ids < inner.stop)) > 0
+    out = tmp_path / "r.json"
+    main(args + ["--ideal-chip", "--json", str(out)])
+    assert json.loads(out.read_text())["settings"]["ideal_chip"] is True

@@ -39,6 +39,16 @@ def _saved_as(kind):
     return lambda ctx, param, path: path and plots.check_path(path, kind)
 
 
+IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
+                          help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
+
+
+def _simulated(stop_s, elapsed_s, ideal_chip):
+    """The closing line of a simulation: simulated and wall time (s), and an ideal chip if it was one."""
+    ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if ideal_chip else ""
+    return f"simulated {stop_s:.2f} s{ideal} in {elapsed_s:.2f} s wall time"
+
+
 def run_options(f):
     f = SEED(f)
     f = MISMATCH(f)
@@ -46,9 +56,7 @@ def run_options(f):
     f = click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
                      help="Write the raster plot (PNG) here.")(f)
     f = click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results (JSON) here.")(f)
-    f = click.option("--ideal-chip", is_flag=True, help="Simulate beyond the chip's limits (CAM, cores, tags); "
-                                                        "the results say so.")(f)
-    return f
+    return IDEAL_CHIP(f)
 
 
 def _finish(result, plot, json_path, elapsed_s):
@@ -57,8 +65,7 @@ def _finish(result, plot, json_path, elapsed_s):
     if plot:
         plots.save(result.plot(), plot)
     click.echo(summarise(result))
-    ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if result.settings.ideal_chip else ""
-    click.echo(f"simulated {result.record.stop_s:.1f} s{ideal} in {elapsed_s:.2f} s wall time")
+    click.echo(_simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip))
 
 
 def summarise(result) -> str:
@@ -296,10 +303,12 @@ def metrics_table(results) -> str:
               help="Local UDP port the robot streams its counters to (with --robot).")
 @click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
                                "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
+@IDEAL_CHIP
 @click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
               help="A memory file (`spikearm memory learn`) per joint: its memory on the chip gives the references, "
                    "the host sends only the cue. Without --trajectory/--file the memories' points are run.")
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, memory_paths, seed, mismatch, **joints):
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, ideal_chip, memory_paths, seed, mismatch,
+            **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
@@ -328,12 +337,14 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, memo
         kind, host, port, *name = transports.parse_robot(robot)
         if controller != "snn" or len(tasks) != 1:
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
+        if ideal_chip:
+            raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
         if kind == "udp":
             result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults)
         else:
             result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults)
     else:
-        result = loop.run(tasks, controller, seed, mismatch, faults=faults, memories=memories)
+        result = loop.run(tasks, controller, seed, mismatch, faults=faults, memories=memories, ideal_chip=ideal_chip)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())
@@ -342,7 +353,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, memo
     if gif:
         plots.save(plots.arm_animation(result), gif)
     click.echo(metrics_table([result]))
-    click.echo(f"simulated {result.t_s[-1]:.2f} s in {elapsed:.2f} s wall time")
+    click.echo(_simulated(result.t_s[-1], elapsed, result.settings.get("ideal_chip", False)))
 
 
 @cli.command("compare")

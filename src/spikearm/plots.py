@@ -231,7 +231,8 @@ def loop_figure(result, ax=None):
         m = result.metrics[j]
         done = f"done in {m.completion_s:.2f} s" if m.completed else f"not completed: {m.reason or m.status}"
         ax.set_ylabel(f"{task.joint.name} (deg)")
-        ax.set_title(f"{task.joint.name} {result.controller}: points {list(task.points)}, C={task.coarse} F={task.fine} "
+        ideal = " on an ideal chip (beyond the DYNAP-SE2)" if result.settings.get("ideal_chip") else ""
+        ax.set_title(f"{task.joint.name} {result.controller}{ideal}: points {list(task.points)}, C={task.coarse} F={task.fine} "
                      f"offset {task.offset} — {done}, {m.stops} stops, final error {m.final_error_deg:.2f}°",
                      fontsize=8, loc="left")
         ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))

@@ -256,13 +256,14 @@ def _checked(tasks) -> tuple:
 
 
 def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None, faults=NO_FAULTS, memories=None, biases=()) -> LoopResult:
+        max_s=None, faults=NO_FAULTS, memories=None, biases=(), ideal_chip=False) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
     `seed` and `mismatch_cv` make the chip instance (snn), `biases` replace some of its per-core
     biases (network.spec.with_biases), `max_s` bounds the run (s), `faults` are injected
     (loop.faults; a controller without a chip meets those off the AER link). `memories` (snn; one
     experiments.memory.Memory per task): each joint's references come from its memory on the chip,
-    the host sends its cue."""
+    the host sends its cue. `ideal_chip` (snn) simulates a network beyond the chip's limits; the
+    run's settings then say `"ideal_chip": true`."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
@@ -289,7 +290,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     if controller == "snn":
         spec = network(tasks) if memories is None else memory.with_memories(
             [t.network() for t in tasks], [m.network() for m in memories])
-        chip = from_spec(with_biases(spec, biases), seed, mismatch_cv)
+        chip = from_spec(with_biases(spec, biases), seed, mismatch_cv, ideal_chip=ideal_chip)
         sim = Simulator(chip, dt_s)
         buffer = C.SpikeBuffer.empty()
         if memories is not None:
@@ -314,6 +315,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                             int(round(STEPPED_PERIOD_S / step_s)))
         steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
     settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
+    if ideal_chip and controller == "snn":
+        settings["ideal_chip"] = True
     if memories is not None:
         settings["memories"] = [{"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
                                  "points_started": order} for t, m, order in zip(tasks, memories, recalled)]
