@@ -2,6 +2,7 @@
 loop it drives with the host sending only the cue, chip limits, the CLI."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from spikearm.dynapse2.build import from_spec
 from spikearm.engine import Simulator
 from spikearm.engine.inputs import burst
 from spikearm.experiments import memory as E
+from spikearm.experiments.tune import tune_comparator_shunt
 from spikearm.hardware.placement import Board, place
 from spikearm.loop import JointTask
 from spikearm.network import memory as M
@@ -179,3 +181,17 @@ def test_cli_run_with_a_memory(tmp_path, capsys):
     run = json.loads((tmp_path / "r.json").read_text())
     assert run["joints"][0]["reached"] == [0, 3, 1, 2] and run["joints"][0]["completed"]
     assert run["settings"]["memories"][0]["host_sends"] == "cue only"
+
+
+def test_tuned_for_the_memory_an_instance_completes_other_trajectories_from_its_memory():
+    """Seed 1, CV 0.2: the memory path's SHUNT-gain window is narrower than the host's (measured:
+    memory 22 of 16/22/28, host 22 and 28); tuned with the memory, the instance runs a trajectory
+    it was not tuned on from its memory, every point in order."""
+    task = JointTask(joint("J1"), (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    (mem,) = tune_comparator_shunt([task], 1, 0.2, (16, 22, 28), with_memory=True)
+    (host,) = tune_comparator_shunt([task], 1, 0.2, (16, 22, 28))
+    assert mem.references == "memory" and mem.chosen == (0, 22)
+    assert [all(c) for c in mem.completed] == [False, True, False] and all(host.completed[2])
+    held = mem.tuned(replace(task, points=(3, 0, 2, 1)))
+    m = loop.run([held], "snn", 1, 0.2, memories=[E.learn(held)]).metrics[0]
+    assert m.completed and m.reached == [3, 0, 2, 1]

@@ -465,7 +465,9 @@ def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
 @cli.command("tune")
 @joint_options
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the scan (JSON) here.")
-def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path):
+@click.option("--memory", "with_memory", is_flag=True,
+              help="Tune for runs whose references come from a trajectory memory on the chip (run --memory).")
+def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path, with_memory):
     """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s).
 
     With --file its joints are tuned together, each on its own chip (their points are not used)."""
@@ -477,7 +479,7 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_
     tasks = _tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
                    None, file)
     t = time.perf_counter()
-    results = tune_comparator_shunt(tasks, seed, mismatch, progress=True)
+    results = tune_comparator_shunt(tasks, seed, mismatch, progress=True, with_memory=with_memory)
     if json_path:
         write_json(json_path, results[0].to_dict() if len(results) == 1 else [r.to_dict() for r in results])
     click.echo(f"DESC_IGAIN_P (0, fine), closed loop, seed {seed}, CV {mismatch:g}: + every tuning trajectory completes")

@@ -36,6 +36,7 @@ class TuneResult:
     fine_values: tuple
     completed: tuple  # per fine value: tuple of bools, one per trajectory
     chosen: tuple | None  # (coarse, fine) of DESC_IGAIN_P
+    references: str = "host"  # "host", or "memory": each tuning run's references from its memory on the chip
 
     def tuned(self, task: loop.JointTask) -> loop.JointTask:
         """`task` with the chosen SHUNT gain (unchanged if the scan found none)."""
@@ -45,15 +46,18 @@ class TuneResult:
         return {"joint": self.task.joint.name, "seed": self.seed, "mismatch_cv": self.mismatch_cv,
                 "parameter": "DESC_IGAIN_P", "trajectories": [list(t) for t in self.trajectories],
                 "scan": [{"bias": [0, f], "completed": list(c)} for f, c in zip(self.fine_values, self.completed)],
-                "chosen": None if self.chosen is None else list(self.chosen)}
+                "chosen": None if self.chosen is None else list(self.chosen), "references": self.references}
 
 
-def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_values=FINE_VALUES, progress=False) -> list:
+def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_values=FINE_VALUES, progress=False,
+                          with_memory=False) -> list:
     """Scan the SHUNT gain of each task's comparator core on chip instance (`seed`, `mismatch_cv`).
 
     `tasks` run together, as `loop.run` runs them (several joints: one composed network, each joint
     on its own chip, so each gets its own result); per fine value every joint runs each of its
-    tuning trajectories. Returns one TuneResult per task."""
+    tuning trajectories — with `with_memory`, recalled from a memory of it on the chip (the memory
+    path's window differs from the host's). Returns one TuneResult per task."""
+    from .memory import learn
     tasks = list(tasks)
     plans = [tuning_trajectories(t.coarse) for t in tasks]
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
@@ -61,12 +65,13 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
         done = [[] for _ in tasks]
         for k in range(len(plans[0])):
             runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
-            for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv).metrics):
+            memories = [learn(r) for r in runs] if with_memory else None
+            for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv, memories=memories).metrics):
                 done[j].append(m.completed)
         for j in range(len(tasks)):
             rows[j].append(tuple(done[j]))
-    return [TuneResult(t, seed, mismatch_cv, p, tuple(fine_values), tuple(r), _middle_of_longest_run(r, fine_values))
-            for t, p, r in zip(tasks, plans, rows)]
+    return [TuneResult(t, seed, mismatch_cv, p, tuple(fine_values), tuple(r), _middle_of_longest_run(r, fine_values),
+                       "memory" if with_memory else "host") for t, p, r in zip(tasks, plans, rows)]
 
 
 def _middle_of_longest_run(rows, fine_values):
