@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
+from .memory import learn
 
 FINE_VALUES = tuple(range(10, 41))
 """`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting, also deployed, is (0, 20))."""
@@ -57,7 +58,6 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
     on its own chip, so each gets its own result); per fine value every joint runs each of its
     tuning trajectories — with `with_memory`, recalled from a memory of it on the chip (the memory
     path's window differs from the host's). Returns one TuneResult per task."""
-    from .memory import learn
     tasks = list(tasks)
     plans = [tuning_trajectories(t.coarse) for t in tasks]
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory

@@ -23,7 +23,7 @@ import numpy as np
 from ..dynapse2 import limits
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose
-from .topologies import DIRECTION_INPUTS, check_positions
+from .topologies import DIRECTION_INPUTS, WTA_CORE, check_positions
 
 MEMORY_CORE = limits.CORES_PER_CHIP
 """The memory's (logical) core: the first of the chip after its joint's, whose network uses all four
@@ -51,7 +51,7 @@ MEMORY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(
 )
 """The memory core's biases: the WTA core's, with the memory's synapses. The signal weight W1 is
 in the middle (geometric) of the range that steps exactly one point at CV 0: 45..130 of coarse 3."""
-RELAY_CORE = 0
+RELAY_CORE = WTA_CORE
 """The relays sit on the joint's WTA core: its fast refractory period lets them answer a robot
 burst with a burst (the comparator's AND wants the reference's and the robot's at once)."""
 RELAY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(DENM_NMREV_N=(0, 2), DENM_EGAIN_P=(5, 60),
