@@ -10,6 +10,7 @@ import pytest
 from spikearm import loop
 from spikearm.dynapse2.build import from_spec
 from spikearm.engine import Simulator
+from spikearm.engine.simulator import SpikeRecord
 from spikearm.engine.inputs import burst
 from spikearm.experiments import memory as E
 from spikearm.experiments.tune import tune_comparator_shunt
@@ -51,6 +52,35 @@ def test_signal_without_cue_starts_no_point():
         inp = inp + burst(chip.channels("signal")[0], t, 2, 0.8e-3)
     rec = sim.run(0.9, inp)
     assert np.isin(chip.ids("mem"), rec.ids).sum() == 0
+
+
+@pytest.mark.parametrize("events, started", [(2, 0), (10, 10)])
+def test_the_cue_burst_starts_point_zero_and_stray_cue_events_do_not(events, started):
+    """Measured on 40 instances at CV 0.2: 1–2 coincident cue events start point 0 on none, 3 on 2,
+    5 on 38, 6–10 on all; the host's cue is a burst of 10."""
+    mem = _memory(E.path(4))
+    net = E.recall_network(mem)
+    hits = 0
+    for s in range(10):
+        chip = from_spec(net, s, 0.2)
+        rec = Simulator(chip).run(0.2, burst(chip.channels("cue")[0], 0.02, events, 0.0))
+        hits += int(E.started_after(rec, chip, mem, np.array([0.0]))[0] == 0)
+    assert hits == started
+
+
+def test_a_stray_onset_spike_is_no_start():
+    """A point's start is its eighth spike within ONSET_S: a lone early spike (noise) before the
+    signal does not date the point's start before that signal."""
+    mem = _memory(E.path(4))
+    chip = from_spec(E.recall_network(mem), 0, 0.0)
+    first = chip.ids("mem")[8]  # point 1
+
+    def spikes(ids, steps):
+        return SpikeRecord(np.asarray(steps, np.int32), np.asarray(ids), 1e-3, 0.0, 1.0)
+
+    rec = spikes(np.r_[first, first + np.arange(8)], np.r_[290, 300 + np.arange(8)])
+    assert E.started_after(rec, chip, mem, np.array([0.0, 0.295]))[1] == 1
+    assert E.started_after(spikes(np.full(5, first), 300 + np.arange(5)), chip, mem, np.array([0.0]))[1] == -1
 
 
 def test_recall_survives_mismatch_at_sixteen_points():

@@ -25,10 +25,10 @@ SIGNAL_PERIOD_S = 0.3
 SIGNAL_SPIKES, SIGNAL_INTERVAL_S = 2, 0.8e-3
 """The comparator's `signal` as the closed loop sees it: two spikes 0.8 ms apart per reach."""
 NOISE_TARGETS = ("cue", "memory", "signal")
-NOISE_RATES_HZ = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0)
+NOISE_RATES_HZ = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 10.0)
 """Poisson noise rates (Hz): per cue or signal channel, or per memory neuron (through a
-signal-strength AMPA synapse). The authors' analysis ran generators up to 100 Hz; this memory is
-gone by 10 Hz, so the rates resolve where it breaks."""
+signal-strength AMPA synapse). The authors' recall-phase rates (their noise_analysis.py: 0.5–10 Hz
+on the cue, the context or both)."""
 PATH_LENGTHS = (4, 8, 16)
 
 
@@ -188,7 +188,8 @@ spike of one neuron, which noise can cause without recruiting the point, is no s
 
 
 def started_after(spikes, chip, memory, edges) -> np.ndarray:
-    """Per point, the last of `edges` (times s) before its population started (ONSET_S; −1: never)."""
+    """Per point, the last of `edges` (times s) before its population started: its `neurons`-th spike
+within ONSET_S (−1: never)."""
     ids = chip.ids("mem")
     sel = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
     point = (spikes.ids[sel] - ids[0]) // memory.neurons
@@ -197,9 +198,11 @@ def started_after(spikes, chip, memory, edges) -> np.ndarray:
     out = np.full(len(memory.points), -1)
     for k in range(len(memory.points)):
         mine = t[point == k]
+        if len(mine) < n:
+            continue
         onset = np.flatnonzero(mine[n - 1:] - mine[:len(mine) - n + 1] < ONSET_S)
         if onset.size:
-            out[k] = np.searchsorted(edges, mine[onset[0]], side="right") - 1
+            out[k] = np.searchsorted(edges, mine[onset[0] + n - 1], side="right") - 1
     return out
 
 

@@ -11,7 +11,7 @@ Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on th
   alone; where `next` waits behind the gate (point k+1 of the active k) the neuron fires — an AND;
 - `inhibit`: point k+1 shuts point k (GABA); `block`: point k holds point k+2 (GABA, τ ≈ 20 ms)
   so that the signal that starts k+1 cannot also start k+2 through k+1;
-- `cue` (a host input) starts point 0; point k drives the reference relay of its point
+- `cue` (a host input burst; stray cue events do not) starts point 0; point k drives the reference relay of its point
   (`reference`, `reference_down` or `reference_stop`, cell c): the neurons that stand where the
   host's reference inputs stood.
 """
@@ -35,12 +35,14 @@ RELAYS = tuple(MODE_RELAYS[m] for m in sorted(MODE_RELAYS))
 ROLES = ("hold", "next", "inhibit", "block", "relay")
 """The learned connections (memory.learn), besides the fixed cue and signal ones."""
 
-SYNAPSES = {"cue": ("AMPA", 0b1000, 4), "hold": ("AMPA", 0b0100, 2), "next": ("NMDA", 0b0001, 2),
+SYNAPSES = {"cue": ("AMPA", 0b0100, 1), "hold": ("AMPA", 0b0100, 2), "next": ("NMDA", 0b0001, 2),
             "inhibit": ("GABA", 0b1000, 1), "block": ("GABA", 0b0100, 1), "signal": ("AMPA", 0b0010, 4),
             "relay": ("NMDA", 0b0100, 2), "clock": ("AMPA", 0b0010, 1), "quench": ("GABA", 0b1000, 4),
             "trigger": ("AMPA", 0b1000, 1)}
 """Per role of a synapse: dendrite, weight mask, CAM entries. The core's base weights are W0 the
-gated priming's, W1 the signal's, W2 the hold's (and the block's), W3 a full one."""
+gated priming's, W1 the signal's, W2 the hold's (and the block's and the cue's), W3 a full one. The
+cue's one W2 entry makes point 0 need 3–5 coincident cue events (CV 0.2): the host's burst of
+CUE_SPIKES starts it, a stray event does not."""
 
 MEMORY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(
     SOIF_REFR_N=(1, 60),  # refractory ≈ 16 ms: an active point fires ≤ ~60 Hz
