@@ -294,6 +294,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         buffer = C.SpikeBuffer.empty()
         if memories is not None:
             _cue(chip, sim, len(tasks))
+            flow.burst_at[:] = int(round(memory.CUE_LEAD_S / step_s)) - cs.gap  # the first position after the lead
         steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
                           buffer)
         n = buffer.n[0]
