@@ -157,6 +157,10 @@ def test_a_confirmation_that_could_never_count_is_refused():
         loop.Coupling(confirm_after_s=2.0)
     with pytest.raises(ValueError, match="confirm_stops = 1 must be True or False"):
         loop.Coupling(confirm_stops=1)
+    with pytest.raises(ValueError, match="stop_at_turns = 'yes' must be True or False"):
+        loop.Coupling(stop_at_turns="yes")
+    with pytest.raises(ValueError, match="turn_still_s = 0 must be a finite time > 0"):
+        loop.Coupling(stop_at_turns=True, turn_still_s=0)
 
 
 def test_a_point_passed_without_its_signal_is_gone_back_to_as_one_to_stop_at():

@@ -65,6 +65,27 @@ def test_snn_stops_only_where_the_direction_changes(name):
     assert m.max_overshoot_deg < fine_cell_deg(t) and stepped.max_overshoot_deg > 2 * fine_cell_deg(t)
 
 
+@pytest.mark.parametrize("name", ["J1", "J3"])
+def test_stop_at_turns_reverses_from_rest_at_a_fraction_of_the_jerk(name):
+    """`stop_at_turns`: the joint stands still at each turning point before the next is sent, so
+    it stops there (and only there) and reverses from rest. Measured on 0,3,1,2 (nominal chip):
+    RMS jerk 0.20× (J1) and 0.34× (J3) of reversing at speed (J2 0.23×, J4 0.64×), 1.47× and 1.57×
+    as long."""
+    t = task(name, (0, 3, 1, 2))
+    at_speed = loop.run([t], "snn", seed=0, mismatch_cv=0.0).metrics[0]
+    r = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stop_at_turns=True))
+    m = r.metrics[0]
+    assert m.completed and m.reached == [0, 3, 1, 2] and m.premature_advances == 0
+    assert m.stops == STOPS_ALLOWED[(0, 3, 1, 2)] and m.stops_beyond_turns == 0
+    assert m.rms_jerk_deg_s3 < 0.6 * at_speed.rms_jerk_deg_s3
+    assert m.completion_s > at_speed.completion_s
+    # at each turning point's advance the joint stands (≤ 1 count in the 10 ms before)
+    speed = np.abs(np.gradient(r.angle_deg[:, 0], r.t_s))
+    for a in np.cumsum(m.segment_s)[1:3]:  # the advances at 3 and at 1
+        k = np.searchsorted(r.t_s, a)
+        assert speed[k - 10:k].max() < 2.0, (a, speed[k - 10:k])
+
+
 def test_lookahead_commands_one_cell_ahead_and_asks_at_the_threshold():
     t = task("J1", (0, 1, 2, 3))
     r = loop.run([t], "lookahead")

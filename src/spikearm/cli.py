@@ -41,6 +41,10 @@ def _saved_as(kind):
     return lambda ctx, param, path: path and plots.check_path(path, kind)
 
 
+STOP_AT_TURNS = click.option(
+    "--stop-at-turns", is_flag=True,
+    help="Reach a turning point only once the joint stands still there, so it reverses from rest: "
+         "smoother (RMS jerk / 3-5) and slower (~50 %); by default it reverses at speed.")
 IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
                           help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
 
@@ -313,8 +317,9 @@ def metrics_table(results) -> str:
               show_default=True,
               help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, ideal_chip, memory_paths, settle_s, seed,
-            mismatch, **joints):
+@STOP_AT_TURNS
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, ideal_chip, memory_paths, settle_s,
+            stop_at_turns, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
     from .dynapse2.mismatch import check_cv
@@ -322,7 +327,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, idea
 
     check_cv(mismatch)
     faults = Faults.parse(faults or "", seed=seed)
-    coupling = Coupling(settle_s=settle_s)
+    coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
     from .experiments.memory import Memory
 
     memories = [Memory.load(p) for p in memory_paths] or None
@@ -417,7 +422,9 @@ def evaluation_table(evaluation) -> str:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the summary (JSON) here.")
 @click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
               help="Write the distributions (PNG) here.")
-def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, faults, json_path, plot):
+@STOP_AT_TURNS
+def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, faults, json_path, plot,
+                 stop_at_turns):
     """Every controller on many random trajectories; snn on several chip instances."""
     from .dynapse2.mismatch import check_cv
     from .experiments.evaluate import evaluate
@@ -427,7 +434,7 @@ def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tu
     injected = Faults.parse(faults or "")
     names = _comma_list(joints, str.strip, f"joints {joints!r} must be joint names separated by commas, e.g. J1,J2")
     result = evaluate(names, trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch, progress=True,
-                      faults=injected)
+                      faults=injected, coupling=Coupling(stop_at_turns=stop_at_turns))
     if json_path:
         write_json(json_path, result.to_dict())
     if plot:

@@ -53,6 +53,8 @@ class Evaluation:
     runs: dict
     faults: dict = None
     """The faults injected (Faults.to_dict, without their seed), None for none."""
+    stop_at_turns: bool = False
+    """The runs' Coupling.stop_at_turns."""
 
     def controller_summary(self, controller) -> dict:
         runs = self.runs[controller]
@@ -63,7 +65,8 @@ class Evaluation:
 
     def to_dict(self) -> dict:
         out = {"controllers": {c: self.controller_summary(c) for c in self.runs},
-               "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints)}
+               "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints),
+               "stop_at_turns": self.stop_at_turns}
         if self.faults:
             out["faults"] = self.faults
         return out
@@ -75,11 +78,12 @@ class Evaluation:
 
 
 def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=1, tuned=False, first_seed=1,
-             mismatch_cv=mismatch.DEFAULT_CV, progress=False, faults=NO_FAULTS) -> Evaluation:
+             mismatch_cv=mismatch.DEFAULT_CV, progress=False, faults=NO_FAULTS, coupling=loop.Coupling()) -> Evaluation:
     """`trajectories` random trajectories per joint (seeded by their index) under every controller;
     snn on chip instances first_seed … first_seed + seeds − 1 (`tuned`: each instance's comparator
     SHUNT gain tuned first, experiments.tune); `faults` injected into every run, their draws seeded
-    by the trajectory and the chip instance (0 for the controllers without a chip)."""
+    by the trajectory and the chip instance (0 for the controllers without a chip); every run on
+    `coupling` (the tuning on its own)."""
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
     from .tune import tune_comparator_shunt
@@ -97,14 +101,14 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
                     drawn = replace(faults, seed=k * 1000)
-                    runs[controller].append(loop.run([task], controller, faults=drawn).metrics[0])
+                    runs[controller].append(loop.run([task], controller, coupling=coupling, faults=drawn).metrics[0])
                     bar.update()
                     continue
                 for seed, tuning in chips:
                     t = task if tuning is None else tuning.tuned(task)
                     drawn = replace(faults, seed=k * 1000 + seed)
-                    runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv, faults=drawn).metrics[0])
+                    runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv, coupling, faults=drawn).metrics[0])
                     bar.update()
     bar.close()
     injected = {k: v for k, v in faults.to_dict().items() if k != "seed"} if faults.any else None
-    return Evaluation(names, trajectories, seeds, runs, injected)
+    return Evaluation(names, trajectories, seeds, runs, injected, coupling.stop_at_turns)

@@ -84,18 +84,27 @@ class Coupling:
     confirm_within_s: float = 1.0
     """How long a stop point's first answer waits for its second (a burst or two may go
     unanswered under event loss); later, the next answer counts as a first again."""
+    stop_at_turns: bool = False
+    """A turning point is reached only once the joint stands still there — no encoder count for
+    `turn_still_s` — so that it reverses from rest, as the paper's robot "stops only at a change
+    of direction" (docs/robot.md, "Smoothness at turns": RMS jerk ÷ 3–5, runs ≈ 50 % longer). Until
+    then its answers count as first ones (another burst follows). Off: it reverses at speed."""
+    turn_still_s: float = 0.01
+    """Still, for `stop_at_turns`: no encoder count change for this long (J1, 125.5 counts/°: slower
+    than 0.8 °/s)."""
 
     def __post_init__(self):
         for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "answer_s", "stall_s", "settle_s",
-                     "feedback_gap_s", "confirm_after_s", "confirm_within_s"):
+                     "feedback_gap_s", "confirm_after_s", "confirm_within_s", "turn_still_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
                 raise ValueError(f"coupling {name} = {v!r} must be a finite time > 0 (s)")
         if self.confirm_after_s >= self.confirm_within_s:
             raise ValueError(f"confirm_after_s = {self.confirm_after_s:g} s must be shorter than confirm_within_s = "
                              f"{self.confirm_within_s:g} s, or no confirming answer ever counts; lengthen the window")
-        if not isinstance(self.confirm_stops, bool):
-            raise ValueError(f"coupling confirm_stops = {self.confirm_stops!r} must be True or False")
+        for name in ("confirm_stops", "stop_at_turns"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"coupling {name} = {getattr(self, name)!r} must be True or False")
         if not isinstance(self.burst_spikes, int) or self.burst_spikes < 1:
             raise ValueError(f"coupling burst_spikes = {self.burst_spikes!r} must be an integer ≥ 1")
         if self.burst_spikes * self.burst_interval_s >= self.min_gap_s:
@@ -120,7 +129,8 @@ class Coupling:
         return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
                              n(self.holdoff_s), n(self.answer_s), n(self.stall_s), n(self.settle_s),
                              n(self.feedback_gap_s), self.confirm_stops, n(self.confirm_after_s),
-                             n(self.confirm_within_s), faults.steps(dt_s))
+                             n(self.confirm_within_s), n(self.turn_still_s) if self.stop_at_turns else 0,
+                             faults.steps(dt_s))
 
 
 class CouplingSteps(NamedTuple):
@@ -138,6 +148,7 @@ class CouplingSteps(NamedTuple):
     confirm_stops: bool
     confirm_after: int
     confirm_within: int
+    turn_still: int  # 0: turning points are not waited at (stop_at_turns off)
     faults: FaultSteps
 
 
@@ -182,6 +193,7 @@ class Flow(NamedTuple):
     sensed: np.ndarray  # the encoder count as the coupling and the SPID read it (faults included)
     last_count: np.ndarray
     still_since: np.ndarray  # step the sensed count last changed, or the drive was below STUCK_DRIVE_V
+    moved_at: np.ndarray  # step the sensed count last changed
     spid_cell: np.ndarray  # the cell whose centre the SPID has as its reference
     ref_sent_at: np.ndarray
     votes: np.ndarray  # per joint and coarse cell, inner-ring spikes in the answer to the last burst
@@ -203,7 +215,7 @@ def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -
                 progress_at=full(0), closest=full(NOT_YET), rc=full(0), rf=full(0), ref_ch=full(0), n_adv=full(0),
                 advance_step=np.full((n, max_points + 1), -1, np.int64),
                 advance_cell=np.full((n, max_points + 1), -1, np.int64),
-                sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0),
+                sensed=np.zeros(n), last_count=np.full(n, -1.0), still_since=full(0), moved_at=full(0),
                 spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh),
                 votes=np.zeros((n, max_coarse), np.int64), pend_cmd=full(-1),
                 pend_cmd_due=full(-1), pend_sig_due=full(-1), next_spurious=full(-1),
@@ -267,13 +279,16 @@ def observe(j, t, cell, geo, wiring, traj, cs, flow):
 def on_signal(j, t, traj, cs, flow):
     """A `signal` spike of joint j at step t: the next point — unless it comes within the hold-off
     of the last advance (the same request again), or it is a stop point's first answer and
-    `confirm_stops` asks for a second burst's; the last point's completes the joint's run."""
+    `confirm_stops` asks for a second burst's, or a turning point's while the joint still moves
+    and `stop_at_turns` waits for it to stand; the last point's completes the joint's run."""
     if t - flow.last_adv[j] < cs.holdoff:
         return
     k = flow.k_point[j]
-    if cs.confirm_stops and mode(j, k, traj, flow) == 0 and flow.ref_ch[j] >= 0:
+    if (cs.confirm_stops or cs.turn_still) and mode(j, k, traj, flow) == 0 and flow.ref_ch[j] >= 0:
         first = flow.confirm[j]
-        if not (0 <= first < flow.burst_at[j] and flow.burst_at[j] - first <= cs.confirm_within):
+        moving = cs.turn_still > 0 and k + 1 < traj.n_points[j] and t - flow.moved_at[j] < cs.turn_still
+        unconfirmed = cs.confirm_stops and not (0 <= first < flow.burst_at[j] and flow.burst_at[j] - first <= cs.confirm_within)
+        if moving or unconfirmed:
             flow.confirm[j] = flow.burst_at[j]  # a first answer: ask again
             return
     flow.confirm[j], flow.passed[j] = -1, 0
@@ -416,6 +431,8 @@ def sense(j, t, count, drive_V, cs, flow):
     elif f.noise_counts > 0.0:
         count = float(np.round(count + np.random.normal(0.0, f.noise_counts)))
     flow.sensed[j] = count
+    if count != flow.last_count[j]:
+        flow.moved_at[j] = t
     if count != flow.last_count[j] or abs(drive_V) < STUCK_DRIVE_V:
         flow.last_count[j], flow.still_since[j] = count, t
     elif flow.status[j] == Status.RUNNING and t - flow.still_since[j] >= cs.watch and abs(drive_V) >= STUCK_DRIVE_V:
