@@ -65,7 +65,7 @@ CUE_SPIKES = 10
 """The cue is one host burst, as the hardware protocol's."""
 CUE_LEAD_S = 0.02
 """The host sends the robot's first position this long after the cue: point 0 fires its first spike
-6–15 ms after the burst (40 instances at CV 0.2), and its relay answers only a burst that comes
+within 15 ms of the burst (median 10 ms, 40 instances at CV 0.2), and its relay answers only a burst that comes
 while it is active."""
 
 
