@@ -87,8 +87,9 @@ class Coupling:
     stop_at_turns: bool = False
     """A turning point is reached only once the joint stands still there — no encoder count for
     `turn_still_s` — so that it reverses from rest, as the paper's robot "stops only at a change
-    of direction" (docs/robot.md, "Smoothness at turns": RMS jerk ÷ 3–5, runs ≈ 50 % longer). Until
-    then its answers count as first ones (another burst follows). Off: it reverses at speed."""
+    of direction" (docs/robot.md, "Smoothness at turns": RMS jerk 0.20–0.48 × `direct`'s on J1–J4,
+    runs 1.3–1.6 × as long). Until then its answers count as first ones (another burst follows).
+    Off: it reverses at speed."""
     turn_still_s: float = 0.01
     """Still, for `stop_at_turns`: no encoder count change for this long (J1, 125.5 counts/°: slower
     than 0.8 °/s)."""
