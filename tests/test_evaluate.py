@@ -64,3 +64,14 @@ def test_snn_is_about_as_smooth_as_direct(evaluation):
     reverses sooner (0.92–0.97 before it); both reverse at speed at the turns (docs/robot.md)."""
     ratios = [s.rms_jerk_deg_s3 / d.rms_jerk_deg_s3 for s, d in zip(evaluation.runs["snn"][::2], evaluation.runs["direct"])]
     assert np.mean(ratios) < 1.2 and np.max(ratios) < 1.3, ratios
+
+
+def test_cli_stop_at_turns_stops_at_each_turn_and_says_so(tmp_path):
+    out = tmp_path / "e.json"
+    main(["evaluate", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--stop-at-turns", "--json", str(out)])
+    data = json.loads(out.read_text())
+    snn, direct = data["controllers"]["snn"], data["controllers"]["direct"]
+    turns = int(np.sum(np.diff(np.sign(np.diff(E.random_trajectory(np.random.default_rng(0), 4)))) != 0))
+    assert data["stop_at_turns"] is True and snn["completion_rate"] == 1.0
+    assert snn["stops"]["mean"] == turns + 1 and snn["stops_beyond_turns"]["mean"] == 0  # at each turn and the end
+    assert direct["stops"]["mean"] == 1 and snn["rms_jerk_deg_s3"]["mean"] < 0.6 * direct["rms_jerk_deg_s3"]["mean"]

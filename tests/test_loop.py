@@ -285,3 +285,9 @@ def test_a_loop_beyond_the_chip_is_refused_unless_asked_and_then_says_so(one_lin
     out = tmp_path / "r.json"
     main(args + ["--ideal-chip", "--json", str(out)])
     assert json.loads(out.read_text())["settings"]["ideal_chip"] is True
+
+
+def test_cli_stop_at_turns_on_a_robot_link_is_refused(one_line_error):
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--robot", "udp://127.0.0.1",
+                          "--stop-at-turns"])
+    assert "--stop-at-turns" in err and "drop it" in err

@@ -351,6 +351,9 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, idea
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if ideal_chip:
             raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
+        if stop_at_turns:
+            raise ValueError("--stop-at-turns needs the joint's encoder at every step (simulated joints); a robot "
+                             "link reports it at its own rate, so standing still cannot be told apart; drop it")
         if kind == "udp":
             result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults,
                                     coupling=coupling)
