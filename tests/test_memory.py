@@ -228,3 +228,9 @@ def test_tuned_for_the_memory_an_instance_completes_other_trajectories_from_its_
     held = mem.tuned(replace(task, points=(3, 0, 2, 1)))
     m = loop.run([held], "snn", 1, 0.2, memories=[E.learn(held)]).metrics[0]
     assert m.completed and m.reached == [3, 0, 2, 1]
+
+
+def test_stop_at_turns_with_a_memory_is_refused():
+    task = JointTask(joint("J1"), (0, 3, 1, 2))
+    with pytest.raises(ValueError, match="drop one of --memory and --stop-at-turns"):
+        loop.run([task], "snn", mismatch_cv=0.0, memories=[E.learn(task)], coupling=loop.Coupling(stop_at_turns=True))

@@ -44,7 +44,7 @@ def _saved_as(kind):
 STOP_AT_TURNS = click.option(
     "--stop-at-turns", is_flag=True,
     help="Reach a turning point only once the joint stands still there, so it reverses from rest: "
-         "smoother (RMS jerk / 3-5) and slower (~50 %); by default it reverses at speed.")
+         "RMS jerk 0.2-0.5 x direct's, 1.3-1.6 x the time (docs/robot.md); by default it reverses at speed.")
 IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
                           help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
 
@@ -351,9 +351,6 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, idea
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if ideal_chip:
             raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
-        if stop_at_turns:
-            raise ValueError("--stop-at-turns needs the joint's encoder at every step (simulated joints); a robot "
-                             "link reports it at its own rate, so standing still cannot be told apart; drop it")
         if kind == "udp":
             result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults,
                                     coupling=coupling)

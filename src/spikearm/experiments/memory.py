@@ -188,8 +188,8 @@ spike of one neuron, which noise can cause without recruiting the point, is no s
 
 
 def started_after(spikes, chip, memory, edges) -> np.ndarray:
-    """Per point, the last of `edges` (times s) before its population started: its `neurons`-th spike
-within ONSET_S (−1: never)."""
+    """Per point, the last of `edges` (times s) before its population started: its `neurons`-th
+    spike within ONSET_S (−1: never)."""
     ids = chip.ids("mem")
     sel = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
     point = (spikes.ids[sel] - ids[0]) // memory.neurons

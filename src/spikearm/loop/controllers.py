@@ -267,7 +267,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
     if memories is not None:
-        _check_memories(tasks, memories, controller)
+        _check_memories(tasks, memories, controller, coupling)
     traj = trajectory(tasks)
     if max_s is None:
         max_s = coupling.max_s(int(traj.n_points.max()), max(t.coarse for t in tasks))
@@ -328,9 +328,12 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                   spikes, chip)
 
 
-def _check_memories(tasks, memories, controller):
+def _check_memories(tasks, memories, controller, coupling):
     if controller != "snn":
         raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
+    if coupling.stop_at_turns:
+        raise ValueError("--stop-at-turns holds a turning point on the host, but a memory on the chip steps on the "
+                         "comparator's signal itself; drop one of --memory and --stop-at-turns")
     if len(memories) != len(tasks):
         raise ValueError(f"{len(memories)} memories for {len(tasks)} joints; give one memory per joint")
     for t, m in zip(tasks, memories):

@@ -11,9 +11,9 @@ Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on th
   alone; where `next` waits behind the gate (point k+1 of the active k) the neuron fires — an AND;
 - `inhibit`: point k+1 shuts point k (GABA); `block`: point k holds point k+2 (GABA, τ ≈ 20 ms)
   so that the signal that starts k+1 cannot also start k+2 through k+1;
-- `cue` (a host input burst; stray cue events do not) starts point 0; point k drives the reference relay of its point
-  (`reference`, `reference_down` or `reference_stop`, cell c): the neurons that stand where the
-  host's reference inputs stood.
+- `cue` (a host input burst; stray cue events do not) starts point 0; point k drives the
+  reference relay of its point (`reference`, `reference_down` or `reference_stop`, cell c): the
+  neurons that stand where the host's reference inputs stood.
 """
 
 from dataclasses import replace
@@ -64,9 +64,9 @@ RELAY_SOURCES = 2
 CUE_SPIKES = 10
 """The cue is one host burst, as the hardware protocol's."""
 CUE_LEAD_S = 0.02
-"""The host sends the robot's first position this long after the cue: point 0 fires its first spike
-within 15 ms of the burst (median 10 ms, 40 instances at CV 0.2), and its relay answers only a burst that comes
-while it is active."""
+"""The host sends the robot's first position this long after the cue: point 0 fires its first
+spike within 15 ms of the burst (median 10 ms, 40 instances at CV 0.2), and its relay answers only
+a burst that comes while it is active."""
 
 
 def check_points(points, coarse):

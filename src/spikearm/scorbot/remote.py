@@ -91,6 +91,9 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     """The `snn` closed loop over `transport` (positions in, DSR references out; or a function that
     opens one), paced to the wall clock, with `faults` injected on this side of the link. A robot
     that never answers, or falls silent, ends the run with status "no feedback" and the reason."""
+    if coupling.stop_at_turns:
+        raise ValueError("--stop-at-turns needs the joint's encoder at every step (simulated joints); a robot "
+                         "link reports it at its own rate, so standing still cannot be told apart; drop it")
     tasks = (task,)
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
