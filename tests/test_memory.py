@@ -90,6 +90,11 @@ def test_recall_survives_mismatch_at_sixteen_points():
     assert np.mean(hits) >= 0.9  # measured: 40 of 40 instances
 
 
+def test_noise_on_the_cue_is_ridden_through():
+    rates = E.hit_rates((4,), instances=10, mismatch_cv=0.2, noise={"cue": 10.0})
+    assert rates[4] >= 0.9  # measured: 100 of 100 instances (the cue that one event fired: 10 %)
+
+
 def test_noise_on_the_signal_advances_the_memory_early():
     rates = E.hit_rates((8,), instances=4, mismatch_cv=0.2, noise={"signal": 20.0})
     assert rates[8] <= 0.5  # every spurious signal is a step: measured 0 of 10
