@@ -79,7 +79,7 @@ def test_stop_at_turns_reverses_from_rest_at_a_fraction_of_the_jerk(name):
     assert m.stops == STOPS_ALLOWED[(0, 3, 1, 2)] and m.stops_beyond_turns == 0
     assert m.rms_jerk_deg_s3 < 0.6 * at_speed.rms_jerk_deg_s3
     assert m.completion_s > at_speed.completion_s
-    # at each turning point's advance the joint stands (≤ 1 count in the 10 ms before)
+    # at each turning point's advance the joint stands (slower than 2 °/s over the 10 ms before)
     speed = np.abs(np.gradient(r.angle_deg[:, 0], r.t_s))
     for a in np.cumsum(m.segment_s)[1:3]:  # the advances at 3 and at 1
         k = np.searchsorted(r.t_s, a)
@@ -291,3 +291,22 @@ def test_cli_stop_at_turns_on_a_robot_link_is_refused(one_line_error):
     err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--robot", "udp://127.0.0.1",
                           "--stop-at-turns"])
     assert "--stop-at-turns" in err and "drop it" in err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--controller", "direct"], ["direct has none", "drop it"]),
+    (["--faults", "encoder_noise_counts=1"], ["encoder noise (1 counts)", "drop one of them"]),
+])
+def test_cli_stop_at_turns_where_it_cannot_hold_is_refused(one_line_error, argv, words):
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--stop-at-turns", *argv])
+    assert all(w in err for w in words), err
+
+
+def test_stop_at_turns_waits_at_turns_only():
+    """Not at the start (the joint rests there: the first point counts at once, as without the
+    rule) and not at the last point (settling decides there)."""
+    t = task("J1", (0, 3, 1, 2))
+    plain = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False)).metrics[0]
+    held = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False, stop_at_turns=True)).metrics[0]
+    assert held.segment_s[0] == plain.segment_s[0] and held.completed
+    assert held.stops == 3 and plain.stops == 1

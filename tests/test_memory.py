@@ -57,7 +57,7 @@ def test_signal_without_cue_starts_no_point():
 @pytest.mark.parametrize("events, started", [(2, 0), (10, 10)])
 def test_the_cue_burst_starts_point_zero_and_stray_cue_events_do_not(events, started):
     """Measured on 40 instances at CV 0.2: 1–2 coincident cue events start point 0 on none, 3 on 2,
-    5 on 38, 6–10 on all; the host's cue is a burst of 10."""
+    4 on 22, 5 on 38, 6–10 on all; the host's cue is a burst of 10."""
     mem = _memory(E.path(4))
     net = E.recall_network(mem)
     hits = 0

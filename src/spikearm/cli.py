@@ -43,8 +43,8 @@ def _saved_as(kind):
 
 STOP_AT_TURNS = click.option(
     "--stop-at-turns", is_flag=True,
-    help="Reach a turning point only once the joint stands still there, so it reverses from rest: "
-         "RMS jerk 0.2-0.5 x direct's, 1.3-1.6 x the time (docs/robot.md); by default it reverses at speed.")
+    help="Reach a turning point only once the joint stands still there, so it reverses from rest: smoother "
+         "and slower (docs/robot.md); by default it reverses at speed. snn and lookahead, simulated joints.")
 IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
                           help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
 

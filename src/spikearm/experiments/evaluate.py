@@ -8,6 +8,7 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
+from ..loop.controllers import check_stop_at_turns
 from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 
@@ -54,7 +55,7 @@ class Evaluation:
     faults: dict = None
     """The faults injected (Faults.to_dict, without their seed), None for none."""
     stop_at_turns: bool = False
-    """The runs' Coupling.stop_at_turns."""
+    """Coupling.stop_at_turns of the snn and lookahead runs (direct and stepped have no signal to hold)."""
 
     def controller_summary(self, controller) -> dict:
         runs = self.runs[controller]
@@ -86,6 +87,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
     `coupling` (the tuning on its own)."""
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
+    check_stop_at_turns(coupling, "snn", faults)
     from .tune import tune_comparator_shunt
 
     names = tuple(J.joint(n).name for n in joints)
@@ -101,7 +103,8 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
                     drawn = replace(faults, seed=k * 1000)
-                    runs[controller].append(loop.run([task], controller, coupling=coupling, faults=drawn).metrics[0])
+                    own = coupling if controller == "lookahead" else replace(coupling, stop_at_turns=False)
+                    runs[controller].append(loop.run([task], controller, coupling=own, faults=drawn).metrics[0])
                     bar.update()
                     continue
                 for seed, tuning in chips:

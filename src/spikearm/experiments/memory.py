@@ -26,9 +26,9 @@ SIGNAL_SPIKES, SIGNAL_INTERVAL_S = 2, 0.8e-3
 """The comparator's `signal` as the closed loop sees it: two spikes 0.8 ms apart per reach."""
 NOISE_TARGETS = ("cue", "memory", "signal")
 NOISE_RATES_HZ = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 10.0)
-"""Poisson noise rates (Hz): per cue or signal channel, or per memory neuron (through a
-signal-strength AMPA synapse). The authors' recall-phase rates (their noise_analysis.py: 0.5–10 Hz
-on the cue, the context or both)."""
+"""Poisson noise rates (Hz), 0 the baseline: per cue or signal channel, or per memory neuron
+(through a signal-strength AMPA synapse). The others are the rates the authors ran in recall
+(their noise_analysis.py: 0.5–10 Hz on their memory's cue and context inputs)."""
 PATH_LENGTHS = (4, 8, 16)
 
 

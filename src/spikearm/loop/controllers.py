@@ -266,6 +266,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = _checked(tasks)
+    check_stop_at_turns(coupling, controller, faults)
     if memories is not None:
         _check_memories(tasks, memories, controller, coupling)
     traj = trajectory(tasks)
@@ -328,12 +329,26 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                   spikes, chip)
 
 
+def check_stop_at_turns(coupling, controller, faults):
+    """`coupling.stop_at_turns` for `controller` under `faults`, or a one-line error."""
+    if coupling.stop_at_turns and controller not in ("snn", "lookahead"):
+        raise ValueError(f"--stop-at-turns holds a turning point's signal; {controller} has none (snn and "
+                         f"lookahead have); drop it")
+    if coupling.stop_at_turns and faults.encoder_noise_counts > 0:
+        raise ValueError(f"--stop-at-turns tells standing still by an unchanged encoder count, which encoder noise "
+                         f"({faults.encoder_noise_counts:g} counts) changes at every reading; drop one of them")
+
+
 def _check_memories(tasks, memories, controller, coupling):
     if controller != "snn":
         raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
     if coupling.stop_at_turns:
         raise ValueError("--stop-at-turns holds a turning point on the host, but a memory on the chip steps on the "
                          "comparator's signal itself; drop one of --memory and --stop-at-turns")
+    if coupling.min_gap_s < memory.CUE_LEAD_S + coupling.answer_s:
+        raise ValueError(f"a memory run sends the robot's first position {memory.CUE_LEAD_S * 1e3:g} ms after the cue "
+                         f"and needs min_gap_s ≥ that + answer_s ({(memory.CUE_LEAD_S + coupling.answer_s) * 1e3:g} ms), "
+                         f"not {coupling.min_gap_s * 1e3:g} ms")
     if len(memories) != len(tasks):
         raise ValueError(f"{len(memories)} memories for {len(tasks)} joints; give one memory per joint")
     for t, m in zip(tasks, memories):

@@ -85,14 +85,14 @@ class Coupling:
     """How long a stop point's first answer waits for its second (a burst or two may go
     unanswered under event loss); later, the next answer counts as a first again."""
     stop_at_turns: bool = False
-    """A turning point is reached only once the joint stands still there — no encoder count for
-    `turn_still_s` — so that it reverses from rest, as the paper's robot "stops only at a change
-    of direction" (docs/robot.md, "Smoothness at turns": RMS jerk 0.20–0.48 × `direct`'s on J1–J4,
-    runs 1.3–1.6 × as long). Until then its answers count as first ones (another burst follows).
-    Off: it reverses at speed."""
+    """A turning point (a point between two moves in opposite directions) is reached only once the
+    joint stands still there — its encoder count unchanged for `turn_still_s` — so that it reverses
+    from rest, as the paper's robot "stops only at a change of direction"; until then its answers
+    count as first ones (another burst follows). Off: it reverses at speed. Smoother and slower:
+    docs/robot.md, "Smoothness at turns". Simulated joints with a noiseless encoder only."""
     turn_still_s: float = 0.01
-    """Still, for `stop_at_turns`: no encoder count change for this long (J1, 125.5 counts/°: slower
-    than 0.8 °/s)."""
+    """Still, for `stop_at_turns`: the encoder count unchanged for this long (J1, 125.5 counts/°:
+    slower than 0.8 °/s)."""
 
     def __post_init__(self):
         for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "answer_s", "stall_s", "settle_s",
@@ -130,7 +130,7 @@ class Coupling:
         return CouplingSteps(n(self.min_gap_s), n(self.refresh_s), self.burst_spikes, n(self.burst_interval_s),
                              n(self.holdoff_s), n(self.answer_s), n(self.stall_s), n(self.settle_s),
                              n(self.feedback_gap_s), self.confirm_stops, n(self.confirm_after_s),
-                             n(self.confirm_within_s), n(self.turn_still_s) if self.stop_at_turns else 0,
+                             n(self.confirm_within_s), max(1, n(self.turn_still_s)) if self.stop_at_turns else 0,
                              faults.steps(dt_s))
 
 
@@ -287,7 +287,8 @@ def on_signal(j, t, traj, cs, flow):
     k = flow.k_point[j]
     if (cs.confirm_stops or cs.turn_still) and mode(j, k, traj, flow) == 0 and flow.ref_ch[j] >= 0:
         first = flow.confirm[j]
-        moving = cs.turn_still > 0 and k + 1 < traj.n_points[j] and t - flow.moved_at[j] < cs.turn_still
+        turn = 0 < k < traj.n_points[j] - 1 and traj.modes[j, k] == 0  # not the start, the end or a point passed
+        moving = cs.turn_still > 0 and turn and t - flow.moved_at[j] < cs.turn_still
         unconfirmed = cs.confirm_stops and not (0 <= first < flow.burst_at[j] and flow.burst_at[j] - first <= cs.confirm_within)
         if moving or unconfirmed:
             flow.confirm[j] = flow.burst_at[j]  # a first answer: ask again
@@ -432,13 +433,13 @@ def sense(j, t, count, drive_V, cs, flow):
     elif f.noise_counts > 0.0:
         count = float(np.round(count + np.random.normal(0.0, f.noise_counts)))
     flow.sensed[j] = count
-    if count != flow.last_count[j]:
-        flow.moved_at[j] = t
+    in_gap = f.gap_from <= t < f.gap_to
+    if count != flow.last_count[j] and flow.last_count[j] >= 0.0 and not in_gap:
+        flow.moved_at[j] = t  # as the host sees it: not the first reading, nothing in a feedback gap
     if count != flow.last_count[j] or abs(drive_V) < STUCK_DRIVE_V:
         flow.last_count[j], flow.still_since[j] = count, t
     elif flow.status[j] == Status.RUNNING and t - flow.still_since[j] >= cs.watch and abs(drive_V) >= STUCK_DRIVE_V:
         flow.status[j] = Status.ENCODER_STUCK
-    in_gap = f.gap_from <= t < f.gap_to
     if in_gap and t - f.gap_from >= cs.watch and flow.status[j] == Status.RUNNING:
         flow.status[j] = Status.NO_FEEDBACK
     return not in_gap

@@ -41,8 +41,8 @@ SYNAPSES = {"cue": ("AMPA", 0b0100, 1), "hold": ("AMPA", 0b0100, 2), "next": ("N
             "trigger": ("AMPA", 0b1000, 1)}
 """Per role of a synapse: dendrite, weight mask, CAM entries. The core's base weights are W0 the
 gated priming's, W1 the signal's, W2 the hold's (and the block's and the cue's), W3 a full one. The
-cue's one W2 entry makes point 0 need 3–5 coincident cue events (CV 0.2): the host's burst of
-CUE_SPIKES starts it, a stray event does not."""
+cue's one W2 entry makes point 0 need several coincident cue events (docs/memory.md): the host's
+burst of CUE_SPIKES starts it, a stray event does not."""
 
 MEMORY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(
     SOIF_REFR_N=(1, 60),  # refractory ≈ 16 ms: an active point fires ≤ ~60 Hz

@@ -92,8 +92,8 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     opens one), paced to the wall clock, with `faults` injected on this side of the link. A robot
     that never answers, or falls silent, ends the run with status "no feedback" and the reason."""
     if coupling.stop_at_turns:
-        raise ValueError("--stop-at-turns needs the joint's encoder at every step (simulated joints); a robot "
-                         "link reports it at its own rate, so standing still cannot be told apart; drop it")
+        raise ValueError("--stop-at-turns tells standing still by an unchanged encoder count; a robot link repeats "
+                         "its last report until the next comes, which looks the same; drop it")
     tasks = (task,)
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
