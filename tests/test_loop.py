@@ -69,7 +69,7 @@ def test_snn_stops_only_where_the_direction_changes(name):
 def test_stop_at_turns_reverses_from_rest_at_a_fraction_of_the_jerk(name):
     """`stop_at_turns`: the joint stands still at each turning point before the next is sent, so
     it stops there (and only there) and reverses from rest. Measured on 0,3,1,2 (nominal chip):
-    RMS jerk 0.20× (J1) and 0.34× (J3) of reversing at speed (J2 0.23×, J4 0.64×), 1.47× and 1.57×
+    RMS jerk 0.20× (J1) and 0.36× (J3) of reversing at speed (J2 0.23×, J4 0.64×), 1.47× and 1.54×
     as long."""
     t = task(name, (0, 3, 1, 2))
     at_speed = loop.run([t], "snn", seed=0, mismatch_cv=0.0).metrics[0]
