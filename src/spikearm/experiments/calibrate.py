@@ -220,10 +220,9 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
     cal, stage_costs = start, []
     for stage in tqdm(stages, desc="calibrate", disable=not progress, leave=False):
         if stage == NEURON_MISMATCH:
-            share = fit_neuron_mismatch(cal)
+            cal = put(cal, NEURON_MISMATCH, fit_neuron_mismatch(cal))
             if bounds is not None:
-                share = float(np.clip(share, *box(NEURON_MISMATCH, bounds, exempt)))
-            cal = put(cal, NEURON_MISMATCH, share)
+                cal = clipped(cal, bounds, (NEURON_MISMATCH,), exempt)
             stage_costs.append(np.log(unit_spread(cal) / chip_unit_spread()) ** 2)
             continue
         if bounds is not None:

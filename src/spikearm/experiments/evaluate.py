@@ -8,7 +8,7 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
-from ..loop.controllers import check_stop_at_turns
+from ..loop.controllers import SIGNALLED, check_stop_at_turns
 from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 
@@ -103,7 +103,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
                     drawn = replace(faults, seed=k * 1000)
-                    own = coupling if controller == "lookahead" else replace(coupling, stop_at_turns=False)
+                    own = coupling if controller in SIGNALLED else replace(coupling, stop_at_turns=False)
                     runs[controller].append(loop.run([task], controller, coupling=own, faults=drawn).metrics[0])
                     bar.update()
                     continue

@@ -31,6 +31,9 @@ from .results import LoopResult
 from .task import geometry, network, trajectory
 
 CONTROLLERS = ("snn", "lookahead", "direct", "stepped")
+SIGNALLED = ("snn", "lookahead")
+"""The controllers that advance on a `signal` through the coupling (Coupling.confirm_stops,
+stop_at_turns act on them); `direct` and `stepped` have none."""
 STEPPED_PERIOD_S = 0.25
 """The stock host tool's wait between trajectory points (open loop)."""
 
@@ -331,10 +334,12 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
 
 def check_stop_at_turns(coupling, controller, faults):
     """`coupling.stop_at_turns` for `controller` under `faults`, or a one-line error."""
-    if coupling.stop_at_turns and controller not in ("snn", "lookahead"):
-        raise ValueError(f"--stop-at-turns holds a turning point's signal; {controller} has none (snn and "
-                         f"lookahead have); drop it")
-    if coupling.stop_at_turns and faults.encoder_noise_counts > 0:
+    if not coupling.stop_at_turns:
+        return
+    if controller not in SIGNALLED:
+        raise ValueError(f"--stop-at-turns holds a turning point's signal; {controller} has none "
+                         f"({' and '.join(SIGNALLED)} have); drop it")
+    if faults.encoder_noise_counts > 0:
         raise ValueError(f"--stop-at-turns tells standing still by an unchanged encoder count, which encoder noise "
                          f"({faults.encoder_noise_counts:g} counts) changes at every reading; drop one of them")
 
