@@ -173,6 +173,7 @@ class _ParameterMap(dict):
 class Dynapse2Core(_Strict):
     __slots__ = ("neurons", "parameters", "neuron_monitoring_on", "monitored_neuron", "sadc_enables",
                  "enable_syaw_stdbuf_an", "enable_pulse_extender_monitor1", "enable_pulse_extender_monitor2")
+    CHECK = {"neuron_monitoring_on": _bool, "monitored_neuron": lambda v: _int(v, 0, 255)}
 
     def __init__(self):
         object.__setattr__(self, "neurons", [Dynapse2Neuron() for _ in range(256)])
@@ -243,6 +244,8 @@ def snapshot(cfg) -> dict:
     return {"chips": [{"shared_parameters01": params(chip.shared_parameters01),
                        "shared_parameters23": params(chip.shared_parameters23),
                        "cores": [{"parameters": params(core.parameters),
+                                  "neuron_monitoring_on": core.neuron_monitoring_on,
+                                  "monitored_neuron": core.monitored_neuron,
                                   "neurons": [{"latches": {n: getattr(nrn, n) for n in LATCHES},
                                                "synapses": [syn(s) for s in nrn.synapses],
                                                "destinations": [dest(d) for d in nrn.destinations]}
@@ -268,10 +271,14 @@ class Dynapse2Model:
         return True
 
     def reset(self, reset_type, chip_mask):
+        """Back to a fresh chip (every slot, latch, parameter and monitor cleared) for each chip in `chip_mask`."""
         if not isinstance(reset_type, ResetType):
             raise TypeError("incompatible value: a samna.dynapse2.ResetType")
-        _int(chip_mask, 0, 15)
+        _int(chip_mask, 0, (1 << self._board.n_chips) - 1)
         self._board.calls.append(("reset", reset_type.name, chip_mask))
+        for c in range(self._board.n_chips):
+            if chip_mask >> c & 1:
+                self._configuration.chips[c] = Dynapse2Chip()
 
     def clear_error_queue(self):
         pass

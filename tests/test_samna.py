@@ -8,6 +8,7 @@ import pytest
 
 import strict_samna
 from spikearm import cli
+from spikearm.dynapse2 import biases
 from spikearm.experiments import recordings
 from spikearm.hardware import capacity, configuration, samna_board, samna_json
 from spikearm.hardware.placement import Board, place
@@ -155,17 +156,17 @@ def test_apply_writes_every_slot_latch_and_parameter_and_clears_stale_ones(paper
     synapses = stale.synapses
     synapses[5].tag, synapses[5].dendrite = 77, strict_samna.Dendrite.ampa
     stale.synapses, stale.latch_soif_kill = synapses, True
-    samna.get_model()._configuration.chips[0].cores[0].parameters["SOIF_CC_N"].fine_value = 9  # not spikearm's
     samna.calls.clear()
     samna_board.apply(paper, samna, settle_s=0)
     assert [c[0] for c in samna.calls] == ["get_model", "reset", "apply_configuration"]
-    assert samna.calls[1] == ("reset", "PowerCycle", 0b1)
+    assert samna.calls[1] == ("reset", "PowerCycle", 0b11)  # both chips of the board
     chip = samna.calls[2][1]["chips"][0]
     cores = chip["cores"]
     assert chip["shared_parameters01"]["PG_BUF_N"] == chip["shared_parameters23"]["PG_BUF_N"] == (0, 100)
     assert cores[0]["parameters"]["SOIF_GAIN_N"] == (3, 80) and cores[0]["parameters"]["DEGA_ITAU_P"] == (0, 0)
     assert cores[2]["parameters"]["SYPD_DLY1_P"] == (5, 200) and cores[3]["parameters"]["SOIF_LEAK_N"] == (0, 0)
-    assert cores[0]["parameters"]["SOIF_CC_N"] == (0, 9)  # left as samna has it
+    # set on the board's own parameter objects: samna's map keeps the parameters spikearm does not set
+    assert list(cores[0]["parameters"]) == list(strict_samna.CORE_PARAMETERS)
     _, core, slot = where(paper, "inR", 2)
     inr = cores[core]["neurons"][slot]
     # inR[2]: 16 AMPA entries from outR[1], then 16 SHUNT from each other inR, each with one base
@@ -188,6 +189,31 @@ def test_apply_writes_every_slot_latch_and_parameter_and_clears_stale_ones(paper
     for neuron in (cores[0]["neurons"][200], cores[0]["neurons"][0]):
         assert {s["dendrite"] for s in neuron["synapses"]} == {"none"} and {s["tag"] for s in neuron["synapses"]} == {0}
         assert not any(neuron["latches"].values()) and {d["tag"] for d in neuron["destinations"]} == {0}
+
+
+@pytest.mark.parametrize("reset_clears", [True, False])
+def test_chips_beyond_the_configuration_are_reset_and_cleared(paper, samna, monkeypatch, reset_clears):
+    """A one-chip configuration on a two-chip board: chip 1 ends with every slot empty, every latch
+    off and no monitoring, whether or not samna's reset clears what the model holds."""
+    if not reset_clears:
+        monkeypatch.setattr(strict_samna.Dynapse2Model, "reset",
+                            lambda model, kind, mask: model._board.calls.append(("reset", kind.name, mask)))
+    chip = samna.get_model()._configuration.chips[1]  # a previous experiment: neuron 5 sends into chip 0
+    neuron = chip.cores[0].neurons[5]
+    destinations, synapses = neuron.destinations, neuron.synapses
+    destinations[0].core, destinations[0].x_hop, destinations[0].tag = [True] * 4, -1, 7
+    synapses[3].dendrite, synapses[3].tag = strict_samna.Dendrite.ampa, 9
+    neuron.destinations, neuron.synapses, neuron.latch_so_dc = destinations, synapses, True
+    chip.cores[2].neuron_monitoring_on, chip.cores[2].monitored_neuron = True, 17
+    samna_board.apply(paper, samna, settle_s=0)
+    assert ("reset", "PowerCycle", 0b11) in samna.calls
+    applied = samna.calls[-1][1]["chips"]
+    fresh = strict_samna.snapshot(strict_samna.Dynapse2Configuration(1))["chips"][0]
+    assert len(applied) == 2
+    for core, clean in zip(applied[1]["cores"], fresh["cores"]):
+        assert core["neurons"] == clean["neurons"]
+        assert (core["neuron_monitoring_on"], core["monitored_neuron"]) == (False, 0)
+        assert {core["parameters"][name] for name in biases.PARAMETERS} == {(0, 0)}
 
 
 def test_nothing_reaches_the_board_from_a_bad_configuration(paper, samna):

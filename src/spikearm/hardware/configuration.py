@@ -51,7 +51,8 @@ def core_parameters(parameters: ParameterSet) -> dict:
                    if name in parameters.values else (0, 0) for name in biases.PARAMETERS})
 
 
-def _empty_chip():
+def empty_chip() -> dict:
+    """A chip with nothing on it: every neuron's slots empty and latches off, core parameters at (0, 0)."""
     return {**{m: _pairs(SHARED_PARAMETERS) for m in SHARED_PARAMETER_MAPS},
             "cores": [{"parameters": core_parameters(ParameterSet()),
                        "neurons": [{"latches": [], "synapses": [], "destinations": []}
@@ -63,7 +64,7 @@ def export(placement: Placement) -> dict:
     """The full configuration of a placed network (JSON-ready)."""
     t, board = placement.table, placement.board
     n = t.n_neurons
-    chips = [_empty_chip() for _ in range(board.chips)]
+    chips = [empty_chip() for _ in range(board.chips)]
     for logical, physical in placement.physical_core.items():
         params = core_parameters(placement.network.core_parameters[logical])
         for core in physical:

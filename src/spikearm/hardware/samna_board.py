@@ -12,7 +12,7 @@ needs it fails with one clear message.
 import time
 from pathlib import Path
 
-from .configuration import check
+from .configuration import check, empty_chip
 from .samna_model import (END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP, PROBE,
                           SHARED_PARAMETER_MAPS, all_slots)
 
@@ -80,17 +80,21 @@ def _destination(dynapse2, d: dict):
 
 
 def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
-    """Program an open board with `config`: chip-level and core parameters, and every neuron's
-    latches, 64 CAM and 4 SRAM slots. Everything is checked and built before the board is touched."""
+    """Program an open board with `config`: every chip of the board is reset and written, the
+    configuration's chips with their parameters and every neuron's latches, 64 CAM and 4 SRAM
+    slots, the board's other chips cleared (`empty_chip`: no entry, no latch), no core monitoring.
+    Parameters are set on the board's own objects (samna's map keeps the ones spikearm does not
+    set). Everything is checked and built before the board is touched."""
     check(config)
     dynapse2 = _samna().dynapse2
-    chips = config["chips"]
-    if board.get_number_of_chips() < len(chips):
-        raise ValueError(f"configuration has {len(chips)} chips but the board has {board.get_number_of_chips()}; "
+    n_board = board.get_number_of_chips()
+    if n_board < len(config["chips"]):
+        raise ValueError(f"configuration has {len(config['chips'])} chips but the board has {n_board}; "
                          f"export it for this board (spikearm export --chips N)")
+    chips = config["chips"] + [empty_chip() for _ in range(n_board - len(config["chips"]))]
     slots = [[[_slot_objects(dynapse2, n) for n in core["neurons"]] for core in chip["cores"]] for chip in chips]
     model = board.get_model()
-    model.reset(dynapse2.ResetType.PowerCycle, (1 << len(chips)) - 1)
+    model.reset(dynapse2.ResetType.PowerCycle, (1 << n_board) - 1)
     time.sleep(settle_s)
     cfg = model.get_configuration()
     for c, chip in enumerate(chips):
@@ -99,6 +103,7 @@ def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
         for k, core in enumerate(chip["cores"]):
             target = cfg.chips[c].cores[k]
             _parameters(target.parameters, core["parameters"])
+            target.neuron_monitoring_on, target.monitored_neuron = False, 0
             for i, nrn in enumerate(core["neurons"]):
                 neuron = target.neurons[i]
                 for name in LATCHES:
