@@ -254,6 +254,18 @@ def broken(config, path, value):
     (("chips", 0, "cores", 1, "neurons", 0, "colour"), "red", r"neurons\[0\]: unknown field 'colour'"),
     (("spikearm", "outputs", "0", "neuron"), 0, r"spikearm\.outputs\.0: neuron 0 of core 0 is reserved"),
     (("spikearm", "inputs", "0", "destinations", 0, "x_hop"), 1, r"hops \(1, 0\) lead off the 1-chip line"),
+    (("chips", 0, "cores", 0, "neurons", 0, "latches"), ["latch_soif_kill"],
+     r"chips\[0\]\.cores\[0\]\.neurons\[0\]\.latches: \['latch_soif_kill'\] but neuron 0 of core 0 is reserved "
+     r".*leave it \[\] and use another neuron"),
+    (("chips", 0, "cores", 0, "neurons", 0, "synapses"), [CLEARED_SYNAPSE | {"dendrite": "ampa", "tag": 5}],
+     r"neurons\[0\]\.synapses: .* but neuron 0 of core 0 is reserved"),
+    (("chips", 0, "cores", 0, "neurons", 0, "destinations"), [{"core": [True] * 4, "x_hop": 0, "y_hop": 0, "tag": 5}],
+     r"neurons\[0\]\.destinations: .* but neuron 0 of core 0 is reserved"),
+    (("chips", 0, "cores", 2, "neurons", 3, "synapses", 0, "tag"), 0,
+     r"neurons\[3\]\.synapses\[0\]\.tag: 0 is reserved .*use a tag in 1\.\.2047"),
+    (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "tag"), 0,
+     r"neurons\[1\]\.destinations\[0\]\.tag: 0 is reserved"),
+    (("spikearm", "inputs", "0", "destinations", 0, "tag"), 0, r"spikearm\.inputs\.0\.destinations\[0\]\.tag: 0 is reserved"),
 ])
 def test_a_configuration_over_a_limit_is_refused_naming_the_field(path, value, message, tmp_path):
     config = broken(json.loads(json.dumps(configuration.export_network(topologies.interpolator()))), path, value)

@@ -176,12 +176,19 @@ def _parameter_map(value, where, known):
         _int(p["fine_value"], f"{where}.{name}.fine_value", limits.FINE_MIN, limits.FINE_MAX)
 
 
+def _tag(value, where):
+    _int(value, where, 0, limits.N_TAGS - 1)
+    if value == RESERVED_TAG:
+        _fail(where, f"{RESERVED_TAG} is reserved (kept unused, as the authors' scripts keep it): "
+                     f"use a tag in {RESERVED_TAG + 1}..{limits.N_TAGS - 1} (spikearm export never uses it)")
+
+
 def _destination(d, where):
     _object(d, where, ("core", "x_hop", "y_hop", "tag"))
     _bools(d["core"], f"{where}.core", limits.CORES_PER_CHIP)
     for hop in ("x_hop", "y_hop"):
         _int(d[hop], f"{where}.{hop}", limits.HOP_MIN, limits.HOP_MAX)
-    _int(d["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+    _tag(d["tag"], f"{where}.tag")
 
 
 def _synapse(s, where):
@@ -190,7 +197,7 @@ def _synapse(s, where):
         _fail(f"{where}.dendrite", f"{s['dendrite']!r} is not one of {', '.join(DENDRITE_NAMES)} "
                                     f"(an unused slot is left out of the list)")
     _bools(s["weight"], f"{where}.weight", limits.WEIGHT_BITS)
-    _int(s["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+    _tag(s["tag"], f"{where}.tag")
     for flag in ("precise_delay", "mismatched_delay", "stp"):
         _bool(s[flag], f"{where}.{flag}")
 
@@ -221,6 +228,17 @@ def _chips(chips):
             _list(core["neurons"], f"{where}.neurons", limits.NEURONS_PER_CORE, limits.NEURONS_PER_CORE, "neurons")
             for i, nrn in enumerate(core["neurons"]):
                 _neuron(nrn, f"{where}.neurons[{i}]")
+        _reserved(chip["cores"][RESERVED_CORE]["neurons"][RESERVED_NEURON],
+                  f"chips[{c}].cores[{RESERVED_CORE}].neurons[{RESERVED_NEURON}]")
+
+
+def _reserved(nrn, where):
+    """The reserved neuron: nothing on it."""
+    for field in ("latches", "synapses", "destinations"):
+        if nrn[field]:
+            _fail(f"{where}.{field}", f"{nrn[field]!r} but neuron {RESERVED_NEURON} of core {RESERVED_CORE} is "
+                                      f"reserved (kept unused, as the authors' scripts keep it): leave it [] and "
+                                      f"use another neuron (spikearm export never uses it)")
 
 
 def _ranges(value, where, total):
