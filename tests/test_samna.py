@@ -128,6 +128,28 @@ def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
      r"neurons\[9\]\.synapses: must hold exactly 64 items value0\.\.value63"),
     (lambda d: d["value0"]["chips"][0]["cores"]["value0"]["parameters"][0]["value"].update(fineValue=300),
      r"chips\[0\]\.cores\[0\]\.parameters\.DEAM_EGAIN_P\.fine_value: 300 is outside 0\.\.255"),
+    # unknown fields anywhere, a parameter twice
+    (lambda d: d["value0"].update(extra=1), r"samna configuration value0: unknown field 'extra'; .* are chips$"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["parameters"][0]["value"].update(fooBar=7),
+     r"cores\[1\]\.parameters\.DEAM_EGAIN_P: unknown field 'fooBar'"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["parameters"][0].update(note="x"),
+     r"cores\[1\]\.parameters\[0\]: unknown field 'note'; samna's fields here are key, value"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["parameters"].append(
+        d["value0"]["chips"][0]["cores"]["value1"]["parameters"][3]),
+     r"cores\[1\]\.parameters\[26\]: DEGA_ITAU_P is also entry 3; samna's map holds each parameter once"),
+    # settings spikearm does not model: refused, never dropped
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["parameters"][0]["value"].update(_address=123),
+     r"parameters\.DEAM_EGAIN_P\._address: found 123; spikearm accepts only 0 here \(it does not model"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["parameters"][0]["value"].update(_initialType=1),
+     r"parameters\.DEAM_EGAIN_P\._initialType: found 1; spikearm accepts only 0 here \(DEAM_EGAIN_P is P-type"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"].update(neuronMonitoringOn=True),
+     r"cores\[1\]\.neuronMonitoringOn: found true; spikearm accepts only false here"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"].update(_id=5), r"cores\[1\]\._id: found 5; spikearm accepts only 1"),
+    (lambda d: d["value0"]["chips"][0]["dvsIf"].update(dvsMode=2), r"chips\[0\]\.dvsIf\.dvsMode: found 2; spikearm accepts only 0"),
+    (lambda d: d["value0"]["chips"][0]["sadcEnables"].update(SyW42=True), r"chips\[0\]\.sadcEnables: unknown field 'SyW42'"),
+    # an unused slot (dendrite none) must be cleared entirely
+    (lambda d: d["value0"]["chips"][0]["cores"]["value3"]["neurons"]["value17"]["synapses"]["value0"].update(stp=1),
+     r"neurons\[17\]\.synapses\[0\]\.stp: found 1; spikearm accepts only false here \(the slot is unused \(dendrite 0, none\): every field cleared\)$"),
 ])
 def test_a_bad_samna_file_is_refused_naming_the_field(paper, edit, message, tmp_path):
     doc = json.loads(json.dumps(samna_json.dumps(paper)))

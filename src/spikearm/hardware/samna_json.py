@@ -5,10 +5,14 @@ Cereal's shapes: the object under "value0"; samna's fields in camelCase; fixed-s
 (cores, neurons, the 64 synapses, the 4 destinations, weight and core masks) as objects
 {"value0": …, "value1": …}; the chips (a vector) as a list; parameter maps as lists of
 {"key": name, "value": parameter}; the dendrite as samna's integer enum. Fields spikearm does
-not program (the DVS interface, the bio-amplifiers, the sADC monitors, the parameters'
-addresses) are written at neutral values (off, 0, empty) and ignored when read. spikearm's own
-maps (inputs, outputs) follow under "spikearm", after "value0".
+not program (the DVS interface, the bio-amplifiers, the sADC and core monitors, the parameters'
+addresses and cookies) are written at neutral values (off, 0, empty), and a file is read only
+with those values: anything else would not be applied, so it is refused. spikearm's own maps
+(inputs, outputs) follow under "spikearm", after "value0".
 """
+
+import copy
+import json
 
 from ..dynapse2 import limits
 from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, DENDRITE_CODES, LATCHES, PARAMETER_TYPE_CODES,
@@ -16,11 +20,43 @@ from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, DENDRITE_CODES, 
 
 ROOT = "value0"
 
-CORE_SADC_ENABLES = ("SoifMem", "SoifRefectory", "SoadDpi", "SocaDpi", "DeamEdpi", "DeamIdpi", "DenmEdpi",
-                     "DenmIdpi", "DegaIdpi", "DescIdpi", "SyW42", "SyW21", "SohoSogain", "SohoDegain")
-CHIP_SADC_ENABLES = ("NccfExtinViGroup0Pg1", "NccfCalRefbiasVGroup1Pg1", "NccfCalRefbiasVGroup2Pg1",
-                     "NccfExtinViGroup2Pg1", "NccfExtinViGroup0Pg0", "NccfCalRefbiasVGroup1Pg0",
-                     "NccfCalRefbiasVGroup2Pg0", "NccfExtinViGroup2Pg0")
+MODELLED = None
+"""Marks a samna field spikearm programs: its value comes from the configuration."""
+
+
+def _off(names) -> dict:
+    return {name: False for name in names}
+
+
+def _vec2() -> dict:
+    return {"x": 0, "y": 0}
+
+
+PARAMETER_FIELDS = {"type": MODELLED, "coarseValue": MODELLED, "fineValue": MODELLED, "_address": 0, "_cookie": 0,
+                    "_initialType": MODELLED, "_switchableType": False}
+CORE_FIELDS = {"neurons": MODELLED, "neuronMonitoringOn": False, "monitoredNeuron": 0, "parameters": MODELLED,
+               "sadcEnables": _off(("SoifMem", "SoifRefectory", "SoadDpi", "SocaDpi", "DeamEdpi", "DeamIdpi",
+                                    "DenmEdpi", "DenmIdpi", "DegaIdpi", "DescIdpi", "SyW42", "SyW21", "SohoSogain",
+                                    "SohoDegain")),
+               "enableSyawStdbufAn": False, "enablePulseExtenderMonitor1": False, "enablePulseExtenderMonitor2": False,
+               "_id": MODELLED, "_cookie": 0}
+CHIP_FIELDS = {"cores": MODELLED, "globalParameters": [], "sharedParameters01": MODELLED,
+               "sharedParameters23": MODELLED, "sadcGroupParameters01": {}, "sadcGroupParameters23": {},
+               "sadcEnables": _off(("NccfExtinViGroup0Pg1", "NccfCalRefbiasVGroup1Pg1", "NccfCalRefbiasVGroup2Pg1",
+                                    "NccfExtinViGroup2Pg1", "NccfExtinViGroup0Pg0", "NccfCalRefbiasVGroup1Pg0",
+                                    "NccfCalRefbiasVGroup2Pg0", "NccfExtinViGroup2Pg0")),
+               "dvsIf": {"dropEvents": False, "dvsMode": 0, "offEvents": False, "onEvents": False,
+                         "poolingShift": _vec2(), "copyEvents": False, "copyHop": _vec2(),
+                         "davisReqAckBugfixDelay_ns": 0, "origin": _vec2(), "max": _vec2(), "pixelDestinations": {},
+                         "filter": []},
+               "bioamps": {"commonParameters": [], "channelParameters": {}, "paramGen2Powerdown": False, "gain": 0,
+                           "separateParameters": False,
+                           **_off(f"monitorChannel{c}" for c in ("Thuc", "Thdc", "Qfruc", "Oruc", "Osuc", "Oauc")),
+                           "route": {}},
+               "enablePg0ReferenceMonitor": False, "enablePg1ReferenceMonitor": False, "paramGen0Powerdown": False,
+               "paramGen1Powerdown": False}
+"""samna's fields of a parameter, a core and a chip (JSON keys), in samna's order: MODELLED, or
+the neutral value spikearm writes for a setting it does not model and the only one it reads."""
 CODE_DENDRITES = {code: name for name, code in DENDRITE_CODES.items()}
 
 
@@ -35,11 +71,15 @@ def _array(items) -> dict:
     return {f"value{k}": v for k, v in enumerate(items)}
 
 
+def _fields(fields: dict, modelled: dict) -> dict:
+    """An object with samna's `fields` in order: `modelled`'s values, neutral values for the rest."""
+    return {f: modelled[f] if neutral is MODELLED else copy.deepcopy(neutral) for f, neutral in fields.items()}
+
+
 def _parameters(values: dict) -> list:
-    return [{"key": name, "value": {"type": ord(name[-1]), "coarseValue": p["coarse_value"],
-                                    "fineValue": p["fine_value"], "_address": 0, "_cookie": 0,
-                                    "_initialType": PARAMETER_TYPE_CODES[name[-1]], "_switchableType": False}}
-            for name, p in values.items()]
+    return [{"key": name, "value": _fields(PARAMETER_FIELDS, {
+        "type": ord(name[-1]), "coarseValue": p["coarse_value"], "fineValue": p["fine_value"],
+        "_initialType": PARAMETER_TYPE_CODES[name[-1]]})} for name, p in values.items()]
 
 
 def _destination(d: dict) -> dict:
@@ -59,30 +99,13 @@ def _neuron(nrn: dict) -> dict:
 
 
 def _core(core: dict, index: int) -> dict:
-    return {"neurons": _array([_neuron(n) for n in core["neurons"]]), "neuronMonitoringOn": False,
-            "monitoredNeuron": 0, "parameters": _parameters(core["parameters"]),
-            "sadcEnables": {k: False for k in CORE_SADC_ENABLES}, "enableSyawStdbufAn": False,
-            "enablePulseExtenderMonitor1": False, "enablePulseExtenderMonitor2": False, "_id": index, "_cookie": 0}
-
-
-def _vec2():
-    return {"x": 0, "y": 0}
+    return _fields(CORE_FIELDS, {"neurons": _array([_neuron(n) for n in core["neurons"]]),
+                                 "parameters": _parameters(core["parameters"]), "_id": index})
 
 
 def _chip(chip: dict) -> dict:
-    dvs = {"dropEvents": False, "dvsMode": 0, "offEvents": False, "onEvents": False, "poolingShift": _vec2(),
-           "copyEvents": False, "copyHop": _vec2(), "davisReqAckBugfixDelay_ns": 0, "origin": _vec2(),
-           "max": _vec2(), "pixelDestinations": {}, "filter": []}
-    bioamps = {"commonParameters": [], "channelParameters": {}, "paramGen2Powerdown": False, "gain": 0,
-               "separateParameters": False, **{f"monitorChannel{c}": False for c in ("Thuc", "Thdc", "Qfruc",
-                                                                                    "Oruc", "Osuc", "Oauc")},
-               "route": {}}
-    return {"cores": _array([_core(c, k) for k, c in enumerate(chip["cores"])]), "globalParameters": [],
-            **{camel(m): _parameters(chip[m]) for m in SHARED_PARAMETER_MAPS},
-            "sadcGroupParameters01": {}, "sadcGroupParameters23": {},
-            "sadcEnables": {k: False for k in CHIP_SADC_ENABLES}, "dvsIf": dvs, "bioamps": bioamps,
-            "enablePg0ReferenceMonitor": False, "enablePg1ReferenceMonitor": False,
-            "paramGen0Powerdown": False, "paramGen1Powerdown": False}
+    return _fields(CHIP_FIELDS, {"cores": _array([_core(c, k) for k, c in enumerate(chip["cores"])]),
+                                 **{camel(m): _parameters(chip[m]) for m in SHARED_PARAMETER_MAPS}})
 
 
 def dumps(config: dict) -> dict:
@@ -106,9 +129,40 @@ def _get(obj, where, key):
 
 
 def _only(obj, where, keys):
+    if not isinstance(obj, dict):
+        _fail(where, f"is {type(obj).__name__}, expected an object with fields {', '.join(keys)}")
     unknown = sorted(set(obj) - set(keys))
     if unknown:
         _fail(where, f"unknown field {unknown[0]!r}; samna's fields here are {', '.join(keys)}")
+
+
+def _same(a, b) -> bool:
+    """Equal as JSON values (true is not 1)."""
+    if isinstance(b, list):
+        return isinstance(a, list) and len(a) == len(b) and all(map(_same, a, b))
+    return type(a) is type(b) and a == b
+
+
+def _show(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _expect(value, where, expected, why):
+    """`value` must be `expected` (an object: field by field, naming the first that differs)."""
+    if isinstance(expected, dict) and expected:
+        _fields_as(value, where, expected, why)
+    elif not _same(value, expected):
+        _fail(where, f"found {_show(value)}; spikearm accepts only {_show(expected)} here ({why})")
+
+
+def _fields_as(obj, where, fields: dict, why="it does not model this setting, so it would not be applied") -> None:
+    """`obj` has exactly samna's `fields`, the ones not MODELLED at their neutral value."""
+    _only(obj, where, tuple(fields))
+    for f, neutral in fields.items():
+        value = _get(obj, where, f)
+        if neutral is not MODELLED:
+            _expect(value, f"{where}.{f}", neutral, why)
 
 
 def _items(obj, where, n):
@@ -122,15 +176,20 @@ def _items(obj, where, n):
 def _read_parameters(entries, where) -> dict:
     if not isinstance(entries, list):
         _fail(where, "must be a list of {key, value} parameter entries")
-    out = {}
+    out, entry = {}, {}
     for k, e in enumerate(entries):
+        _only(e, f"{where}[{k}]", ("key", "value"))
         name, value = _get(e, f"{where}[{k}]", "key"), _get(e, f"{where}[{k}]", "value")
         if not isinstance(name, str) or name[-1:] not in PARAMETER_TYPE_CODES:
             _fail(f"{where}[{k}].key", f"{name!r} is not a DYNAP-SE2 parameter name (NAME_N or NAME_P)")
-        if _get(value, f"{where}.{name}", "type") != ord(name[-1]):
-            _fail(f"{where}.{name}.type", f"{value['type']!r} but {name} is a {name[-1]}-type parameter ({ord(name[-1])})")
-        out[name] = {"coarse_value": _get(value, f"{where}.{name}", "coarseValue"),
-                     "fine_value": _get(value, f"{where}.{name}", "fineValue")}
+        if name in entry:
+            _fail(f"{where}[{k}]", f"{name} is also entry {entry[name]}; samna's map holds each parameter once")
+        entry[name] = k
+        w = f"{where}.{name}"
+        _fields_as(value, w, PARAMETER_FIELDS)
+        for f, code in (("type", ord(name[-1])), ("_initialType", PARAMETER_TYPE_CODES[name[-1]])):
+            _expect(value[f], f"{w}.{f}", code, f"{name} is {name[-1]}-type")
+        out[name] = {"coarse_value": value["coarseValue"], "fine_value": value["fineValue"]}
     return out
 
 
@@ -151,12 +210,16 @@ def _read_synapse(s, where) -> dict:
             "mismatched_delay": _get(s, where, "mismatchedDelay"), "stp": _get(s, where, "stp")}
 
 
-def _used(slots, cleared, where, what) -> list:
-    """The slots in use: all before the first cleared one; a used slot after a cleared one is refused."""
-    n_used = next((k for k, s in enumerate(slots) if s == cleared), len(slots))
+def _used(slots, cleared, key, where, what, unused) -> list:
+    """The slots in use: all before the first unused one (`key` as in `cleared`; `unused` says so
+    in the file's terms). An unused slot must be cleared entirely, and every slot after it unused:
+    spikearm fills slots from 0."""
+    n_used = next((k for k, s in enumerate(slots) if _same(s[key], cleared[key])), len(slots))
     for k in range(n_used, len(slots)):
-        if slots[k] != cleared:
-            _fail(f"{where}[{k}]", f"{what} slot {k} is in use after cleared slot {n_used}: spikearm fills slots from 0")
+        if not _same(slots[k][key], cleared[key]):
+            _fail(f"{where}[{k}]", f"{what} slot {k} is in use after unused slot {n_used}: spikearm fills slots from 0")
+        for f, value in cleared.items():
+            _expect(slots[k][f], f"{where}[{k}].{camel(f)}", value, f"the slot is unused ({unused}): every field cleared")
     return slots[:n_used]
 
 
@@ -173,35 +236,34 @@ def _read_neuron(nrn, where) -> dict:
             _fail(f"{where}.{camel(name)}", f"{on!r} must be true or false")
         if on:
             latches.append(name)
-    return {"latches": latches, "synapses": _used(synapses, CLEARED_SYNAPSE, f"{where}.synapses", "CAM"),
-            "destinations": _used(destinations, CLEARED_DESTINATION, f"{where}.destinations", "SRAM")}
-
-
-CHIP_FIELDS = ("cores", "globalParameters", "sharedParameters01", "sharedParameters23", "sadcGroupParameters01",
-               "sadcGroupParameters23", "sadcEnables", "dvsIf", "bioamps", "enablePg0ReferenceMonitor",
-               "enablePg1ReferenceMonitor", "paramGen0Powerdown", "paramGen1Powerdown")
-CORE_FIELDS = ("neurons", "neuronMonitoringOn", "monitoredNeuron", "parameters", "sadcEnables", "enableSyawStdbufAn",
-               "enablePulseExtenderMonitor1", "enablePulseExtenderMonitor2", "_id", "_cookie")
-"""samna's fields of a chip and of a core (JSON keys)."""
+    return {"latches": latches,
+            "synapses": _used(synapses, CLEARED_SYNAPSE, "dendrite", f"{where}.synapses", "CAM",
+                              f"dendrite {DENDRITE_CODES['none']}, none"),
+            "destinations": _used(destinations, CLEARED_DESTINATION, "core", f"{where}.destinations", "SRAM",
+                                  "no target core")}
 
 
 def _read_chip(chip, where) -> dict:
-    _only(chip, where, CHIP_FIELDS)
+    _fields_as(chip, where, CHIP_FIELDS)
     cores = []
-    for k, core in enumerate(_items(_get(chip, where, "cores"), f"{where}.cores", limits.CORES_PER_CHIP)):
+    for k, core in enumerate(_items(chip["cores"], f"{where}.cores", limits.CORES_PER_CHIP)):
         w = f"{where}.cores[{k}]"
-        _only(core, w, CORE_FIELDS)
-        neurons = _items(_get(core, w, "neurons"), f"{w}.neurons", limits.NEURONS_PER_CORE)
-        cores.append({"parameters": _read_parameters(_get(core, w, "parameters"), f"{w}.parameters"),
+        _fields_as(core, w, CORE_FIELDS)
+        _expect(core["_id"], f"{w}._id", k, "a core's _id is its index")
+        neurons = _items(core["neurons"], f"{w}.neurons", limits.NEURONS_PER_CORE)
+        cores.append({"parameters": _read_parameters(core["parameters"], f"{w}.parameters"),
                       "neurons": [_read_neuron(n, f"{w}.neurons[{i}]") for i, n in enumerate(neurons)]})
-    return {**{m: _read_parameters(_get(chip, where, camel(m)), f"{where}.{camel(m)}") for m in SHARED_PARAMETER_MAPS},
+    return {**{m: _read_parameters(chip[camel(m)], f"{where}.{camel(m)}") for m in SHARED_PARAMETER_MAPS},
             "cores": cores}
 
 
 def loads(doc: dict) -> dict:
-    """The chips and spikearm maps of a samna JSON document written by `dumps` (check them before use)."""
+    """The chips and spikearm maps of a samna JSON document written by `dumps` (check them before use).
+    Anything spikearm would not apply as written is refused, never dropped."""
     _only(doc, "file", (ROOT, "spikearm"))
-    chips = _get(_get(doc, "file", ROOT), ROOT, "chips")
+    root = _get(doc, "file", ROOT)
+    _only(root, ROOT, ("chips",))
+    chips = _get(root, ROOT, "chips")
     if not isinstance(chips, list):
         _fail(f"{ROOT}.chips", "must be a list of chips")
     return {"chips": [_read_chip(c, f"{ROOT}.chips[{k}]") for k, c in enumerate(chips)],
