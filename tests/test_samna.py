@@ -110,6 +110,13 @@ def test_samna_json_is_what_rockpools_samna_alias_writes_for_the_same_configurat
     assert json.loads(json.dumps(samna_json.dumps(config)))["value0"] == theirs["value0"]
 
 
+def test_export_help_says_the_samna_file_is_unverified_and_points_to_apply(capsys):
+    cli.main(["export", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Unverified: no public source gives samna's parameter addresses" in text
+    assert "program a board with samna_board.apply" in text
+
+
 def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
     """`spikearm export` (the closed loop's network, C = F = 4) in either format."""
     loop_network = json.loads(json.dumps(configuration.export_network(capacity.network(4, 4, 1))))

@@ -551,7 +551,10 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor):
                                                               "(TOML, as `spikearm run --file`).")
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
 @click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
-              help="spikearm: the readable file; samna: samna's own JSON (Dynapse2Configuration.from_json).")
+              help="spikearm: the readable file; samna: in samna's cereal JSON shape (Dynapse2Configuration). "
+                   "Unverified: no public source gives samna's parameter addresses (written as 0) or its full "
+                   "parameter maps (only spikearm's are written), so from_json may drop or misplace parameters; "
+                   "program a board with samna_board.apply instead (docs/configuration.md).")
 @click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
               help="Memory files (`spikearm memory learn`), one per joint: export each joint with its memory, "
                    "as `spikearm run --memory` simulates it.")
