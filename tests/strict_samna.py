@@ -3,7 +3,8 @@ names (from samna's object model as mirrored in Rockpool's `samna_alias` and as 
 uses it); anything else raises AttributeError. Values are type-checked like samna's bindings, a
 neuron's `synapses` / `destinations` (fixed-size arrays) read as copies and are set whole, and
 the board records what it was given: every applied configuration (as plain data) and every
-event batch written."""
+event batch written. A reset puts the chips of its mask back to fresh ones (every slot, latch,
+parameter and monitor cleared)."""
 
 import copy
 import enum
@@ -271,7 +272,6 @@ class Dynapse2Model:
         return True
 
     def reset(self, reset_type, chip_mask):
-        """Back to a fresh chip (every slot, latch, parameter and monitor cleared) for each chip in `chip_mask`."""
         if not isinstance(reset_type, ResetType):
             raise TypeError("incompatible value: a samna.dynapse2.ResetType")
         _int(chip_mask, 0, (1 << self._board.n_chips) - 1)

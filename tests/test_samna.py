@@ -151,12 +151,16 @@ def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
      r"parameters\.DEAM_EGAIN_P\._initialType: found 1; spikearm accepts only 0 here \(DEAM_EGAIN_P is P-type"),
     (lambda d: d["value0"]["chips"][0]["cores"]["value1"].update(neuronMonitoringOn=True),
      r"cores\[1\]\.neuronMonitoringOn: found true; spikearm accepts only false here"),
-    (lambda d: d["value0"]["chips"][0]["cores"]["value1"].update(_id=5), r"cores\[1\]\._id: found 5; spikearm accepts only 1"),
-    (lambda d: d["value0"]["chips"][0]["dvsIf"].update(dvsMode=2), r"chips\[0\]\.dvsIf\.dvsMode: found 2; spikearm accepts only 0"),
-    (lambda d: d["value0"]["chips"][0]["sadcEnables"].update(SyW42=True), r"chips\[0\]\.sadcEnables: unknown field 'SyW42'"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value1"].update(_id=5),
+     r"cores\[1\]\._id: found 5; spikearm accepts only 1"),
+    (lambda d: d["value0"]["chips"][0]["dvsIf"].update(dvsMode=2),
+     r"chips\[0\]\.dvsIf\.dvsMode: found 2; spikearm accepts only 0"),
+    (lambda d: d["value0"]["chips"][0]["sadcEnables"].update(SyW42=True),
+     r"chips\[0\]\.sadcEnables: unknown field 'SyW42'"),
     # an unused slot (dendrite none) must be cleared entirely
     (lambda d: d["value0"]["chips"][0]["cores"]["value3"]["neurons"]["value17"]["synapses"]["value0"].update(stp=1),
-     r"neurons\[17\]\.synapses\[0\]\.stp: found 1; spikearm accepts only false here \(the slot is unused \(dendrite 0, none\): every field cleared\)$"),
+     r"neurons\[17\]\.synapses\[0\]\.stp: found 1; spikearm accepts only false here "
+     r"\(the slot is unused \(dendrite 0, none\): every field cleared\)$"),
 ])
 def test_a_bad_samna_file_is_refused_naming_the_field(paper, edit, message, tmp_path):
     doc = json.loads(json.dumps(samna_json.dumps(paper)))

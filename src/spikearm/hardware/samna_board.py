@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 from .configuration import check, empty_chip
-from .samna_model import (END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP, PROBE,
-                          SHARED_PARAMETER_MAPS, all_slots)
+from .samna_model import (CORE_MONITOR_OFF, END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP,
+                          PROBE, SHARED_PARAMETER_MAPS, all_slots)
 
 INSTALL_HINT = ("samna, SynSense's DYNAP-SE2 runtime, is not importable here (its PyPI package is only a stub); "
                 "install the real runtime from SynSense on the machine the board is plugged into")
@@ -103,7 +103,8 @@ def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
         for k, core in enumerate(chip["cores"]):
             target = cfg.chips[c].cores[k]
             _parameters(target.parameters, core["parameters"])
-            target.neuron_monitoring_on, target.monitored_neuron = False, 0
+            for name, value in CORE_MONITOR_OFF.items():
+                setattr(target, name, value)
             for i, nrn in enumerate(core["neurons"]):
                 neuron = target.neurons[i]
                 for name in LATCHES:

@@ -15,10 +15,18 @@ import copy
 import json
 
 from ..dynapse2 import limits
-from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, DENDRITE_CODES, LATCHES, PARAMETER_TYPE_CODES,
-                          SHARED_PARAMETER_MAPS, all_slots)
+from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, CORE_MONITOR_OFF, DENDRITE_CODES, LATCHES,
+                          PARAMETER_TYPE_CODES, SHARED_PARAMETER_MAPS, all_slots)
 
 ROOT = "value0"
+
+
+def camel(name: str) -> str:
+    """samna's JSON key of a field: snake_case → camelCase, a leading underscore kept."""
+    lead = len(name) - len(name.lstrip("_"))
+    head, *rest = name[lead:].split("_")
+    return name[:lead] + head + "".join(w.title() for w in rest)
+
 
 MODELLED = None
 """Marks a samna field spikearm programs: its value comes from the configuration."""
@@ -34,7 +42,7 @@ def _vec2() -> dict:
 
 PARAMETER_FIELDS = {"type": MODELLED, "coarseValue": MODELLED, "fineValue": MODELLED, "_address": 0, "_cookie": 0,
                     "_initialType": MODELLED, "_switchableType": False}
-CORE_FIELDS = {"neurons": MODELLED, "neuronMonitoringOn": False, "monitoredNeuron": 0, "parameters": MODELLED,
+CORE_FIELDS = {"neurons": MODELLED, **{camel(n): v for n, v in CORE_MONITOR_OFF.items()}, "parameters": MODELLED,
                "sadcEnables": _off(("SoifMem", "SoifRefectory", "SoadDpi", "SocaDpi", "DeamEdpi", "DeamIdpi",
                                     "DenmEdpi", "DenmIdpi", "DegaIdpi", "DescIdpi", "SyW42", "SyW21", "SohoSogain",
                                     "SohoDegain")),
@@ -58,13 +66,6 @@ CHIP_FIELDS = {"cores": MODELLED, "globalParameters": [], "sharedParameters01": 
 """samna's fields of a parameter, a core and a chip (JSON keys), in samna's order: MODELLED, or
 the neutral value spikearm writes for a setting it does not model and the only one it reads."""
 CODE_DENDRITES = {code: name for name, code in DENDRITE_CODES.items()}
-
-
-def camel(name: str) -> str:
-    """samna's JSON key of a field: snake_case → camelCase, a leading underscore kept."""
-    lead = len(name) - len(name.lstrip("_"))
-    head, *rest = name[lead:].split("_")
-    return name[:lead] + head + "".join(w.title() for w in rest)
 
 
 def _array(items) -> dict:
@@ -219,7 +220,8 @@ def _used(slots, cleared, key, where, what, unused) -> list:
         if not _same(slots[k][key], cleared[key]):
             _fail(f"{where}[{k}]", f"{what} slot {k} is in use after unused slot {n_used}: spikearm fills slots from 0")
         for f, value in cleared.items():
-            _expect(slots[k][f], f"{where}[{k}].{camel(f)}", value, f"the slot is unused ({unused}): every field cleared")
+            _expect(slots[k][f], f"{where}[{k}].{camel(f)}", value,
+                    f"the slot is unused ({unused}): every field cleared")
     return slots[:n_used]
 
 

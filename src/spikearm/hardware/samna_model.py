@@ -25,6 +25,10 @@ as the authors set them."""
 SHARED_PARAMETER_MAPS = ("shared_parameters01", "shared_parameters23")
 """The chip's parameter maps shared by cores 0–1 and 2–3."""
 
+CORE_MONITOR_OFF = {"neuron_monitoring_on": False, "monitored_neuron": 0}
+"""A core's own neuron monitor (`Dynapse2Core` fields), always off: spikearm monitors spikes
+through SRAM destinations (MONITOR_HOP)."""
+
 MONITOR_HOP = (-7, 0)
 """Monitoring destination (x_hop, y_hop): off the chip line towards the FPGA; the host reads
 events with y_hop 0 as neuron spikes (the INI library)."""
