@@ -266,6 +266,10 @@ def broken(config, path, value):
     (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "tag"), 0,
      r"neurons\[1\]\.destinations\[0\]\.tag: 0 is reserved"),
     (("spikearm", "inputs", "0", "destinations", 0, "tag"), 0, r"spikearm\.inputs\.0\.destinations\[0\]\.tag: 0 is reserved"),
+    (("chips", 0, "cores", 2, "neurons", 3, "synapses", 0, "stp"), True,
+     r"neurons\[3\]\.synapses\[0\]\.stp: true: spikearm does not model short-term plasticity"),
+    (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "core"), [False] * 4,
+     r"neurons\[1\]\.destinations\[0\]\.core: names no target core"),
 ])
 def test_a_configuration_over_a_limit_is_refused_naming_the_field(path, value, message, tmp_path):
     config = broken(json.loads(json.dumps(configuration.export_network(topologies.interpolator()))), path, value)

@@ -186,6 +186,8 @@ def _tag(value, where):
 def _destination(d, where):
     _object(d, where, ("core", "x_hop", "y_hop", "tag"))
     _bools(d["core"], f"{where}.core", limits.CORES_PER_CHIP)
+    if not any(d["core"]):
+        _fail(f"{where}.core", "names no target core: an unused destination is left out of the list")
     for hop in ("x_hop", "y_hop"):
         _int(d[hop], f"{where}.{hop}", limits.HOP_MIN, limits.HOP_MAX)
     _tag(d["tag"], f"{where}.tag")
@@ -200,6 +202,9 @@ def _synapse(s, where):
     _tag(s["tag"], f"{where}.tag")
     for flag in ("precise_delay", "mismatched_delay", "stp"):
         _bool(s[flag], f"{where}.{flag}")
+    if s["stp"]:
+        _fail(f"{where}.stp", "true: spikearm does not model short-term plasticity, so the chip would "
+                              "not do what the model shows; set it false")
 
 
 def _neuron(nrn, where):
