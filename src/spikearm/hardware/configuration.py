@@ -51,7 +51,8 @@ def core_parameters(parameters: ParameterSet) -> dict:
                    if name in parameters.values else (0, 0) for name in biases.PARAMETERS})
 
 
-def _empty_chip():
+def empty_chip() -> dict:
+    """A chip with nothing on it: every neuron's slots empty and latches off, core parameters at (0, 0)."""
     return {**{m: _pairs(SHARED_PARAMETERS) for m in SHARED_PARAMETER_MAPS},
             "cores": [{"parameters": core_parameters(ParameterSet()),
                        "neurons": [{"latches": [], "synapses": [], "destinations": []}
@@ -63,7 +64,7 @@ def export(placement: Placement) -> dict:
     """The full configuration of a placed network (JSON-ready)."""
     t, board = placement.table, placement.board
     n = t.n_neurons
-    chips = [_empty_chip() for _ in range(board.chips)]
+    chips = [empty_chip() for _ in range(board.chips)]
     for logical, physical in placement.physical_core.items():
         params = core_parameters(placement.network.core_parameters[logical])
         for core in physical:
@@ -175,12 +176,21 @@ def _parameter_map(value, where, known):
         _int(p["fine_value"], f"{where}.{name}.fine_value", limits.FINE_MIN, limits.FINE_MAX)
 
 
+def _tag(value, where):
+    _int(value, where, 0, limits.N_TAGS - 1)
+    if value == RESERVED_TAG:
+        _fail(where, f"{RESERVED_TAG} is reserved (kept unused, as the authors' scripts keep it): "
+                     f"use a tag in {RESERVED_TAG + 1}..{limits.N_TAGS - 1} (spikearm export never uses it)")
+
+
 def _destination(d, where):
     _object(d, where, ("core", "x_hop", "y_hop", "tag"))
     _bools(d["core"], f"{where}.core", limits.CORES_PER_CHIP)
+    if not any(d["core"]):
+        _fail(f"{where}.core", "names no target core: an unused destination is left out of the list")
     for hop in ("x_hop", "y_hop"):
         _int(d[hop], f"{where}.{hop}", limits.HOP_MIN, limits.HOP_MAX)
-    _int(d["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+    _tag(d["tag"], f"{where}.tag")
 
 
 def _synapse(s, where):
@@ -189,9 +199,12 @@ def _synapse(s, where):
         _fail(f"{where}.dendrite", f"{s['dendrite']!r} is not one of {', '.join(DENDRITE_NAMES)} "
                                     f"(an unused slot is left out of the list)")
     _bools(s["weight"], f"{where}.weight", limits.WEIGHT_BITS)
-    _int(s["tag"], f"{where}.tag", 0, limits.N_TAGS - 1)
+    _tag(s["tag"], f"{where}.tag")
     for flag in ("precise_delay", "mismatched_delay", "stp"):
         _bool(s[flag], f"{where}.{flag}")
+    if s["stp"]:
+        _fail(f"{where}.stp", "true: spikearm does not model short-term plasticity, so the chip would "
+                              "not do what the model shows; set it false")
 
 
 def _neuron(nrn, where):
@@ -220,6 +233,17 @@ def _chips(chips):
             _list(core["neurons"], f"{where}.neurons", limits.NEURONS_PER_CORE, limits.NEURONS_PER_CORE, "neurons")
             for i, nrn in enumerate(core["neurons"]):
                 _neuron(nrn, f"{where}.neurons[{i}]")
+        _reserved(chip["cores"][RESERVED_CORE]["neurons"][RESERVED_NEURON],
+                  f"chips[{c}].cores[{RESERVED_CORE}].neurons[{RESERVED_NEURON}]")
+
+
+def _reserved(nrn, where):
+    """The reserved neuron: nothing on it."""
+    for field in ("latches", "synapses", "destinations"):
+        if nrn[field]:
+            _fail(f"{where}.{field}", f"{nrn[field]!r} but neuron {RESERVED_NEURON} of core {RESERVED_CORE} is "
+                                      f"reserved (kept unused, as the authors' scripts keep it): leave it [] and "
+                                      f"use another neuron (spikearm export never uses it)")
 
 
 def _ranges(value, where, total):
