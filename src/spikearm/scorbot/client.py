@@ -55,7 +55,7 @@ class ArmClient:
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
         self._answers = queue.Queue(QUEUE_LIMIT)
         self.moved = queue.Queue(QUEUE_LIMIT)
-        """`moved` replies addressed to this client, in order: {"coordinates", "error", "t"}."""
+        """`moved` replies addressed to this client, in order: {"coordinates" (`protocol.reading`), "error", "t"}."""
         self._position = None
         self._position_at = threading.Condition()
         self._connected, self._gone = threading.Event(), threading.Event()
@@ -109,7 +109,7 @@ class ArmClient:
                 if msg.get("name") == self.robot:
                     P.metainfo_limits(msg)
                     put_newest(self._answers, msg)
-            elif sig not in P.REQUESTS and (cid == self.id or (sig == Signal.ARM_STATUS and not cid)):
+            elif sig == Signal.ARM_STATUS or (sig not in P.REQUESTS and cid == self.id):  # status: to anyone asking
                 P.is_error(msg)
                 put_newest(self._answers, msg)
         except P.ProtocolError:
@@ -120,7 +120,7 @@ class ArmClient:
             return
         error = P.is_error(msg)
         try:
-            values = P.coordinates(msg.get("content"))
+            values = P.reading(msg.get("content"))
         except P.ProtocolError:
             if not error:
                 return  # a success without a position is not a reply
@@ -162,6 +162,7 @@ class ArmClient:
         return info
 
     def status(self) -> dict:
+        """The arm's ARM_STATUS, whoever it names (the Java server names the owner, others no one)."""
         self._send(Signal.ARM_CHECK_STATUS)
         return self._await(Signal.ARM_STATUS, "ARM_CHECK_STATUS")
 

@@ -22,6 +22,11 @@ UDP_REF_PORT = 25000
 """The robot's port for the four joint references (UDP)."""
 UDP_FEEDBACK_PORT = 26000
 """The host's port the robot sends its encoder counters to (UDP)."""
+UDP_APPLY_S = 0.068
+"""How long the bridge takes to apply one reference packet (four `sendRef` runs; `exec_time` in the
+lab's SR_*.csv): references sent faster pile up."""
+DRIVEN_JOINTS = ("J1", "J2", "J3", "J4")
+"""The joints the controllers drive (`angle_to_ref` for J1–J4 only) and read back, and the UDP link carries."""
 METAINFO_TOPIC = "metainfo"
 
 
@@ -88,7 +93,7 @@ def is_number(value) -> bool:
 
 @dataclass(frozen=True)
 class Dialect:
-    """How one family of controllers reads and writes points."""
+    """How one family of controllers reads and writes points, and the metainfo it sends."""
 
     name: str
     units: str
@@ -96,20 +101,33 @@ class Dialect:
     wait_unit_s: float
     """Seconds per unit of a point's last value."""
     readback: str
-    """`moved` coordinates: "command" (the point echoed, wait included) or "encoder" (six angles
-    from the counters, `count_to_angle`); a client tells them apart by their number."""
+    """`moved` coordinates: "command" (the point echoed, wait included) or "encoder" (J1–J4 angles
+    from the counters, `count_to_angle`, J5 and J6 left unset: null); a client tells them apart by their number."""
+    limits: tuple
+    """Metainfo's (minimum, maximum) per joint, J1–J6, exactly as the controller sends them."""
     error_field: str = "error"
 
 
+def _converted(j: J.Joint) -> tuple:
+    """A joint's DSR limits as `ref_to_angle` gives them (degrees; the negative factor swaps them)."""
+    return (j.dsr_min / j.controller_dsr_per_deg, j.dsr_max / j.controller_dsr_per_deg)
+
+
+_DRIVEN = [J.JOINTS[n] for n in DRIVEN_JOINTS]
+_PASSED = ((-360, 360), (0, 100))
+"""J5, J6 in edscorbot-c-cpp's METAINFOS (doubles) and the Java server's Constants (ints)."""
+_C_CPP_LIMITS = tuple(_converted(j) for j in _DRIVEN) + tuple((float(lo), float(hi)) for lo, hi in _PASSED)
 DIALECTS = {d.name: d for d in (
-    Dialect("c-cpp", "deg", 1e-3, "command"),
-    Dialect("servitization", "deg", 1e-3, "encoder"),
-    Dialect("mocked", "deg", 1e-6, "encoder"),
-    Dialect("java", "dsr", 1e-3, "command", "errorState"),
+    Dialect("c-cpp", "deg", 1e-3, "command", _C_CPP_LIMITS),
+    Dialect("servitization", "deg", 1e-3, "encoder",
+            ((155.0, -155.0), (-60.0, 110.0), (-145.0, 80.0), (-90.0, 90.0), (-180.0, 180.0), (-180.0, 180.0))),
+    Dialect("mocked", "deg", 1e-6, "encoder", _C_CPP_LIMITS),
+    Dialect("java", "dsr", 1e-3, "command", tuple((j.dsr_min, j.dsr_max) for j in _DRIVEN) + _PASSED, "errorState"),
 )}
-"""edscorbot-c-cpp (its simulator ignores the wait; the Angular client sends ms); ED_Scorbot_Servitization
-(`usleep(wait*1000)`, angles read from the counters); Py-EDScorbotTool mocked_server (`usleep(wait)`);
-edscorbot-java-mqtt (DSR limits, `errorState`)."""
+"""edscorbot-c-cpp (its simulator ignores the wait; the Angular client sends ms; limits `ref_to_angle` of
+the DSR limits); ED_Scorbot_Servitization (`usleep(wait*1000)`, angles read from the counters, limits of
+`metainfo.cpp`, J1's swapped); Py-EDScorbotTool mocked_server (`usleep(wait)`; c-cpp's limits);
+edscorbot-java-mqtt (DSR, `errorState`)."""
 
 
 def dialect(name: str) -> Dialect:
@@ -119,15 +137,16 @@ def dialect(name: str) -> Dialect:
 
 
 def detect_dialect(info: dict) -> Dialect:
-    """The dialect a metainfo reply shows: named joints → servitization; J1's limits equal to its DSR
-    limits → java; otherwise c-cpp (mocked_server looks the same: name it explicitly)."""
-    joints = info.get("joints") or []
-    if joints and all(isinstance(j, dict) and "name" in j for j in joints):
-        return DIALECTS["servitization"]
-    j1 = J.JOINTS["J1"]
-    if joints and isinstance(joints[0], dict) and \
-            sorted((joints[0].get("minimum"), joints[0].get("maximum"))) == [j1.dsr_min, j1.dsr_max]:
-        return DIALECTS["java"]
+    """The dialect whose limit table a metainfo reply carries (c-cpp's where mocked_server's is the
+    same: name mocked explicitly); c-cpp, the AsyncAPI's own, for a table no controller sends."""
+    try:
+        limits = metainfo_limits(info)
+    except ProtocolError:
+        return DIALECTS["c-cpp"]
+    for dia in DIALECTS.values():
+        if len(limits) == len(dia.limits) and all(
+                math.isclose(a, b, rel_tol=1e-6) for got, want in zip(limits, dia.limits) for a, b in zip(got, want)):
+            return dia
     return DIALECTS["c-cpp"]
 
 
@@ -182,6 +201,18 @@ def coordinates(point) -> list:
     if not all(is_number(v) for v in values):
         raise ProtocolError(f"point {short(values)} holds a value that is not a finite number")
     return [float(v) for v in values]
+
+
+def reading(content) -> list:
+    """The joint values of a `moved` reply's content, `{"coordinates": [...]}` (or a bare list): J1–J4
+    must be finite numbers; any later value that is not (Servitization leaves J5 and J6 unset, which
+    its JSON writes as null) is NaN. ProtocolError otherwise."""
+    values = content.get("coordinates") if isinstance(content, dict) else content
+    n = len(DRIVEN_JOINTS)
+    if not isinstance(values, list) or len(values) < n or not all(is_number(v) for v in values[:n]):
+        raise ProtocolError(f"a read-back is {{\"coordinates\": [...]}} with numbers for {', '.join(DRIVEN_JOINTS)}, "
+                            f"got {short(content)}")
+    return [float(v) if is_number(v) else math.nan for v in values]
 
 
 def point_wait_s(value: float, dia: Dialect) -> float:
