@@ -2,14 +2,16 @@
 paced to wall-clock time, behaving as the real controllers do.
 
 MQTT (`protocol.py`, in one of its dialects; ED_Scorbot_Servitization's by default): points in
-degrees, `moved` with `{"coordinates"}` once per point reached (single moves: when the arm has
-settled; trajectory points: after each point's wait), one owner at a time, a home search J3, J2,
-J1, J4 (`home_s` in all) after every connect and every disconnect, and silent refusals: a move
-while the arm moves or homes, a second client's connect, a non-owner's command get no answer
-(`refused` lists them). UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references in on
-`udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet dropped,
-each `int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32 encoder
-counters out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
+degrees, `moved` with `{"coordinates"}` once per point, one owner at a time, silent refusals (a
+second client's connect, a non-owner's command get no answer; `refused` lists them), and what
+each controller does with a request as its source says (`BEHAVIOURS`: when a move is answered,
+what makes it ignore one, how long the home search J3, J2, J1, J4 takes, whether a disconnect
+homes). Requests are handled one at a time, in order, as a controller's MQTT callback does; a
+home search, move or trajectory runs in a thread of its own (`pthread_create`) unless the
+dialect runs it to its end first. UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references
+in on `udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet
+dropped, each `int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32
+encoder counters out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
 
 Extras, only when asked for (`extras`): "position-stream" (where the arm is, on `moved` every
 50 ms with `"state": "position"`), "error-replies" (`error: true` and a `reason` on a refusal).
@@ -17,11 +19,13 @@ Extras, only when asked for (`extras`): "position-stream" (where the arm is, on 
 
 import json
 import math
+import queue
 import socket
 import struct
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 import paho.mqtt.client as mqtt
@@ -34,42 +38,72 @@ from ..robot import model as M
 from . import protocol as P
 from .protocol import Signal
 
-UDP_JOINTS = ("J1", "J2", "J3", "J4")
-"""The joints the UDP link carries (4 × float32 each way); the MQTT controllers drive the same four."""
 UDP_FORMAT = "<4f"
-UDP_APPLY_S = 0.068
-"""How long the bridge takes to apply one packet (four `sendRef` runs; `exec_time` in the lab's SR_*.csv)."""
 TICK_S = 0.01
 """Wall-clock pacing: the arm advances in 10 ms ticks of 0.1 ms steps."""
 ARRIVED_DSR = 3.0
 """A joint has settled when it is within this many DSR units of its reference and slow."""
-MOVE_S = 2.0
-"""The controllers read the joints back 2 s after sending a point (`usleep(2000000)`); the twin sooner
-when the arm has settled."""
+HOME_JOINT_MAX_S = 2.0
+"""The longest the home search waits for one joint to settle at its zero (s)."""
 HOME_ORDER = ("J3", "J2", "J1", "J4")
-PASS_THROUGH_LIMITS = {"J5": (-360.0, 360.0), "J6": (0.0, 100.0)}
-"""Metainfo limits of the joints the degree controllers do not convert (edscorbot-c-cpp's)."""
 EXTRAS = ("position-stream", "error-replies")
 NAME = "EDScorbotSim"
 """The twin's robot name (the simulated controllers' own)."""
 HOME_S = 2.0
-"""The twin's home search time (s); the real arm takes 15 s or more."""
+"""The twin's home search time where the controller searches for real (s); the real arm takes 15 s or more."""
 DIALECT = "servitization"
 """The twin speaks as the newest real-arm controller unless told otherwise."""
 HISTORY = 1000
 """How many entries `executed`, `refused` and `udp_applied` keep (the newest)."""
 
 
+@dataclass(frozen=True)
+class Behaviour:
+    """What one family of controllers does with requests, read from its source (times: the arm's s)."""
+
+    move_s: float
+    """A move's `moved` goes out this long after the move (the `usleep` before the read-back)."""
+    point_s: float
+    """Each trajectory point takes this long; NaN: the point's own wait."""
+    home_s: float
+    """The home search's time (`--home-s` overrides it)."""
+    ignores_while: frozenset
+    """What makes it ignore a move or trajectory while it runs ("move", "trajectory")."""
+    homes_on_disconnect: bool
+    """Any client's ARM_DISCONNECT starts a home search (its thread starts outside the owner check)."""
+    runs_inline: frozenset
+    """What runs to its end before the next request is read (Java sleeps in its MQTT callback)."""
+    status_client: str
+    """Who ARM_STATUS names: "owner" (none when free), "empty" (`{"id": ""}`) or "absent" (no client)."""
+
+
+BEHAVIOURS = {
+    "servitization": Behaviour(2.0, math.nan, HOME_S, frozenset({"move", "trajectory"}), True, frozenset(), "empty"),
+    "c-cpp": Behaviour(2.0, 2.0, 4.0, frozenset(), False, frozenset(), "absent"),
+    "mocked": Behaviour(0.125, math.nan, HOME_S, frozenset(), False, frozenset(), "absent"),
+    "java": Behaviour(1.0, 1.0, 4.0, frozenset(), False, frozenset({"home", "move"}), "owner"),
+}
+"""ED_Scorbot_Servitization: `usleep(2000000)` then readJoints; a move or trajectory ignored while
+`executing_trajectory` (set by both), not while homing; homes after every ARM_DISCONNECT (and 15 s for
+the PIDs on the real arm). edscorbot-c-cpp's simulator: a thread per move, `usleep(2000000)` then the
+echo; 2 s per trajectory point; home `usleep(4000000)`. mocked_server: a thread per move,
+`usleep(DEFAULT_SLEEP)` (125 ms). edscorbot-java-mqtt: `Thread.sleep(1000)` per point and
+`Thread.sleep(4000)` for home, in its MQTT callback; ARM_STATUS names the owner."""
+
+
 class Twin:
-    """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link."""
+    """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link;
+    `home_s` (s) scales the home search (None: the dialect's time)."""
 
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
-                 udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=HOME_S, feedback_host="127.0.0.1",
+                 udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
+        self.behaviour = BEHAVIOURS[P.dialect(dialect).name]
+        home_s = self.behaviour.home_s if home_s is None else home_s  # s; None: the dialect's
         if not (home_s >= 0 and udp_apply_s >= 0 and udp_feedback_period_s > 0):
             raise ValueError(f"home_s {home_s!r}, udp_apply_s {udp_apply_s!r} must be ≥ 0 s and "
                              f"udp_feedback_period_s {udp_feedback_period_s!r} > 0 s")
@@ -85,8 +119,8 @@ class Twin:
         self._s = M.initial_state(len(self.joints))
         self._refs = np.zeros(len(self.joints))
         self._lock = threading.Lock()
-        self._job = None
-        self._wake = threading.Event()
+        self._jobs = []  # (kind, cancel event) of the home searches, moves and trajectories under way
+        self._inbox = queue.Queue()  # the requests, handled one at a time as they came
         self._stop = threading.Event()
         self.owner = None
         self.homed = False
@@ -122,7 +156,7 @@ class Twin:
         self._out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._mqtt.connect_async(*self.broker)
         self._mqtt.loop_start()
-        for target in (self._physics, self._executor, self._udp_receiver):
+        for target in (self._physics, self._controller, self._udp_receiver):
             th = threading.Thread(target=target, daemon=True, name=f"twin-{target.__name__}")
             th.start()
             self._threads.append(th)
@@ -130,7 +164,6 @@ class Twin:
 
     def stop(self):
         self._stop.set()
-        self._wake.set()
         for th in self._threads:
             th.join(2.0)
         self._mqtt.loop_stop()
@@ -177,7 +210,8 @@ class Twin:
     @property
     def busy(self) -> bool:
         """A home search, move or trajectory is under way (requests for motion are ignored)."""
-        return self._job is not None
+        with self._lock:
+            return bool(self._jobs)
 
     def angles_deg(self) -> list:
         """The joints' angles as the controllers read them back (`count_to_angle`)."""
@@ -243,29 +277,29 @@ class Twin:
             self._reply(answer, cid, True, reason=reason)
 
     def _on_message(self, client, userdata, message):
-        try:
-            msg = P.decode(message.payload)
-        except P.ProtocolError:
-            return  # controllers ignore what they cannot parse
-        try:
-            self._handle(message.topic, msg)
-        except P.ProtocolError as err:
-            self._refuse(msg["signal"], P.client_id(msg), str(err))
-        except Exception as err:  # never stop serving
-            self._refuse(msg["signal"], P.client_id(msg), f"internal error: {type(err).__name__}: {err}")
+        self._inbox.put(message)
+
+    def _controller(self):
+        """Handle the requests one at a time, in the order they came (a controller's MQTT callback)."""
+        while not self._stop.is_set():
+            try:
+                message = self._inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            try:
+                msg = P.decode(message.payload)
+            except P.ProtocolError:
+                continue  # controllers ignore what they cannot parse
+            try:
+                self._handle(message.topic, msg)
+            except P.ProtocolError as err:
+                self._refuse(msg["signal"], P.client_id(msg), str(err))
+            except Exception as err:  # never stop serving
+                self._refuse(msg["signal"], P.client_id(msg), f"internal error: {type(err).__name__}: {err}")
 
     def metainfo(self) -> dict:
-        """What this twin answers ARM_GET_METAINFO with, shaped as its dialect's controllers do."""
-        dia, joints = self.dialect, []
-        for jt in self.joints:
-            if dia.units == "dsr":
-                lo, hi = jt.dsr_min, jt.dsr_max
-            elif P.converts(jt, dia):
-                lo, hi = jt.dsr_min / jt.controller_dsr_per_deg, jt.dsr_max / jt.controller_dsr_per_deg
-            else:
-                lo, hi = PASS_THROUGH_LIMITS[jt.name]
-            joints.append({"name": jt.name, "minimum": lo, "maximum": hi} if dia.name == "servitization"
-                          else {"minimum": lo, "maximum": hi})
+        """What this twin answers ARM_GET_METAINFO with, exactly as its dialect's controllers send it."""
+        joints = [{"minimum": lo, "maximum": hi} for lo, hi in self.dialect.limits]
         return {"signal": int(Signal.ARM_METAINFO), "name": self.name, "joints": joints}
 
     def _handle(self, topic, msg):
@@ -279,7 +313,7 @@ class Twin:
         with self._lock:
             owner = self.owner
         if sig == Signal.ARM_CHECK_STATUS:
-            self._reply(Signal.ARM_STATUS, "")
+            self._reply(Signal.ARM_STATUS, {"owner": owner, "empty": "", "absent": None}[self.behaviour.status_client])
         elif not cid:
             raise P.ProtocolError(f"{sig.name} needs client: {{id}}, a string of 1 to {P.MAX_CLIENT_ID} characters")
         elif sig == Signal.ARM_CONNECT:
@@ -288,28 +322,32 @@ class Twin:
             with self._lock:
                 self.owner = cid
             self._reply(Signal.ARM_CONNECTED, cid)
-            if not self.busy:  # else the home search after the last disconnect still runs, and reports
-                self._start(("home",))
+            self._launch("home")
+        elif sig == Signal.ARM_DISCONNECT:
+            if owner == cid:
+                with self._lock:
+                    self.owner = None
+                self._reply(Signal.ARM_DISCONNECTED, cid)
+            if self.behaviour.homes_on_disconnect:
+                self._launch("home")
+            if owner != cid:
+                raise P.ProtocolError(f"client {cid!r} does not own the arm (owner: {owner!r})")
         elif owner != cid:
             raise P.ProtocolError(f"client {cid!r} does not own the arm (owner: {owner!r})")
-        elif sig == Signal.ARM_DISCONNECT:
-            self._start(("home",), force=True)
-            with self._lock:
-                self.owner = None
-            self._reply(Signal.ARM_DISCONNECTED, cid)
         elif sig == Signal.ARM_CANCEL_TRAJECTORY:
             with self._lock:
-                if self._job is not None and self._job[0][0] == "trajectory":
-                    self._job[1].set()
+                for kind, cancel in self._jobs:
+                    if kind == "trajectory":
+                        cancel.set()
             self._reply(Signal.ARM_CANCELED_TRAJECTORY, cid)
         elif sig == Signal.ARM_MOVE_TO_POINT:
-            self._start(("move", cid, self._point(msg.get("point"))))
+            self._launch("move", cid, self._point(msg.get("point")))
         else:
             traj = msg.get("trajectory")
             raw = traj.get("points") if isinstance(traj, dict) else None
             if not isinstance(raw, list) or not raw:
                 raise P.ProtocolError("trajectory must be {points: [point, ...]} with at least one point")
-            self._start(("trajectory", cid, [self._point(p) for p in raw]))
+            self._launch("trajectory", cid, [self._point(p) for p in raw])
 
     def _point(self, point):
         """(references J1–J4, wait s, coordinates) of a point on the wire; ProtocolError if unusable:
@@ -318,88 +356,94 @@ class Twin:
         values = P.coordinates(point)
         if len(values) != len(self.joints) + 1:
             raise P.ProtocolError(f"a point has {len(self.joints)} joint values and a wait, got {P.short(values)}")
-        for v, jt in zip(values, self.joints):
+        for v, jt, lim in zip(values, self.joints, self.dialect.limits):
             if P.converts(jt, self.dialect):
                 ref = P.to_ref(v, jt, self.dialect)
                 if not jt.dsr_min <= ref <= jt.dsr_max:
                     raise P.ProtocolError(f"{jt.name} reference {ref} DSR is outside its limits "
                                           f"[{jt.dsr_min}, {jt.dsr_max}]")
-            elif not PASS_THROUGH_LIMITS[jt.name][0] <= v <= PASS_THROUGH_LIMITS[jt.name][1]:
-                raise P.ProtocolError(f"{jt.name} value {v:g} is outside its limits {PASS_THROUGH_LIMITS[jt.name]}")
-        refs = [P.to_ref(v, jt, self.dialect) for v, jt in zip(values, self.joints[:len(UDP_JOINTS)])]
+            elif not min(lim) <= v <= max(lim):
+                raise P.ProtocolError(f"{jt.name} value {v:g} is outside its limits {lim}")
+        refs = [P.to_ref(v, jt, self.dialect) for v, jt in zip(values, self.joints[:len(P.DRIVEN_JOINTS)])]
         return refs, P.point_wait_s(values[-1], self.dialect), values
 
     # ----- motion
-    def _start(self, job, force=False):
-        """Run `job` unless the arm is busy (then the request is ignored, as the controllers do);
-        `force` pre-empts whatever runs."""
+    def _launch(self, kind, *args):
+        """Start a home search, move or trajectory as the dialect's controller does: in a thread of
+        its own, or to its end before the next request (`runs_inline`). A move or trajectory is
+        ignored (ProtocolError) while what the dialect `ignores_while` runs. Nothing stops another
+        job: jobs at once each set the references as they go, the last one set holding."""
+        job = (kind, threading.Event())
         with self._lock:
-            busy = self._job is not None or (job[0] != "home" and not self.homed)
-            if busy and not force:
-                raise P.ProtocolError(f"the arm is {'moving' if self.homed else 'searching home'}; the request is ignored")
-            if self._job is not None:
-                self._job[1].set()
-            self._job = (job, threading.Event())
-            if job[0] == "home":
+            if kind != "home" and self.behaviour.ignores_while & {k for k, _ in self._jobs}:
+                raise P.ProtocolError("the arm is moving; the request is ignored")
+            if kind == "home":
                 self.homed = False
-        self._wake.set()
+            self._jobs.append(job)
+        if kind in self.behaviour.runs_inline:
+            self._run(job, args)
+        else:
+            threading.Thread(target=self._run, args=(job, args), daemon=True, name=f"twin-{kind}").start()
 
-    def _executor(self):
-        while not self._stop.is_set():
-            self._wake.wait(0.1)
-            self._wake.clear()
-            with self._lock:
-                current = self._job
-            if current is None:
-                continue
-            (kind, *args), cancel = current
-            getattr(self, f"_run_{kind}")(cancel, *args)
-            with self._lock:
-                if self._job is current:
-                    self._job = None
+    def _run(self, job, args):
+        try:
+            getattr(self, f"_run_{job[0]}")(job, *args)
+        finally:
+            self._done(job)
 
-    def _run_home(self, cancel):
+    def _done(self, job):
+        """`job` is over: the arm takes the next request even before its last answer has gone out
+        (a client may send it the moment that answer arrives)."""
+        with self._lock:
+            if job in self._jobs:
+                self._jobs.remove(job)
+
+    def _run_home(self, job):
+        with self._lock:
+            owner = self.owner  # whom ARM_HOME_SEARCHED names: the owner when the search starts
         names = [j.name for j in self.joints]
         for name in HOME_ORDER:
             k = names.index(name)
             with self._lock:
                 self._refs[k] = 0.0
-            if not self._settle([k], self.home_s / len(HOME_ORDER), max(MOVE_S, self.home_s / len(HOME_ORDER)), cancel):
+            share_s = self.home_s / len(HOME_ORDER)
+            if not self._settle([k], share_s, max(HOME_JOINT_MAX_S, share_s), job[1]):
                 return
+        self._done(job)
         with self._lock:
-            self.homed, owner = True, self.owner
-        self._done(cancel)
+            self.homed = all(kind != "home" for kind, _ in self._jobs)
         self._reply(Signal.ARM_HOME_SEARCHED, owner or "")
 
-    def _run_move(self, cancel, cid, point):
+    def _run_move(self, job, cid, point):
         refs, _, values = point
         with self._lock:
             self._refs[:len(refs)] = refs
-        if self._settle(range(len(refs)), 0.0, MOVE_S, cancel):
-            self._done(cancel)
+        if self._hold(self.behaviour.move_s, job[1]):
+            self._done(job)
             self._report(cid, values)
 
-    def _run_trajectory(self, cancel, cid, points):
+    def _run_trajectory(self, job, cid, points):
         for k, (refs, wait_s, values) in enumerate(points):
             with self._lock:
                 self._refs[:len(refs)] = refs
-            if cancel.wait(wait_s) or self._stop.is_set():
+            point_s = self.behaviour.point_s
+            if not self._hold(wait_s if math.isnan(point_s) else point_s, job[1]):
                 return
             if k == len(points) - 1:
-                self._done(cancel)
+                self._done(job)
             self._report(cid, values)
 
-    def _done(self, cancel):
-        """The job of `cancel` is over: the arm takes the next request even before its last answer
-        has gone out (a client may send it the moment that answer arrives)."""
-        with self._lock:
-            if self._job is not None and self._job[1] is cancel:
-                self._job = None
-
     def _report(self, cid, values):
-        reading = self.angles_deg() if self.dialect.readback == "encoder" else values
-        self._executed.append((cid, reading))
-        self._moved(cid, reading)
+        """`moved` for a point reached: the point echoed, or J1–J4 read from the counters (J5, J6 unset)."""
+        if self.dialect.readback == "encoder":
+            n = len(P.DRIVEN_JOINTS)
+            values = self.angles_deg()[:n] + [None] * (len(self.joints) - n)
+        self._executed.append((cid, values))
+        self._moved(cid, values)
+
+    def _hold(self, seconds, cancel) -> bool:
+        """Wait `seconds` of the arm's own time; False when cancelled or stopped."""
+        return self._settle([], seconds, seconds, cancel)
 
     def _settle(self, joints, at_least_s, at_most_s, cancel) -> bool:
         """Wait `at_least_s`, then until `joints` are on their references and still, or `at_most_s`
@@ -455,7 +499,7 @@ class Twin:
     def _udp_receiver(self):
         C.seed_faults(self.faults.seed + 1)
         names = [j.name for j in self.joints]
-        idx = [names.index(n) for n in UDP_JOINTS]
+        idx = [names.index(n) for n in P.DRIVEN_JOINTS]
         while not self._stop.is_set():
             try:
                 data, address = self._udp.recvfrom(64)
@@ -474,7 +518,7 @@ class Twin:
             refs = [int(v) if math.isfinite(v) else None for v in values]
             ok = all(r is not None and self.limits[i][0] <= r <= self.limits[i][1] for i, r in zip(idx, refs))
             with self._lock:
-                taken = self.owner is not None or self._job is not None
+                taken = self.owner is not None or bool(self._jobs)
             if not ok or taken:
                 self.rejected_udp += 1  # out of limits, or an MQTT client owns the arm or moves it now
                 continue
@@ -496,7 +540,7 @@ class Twin:
         """The J1–J4 counters to the host, as the bridge forwards them (UDP)."""
         counts = self.reported_counts()
         names = [j.name for j in self.joints]
-        udp = [counts[names.index(n)] for n in UDP_JOINTS]
+        udp = [counts[names.index(n)] for n in P.DRIVEN_JOINTS]
         if self.faults.jitter_ms > 0 and self._stop.wait(C.late_s(self.faults.jitter_ms)):
             return
         try:
