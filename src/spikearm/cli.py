@@ -307,6 +307,9 @@ def metrics_table(results) -> str:
                                "mqtt://BROKER[:PORT]/NAME.")
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
+@click.option("--udp-interval-ms", type=float, default=None,
+              help="Shortest time between reference packets on the UDP link (with --robot udp://; default 70, "
+                   "never below the bridge's 68 ms apply time).")
 @click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
                                "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
 @IDEAL_CHIP
@@ -318,7 +321,7 @@ def metrics_table(results) -> str:
               help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
 @STOP_AT_TURNS
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, ideal_chip, memory_paths, settle_s,
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, faults, ideal_chip, memory_paths, settle_s,
             stop_at_turns, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
@@ -351,9 +354,12 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, faults, idea
             raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
         if ideal_chip:
             raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
+        if udp_interval_ms is not None and kind != "udp":
+            raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
         if kind == "udp":
-            result = remote.run_udp(tasks[0], host, port, feedback_port, seed=seed, mismatch_cv=mismatch, faults=faults,
-                                    coupling=coupling)
+            interval_s = transports.UDP_MIN_INTERVAL_S if udp_interval_ms is None else udp_interval_ms / 1e3
+            result = remote.run_udp(tasks[0], host, port, feedback_port, interval_s, seed=seed, mismatch_cv=mismatch,
+                                    faults=faults, coupling=coupling)
         else:
             result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults,
                                      coupling=coupling)
@@ -588,10 +594,11 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, 
               help="Host the encoder counters go to over UDP (the bridge's fixed destination).")
 @click.option("--udp-feedback-ms", type=click.FloatRange(1, 1000), default=twin.TICK_S * 1e3, show_default=True,
               help="Period of the UDP counters.")
-@click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=twin.UDP_APPLY_S * 1e3, show_default=True,
+@click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=P.UDP_APPLY_S * 1e3, show_default=True,
               help="Time the bridge takes to apply one reference packet.")
-@click.option("--home-s", type=click.FloatRange(0, 300), default=twin.HOME_S, show_default=True,
-              help="Home search time (J3, J2, J1, J4) after each connect and disconnect; the real arm takes 15 s or more.")
+@click.option("--home-s", type=click.FloatRange(0, 300), default=None,
+              help="Home search time (J3, J2, J1, J4), s; default the dialect's (c-cpp, java: 4; servitization, "
+                   "mocked: 2, where the real arm takes 15 s or more).")
 @click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")
 @click.option("--error-replies", is_flag=True, help="Extra: answer refusals with error: true and a reason.")
 @click.option("--faults", help="Faults on the arm's side (seeded by --seed): encoder_noise_counts, encoder_stuck_s, "

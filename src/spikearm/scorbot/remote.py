@@ -21,7 +21,7 @@ from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
 from . import protocol as P
 from .client import NoAnswer
-from .transports import MqttTransport, UdpTransport
+from .transports import UDP_MIN_INTERVAL_S, MqttTransport, UdpTransport, check_udp_interval
 
 TICK_S = 0.01
 """The loop's period: read the position, step the network 10 ms, send the reference."""
@@ -76,9 +76,12 @@ def _go_to_start(transport, task, coupling, pacer):
                        f"check the robot and its limits")
 
 
-def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT, **kw) -> LoopResult:
-    """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link."""
-    return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port), **kw)
+def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
+            min_interval_s=UDP_MIN_INTERVAL_S, **kw) -> LoopResult:
+    """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link, a reference
+    packet at most every `min_interval_s` (s; no faster than the bridge applies them)."""
+    check_udp_interval(min_interval_s)
+    return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port, min_interval_s), **kw)
 
 
 def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", **kw) -> LoopResult:

@@ -13,10 +13,11 @@ import numpy as np
 from ..robot import joints as J
 from . import protocol as P
 from .client import ArmClient, NoAnswer, Refused, UdpLink, iter_queue
-from .twin import UDP_JOINTS
 
 UDP_MIN_INTERVAL_S = 0.07
-"""The bridge applies a packet in ≈ 68 ms (four `sendRef` runs): references go no faster."""
+"""The default shortest time between reference packets (s): just above the bridge's apply time."""
+STILL_DEG = 0.02
+"""Two read-backs this close (degrees) say the arm has stopped."""
 UDP_RESEND_S = 1.0
 """An unchanged reference goes out again this often (s)."""
 
@@ -32,6 +33,15 @@ def parse_robot(url: str) -> tuple:
                      f"or mqtt://HOST[:PORT]/NAME (broker, robot name)")
 
 
+def check_udp_interval(min_interval_s):
+    """ValueError unless references at most every `min_interval_s` (s) are no faster than the bridge
+    applies them (P.UDP_APPLY_S): faster ones would pile up in its socket."""
+    if not min_interval_s >= P.UDP_APPLY_S:
+        raise ValueError(f"UDP reference interval {min_interval_s * 1e3:g} ms is faster than the bridge applies a "
+                         f"packet ({P.UDP_APPLY_S * 1e3:g} ms, four sendRef runs): packets would pile up; give at least "
+                         f"{P.UDP_APPLY_S * 1e3:g} ms")
+
+
 class UdpTransport:
     """The UDP bridge: counters in at whatever rate they come; whole references out when they
     change, at most every `min_interval_s`, and again every UDP_RESEND_S while they do not (a packet
@@ -40,12 +50,11 @@ class UdpTransport:
 
     def __init__(self, task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
                  min_interval_s=UDP_MIN_INTERVAL_S):
-        if task.joint.name not in UDP_JOINTS:
-            raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(UDP_JOINTS)}")
-        if not min_interval_s > 0:
-            raise ValueError(f"UDP reference interval {min_interval_s!r} s must be > 0 (the bridge needs ≈ 0.068 s)")
-        self.j, self.joint, self.min_interval_s = UDP_JOINTS.index(task.joint.name), task.joint, min_interval_s
-        joints = [J.JOINTS[n] for n in UDP_JOINTS]
+        if task.joint.name not in P.DRIVEN_JOINTS:
+            raise ValueError(f"{task.joint.name} is not on the UDP link, which carries {', '.join(P.DRIVEN_JOINTS)}")
+        check_udp_interval(min_interval_s)
+        self.j, self.joint, self.min_interval_s = P.DRIVEN_JOINTS.index(task.joint.name), task.joint, min_interval_s
+        joints = [J.JOINTS[n] for n in P.DRIVEN_JOINTS]
         self.limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
         self.name = f"udp://{host}:{ref_port}"
         self.link = UdpLink(host, ref_port, feedback_port, self.limits)
@@ -74,8 +83,10 @@ class MqttTransport:
     """The controller protocol as real controllers serve it: the arm is taken (home search first),
     one ARM_MOVE_TO_POINT at a time, each at most `max_step_deg` (default: one coarse cell, so the
     arm reports a position in every cell it passes) and the next only after its `moved` reply.
-    The angle is the last one `moved` reported (home: 0° until then); `angle_deg` raises NoAnswer
-    only when a move stays unanswered `move_timeout_s`."""
+    The angle is the last one `moved` reported (home: 0° until then); a read-back short of the
+    reference that still changed asks again with the same point (mocked_server reads the counters
+    125 ms after a move, before the arm gets there). `angle_deg` raises NoAnswer only when a move
+    stays unanswered `move_timeout_s`."""
 
     def __init__(self, task, host, port, robot, dialect=None, home_timeout_s=180.0, move_timeout_s=30.0,
                  max_step_deg=None):
@@ -100,6 +111,8 @@ class MqttTransport:
         self.values = [0.0] * len(limits)  # the point last commanded (home), controller units
         self.ref = 0  # the driven joint's reference last commanded
         self.angle = 0.0
+        self.still = True  # the last read-back equal to the one before (within STILL_DEG)
+        self.near_deg = task.fine_width_deg / 2
         self.max_step_dsr = max(1, round((max_step_deg or task.coarse_width_deg) * self.joint.dsr_per_deg))
         self.sent_at = None
 
@@ -112,13 +125,17 @@ class MqttTransport:
                 continue  # neither six angles nor the point echoed: not a reply to this client's move
             value = values[self.j]
             if len(values) == len(self.values) + 1:  # the point echoed (c-cpp, Java): where the reference settles
-                value = P.to_ref(value, self.joint, self.dialect) * self.joint.counts_per_dsr / self.joint.counts_per_deg
+                value = self._settles_deg(P.to_ref(value, self.joint, self.dialect))
             else:  # angles read from the counters (Servitization, mocked)
                 value = P.reported_to_deg(value, self.joint)
-            self.angle, self.sent_at = value, None
+            self.still, self.angle, self.sent_at = abs(value - self.angle) < STILL_DEG, value, None
         if self.sent_at is not None and time.monotonic() - self.sent_at > self.move_timeout_s:
             raise NoAnswer(f"the arm {self.name} did not answer ARM_MOVE_TO_POINT within {self.move_timeout_s:g} s: "
                            f"is it still owned by this client, and moving?")
+
+    def _settles_deg(self, ref):
+        """Where the joint settles under reference `ref` (DSR), degrees."""
+        return ref * self.joint.counts_per_dsr / self.joint.counts_per_deg
 
     def angle_deg(self, timeout_s):
         self._collect()
@@ -128,7 +145,9 @@ class MqttTransport:
         self._collect()
         target = int(np.clip(round(dsr), *self.limits))
         step = int(np.clip(target - self.ref, -self.max_step_dsr, self.max_step_dsr))
-        if self.sent_at is not None or step == 0:
+        if self.sent_at is not None:
+            return
+        if step == 0 and (self.still or abs(self.angle - self._settles_deg(self.ref)) <= self.near_deg):
             return
         self.ref += step
         self.values[self.j] = P.to_wire(self.ref, self.joint, self.dialect)
