@@ -17,7 +17,7 @@ from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
 from spikearm.scorbot import transports
 from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
-from spikearm.scorbot.twin import HOME_ORDER, UDP_APPLY_S, Twin
+from spikearm.scorbot.twin import BEHAVIOURS, HOME_ORDER, TICK_S, Twin
 
 J1 = JOINTS["J1"]
 UDP = socket.SOCK_DGRAM
@@ -29,6 +29,17 @@ C_CPP_METAINFO = {  # what edscorbot-c-cpp's simulated_server publishes (ref_to_
         {"maximum": -166.66666666666666, "minimum": 150.0}, {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
         {"maximum": -112.90322580645162, "minimum": 112.90322580645162}, {"maximum": -90.849272, "minimum": 85.1711925},
         {"maximum": 360.0, "minimum": -360.0}, {"maximum": 100.0, "minimum": 0.0}]}
+SERVITIZATION_METAINFO = {  # ED_Scorbot_Servitization's metainfo.cpp through JointInfo::to_json: no names
+    "signal": 2, "name": "EDScorbotSim", "joints": [
+        {"maximum": -155.0, "minimum": 155.0}, {"maximum": 110.0, "minimum": -60.0}, {"maximum": 80.0, "minimum": -145.0},
+        {"maximum": 90.0, "minimum": -90.0}, {"maximum": 180.0, "minimum": -180.0}, {"maximum": 180.0, "minimum": -180.0}]}
+JAVA_METAINFO = {  # edscorbot-java-mqtt's Constants.joints through gson: DSR, whole numbers
+    "signal": 2, "name": "EDScorbotSim", "joints": [
+        {"minimum": -450, "maximum": 500}, {"minimum": -950, "maximum": 800}, {"minimum": -350, "maximum": 350},
+        {"minimum": -1500, "maximum": 1600}, {"minimum": -360, "maximum": 360}, {"minimum": 0, "maximum": 100}]}
+METAINFO = {"c-cpp": C_CPP_METAINFO, "mocked": C_CPP_METAINFO, "servitization": SERVITIZATION_METAINFO,
+            "java": JAVA_METAINFO}
+"""What each controller family publishes on `metainfo` (mocked_server's METAINFOS are c-cpp's)."""
 
 
 @pytest.fixture
@@ -89,12 +100,15 @@ def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected(
     assert dia.name == "c-cpp"
     limits = P.limits_dsr(C_CPP_METAINFO, dia, joints)
     assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [(-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
-    servitization = {"name": "EDScorbot", "joints": [{"name": "J1", "minimum": 155, "maximum": -155}]}
-    assert P.detect_dialect(servitization).name == "servitization"
-    assert P.limits_dsr(servitization, P.DIALECTS["servitization"], joints) == [(-465.0, 465.0)]
-    java = {"name": "EDScorbot", "joints": [{"minimum": -450, "maximum": 500}]}
-    assert P.detect_dialect(java).name == "java"
-    assert P.limits_dsr(java, P.DIALECTS["java"], joints) == [(-450.0, 500.0)]
+    # told apart by their limit tables (Servitization sends no joint names)
+    assert P.detect_dialect(SERVITIZATION_METAINFO).name == "servitization"
+    servitization = P.limits_dsr(SERVITIZATION_METAINFO, P.DIALECTS["servitization"], joints)[:4]
+    assert [v for lim in servitization for v in lim] == pytest.approx(
+        [-465.0, 465.0, -1034.0, 564.0, -248.0, 449.5, -1585.04, 1585.04], abs=0.01)
+    assert P.detect_dialect(JAVA_METAINFO).name == "java"
+    assert P.limits_dsr(JAVA_METAINFO, P.DIALECTS["java"], joints)[0] == (-450.0, 500.0)
+    unknown = {"signal": 2, "name": "EDScorbot", "joints": [{"minimum": 100, "maximum": -100}] * 6}
+    assert P.detect_dialect(unknown).name == "c-cpp"  # the AsyncAPI's own
     with pytest.raises(P.ProtocolError, match="needs numeric minimum and maximum"):
         P.limits_dsr({"joints": [{"min": 1}]}, dia, joints)
     with pytest.raises(ValueError, match="unknown controller dialect 'ros'; known: c-cpp, servitization"):
@@ -108,16 +122,18 @@ def test_the_wait_goes_out_in_the_dialects_unit():
 
 
 # ----- MQTT against the twin
-@pytest.mark.parametrize("dialect,named,j1", [("servitization", True, (150.0, -166.6667)),
-                                             ("c-cpp", False, (150.0, -166.6667)),
-                                             ("java", False, (-450, 500))])
-def test_metainfo_is_shaped_as_each_controller_family_sends_it(broker, dialect, named, j1):
+@pytest.mark.parametrize("dialect", ["servitization", "c-cpp", "mocked", "java"])
+def test_metainfo_is_exactly_what_each_controller_family_sends(broker, dialect):
     with running_twin(broker, dialect=dialect) as _, client(broker) as c:
         info = c.metainfo()
-        assert c.dialect.name == dialect  # detected from the reply alone
-    assert info["name"] == "EDScorbotSim" and len(info["joints"]) == 6
-    assert ("name" in info["joints"][0]) is named
-    assert (info["joints"][0]["minimum"], info["joints"][0]["maximum"]) == pytest.approx(j1, abs=1e-4)
+        detected = c.dialect.name
+    want = METAINFO[dialect]
+    assert set(info) == set(want) and info["name"] == want["name"]
+    assert [set(j) for j in info["joints"]] == [set(j) for j in want["joints"]]  # minimum and maximum, no name
+    for got, exp in zip(info["joints"], want["joints"]):
+        assert (got["minimum"], got["maximum"]) == pytest.approx((exp["minimum"], exp["maximum"]), rel=1e-6)
+        assert all(isinstance(got[k], int) == isinstance(exp[k], int) for k in exp)  # Java's whole numbers
+    assert detected == ("c-cpp" if dialect == "mocked" else dialect)  # from the reply alone
 
 
 def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, broker):
@@ -132,14 +148,18 @@ def test_connect_home_move_in_degrees_and_moved_reads_the_counters_back(twin, br
     # within the joints' friction dead band (1–2° on the real arm, and in the joint model)
     angles = twin.positions_dsr()[:2] / [J1.dsr_per_deg, JOINTS["J2"].dsr_per_deg]
     assert angles == pytest.approx([ref_j1 / J1.dsr_per_deg, ref_j2 / JOINTS["J2"].dsr_per_deg], abs=DEAD_BAND_DEG)
-    # six angles from the encoder counters (count_to_angle): the controllers' own sign, not the command's
+    # J1–J4 from the encoder counters (count_to_angle): the controllers' own sign, not the command's;
+    # J5, J6 unset, as readJoints leaves them (null on the wire)
     assert len(moved["coordinates"]) == 6 and not moved["error"]
     assert moved["coordinates"][0] == pytest.approx(ref_j1 * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
-    assert list(twin.executed) == [("owner", moved["coordinates"])]
+    assert np.isnan(moved["coordinates"][4:]).all()
+    assert list(twin.executed) == [("owner", moved["coordinates"][:4] + [None, None])]
 
 
-def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
-    with client(broker, "owner") as a, client(broker, "intruder", timeout_s=1.0) as b:
+@pytest.mark.parametrize("dialect", ["servitization", "c-cpp"])
+def test_refusals_are_silent_and_surface_as_clear_timeouts(broker, dialect):
+    with running_twin(broker, dialect=dialect) as twin, client(broker, "owner") as a, \
+            client(broker, "intruder", timeout_s=1.0) as b:
         a.metainfo()
         a.connect(wait_home_s=20)
         with pytest.raises(NoAnswer, match="did not answer ARM_CONNECT within 1 s: is another client connected"):
@@ -147,17 +167,57 @@ def test_refusals_are_silent_and_surface_as_clear_timeouts(twin, broker):
         b.dialect = a.dialect
         b.move([10.0, 0, 0, 0, 0, 0])  # not the owner
         a.move([-10.0, 0, 0, 0, 0, 0])
-        a.move([-20.0, 0, 0, 0, 0, 0])  # arrives while the first move runs: ignored
-        first = a.next_moved(30)
+        a.move([-20.0, 0, 0, 0, 0, 0])  # arrives while the first move runs: Servitization ignores it
+        answers = [a.next_moved(30)] + ([a.next_moved(30)] if dialect == "c-cpp" else [])
         a.move([-5.0, 0, 0, 0, 0, 0])
-        second = a.next_moved(30)
-    assert sorted(twin.refused) == [  # in any order: the two clients' messages may cross at the broker
+        answers.append(a.next_moved(30))
+    busy = [] if dialect == "c-cpp" else [("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
+    assert sorted(twin.refused) == sorted([  # in any order: the two clients' messages may cross at the broker
         ("ARM_CONNECT", "intruder", "the arm is owned by 'owner'"),
-        ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"),
-        ("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
-    assert first["coordinates"][0] == pytest.approx(int(30) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
-    assert second["coordinates"][0] == pytest.approx(int(15) * J1.counts_per_dsr / J1.counts_per_deg, abs=DEAD_BAND_DEG)
-    assert len(twin.executed) == 2
+        ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"), *busy])
+    if dialect == "c-cpp":  # every move answered (the two at once in either order), each its point echoed
+        assert sorted(m["coordinates"][0] for m in answers[:2]) == [-20.0, -10.0] and answers[2]["coordinates"][0] == -5.0
+    else:  # read from the counters: where each answered move left J1
+        refs = [30, 15]
+        assert [m["coordinates"][0] for m in answers] == pytest.approx(
+            [r * J1.counts_per_dsr / J1.counts_per_deg for r in refs], abs=DEAD_BAND_DEG)
+    assert len(twin.executed) == len(answers)
+
+
+def test_status_is_an_answer_to_anyone_even_naming_the_owner_as_the_java_server_does(broker):
+    with running_twin(broker, dialect="java") as twin, client(broker, "owner") as a, client(broker, "watcher") as b:
+        a.metainfo()
+        assert "client" not in b.status()  # no owner: gson leaves the null out
+        a.connect(wait_home_s=30)
+        status = b.status()
+        assert status["client"] == {"id": "owner"} and status["errorState"] is False and twin.owner == "owner"
+
+
+@pytest.mark.parametrize("unset", ["null", "NaN", '"?"'], ids=["null", "NaN", "string"])
+def test_a_read_back_with_j5_j6_unset_is_taken_as_long_as_j1_to_j4_are_numbers(broker, unset):
+    # Servitization's readJoints leaves J5 and J6 unset: whatever the memory held (null once nlohmann writes NaN)
+    def payload(j4):
+        return (f'{{"client": {{"id": "owner"}}, "error": false, '
+                f'"content": {{"coordinates": [1.0, 2.0, 3.0, {j4}, {unset}, {unset}]}}}}').encode()
+
+    raw = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
+    raw.connect(*broker.address)
+    raw.loop_start()
+    try:
+        with client(broker, "owner") as c:
+            taken = []
+            for _ in range(60):  # until the client's subscription is in place: each round, J4 not a number, then a number
+                for j4 in ("null", "4.0"):
+                    raw.publish(P.moved_topic("EDScorbotSim"), payload(j4), qos=1).wait_for_publish(5)
+                with contextlib.suppress(NoAnswer):
+                    taken = [c.next_moved(0.5)]
+                    break
+            taken += list(transports.iter_queue(c.moved))
+    finally:
+        raw.loop_stop()
+    assert taken
+    for m in taken:  # J4 null is never taken; J5, J6 unset are
+        assert m["coordinates"][:4] == [1.0, 2.0, 3.0, 4.0] and np.isnan(m["coordinates"][4:]).all()
 
 
 def test_error_replies_and_position_stream_are_extras_only(broker):
@@ -226,16 +286,84 @@ def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
         twin.stop()
 
 
-def test_motion_during_the_home_search_is_ignored(broker):
-    with running_twin(broker, home_s=3.0) as twin, client(broker, "owner") as a:
+@pytest.mark.parametrize("dialect", ["servitization", "c-cpp"])
+def test_a_move_during_the_home_search_is_carried_out_as_the_controllers_do(broker, dialect):
+    # no controller checks for a home search before it moves (Servitization: only executing_trajectory)
+    with running_twin(broker, home_s=30.0, dialect=dialect) as twin, client(broker, "owner") as a:
         a.metainfo()
         a.connect()
         a.move([-10.0, 0, 0, 0, 0, 0])
-        wait_for(lambda: twin.refused, what="the refusal")
-    assert "searching home" in twin.refused[0][2] and not twin.executed
+        moved = a.next_moved(30)
+        assert not moved["error"] and not twin.homed and not twin.refused
 
 
-def test_owner_vanishing_mid_trajectory_stops_the_arm_and_frees_it(twin, broker):
+@pytest.mark.parametrize("dialect", list(BEHAVIOURS))
+def test_moved_comes_the_controllers_move_time_after_the_move_never_sooner(broker, dialect):
+    # a move to where the arm already is: settled at once, answered only after the controller's usleep
+    with running_twin(broker, dialect=dialect) as twin, client(broker, "owner") as a:
+        a.metainfo()
+        a.connect(wait_home_s=30)
+        sent = twin.ticks
+        a.move([0.0, 0, 0, 0, 0, 0])
+        a.next_moved(30)
+        answered = twin.ticks
+    assert answered - sent >= round(BEHAVIOURS[dialect].move_s / TICK_S)  # in the arm's own time
+
+
+def test_the_c_cpp_home_search_takes_its_4_s(broker):
+    with running_twin(broker, dialect="c-cpp", home_s=None) as twin, client(broker, "owner") as a:
+        a.metainfo()
+        start = twin.ticks
+        a.connect(wait_home_s=60)
+        assert twin.ticks - start >= round(4.0 / TICK_S)
+
+
+class HomeWatch:
+    """The ARM_HOME_SEARCHED messages on the robot's commands topic, as (client id) in order."""
+
+    def __init__(self, broker):
+        self.seen, self.ready = [], threading.Event()
+        self.c = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
+        self.c.on_message = lambda c, u, m: self._take(json.loads(m.payload))
+        self.c.on_subscribe = lambda *a: self.ready.set()
+        self.c.connect(*broker.address)
+        self.c.subscribe(P.commands_topic("EDScorbotSim"), 1)
+        self.c.loop_start()
+        assert self.ready.wait(10)
+
+    def _take(self, msg):
+        if msg.get("signal") == P.Signal.ARM_HOME_SEARCHED:
+            self.seen.append(P.client_id(msg))
+
+    def close(self):
+        self.c.disconnect()
+        self.c.loop_stop()
+
+
+@pytest.mark.parametrize("dialect", ["servitization", "c-cpp"])
+def test_any_clients_disconnect_homes_servitization_and_none_homes_c_cpp(broker, dialect):
+    watch = HomeWatch(broker)
+    try:
+        with running_twin(broker, dialect=dialect, home_s=3.0) as twin, client(broker, "owner") as a, \
+                client(broker, "intruder", timeout_s=1.0) as b:
+            a.metainfo()
+            a.connect(wait_home_s=30)
+            wait_for(lambda: watch.seen == ["owner"], what="the connect's home search")
+            with pytest.raises(NoAnswer):
+                b.disconnect()  # not the owner: no answer
+            assert a.status()["signal"] == P.Signal.ARM_STATUS  # requests are handled in order: the disconnect is done
+            if dialect == "servitization":  # homes all the same, and says so to the owner, still the owner
+                wait_for(lambda: watch.seen == ["owner", "owner"], what="the home search after the intruder's disconnect")
+                assert twin.owner == "owner"
+            else:  # a home search would take 3 s of the arm's time: none is under way
+                assert twin.homed and not twin.busy and watch.seen == ["owner"]
+    finally:
+        watch.close()
+
+
+def test_owner_vanishing_mid_trajectory_frees_the_arm_which_homes_while_the_trajectory_runs_on(twin, broker):
+    # as on Servitization: the will's ARM_DISCONNECT frees the arm and starts a home search; nothing
+    # cancels the trajectory's thread, which sends its remaining points' references as it goes
     a = client(broker, "owner")
     a.metainfo()
     a.connect(wait_home_s=20)
@@ -244,8 +372,7 @@ def test_owner_vanishing_mid_trajectory_stops_the_arm_and_frees_it(twin, broker)
     a.next_moved(30)
     a.close(abrupt=True)  # no clean disconnect: the broker sends its will
     wait_for(lambda: twin.owner is None, what="the will's disconnect")
-    assert len(twin.executed) < len(far)
-    wait_for(lambda: twin.homed, what="the home search after the disconnect")
+    wait_for(lambda: len(twin.executed) == len(far) and twin.homed and not twin.busy, what="the trajectory and the home")
     with client(broker, "next") as b:
         assert b.connect()["client"] == {"id": "next"}
 
@@ -293,7 +420,7 @@ def test_the_twin_bridge_drops_the_first_packet_truncates_and_applies_one_packet
         tx.close()
     assert [r for _, r in twin.udp_applied] == [[10, 0, 0, 0], [20, -3, 0, 0], [30, 0, 0, 0]]
     t = [t for t, _ in twin.udp_applied]
-    assert min(np.diff(t)) >= UDP_APPLY_S - 0.005  # queued packets wait for the one before
+    assert min(np.diff(t)) >= P.UDP_APPLY_S - 0.005  # queued packets wait for the one before
     wait_for(lambda: abs(twin.positions_dsr()[0] - 30) <= 3, what="J1 at reference 30")
 
 
@@ -411,6 +538,32 @@ def test_a_silent_robot_ends_the_run_with_the_reason(silent_after):
     assert len(result.t_s) <= max(0, silent_after - 20)  # no sample after the silence (20+ reads reach the start)
 
 
+def test_the_udp_loop_sends_references_no_faster_than_the_interval_it_is_given(broker):
+    from spikearm import loop
+    from spikearm.scorbot import remote
+
+    task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-20.0, 20.0))
+    with running_twin(broker) as twin:
+        t0 = time.monotonic()
+        m = remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, min_interval_s=0.25,
+                           seed=0, mismatch_cv=0.0).metrics[0]
+        wall = time.monotonic() - t0
+        applied = len(twin.udp_applied)
+    assert m.completed and m.reached == [0, 1, 2, 3]
+    assert 2 <= applied <= wall / 0.25 + 1  # the sender's own spacing: however late they arrive, no more than this
+    with pytest.raises(ValueError, match="UDP reference interval 50 ms is faster than the bridge applies a packet"):
+        remote.run_udp(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, min_interval_s=0.05)
+
+
+def test_the_udp_interval_is_set_on_the_command_line_and_checked(one_line_error):
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", f"udp://127.0.0.1:{free_port(UDP)}",
+                          "--udp-interval-ms", "20"])
+    assert "UDP reference interval 20 ms is faster than the bridge applies a packet (68 ms" in err
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", "mqtt://127.0.0.1/EDScorbot",
+                          "--udp-interval-ms", "100"])
+    assert "--udp-interval-ms paces the UDP link; drop it for mqtt://" in err
+
+
 def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():
     from spikearm import loop
     from spikearm.scorbot import remote
@@ -475,7 +628,7 @@ def test_feedback_gap_holds_the_reference_and_ends_the_run(broker):
     assert not m.completed and m.status == "no feedback" and "within 0.5 s" in m.reason
 
 
-@pytest.mark.parametrize("dialect", ["servitization", "mocked", "java"])
+@pytest.mark.parametrize("dialect", list(BEHAVIOURS))
 def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(broker, dialect):
     from spikearm import loop
     from spikearm.scorbot import remote
@@ -489,11 +642,16 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
     assert wire.completed and wire.reached == [0, 1, 2, 3]
     assert result.settings["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
     assert not twin.refused  # not one move sent while another ran
-    if twin.dialect.readback == "encoder":  # six angles read from the counters
+    if twin.dialect.readback == "encoder":  # J1–J4 read from the counters
         j1 = [c[0] for _, c in twin.executed]
         start = int(np.argmin(j1))  # down to the first point's cell, then up one cell per move
-        assert j1[start:] == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=DEAD_BAND_DEG)
-        assert np.all(np.diff(j1[:start + 1]) < 0) and wire.limit_violations == 0
+        up = np.array(j1[start:])  # mocked_server reads 125 ms after a move, mid-way: the point is asked again
+        for centre in (-15.0, -5.0, 5.0, 15.0):  # a read-back in every cell passed
+            assert np.min(np.abs(up - centre)) <= DEAD_BAND_DEG
+        if twin.behaviour.move_s >= 2:  # read when the arm has stopped: one read-back per cell, in order
+            assert up == pytest.approx([-15.0, -5.0, 5.0, 15.0], abs=DEAD_BAND_DEG)
+            assert np.all(np.diff(j1[:start + 1]) < 0)
+        assert wire.limit_violations == 0
 
 
 def test_the_twin_reports_its_encoder_through_the_fault_model_reproducibly():

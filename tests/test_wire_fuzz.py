@@ -23,6 +23,7 @@ from spikearm.scorbot import protocol as P
 from spikearm.scorbot import transports
 from spikearm.scorbot.client import COUNTER_MAX, QUEUE_LIMIT, ArmClient, UdpLink
 from spikearm.scorbot.protocol import Signal
+from spikearm.scorbot.twin import BEHAVIOURS
 
 broker = test_scorbot.broker  # the fixture
 ROBOT = "EDScorbotSim"
@@ -168,6 +169,7 @@ def settle(spy, twin, k, replies):
                                             (("error-replies",), "java")], ids=["silent", "error-replies", "java"])
 def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(broker, extras, dialect):
     replies = "error-replies" in extras
+    homes = BEHAVIOURS[dialect].homes_on_disconnect
     with running_twin(broker, extras=extras, dialect=dialect) as twin, client(broker, "owner") as owner:
         owner.metainfo()
         owner.connect(wait_home_s=20)
@@ -186,7 +188,11 @@ def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(bro
                 for _, _, topic, data, _ in mine:
                     spy.publish(topic, data)
                 settle(spy, twin, k, replies)
-                got = [a for a in spy.answers[first:] if not (a[2] or "").startswith("sentinel")]
+                if homes and kind == "a non-owner's request":  # Servitization homes on anyone's disconnect
+                    wait_for(lambda: twin.homed, 60, "the home search")
+                    refs[:4] = 0
+                got = [a for a in spy.answers[first:] if not (a[2] or "").startswith("sentinel")
+                       and not (homes and a[1] == Signal.ARM_HOME_SEARCHED)]  # ... and tells the owner
                 table[kind] = (len(mine), Counter(e for *_, e in mine), Counter(
                     "error" if error else Signal(sig).name if sig else "moved" for _, sig, _, error in got))
                 sent.update(e for *_, e in mine)
@@ -280,7 +286,8 @@ def client_cases(cid):
     for kind, template in answers(cid).items():
         for name, raw in PAYLOADS.items():
             yield kind, topics[kind], raw
-        skip = [("error",)] + [("joints", k, "name") for k in range(6)]  # a missing flag is no error; names are free
+        # a missing flag is no error; names are free; J5, J6 of a read-back may be anything (Servitization leaves them unset)
+        skip = [("error",)] + [("joints", k, "name") for k in range(6)] + [("content", "coordinates", k) for k in (4, 5)]
         for name, msg in mutations(template, skip=skip, bad=CLIENT_BAD, keep_lengths=True):
             yield kind, topics[kind], payload(msg)
         if "error" in template:
@@ -379,10 +386,10 @@ def test_the_mqtt_transport_ignores_moved_replies_that_are_not_a_position(broker
         tr = transports.MqttTransport(task, *broker.address, ROBOT)
         spy = Spy(broker)
         try:
-            for n in (1, 3, 5, 8, 9, 100):
+            for n in (1, 3, 5, 8, 9, 100):  # the client takes those with J1–J4; the transport none
                 spy.publish(P.moved_topic(ROBOT), payload({"client": {"id": tr.client.id}, "error": False,
                                                           "content": {"coordinates": [50.0] * n}}))
-            wait_for(lambda: tr.client.moved.qsize() == 6, 30, "the spoofed replies")
+            wait_for(lambda: tr.client.moved.qsize() == 4, 30, "the spoofed replies")
             assert tr.angle_deg(1.0) == 0.0 and tr.client.moved.empty()
         finally:
             spy.close()

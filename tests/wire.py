@@ -97,8 +97,9 @@ class LoadReport:
         return (n1 - n0) / (t1 - t0)
 
 
-WATCHER_CYCLE = ("connect", "move", "apply", "cancel", "disconnect")
-"""What each watcher asks, round and round; the twin refuses each, with an error reply."""
+WATCHER_CYCLE = ("connect", "move", "apply", "cancel")
+"""What each watcher asks, round and round; the twin refuses each, with an error reply (not a
+disconnect: Servitization homes the arm on anyone's ARM_DISCONNECT, tests/test_scorbot.py)."""
 
 
 def run_load(broker_address, clients=20, commands=10_000, min_moves=10, step_deg=2.0, timeout_s=30.0) -> LoadReport:
