@@ -19,7 +19,7 @@ from .loop.coupling import Coupling
 from .loop.task import JointTask
 from .network import topologies
 from .scorbot import protocol as P
-from .scorbot import twin
+from .scorbot import transports, twin
 
 
 def _settings(seed, mismatch, dt, ideal_chip=False):
@@ -308,8 +308,8 @@ def metrics_table(results) -> str:
 @click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
               help="Local UDP port the robot streams its counters to (with --robot).")
 @click.option("--udp-interval-ms", type=float, default=None,
-              help="Shortest time between reference packets on the UDP link (with --robot udp://; default 70, "
-                   "never below the bridge's 68 ms apply time).")
+              help=f"Shortest time between reference packets on the UDP link, ms (with --robot udp://; default "
+                   f"{transports.UDP_MIN_INTERVAL_S * 1e3:g}, never below the bridge's {P.UDP_APPLY_S * 1e3:g} ms apply time).")
 @click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
                                "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
 @IDEAL_CHIP
@@ -347,7 +347,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
             raise ValueError("--memory runs on the simulated joints; drop --robot")
     t = time.perf_counter()
     if robot:
-        from .scorbot import remote, transports
+        from .scorbot import remote
 
         kind, host, port, *name = transports.parse_robot(robot)
         if controller != "snn" or len(tasks) != 1:
@@ -597,8 +597,9 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, 
 @click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=P.UDP_APPLY_S * 1e3, show_default=True,
               help="Time the bridge takes to apply one reference packet.")
 @click.option("--home-s", type=click.FloatRange(0, 300), default=None,
-              help="Home search time (J3, J2, J1, J4), s; default the dialect's (c-cpp, java: 4; servitization, "
-                   "mocked: 2, where the real arm takes 15 s or more).")
+              help="Home search time (J3, J2, J1, J4), s; default the dialect's ("
+                   + ", ".join(f"{name} {b.home_s:g}" for name, b in twin.BEHAVIOURS.items())
+                   + "; the real arm takes 15 s or more).")
 @click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")
 @click.option("--error-replies", is_flag=True, help="Extra: answer refusals with error: true and a reason.")
 @click.option("--faults", help="Faults on the arm's side (seeded by --seed): encoder_noise_counts, encoder_stuck_s, "
