@@ -2,9 +2,8 @@
 `EDScorbotSim`), built from its public source with its broker address set to 127.0.0.1.
 
 Point SPIKEARM_EDSCORBOT_SIM at the binary (or put `simulated_server` on PATH); its broker port is
-compiled in (1883), so the test uses the MQTT broker on 127.0.0.1:1883 (e.g. the system's
-Mosquitto) and a simulated_server already answering there, or starts them when there are none;
-it is skipped when something else holds the port. README ("A real ED-Scorbot") says how to run it."""
+compiled in (1883), so the test runs its own Mosquitto on 127.0.0.1:1883 and is skipped when that
+port is taken. README ("A real ED-Scorbot") says how to run it."""
 
 import json
 import os
@@ -53,26 +52,19 @@ class Spy:
 def controller(tmp_path_factory):
     if not SIM:
         pytest.skip("edscorbot-c-cpp simulated_server not found: set SPIKEARM_EDSCORBOT_SIM (README, A real ED-Scorbot)")
-    broker = Broker(tmp_path_factory.mktemp("broker"), PORT).start() if port_free(PORT) else None
+    if not port_free(PORT):
+        pytest.skip(f"127.0.0.1:{PORT} is taken; simulated_server's broker port is compiled in")
+    broker = Broker(tmp_path_factory.mktemp("broker"), PORT).start()
+    spy = Spy()
+    sim = subprocess.Popen(["nice", "-n", "19", SIM], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        spy = Spy()
-    except OSError:
-        pytest.skip(f"127.0.0.1:{PORT} is taken by something that is not an MQTT broker; "
-                    f"simulated_server's broker port is compiled in")
-    sim = None
-    try:
-        spy.c.publish("metainfo", json.dumps({"signal": 1}), qos=1).wait_for_publish(5)
-        if not spy.metainfo.wait(3):  # no simulated_server on this broker yet (one more would answer twice)
-            sim = subprocess.Popen(["nice", "-n", "19", SIM], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            assert spy.metainfo.wait(30), "simulated_server did not publish its metainfo (is it built for 127.0.0.1?)"
+        assert spy.metainfo.wait(30), "simulated_server did not publish its metainfo (is it built for 127.0.0.1?)"
         yield spy
     finally:
-        if sim:
-            sim.kill()  # its main loop may not see SIGTERM's flag
-            sim.wait(10)
+        sim.kill()  # its main loop may not see SIGTERM's flag
+        sim.wait(10)
         spy.close()
-        if broker:
-            broker.stop()
+        broker.stop()
 
 
 def test_arm_client_connects_reads_metainfo_moves_in_degrees_and_disconnects(controller):
