@@ -19,7 +19,10 @@ def free_port(kind=socket.SOCK_STREAM):
 
 
 def port_free(port):
+    """Whether a server could listen on 127.0.0.1:`port` (as Mosquitto does: connections of a
+    closed one in TIME-WAIT do not hold it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
         except OSError:
