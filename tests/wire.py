@@ -19,7 +19,10 @@ def free_port(kind=socket.SOCK_STREAM):
 
 
 def port_free(port):
+    """Whether a server could listen on 127.0.0.1:`port` (as Mosquitto does: connections of a
+    closed one in TIME-WAIT do not hold it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
         except OSError:
@@ -97,8 +100,9 @@ class LoadReport:
         return (n1 - n0) / (t1 - t0)
 
 
-WATCHER_CYCLE = ("connect", "move", "apply", "cancel", "disconnect")
-"""What each watcher asks, round and round; the twin refuses each, with an error reply."""
+WATCHER_CYCLE = ("connect", "move", "apply", "cancel")
+"""What each watcher asks, round and round; the twin refuses each, with an error reply (not a
+disconnect: Servitization homes the arm on anyone's ARM_DISCONNECT, tests/test_scorbot.py)."""
 
 
 def run_load(broker_address, clients=20, commands=10_000, min_moves=10, step_deg=2.0, timeout_s=30.0) -> LoadReport:
