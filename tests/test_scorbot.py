@@ -377,6 +377,32 @@ def test_owner_vanishing_mid_trajectory_frees_the_arm_which_homes_while_the_traj
         assert b.connect()["client"] == {"id": "next"}
 
 
+def test_only_a_client_that_took_the_arm_leaves_a_will(broker):
+    # Servitization homes on anyone's ARM_DISCONNECT: a watcher that vanishes must not send one
+    seen, echo = [], threading.Event()
+    spy = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
+    spy.on_message = lambda c, u, m: echo.set() if m.topic == "spy/echo" else seen.append(P.decode(m.payload))
+    spy.connect(*broker.address)
+    spy.subscribe([(P.commands_topic("EDScorbotSim"), 1), ("spy/echo", 1)])
+    spy.loop_start()
+    try:
+        watcher, owner = client(broker, "watcher"), client(broker, "owner", timeout_s=0.5)
+        with pytest.raises(NoAnswer):  # no arm on this broker: the request goes out unanswered
+            owner.connect()
+        watcher.close(abrupt=True)
+        for _ in range(2):  # two round trips through the broker: it has read the watcher's end by then
+            echo.clear()
+            spy.publish("spy/echo", b"{}", qos=1)
+            assert echo.wait(10)
+        owner.close(abrupt=True)
+        wait_for(lambda: any(m["signal"] == P.Signal.ARM_DISCONNECT for m in seen), what="the owner's will")
+        gone = [P.client_id(m) for m in seen if m["signal"] == P.Signal.ARM_DISCONNECT]
+        assert gone == ["owner"]
+    finally:
+        spy.disconnect()
+        spy.loop_stop()
+
+
 def test_broker_restart_is_survived(twin, broker):
     broker.stop()
     wait_for(lambda: not twin.ready.is_set(), what="the twin noticing the broker gone")

@@ -45,7 +45,9 @@ class ArmClient:
 
     Points go out in the controller's units (`dialect`, detected from metainfo unless given);
     silent refusals surface as `NoAnswer` naming what was asked and the likely cause, error answers
-    as `Refused`. The client registers an MQTT will that disconnects it from the arm if it vanishes.
+    as `Refused`. A client that takes the arm (`connect`) registers an MQTT will that disconnects it
+    if it vanishes; one that only watches registers none (Servitization homes the arm on anyone's
+    ARM_DISCONNECT).
     What cannot be one of the controller's answers (not JSON, wrong types, non-finite coordinates,
     metainfo without numeric limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
 
@@ -61,7 +63,7 @@ class ArmClient:
         self._connected, self._gone = threading.Event(), threading.Event()
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=self.id)
         self._mqtt.on_disconnect = lambda *a: self._gone.set()
-        self._mqtt.will_set(P.commands_topic(robot), P.encode(Signal.ARM_DISCONNECT, self.id), qos=1)
+        self._will = False
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
         self._mqtt.reconnect_delay_set(0.1, 1.0)
@@ -168,11 +170,26 @@ class ArmClient:
 
     def connect(self, wait_home_s=None) -> dict:
         """Take the arm; waits up to `wait_home_s` for the home search when given."""
+        self._register_will()
         self._send(Signal.ARM_CONNECT)
         answer = self._await(Signal.ARM_CONNECTED, "ARM_CONNECT")
         if wait_home_s:
             self._await(Signal.ARM_HOME_SEARCHED, "ARM_HOME_SEARCHED", wait_home_s)
         return answer
+
+    def _register_will(self):
+        """Open the MQTT session again with a will that sends ARM_DISCONNECT if this client vanishes."""
+        if self._will:
+            return
+        was_open = self._connected.is_set()
+        if was_open:
+            self.close()
+            self._connected.clear()
+            self._gone.clear()
+        self._mqtt.will_set(P.commands_topic(self.robot), P.encode(Signal.ARM_DISCONNECT, self.id), qos=1)
+        self._will = True
+        if was_open:
+            self.open()
 
     def move(self, values, wait_s=0.0):
         """One point: joint values in the controller's units (see `dialect`), then the wait."""
