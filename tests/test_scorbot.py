@@ -107,8 +107,12 @@ def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected(
         [-465.0, 465.0, -1034.0, 564.0, -248.0, 449.5, -1585.04, 1585.04], abs=0.01)
     assert P.detect_dialect(JAVA_METAINFO).name == "java"
     assert P.limits_dsr(JAVA_METAINFO, P.DIALECTS["java"], joints)[0] == (-450.0, 500.0)
+    edited_java = {"joints": [{"minimum": -450, "maximum": 500}] + [{"minimum": 0, "maximum": 1}] * 5}
+    assert P.detect_dialect(edited_java).name == "java"  # J1's limits are its DSR limits
     unknown = {"signal": 2, "name": "EDScorbot", "joints": [{"minimum": 100, "maximum": -100}] * 6}
-    assert P.detect_dialect(unknown).name == "c-cpp"  # the AsyncAPI's own
+    with pytest.raises(P.ProtocolError, match=r"metainfo limits \(J1 100, -100, …\) are no known controller's, so its "
+                                              r"units are unknown: name its dialect \(c-cpp, servitization, mocked, java"):
+        P.detect_dialect(unknown)
     with pytest.raises(P.ProtocolError, match="needs numeric minimum and maximum"):
         P.limits_dsr({"joints": [{"min": 1}]}, dia, joints)
     with pytest.raises(ValueError, match="unknown controller dialect 'ros'; known: c-cpp, servitization"):
@@ -588,6 +592,43 @@ def test_the_udp_interval_is_set_on_the_command_line_and_checked(one_line_error)
     err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", "mqtt://127.0.0.1/EDScorbot",
                           "--udp-interval-ms", "100"])
     assert "--udp-interval-ms paces the UDP link; drop it for mqtt://" in err
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", f"udp://127.0.0.1:{free_port(UDP)}",
+                          "--udp-interval-ms", "nan"])
+    assert "UDP reference interval nan ms is not a time; give at least 68 ms" in err
+    for extra in (["--udp-interval-ms", "100"], ["--dialect", "mocked"]):
+        err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", *extra])
+        assert "--udp-interval-ms and --dialect are for a robot link; add --robot or drop them" in err
+    err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", f"udp://127.0.0.1:{free_port(UDP)}",
+                          "--dialect", "mocked"])
+    assert "--dialect names an MQTT controller's family; drop it for udp://" in err
+
+
+def test_an_interval_longer_than_the_resend_period_holds_changes_and_repeats_alike():
+    from spikearm import loop
+
+    robot = socket.socket(socket.AF_INET, UDP)
+    robot.bind(("127.0.0.1", 0))
+    fb = free_port(UDP)
+    with socket.socket(socket.AF_INET, UDP) as s:  # one counter packet: the joints at their zeros
+        task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
+        threading.Timer(0.2, lambda: s.sendto(struct.pack("<4f", *[ENCODER_CENTRE] * 4), ("127.0.0.1", fb))).start()
+        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb, min_interval_s=1.5)
+    robot.settimeout(5.0)
+    try:
+        assert struct.unpack("<4f", robot.recv(64))[0] == 0.0  # the priming packet
+        primed = time.monotonic()
+        got = None
+        while got is None:
+            tr.command(30.0)  # a change, at once: held for the interval, not let out by the 1 s resend
+            robot.settimeout(0.01)
+            try:
+                got = (time.monotonic() - primed, struct.unpack("<4f", robot.recv(64))[0])
+            except socket.timeout:
+                pass
+    finally:
+        tr.close()
+        robot.close()
+    assert got[1] == 30.0 and got[0] >= 1.5 - 0.05
 
 
 def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():

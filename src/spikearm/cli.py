@@ -310,6 +310,9 @@ def metrics_table(results) -> str:
 @click.option("--udp-interval-ms", type=float, default=None,
               help=f"Shortest time between reference packets on the UDP link, ms (with --robot udp://; default "
                    f"{transports.UDP_MIN_INTERVAL_S * 1e3:g}, never below the bridge's {P.UDP_APPLY_S * 1e3:g} ms apply time).")
+@click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=None,
+              help="The MQTT controller's family (with --robot mqtt://); default: told from its metainfo "
+                   "(mocked_server must be named: its table is c-cpp's).")
 @click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
                                "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
 @IDEAL_CHIP
@@ -321,7 +324,8 @@ def metrics_table(results) -> str:
               help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
 @STOP_AT_TURNS
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, faults, ideal_chip, memory_paths, settle_s,
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
+            memory_paths, settle_s,
             stop_at_turns, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
     from . import loop
@@ -345,6 +349,8 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
         memories = [by_joint[t.joint.name] for t in tasks]
         if robot:
             raise ValueError("--memory runs on the simulated joints; drop --robot")
+    if not robot and (udp_interval_ms is not None or dialect):
+        raise ValueError("--udp-interval-ms and --dialect are for a robot link; add --robot or drop them")
     t = time.perf_counter()
     if robot:
         from .scorbot import remote
@@ -356,13 +362,15 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
             raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
         if udp_interval_ms is not None and kind != "udp":
             raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
+        if dialect and kind != "mqtt":
+            raise ValueError("--dialect names an MQTT controller's family; drop it for udp://")
         if kind == "udp":
             interval_s = transports.UDP_MIN_INTERVAL_S if udp_interval_ms is None else udp_interval_ms / 1e3
             result = remote.run_udp(tasks[0], host, port, feedback_port, interval_s, seed=seed, mismatch_cv=mismatch,
                                     faults=faults, coupling=coupling)
         else:
-            result = remote.run_mqtt(tasks[0], host, port, name[0], seed=seed, mismatch_cv=mismatch, faults=faults,
-                                     coupling=coupling)
+            result = remote.run_mqtt(tasks[0], host, port, name[0], dialect, seed=seed, mismatch_cv=mismatch,
+                                     faults=faults, coupling=coupling)
     else:
         result = loop.run(tasks, controller, seed, mismatch, coupling, faults=faults, memories=memories,
                           ideal_chip=ideal_chip)

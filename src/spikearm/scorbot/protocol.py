@@ -138,16 +138,19 @@ def dialect(name: str) -> Dialect:
 
 def detect_dialect(info: dict) -> Dialect:
     """The dialect whose limit table a metainfo reply carries (c-cpp's where mocked_server's is the
-    same: name mocked explicitly); c-cpp, the AsyncAPI's own, for a table no controller sends."""
-    try:
-        limits = metainfo_limits(info)
-    except ProtocolError:
-        return DIALECTS["c-cpp"]
+    same: name mocked explicitly), or Java's when J1's limits are its DSR limits; ProtocolError for
+    a table no controller sends (name the dialect then)."""
+    limits = metainfo_limits(info)
     for dia in DIALECTS.values():
         if len(limits) == len(dia.limits) and all(
                 math.isclose(a, b, rel_tol=1e-6) for got, want in zip(limits, dia.limits) for a, b in zip(got, want)):
             return dia
-    return DIALECTS["c-cpp"]
+    java = DIALECTS["java"]
+    if sorted(limits[0]) == sorted(java.limits[0]):
+        return java
+    raise ProtocolError(f"the metainfo limits (J1 {limits[0][0]:g}, {limits[0][1]:g}, …) are no known controller's, "
+                        f"so its units are unknown: name its dialect ({', '.join(DIALECTS)}; spikearm run --dialect, "
+                        f"ArmClient(dialect=...))")
 
 
 def encode(signal: Signal, client_id=None, **fields) -> bytes:

@@ -84,9 +84,10 @@ def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PO
     return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port, min_interval_s), **kw)
 
 
-def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", **kw) -> LoopResult:
-    """The `snn` controller driving `task`'s joint through the controller protocol on a broker."""
-    return run_remote(task, lambda: MqttTransport(task, host, port, robot), **kw)
+def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", dialect=None, **kw) -> LoopResult:
+    """The `snn` controller driving `task`'s joint through the controller protocol on a broker;
+    the controller's `dialect` detected from its metainfo unless named."""
+    return run_remote(task, lambda: MqttTransport(task, host, port, robot, dialect), **kw)
 
 
 def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),

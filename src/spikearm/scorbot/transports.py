@@ -5,6 +5,7 @@ A transport has `name`, `angle_deg(timeout_s)` (the latest measured angle in deg
 `NoAnswer` when nothing arrives within `timeout_s`), `command(dsr)` (the reference, DSR units;
 the transport decides what goes on the wire and when) and `close()`."""
 
+import math
 import time
 from urllib.parse import urlparse
 
@@ -36,6 +37,9 @@ def parse_robot(url: str) -> tuple:
 def check_udp_interval(min_interval_s):
     """ValueError unless references at most every `min_interval_s` (s) are no faster than the bridge
     applies them (P.UDP_APPLY_S): faster ones would pile up in its socket."""
+    if not math.isfinite(min_interval_s):
+        raise ValueError(f"UDP reference interval {min_interval_s * 1e3:g} ms is not a time; give at least "
+                         f"{P.UDP_APPLY_S * 1e3:g} ms")
     if not min_interval_s >= P.UDP_APPLY_S:
         raise ValueError(f"UDP reference interval {min_interval_s * 1e3:g} ms is faster than the bridge applies a "
                          f"packet ({P.UDP_APPLY_S * 1e3:g} ms, four sendRef runs): packets would pile up; give at least "
@@ -68,9 +72,12 @@ class UdpTransport:
         return (self.link.latest(timeout_s)[self.j] - J.ENCODER_CENTRE) / self.joint.counts_per_deg
 
     def command(self, dsr):
+        """Reference `dsr` for the joint: sent when it changed and `min_interval_s` passed; the last
+        one sent again every UDP_RESEND_S (or `min_interval_s`, if longer) while nothing changes."""
         ref = int(np.clip(round(dsr), *self.limits[self.j]))
         since = time.monotonic() - self.sent_at
-        if (ref != self.sent[self.j] and since >= self.min_interval_s) or since >= UDP_RESEND_S:
+        if (ref != self.sent[self.j] and since >= self.min_interval_s) or since >= max(UDP_RESEND_S,
+                                                                                          self.min_interval_s):
             self.sent[self.j] = ref
             self.link.send(self.sent)
             self.sent_at = time.monotonic()
