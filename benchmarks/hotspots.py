@@ -12,6 +12,7 @@ library they call); the compile itself, in LLVM and Python, is left out.
 import argparse
 import collections
 import gc
+import glob
 import os
 import re
 import shutil
@@ -37,7 +38,9 @@ def numba_name(symbol: str) -> str:
 
 
 def write_perf_map():
-    """perf's map of every function compiled in this process: start, size (up to the next one), name."""
+    """perf's map of every function compiled in this process: start, size (up to the next one), name.
+    Reads Numba's compiled libraries (`_final_module`, not public API: a library loaded from the
+    cache has none, hence the fresh cache)."""
     from numba.core.registry import CPUDispatcher
 
     starts = {}
@@ -92,6 +95,7 @@ def main():
         ap.error(f"name a case: {', '.join(run.CASES)}")
     if shutil.which("perf") is None:
         ap.error("Linux perf is not installed (Debian: apt install linux-perf)")
+    maps_before = set(glob.glob("/tmp/perf-*.map"))
     with tempfile.TemporaryDirectory() as work:
         data = os.path.join(work, "perf.data")
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(work, "numba"))
@@ -99,6 +103,8 @@ def main():
                         os.path.abspath(__file__), "--child", args.case], env=env, check=True)
         report = subprocess.run(["perf", "report", "-i", data, "--stdio", "-n", "--no-children", "--sort", "symbol"],
                                 capture_output=True, text=True, check=True).stdout
+    for path in set(glob.glob("/tmp/perf-*.map")) - maps_before:  # the child's map, read by the report
+        os.remove(path)
     found = samples(report)
     total = sum(found.values())
     if not total:

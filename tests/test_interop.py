@@ -192,6 +192,16 @@ def receiving(link) -> bool:
         return False
 
 
+def bound(udp_port) -> bool:
+    """Whether a program holds UDP `udp_port` (the bridge binds its reference port in a thread of its own)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("0.0.0.0", udp_port))
+        except OSError:
+            return True
+    return False
+
+
 def forwarding(ref_port, fb_port) -> bool:
     link = UdpLink("127.0.0.1", ref_port, fb_port)
     try:
@@ -223,6 +233,7 @@ def test_the_bridge_applies_each_reference_after_the_one_that_primes_it(bridge):
     udp = None
     try:
         wait_for(lambda: forwarding(ref_port, fb_port), 30, "the bridge forwarding counters")
+        wait_for(lambda: bound(ref_port), 30, "the bridge listening for references")  # else the priming packet is lost
         udp = UdpTransport(task, "127.0.0.1", ref_port, fb_port)
         assert udp.sent == at_dsr
         commanded = [150, 151, -40]

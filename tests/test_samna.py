@@ -129,6 +129,10 @@ def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
     (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value3"].update(dendrite=3),
      r"samna configuration value0\.chips\[0\]\.cores\[2\]\.neurons\[5\]\.synapses\[3\]\.dendrite: 3 is not a "
      r"samna Dendrite \(none 0, ampa 1024, gaba 512, nmda 256, shunt 128\)"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"].update(dendrite=False),
+     r"synapses\[40\]\.dendrite: False is not a samna Dendrite"),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"].update(dendrite=0.0),
+     r"synapses\[40\]\.dendrite: 0\.0 is not a samna Dendrite"),
     (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["neurons"]["value9"].update(latchTurbo=True),
      r"neurons\[9\]: unknown field 'latchTurbo'"),
     (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["neurons"]["value9"]["synapses"].pop("value63"),

@@ -172,20 +172,23 @@ def test_refusals_are_silent_and_surface_as_clear_timeouts(broker, dialect):
         b.move([10.0, 0, 0, 0, 0, 0])  # not the owner
         a.move([-10.0, 0, 0, 0, 0, 0])
         a.move([-20.0, 0, 0, 0, 0, 0])  # arrives while the first move runs: Servitization ignores it
-        answers = [a.next_moved(30)] + ([a.next_moved(30)] if dialect == "c-cpp" else [])
+        answers = [a.next_moved(30)]
+        if dialect == "c-cpp":  # the second move's echo, empty, before the next move sets the shared point
+            wait_for(lambda: len(twin.executed) == 2, what="the second echo")
         a.move([-5.0, 0, 0, 0, 0, 0])
         answers.append(a.next_moved(30))
     busy = [] if dialect == "c-cpp" else [("ARM_MOVE_TO_POINT", "owner", "the arm is moving; the request is ignored")]
     assert sorted(twin.refused) == sorted([  # in any order: the two clients' messages may cross at the broker
         ("ARM_CONNECT", "intruder", "the arm is owned by 'owner'"),
         ("ARM_MOVE_TO_POINT", "intruder", "client 'intruder' does not own the arm (owner: 'owner')"), *busy])
-    if dialect == "c-cpp":  # every move answered (the two at once in either order), each its point echoed
-        assert sorted(m["coordinates"][0] for m in answers[:2]) == [-20.0, -10.0] and answers[2]["coordinates"][0] == -5.0
+    if dialect == "c-cpp":  # both moves carried out; their echoes share one point: the second's, then none
+        assert [m["coordinates"][0] for m in answers] == [-20.0, -5.0]
+        assert [v[:1] for _, v in twin.executed] == [[-20.0], [], [-5.0]]  # the empty echo, which clients drop
     else:  # read from the counters: where each answered move left J1
         refs = [30, 15]
         assert [m["coordinates"][0] for m in answers] == pytest.approx(
             [r * J1.counts_per_dsr / J1.counts_per_deg for r in refs], abs=DEAD_BAND_DEG)
-    assert len(twin.executed) == len(answers)
+        assert len(twin.executed) == len(answers)
 
 
 def test_status_is_an_answer_to_anyone_even_naming_the_owner_as_the_java_server_does(broker):

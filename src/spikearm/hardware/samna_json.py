@@ -203,7 +203,7 @@ def _read_destination(d, where) -> dict:
 def _read_synapse(s, where) -> dict:
     _only(s, where, ("dendrite", "stp", "weight", "preciseDelay", "mismatchedDelay", "tag"))
     code = _get(s, where, "dendrite")
-    if code not in CODE_DENDRITES:
+    if type(code) is not int or code not in CODE_DENDRITES:  # not false, not 0.0: samna writes the enum's integer
         _fail(f"{where}.dendrite", f"{code!r} is not a samna Dendrite ({', '.join(f'{n} {c}' for n, c in DENDRITE_CODES.items())})")
     return {"dendrite": CODE_DENDRITES[code], "weight": _items(_get(s, where, "weight"), f"{where}.weight",
                                                                limits.WEIGHT_BITS),

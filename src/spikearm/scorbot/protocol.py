@@ -102,7 +102,8 @@ class Dialect:
     """Seconds per unit of a point's last value."""
     readback: str
     """`moved` coordinates: "command" (the point echoed, wait included) or "encoder" (J1–J4 angles
-    from the counters, `count_to_angle`, J5 and J6 left unset: null); a client tells them apart by their number."""
+    from the counters, `count_to_angle`; J5 and J6 left unset: whatever the memory held, null when it
+    was NaN); a client tells them apart by their number."""
     limits: tuple
     """Metainfo's (minimum, maximum) per joint, J1–J6, exactly as the controller sends them."""
     error_field: str = "error"

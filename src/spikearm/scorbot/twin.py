@@ -118,6 +118,7 @@ class Twin:
         self._p = M.parameters(self.joints)
         self._s = M.initial_state(len(self.joints))
         self._refs = np.zeros(len(self.joints))
+        self._current_point = []  # the move's point an echo reports (edscorbot-c-cpp's global current_point)
         self._lock = threading.Lock()
         self._jobs = []  # (kind, cancel event) of the home searches, moves and trajectories under way
         self._inbox = queue.Queue()  # the requests, handled one at a time as they came
@@ -415,11 +416,17 @@ class Twin:
         self._reply(Signal.ARM_HOME_SEARCHED, owner or "")
 
     def _run_move(self, job, cid, point):
+        """One move: its references, then `moved` after the move time, echoing the point the last
+        move set, which the echo then clears (as c-cpp's threads share `current_point`: two moves
+        at once answer the second point, then an empty one)."""
         refs, _, values = point
         with self._lock:
             self._refs[:len(refs)] = refs
+            self._current_point = values
         if self._hold(self.behaviour.move_s, job[1]):
             self._done(job)
+            with self._lock:
+                values, self._current_point = self._current_point, []
             self._report(cid, values)
 
     def _run_trajectory(self, job, cid, points):
