@@ -293,6 +293,37 @@ def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
         twin.stop()
 
 
+def test_mocked_homes_j2_j3_j1_and_leaves_j4(broker):
+    fb = free_port(UDP)
+    twin = started_twin(broker, dialect="mocked", udp_feedback_port=fb, home_s=1.2)
+    link = UdpLink("127.0.0.1", free_port(UDP), fb)
+    try:
+        with client(broker, "owner") as a:
+            a.metainfo()
+            a.connect(wait_home_s=30)
+            a.move([-10.0, -10.0, -10.0, -5.0, 0, 0])
+            wait_for(lambda: abs(abs(twin.angles_deg()[3]) - 5.0) < 1.0 and abs(abs(twin.angles_deg()[1]) - 10.0) < 1.0,
+                     30, "the move")  # (the controllers' angles: signs as their angle_to_ref gives them)
+            a.disconnect()  # mocked does not home on disconnect: the next connect does
+            a.connect()
+            back = {}
+
+            def home_but_j4():
+                counts = link.latest(2.0)
+                for name, c in zip(("J1", "J2", "J3"), counts[:3]):
+                    if abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG and name not in back:
+                        back[name] = time.monotonic()
+                return len(back) == 3
+
+            wait_for(home_but_j4, 30, "the home search")
+            wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
+        assert sorted(back, key=back.get) == list(BEHAVIOURS["mocked"].home_order) == ["J2", "J3", "J1"]
+        assert abs(twin.angles_deg()[3]) == pytest.approx(5.0, abs=1.0)  # J4 is not searched
+    finally:
+        link.close()
+        twin.stop()
+
+
 @pytest.mark.parametrize("dialect", ["servitization", "c-cpp"])
 def test_a_move_during_the_home_search_is_carried_out_as_the_controllers_do(broker, dialect):
     # no controller checks for a home search before it moves (Servitization: only executing_trajectory)

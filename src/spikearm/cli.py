@@ -608,7 +608,7 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, 
 @click.option("--udp-apply-ms", type=click.FloatRange(0, 1000), default=P.UDP_APPLY_S * 1e3, show_default=True,
               help="Time the bridge takes to apply one reference packet.")
 @click.option("--home-s", type=click.FloatRange(0, 300), default=None,
-              help="Home search time (J3, J2, J1, J4), s; default the dialect's ("
+              help="Home search time, s (J3, J2, J1, J4; mocked: J2, J3, J1); default the dialect's ("
                    + ", ".join(f"{name} {b.home_s:g}" for name, b in twin.BEHAVIOURS.items())
                    + "; the real arm takes 15 s or more).")
 @click.option("--position-stream", is_flag=True, help="Extra: report the position on moved every 50 ms.")

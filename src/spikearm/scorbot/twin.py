@@ -5,8 +5,8 @@ MQTT (`protocol.py`, in one of its dialects; ED_Scorbot_Servitization's by defau
 degrees, `moved` with `{"coordinates"}` once per point, one owner at a time, silent refusals (a
 second client's connect, a non-owner's command get no answer; `refused` lists them), and what
 each controller does with a request as its source says (`BEHAVIOURS`: when a move is answered,
-what makes it ignore one, how long the home search J3, J2, J1, J4 takes, whether a disconnect
-homes). Requests are handled one at a time, in order, as a controller's MQTT callback does; a
+what makes it ignore one, which joints the home search brings to zero in which order and how
+long it takes, whether a disconnect homes). Requests are handled one at a time, in order, as a controller's MQTT callback does; a
 home search, move or trajectory runs in a thread of its own (`pthread_create`) unless the
 dialect runs it to its end first. UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references
 in on `udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet
@@ -75,19 +75,21 @@ class Behaviour:
     """What runs to its end before the next request is read (Java sleeps in its MQTT callback)."""
     status_client: str
     """Who ARM_STATUS names: "owner" (none when free), "empty" (`{"id": ""}`) or "absent" (no client)."""
+    home_order: tuple = HOME_ORDER
+    """The joints the home search brings to their zero, in order."""
 
 
 BEHAVIOURS = {
     "servitization": Behaviour(2.0, math.nan, HOME_S, frozenset({"move", "trajectory"}), True, frozenset(), "empty"),
     "c-cpp": Behaviour(2.0, 2.0, 4.0, frozenset(), False, frozenset(), "absent"),
-    "mocked": Behaviour(0.125, math.nan, HOME_S, frozenset(), False, frozenset(), "absent"),
+    "mocked": Behaviour(0.125, math.nan, HOME_S, frozenset(), False, frozenset(), "absent", ("J2", "J3", "J1")),
     "java": Behaviour(1.0, 1.0, 4.0, frozenset(), False, frozenset({"home", "move"}), "owner"),
 }
 """ED_Scorbot_Servitization: `usleep(2000000)` then readJoints; a move or trajectory ignored while
 `executing_trajectory` (set by both), not while homing; homes after every ARM_DISCONNECT (and 15 s for
 the PIDs on the real arm). edscorbot-c-cpp's simulator: a thread per move, `usleep(2000000)` then the
 echo; 2 s per trajectory point; home `usleep(4000000)`. mocked_server: a thread per move,
-`usleep(DEFAULT_SLEEP)` (125 ms). edscorbot-java-mqtt: `Thread.sleep(1000)` per point and
+`usleep(DEFAULT_SLEEP)` (125 ms), home J2, J3, J1 (J4 stays). edscorbot-java-mqtt: `Thread.sleep(1000)` per point and
 `Thread.sleep(4000)` for home, in its MQTT callback; ARM_STATUS names the owner."""
 
 
@@ -403,11 +405,12 @@ class Twin:
         with self._lock:
             owner = self.owner  # whom ARM_HOME_SEARCHED names: the owner when the search starts
         names = [j.name for j in self.joints]
-        for name in HOME_ORDER:
+        order = self.behaviour.home_order
+        for name in order:
             k = names.index(name)
             with self._lock:
                 self._refs[k] = 0.0
-            share_s = self.home_s / len(HOME_ORDER)
+            share_s = self.home_s / len(order)
             if not self._settle([k], share_s, max(HOME_JOINT_MAX_S, share_s), job[1]):
                 return
         self._done(job)
