@@ -6,9 +6,9 @@ degrees, `moved` with `{"coordinates"}` once per point, one owner at a time, sil
 second client's connect, a non-owner's command get no answer; `refused` lists them), and what
 each controller does with a request as its source says (`BEHAVIOURS`: when a move is answered,
 what makes it ignore one, which joints the home search brings to zero in which order and how
-long it takes, whether a disconnect homes). Requests are handled one at a time, in order, as a controller's MQTT callback does; a
-home search, move or trajectory runs in a thread of its own (`pthread_create`) unless the
-dialect runs it to its end first. UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references
+long it takes, whether a disconnect homes). Requests are handled one at a time, in order, as a
+controller's MQTT callback does; a home search, move or trajectory runs in a thread of its own
+(`pthread_create`) unless the dialect runs it to its end first. UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references
 in on `udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet
 dropped, each `int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32
 encoder counters out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
