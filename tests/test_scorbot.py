@@ -550,7 +550,8 @@ def test_udp_transport_primes_then_sends_whole_references_on_change_at_most_ever
     assert len(sent) <= elapsed / 0.1 + 1
 
 
-def test_udp_transport_sends_an_unchanged_reference_again_every_second():
+def udp_transport_at_zero(**kw):
+    """(UdpTransport for J1 whose counters said the joints are at their zeros, the robot's socket it sends to)."""
     from spikearm import loop
 
     robot = socket.socket(socket.AF_INET, UDP)
@@ -559,8 +560,13 @@ def test_udp_transport_sends_an_unchanged_reference_again_every_second():
     with socket.socket(socket.AF_INET, UDP) as s:  # one counter packet: the joints at their zeros
         task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
         threading.Timer(0.2, lambda: s.sendto(struct.pack("<4f", *[ENCODER_CENTRE] * 4), ("127.0.0.1", fb))).start()
-        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb)
+        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb, **kw)
     robot.settimeout(5.0)
+    return tr, robot
+
+
+def test_udp_transport_sends_an_unchanged_reference_again_every_second():
+    tr, robot = udp_transport_at_zero()
     try:
         assert struct.unpack("<4f", robot.recv(64))[0] == 0.0  # the priming packet
         time.sleep(transports.UDP_MIN_INTERVAL_S)
@@ -638,16 +644,7 @@ def test_the_udp_interval_is_set_on_the_command_line_and_checked(one_line_error)
 
 
 def test_an_interval_longer_than_the_resend_period_holds_changes_and_repeats_alike():
-    from spikearm import loop
-
-    robot = socket.socket(socket.AF_INET, UDP)
-    robot.bind(("127.0.0.1", 0))
-    fb = free_port(UDP)
-    with socket.socket(socket.AF_INET, UDP) as s:  # one counter packet: the joints at their zeros
-        task = loop.JointTask(J1, (0, 1), range_deg=(-20.0, 20.0))
-        threading.Timer(0.2, lambda: s.sendto(struct.pack("<4f", *[ENCODER_CENTRE] * 4), ("127.0.0.1", fb))).start()
-        tr = transports.UdpTransport(task, "127.0.0.1", robot.getsockname()[1], fb, min_interval_s=1.5)
-    robot.settimeout(5.0)
+    tr, robot = udp_transport_at_zero(min_interval_s=1.5)
     try:
         assert struct.unpack("<4f", robot.recv(64))[0] == 0.0  # the priming packet
         primed = time.monotonic()

@@ -8,10 +8,12 @@ each controller does with a request as its source says (`BEHAVIOURS`: when a mov
 what makes it ignore one, which joints the home search brings to zero in which order and how
 long it takes, whether a disconnect homes). Requests are handled one at a time, in order, as a
 controller's MQTT callback does; a home search, move or trajectory runs in a thread of its own
-(`pthread_create`) unless the dialect runs it to its end first. UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references
-in on `udp_ref_port` from `feedback_host` while no MQTT client owns the arm, the first packet
-dropped, each `int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32
-encoder counters out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
+(`pthread_create`) unless the dialect runs it to its end first.
+
+UDP (the lab bridge, `udp_sendRef.py`): 4 × float32 references in on `udp_ref_port` from
+`feedback_host` while no MQTT client owns the arm, the first packet dropped, each
+`int()`-truncated and applied `udp_apply_s` after the previous one; 4 × float32 encoder counters
+out every `udp_feedback_period_s` to `feedback_host` on `udp_feedback_port`.
 
 Extras, only when asked for (`extras`): "position-stream" (where the arm is, on `moved` every
 50 ms with `"state": "position"`), "error-replies" (`error: true` and a `reason` on a refusal).
@@ -89,8 +91,9 @@ BEHAVIOURS = {
 `executing_trajectory` (set by both), not while homing; homes after every ARM_DISCONNECT (and 15 s for
 the PIDs on the real arm). edscorbot-c-cpp's simulator: a thread per move, `usleep(2000000)` then the
 echo; 2 s per trajectory point; home `usleep(4000000)`. mocked_server: a thread per move,
-`usleep(DEFAULT_SLEEP)` (125 ms), home J2, J3, J1 (J4 stays). edscorbot-java-mqtt: `Thread.sleep(1000)` per point and
-`Thread.sleep(4000)` for home, in its MQTT callback; ARM_STATUS names the owner."""
+`usleep(DEFAULT_SLEEP)` (125 ms), home J2, J3, J1 (J4 stays). edscorbot-java-mqtt:
+`Thread.sleep(1000)` per point and `Thread.sleep(4000)` for home, in its MQTT callback; ARM_STATUS
+names the owner."""
 
 
 class Twin:
