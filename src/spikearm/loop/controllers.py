@@ -117,23 +117,21 @@ def _snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, sp
     physics; then coupled network steps until the next joint step."""
     p, s = joints
     finished_at = -1
-    for t in range(0, clock.n_steps, clock.joint_every):
-        for j in range(flow.k_point.shape[0]):
-            if C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow):
-                cell = C.fine_cell(flow.sensed[j], p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
-                                   geo.n_coarse[j] * geo.n_fine[j])
-                C.observe(j, t, cell, geo, wiring, traj, cs, flow)
-        _, finished_at, over = C.coupled_steps(t, 1, clock.dt_s, net, state, wiring, traj, cs, flow, spikes,
-                                               finished_at)
-        _joint_physics(t, clock, joints, geo, cs, flow, traces)
-        _record(t, clock, joints, traj, flow, traces)
+    for t in range(clock.n_steps):
+        physics = t % clock.joint_every == 0
+        if physics:
+            for j in range(flow.k_point.shape[0]):
+                if C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow):
+                    cell = C.fine_cell(flow.sensed[j], p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
+                                       geo.n_coarse[j] * geo.n_fine[j])
+                    C.observe(j, t, cell, geo, wiring, traj, cs, flow)
+        C.coupled_step(t, clock.dt_s, net, state, wiring, traj, cs, flow, spikes)
+        finished_at, over = C.end_of_step(t, cs, flow, finished_at)
+        if physics:
+            _joint_physics(t, clock, joints, geo, cs, flow, traces)
+            _record(t, clock, joints, traj, flow, traces)
         if over:
             return t + 1
-        rest = min(clock.joint_every - 1, clock.n_steps - t - 1)
-        done, finished_at, over = C.coupled_steps(t + 1, rest, clock.dt_s, net, state, wiring, traj, cs, flow,
-                                                  spikes, finished_at)
-        if over:
-            return t + 1 + done
     return clock.n_steps
 
 

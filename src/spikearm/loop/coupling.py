@@ -388,7 +388,7 @@ def _arrivals(j, t, traj, cs, flow):
             on_signal(j, t, traj, cs, flow)
 
 
-@jit
+@jit_inline
 def coupled_step(t, dt_s, net, state, wiring, traj, cs, flow, spikes):
     """One network step t: the burst spikes due, the chip, then each spike read (a winner sets its
     joint's command, a signal advances its trajectory); spikes kept while `spikes` has room."""
@@ -466,7 +466,7 @@ def run_over(all_done, t, finished_at, after_steps):
     return finished_at, t - finished_at >= after_steps
 
 
-@jit
+@jit_inline
 def end_of_step(t, cs, flow, finished_at):
     """After step t: a running joint without an advance or progress for `cs.stall` steps has STALLED;
     returns run_over's (finished_at, stop?). A stuck encoder stops the run at once (its SPID
