@@ -1,5 +1,6 @@
 """The compiled, activity-driven engine against the plain reference implementation (every neuron
-stepped every step), spike for spike and bit for bit in the final state."""
+stepped every step), spike for spike, and in the final state up to the float32 rounding of the
+decays the compiled engine takes in closed form."""
 
 import numpy as np
 import pytest
@@ -18,8 +19,9 @@ def assert_same_as_reference(sim, duration_s, inputs):
     got = list(zip(rec.steps.astype(int) - 1, rec.ids))
     assert len(expected) > 20
     assert got == expected
-    for name, value in final.items():  # sleeping neurons were caught up exactly
-        assert np.array_equal(getattr(sim.state, name), value), name
+    assert np.array_equal(sim.state.refr_left, final.pop("refr_left"))
+    for name, value in final.items():  # a sleeper's decays in closed form: float32 rounding apart
+        np.testing.assert_allclose(getattr(sim.state, name), value, rtol=1e-3, atol=1e-20, err_msg=name)
 
 
 @pytest.mark.parametrize("network,active", [

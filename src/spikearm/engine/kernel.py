@@ -8,13 +8,15 @@ drive/shunt that the exact flow approaches but cannot cross — a large synaptic
 otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
-Only *awake* neurons are stepped. A neuron falls asleep after a step that leaves it at I_0, not
-refractory, with no pulse still due, and with dc + AMPA + NMDA ≤ leak: from then on every step
-would take the rest branch (excitation only decays, inhibition only lowers the drive), so its
-membrane stays at I_0 and each of its currents only decays on its own. Those decays are replayed,
-the same float operations in the same order, when a pulse wakes it (`deliver`) or the state is
-read (`catch_up`); the result is bit for bit that of stepping it. A network with no neuron awake
-and no spike to deliver is `at_rest`: nothing changes until the next input.
+Only *awake* neurons are stepped. A neuron falls asleep after a step that leaves it not
+refractory, with no pulse still due, and with dc + AMPA + NMDA ≤ leak: its membrane can only
+relax to I_0 and stay there (excitation only decays, inhibition only lowers the drive), and each
+of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
+(`catch_up`), the steps it slept are made up: its membrane's relaxation replayed step by step (the
+same float operations in the same order; the neurons woken together side by side), and once it is
+at I_0 its currents' decays in closed form, I · c^n — what stepping gives, but for the float32
+rounding of n multiplies (≈ 1e-5 relative). A network with no neuron awake and no spike to
+deliver is `at_rest`: nothing changes until the next input.
 
 `Net` holds a chip instance's arrays as the kernel uses them (per synapse the current its pulse
 adds in each of its `syn_pulse` steps, from `syn_delay` steps on); `State` what changes in time.
@@ -80,6 +82,8 @@ class State(NamedTuple):
     n_awake: np.ndarray  # (1,)
     asleep_at: np.ndarray  # a sleeping neuron's state is that after this step
     due: np.ndarray  # last step with a pulse pending for the neuron
+    lane_id: np.ndarray  # neurons whose sleep is being replayed, lane_id[:m]
+    lane_steps: np.ndarray  # steps each lane has still to replay
 
 
 class Events(NamedTuple):
@@ -164,41 +168,78 @@ def steps_to_rest(x, i_exc_A, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
     return np.int64(np.ceil(max(np.log(x / i0_A), 0.0) / rate)) + 2
 
 
-@jit
-def catch_up(i, t, dt_s, i0_A, net, state):
-    """Bring sleeping neuron i to the end of step t as `network_step` would (no pulse arrives, it
-    cannot fire): its currents decay on their own; its membrane is replayed step by step, unless
-    it is surely at I_0 by then."""
+@jit_inline
+def settled_decays(i, n_steps, net, state):
+    """Neuron i's currents after `n_steps` steps in which its membrane stays at I_0, in closed form:
+    I · c^n for a step's decay factor c (what n steps give, but for float32 rounding: ≈ 1e-5)."""
+    syn, ahp = state.syn, state.ahp
+    for d in range(4):
+        if syn[d, i] != 0.0:
+            v = float(syn[d, i]) * float(net.syn_decay[d, i]) ** n_steps
+            syn[d, i] = v if v > SYN_FLOOR_A else 0.0
+    ahp[i] = float(ahp[i]) * float(net.ahp_decay[i]) ** n_steps
+
+
+@jit_inline
+def relax_step(i, dt_s, i0_A, net, state):
+    """One step of sleeping neuron i (no pulse arrives, it cannot fire), as `network_step` does it."""
     syn, ahp, imem = state.syn, state.ahp, state.imem
+    for d in range(4):
+        if syn[d, i] != 0.0:
+            syn[d, i] = decayed(syn[d, i], net.syn_decay[d, i], np.float32(0.0))
+    ahp[i] *= net.ahp_decay[i]
+    x = imem[i]
+    i_nmda = syn[NMDA, i] if x > net.nmda_thr[i] else 0.0
+    i_in = input_current(net.dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])[1]
+    if not (x <= i0_A and i_in <= net.leak[i]):
+        imem[i] = membrane(x, i_in, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A)
+
+
+@jit_inline
+def begin_catch_up(i, t, dt_s, i0_A, net, state, m):
+    """Start bringing sleeping neuron i to the end of step t: at once if its membrane is surely at
+    I_0 by then (only its currents decay), else as replay lane m. Returns the lanes in use."""
     n_steps = t - state.asleep_at[i]
     state.asleep_at[i] = t
     if n_steps <= 0:
-        return
+        return m
+    syn = state.syn
     i_exc = excitation_bound(net.dc[i], syn[AMPA, i], syn[NMDA, i])
-    if n_steps >= steps_to_rest(imem[i], i_exc, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A):
-        imem[i] = i0_A  # the currents do not depend on the membrane: four chains side by side
-        zero = np.float32(0.0)
-        c0, c1, c2, c3, c_ahp = net.syn_decay[0, i], net.syn_decay[1, i], net.syn_decay[2, i], net.syn_decay[3, i], \
-            net.ahp_decay[i]
-        v0, v1, v2, v3, a = syn[0, i], syn[1, i], syn[2, i], syn[3, i], ahp[i]
-        for _ in range(n_steps):  # a silent dendrite stays silent: decayed(0) is 0
-            w0, w1, w2, w3, b = decayed(v0, c0, zero), decayed(v1, c1, zero), decayed(v2, c2, zero), \
-                decayed(v3, c3, zero), a * c_ahp
-            if w0 == v0 and w1 == v1 and w2 == v2 and w3 == v3 and b == a:
-                break  # a fixed point: every further step leaves them as they are
-            v0, v1, v2, v3, a = w0, w1, w2, w3, b
-        syn[0, i], syn[1, i], syn[2, i], syn[3, i], ahp[i] = v0, v1, v2, v3, a
-        return
-    for _ in range(n_steps):  # woken before it settled: replay its steps
-        for d in range(4):
-            if syn[d, i] != 0.0:
-                syn[d, i] = decayed(syn[d, i], net.syn_decay[d, i], np.float32(0.0))
-        ahp[i] *= net.ahp_decay[i]
-        x = imem[i]
-        i_nmda = syn[NMDA, i] if x > net.nmda_thr[i] else 0.0
-        i_in = input_current(net.dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])[1]
-        if not (x <= i0_A and i_in <= net.leak[i]):
-            imem[i] = membrane(x, i_in, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i], dt_s, i0_A)
+    if n_steps >= steps_to_rest(state.imem[i], i_exc, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i],
+                                dt_s, i0_A):
+        state.imem[i] = i0_A
+        settled_decays(i, n_steps, net, state)
+        return m
+    state.lane_id[m], state.lane_steps[m] = i, n_steps
+    return m + 1
+
+
+@jit_inline
+def replay_lanes(m, dt_s, i0_A, net, state):
+    """Replay the steps of the `m` lanes' neurons, one step of each lane in turn: their chains are
+    independent, so the processor overlaps them (each neuron's own steps stay in order). A lane
+    whose membrane is back at I_0 finishes with its currents' decays alone: a sleeping neuron's
+    excitation stays at or below the leak, so every further step would leave I_mem at I_0."""
+    lane_id, lane_steps = state.lane_id, state.lane_steps
+    while m > 0:
+        k = 0
+        for r in range(m):
+            i = lane_id[r]
+            relax_step(i, dt_s, i0_A, net, state)
+            left = lane_steps[r] - 1
+            if left > 0 and state.imem[i] <= i0_A:  # at rest: it stays there (the sleep's condition)
+                settled_decays(i, left, net, state)
+            elif left > 0:
+                lane_id[k], lane_steps[k] = i, left
+                k += 1
+        m = k
+
+
+@jit
+def catch_up(i, t, dt_s, i0_A, net, state):
+    """Bring sleeping neuron i to the end of step t as `network_step` would (no pulse arrives, it
+    cannot fire): its membrane replayed until it is at I_0, its currents' decays in closed form."""
+    replay_lanes(begin_catch_up(i, t, dt_s, i0_A, net, state, 0), dt_s, i0_A, net, state)
 
 
 @jit_inline
@@ -229,12 +270,14 @@ def at_rest(state):
 @jit
 def catch_up_all(t, dt_s, i0_A, net, state):
     """Bring every sleeping neuron to the end of step t, so the state arrays hold that step's values."""
+    m = 0
     for i in range(state.imem.shape[0]):
         if not state.is_awake[i]:
-            catch_up(i, t, dt_s, i0_A, net, state)
+            m = begin_catch_up(i, t, dt_s, i0_A, net, state, m)
+    replay_lanes(m, dt_s, i0_A, net, state)
 
 
-@jit
+@jit_inline
 def network_step(t, dt_s, i0_A, net, state):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
     `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
@@ -248,11 +291,13 @@ def network_step(t, dt_s, i0_A, net, state):
     for s in range(n_spiked[0]):
         deliver(spiked[s], t, net, state)
     n_spiked[0] = 0
+    m = 0
     for w in range(state.n_woken[0]):  # woken by this step's pulses: as they were before it
         i = state.woken[w]
-        catch_up(i, t - 1, dt_s, i0_A, net, state)
+        m = begin_catch_up(i, t - 1, dt_s, i0_A, net, state, m)
         block_awake[i // BLOCK] += 1
         n_awake[0] += 1
+    replay_lanes(m, dt_s, i0_A, net, state)
     state.n_woken[0] = 0
     slot = t & (pending.shape[0] - 1)
     n = imem.shape[0]

@@ -92,7 +92,8 @@ class Simulator:
             imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32), refr_left=np.zeros(n, np.int64),
             pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
             is_awake=np.zeros(n, bool), woken=np.zeros(n, np.int64), n_woken=np.zeros(1, np.int64), block_awake=np.zeros(-(-n // kernel.BLOCK), np.int64),
-            n_awake=np.zeros(1, np.int64), asleep_at=np.zeros(n, np.int64), due=np.zeros(n, np.int64))
+            n_awake=np.zeros(1, np.int64), asleep_at=np.zeros(n, np.int64), due=np.zeros(n, np.int64),
+            lane_id=np.zeros(n, np.int64), lane_steps=np.zeros(n, np.int64))
         self.net = kernel.Net(
             leak=chip.leak_A, gain=chip.gain_A, thr=chip.threshold_A, dc=chip.dc_A, tau_mem=chip.tau_mem_s,
             refr_steps=self._refr_steps, nmda_thr=chip.nmda_threshold_A, syn_decay=self._syn_decay,
