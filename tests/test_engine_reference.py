@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import reference_engine
+from spikearm.dynapse2 import limits
 from spikearm.dynapse2.build import from_spec
 from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
@@ -74,3 +75,29 @@ def test_the_network_is_at_rest_only_when_nothing_can_change():
     assert not kernel.at_rest(sim.state)
     sim.run(0.6)
     assert kernel.at_rest(sim.state)
+
+
+def test_a_sleeper_is_taken_for_at_rest_only_once_stepping_brings_it_there():
+    """`surely_at_rest` (which lets a woken neuron skip replaying its relaxation) against stepping:
+    never before the step its membrane reaches I_0, and within 5 % (+ 3 steps) after it (measured:
+    ≤ 2.5 %, the bound's blocks of 64 steps)."""
+    checked = 0
+    for seed in (0, 1, 2):
+        sim = RunSettings(seed=seed, mismatch_cv=0.2).simulator(topologies.interpolator())
+        ch = sim.chip.channels
+        inputs = burst(int(ch("reference")[1]), 0.0) + burst(int(ch("robot_coarse")[1]), 0.0) \
+            + burst(int(ch("robot_fine")[2]), 0.0)
+        for stop_s in (0.04, 0.06, 0.1):
+            sim.reset()
+            sim.run(stop_s, inputs)
+            st = sim.state
+            for i in np.flatnonzero(~st.is_awake & (st.imem > np.float32(limits.I0_A))):
+                stepped = kernel.State(*[a.copy() for a in st])
+                steps = 0
+                while stepped.imem[i] > limits.I0_A:
+                    kernel.relax_step(i, sim.dt_s, limits.I0_A, sim.net, stepped)
+                    steps += 1
+                assert not kernel.surely_at_rest(i, steps - 1, sim.dt_s, limits.I0_A, sim.net, st)
+                assert kernel.surely_at_rest(i, int(steps * 1.05) + 3, sim.dt_s, limits.I0_A, sim.net, st)
+                checked += 1
+    assert checked >= 10

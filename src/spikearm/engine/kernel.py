@@ -37,6 +37,8 @@ BLOCK = 64
 """Neurons per block: blocks without an awake neuron are passed over at once."""
 QUIET_STEPS = 32
 """A neuron may sleep only this many steps after its last pulse (busy ones would wake at once)."""
+REST_BLOCK = 64
+"""Steps per block of the bound on a sleeping membrane's way back to I_0 (`surely_at_rest`)."""
 
 
 class Net(NamedTuple):
@@ -152,20 +154,47 @@ def excitation_bound(dc, ampa, nmda):
 
 
 @jit_inline
-def steps_to_rest(x, i_exc_A, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
-    """Steps after which a membrane at `x`, its input below `i_exc_A` < leak and its SHUNT current
-    below `shunt_A` (both only falling), is surely at I_0.
+def relax_rate(i_exc_A, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
+    """A lower bound of how far ln I_mem falls in each step (0: none) while the membrane is above
+    I_0, its input below `i_exc_A` and its SHUNT current below `shunt_A`.
 
-    Then every step has du ≤ −r, r = (A + I_0)/(τ (I_0 + gain)) · dt / (1 + (shunt_A + i_exc_A)·dt /
-    (4 leak τ)), A = gain (leak − i_exc_A)/leak: `membrane`'s f and ∂f/∂u bounded term by term; a
-    step's float rounding moves ln I_mem by far less than the margin taken off r."""
-    leak, gain, tau = float(leak), float(gain), float(tau_mem)
+    r = (A + I_0)/(τ (I_0 + gain)) · dt / (1 + (shunt_A + i_exc_A)·dt / (4 leak τ)), A = gain (leak −
+    i_exc_A)/leak: `membrane`'s f and ∂f/∂u bounded term by term; a step's float rounding moves
+    ln I_mem by far less than the margin taken off r. It grows as the input falls."""
+    if not i_exc_A < leak:
+        return 0.0
     a = gain * (leak - i_exc_A) / leak
-    rate = (a + i0_A) / (tau * (i0_A + gain)) * dt_s / (1.0 + (float(shunt_A) + i_exc_A) * dt_s / (4.0 * leak * tau))
-    rate = rate * (1.0 - 1e-6) - 1e-7
-    if not (rate > 0.0 and i_exc_A < leak):
-        return np.int64(1) << 62
-    return np.int64(np.ceil(max(np.log(x / i0_A), 0.0) / rate)) + 2
+    rate = (a + i0_A) / (tau_mem * (i0_A + gain)) * dt_s / (1.0 + (shunt_A + i_exc_A) * dt_s / (4.0 * leak * tau_mem))
+    return max(rate * (1.0 - 1e-6) - 1e-7, 0.0)
+
+
+@jit_inline
+def surely_at_rest(i, n_steps, dt_s, i0_A, net, state):
+    """Whether sleeping neuron i (dc + AMPA + NMDA ≤ leak) is surely at I_0 after `n_steps` steps
+    without pulses, stepped from its state now: its fall of ln I_mem summed by blocks of REST_BLOCK
+    steps, each at the rate its AMPA and NMDA allow at the block's start (they decay at most by
+    their factor c, float32 rounding included, each step; SHUNT, GABA and adaptation only slow
+    the fall less or not at all as they decay)."""
+    need = np.log(float(state.imem[i]) / i0_A)
+    if need <= 0.0:
+        return True
+    leak, gain, tau, dc = float(net.leak[i]), float(net.gain[i]), float(net.tau_mem[i]), float(net.dc[i])
+    shunt, ampa, nmda = float(state.syn[SHUNT, i]), float(state.syn[AMPA, i]), float(state.syn[NMDA, i])
+    fall_ampa = min(float(net.syn_decay[AMPA, i]) * (1.0 + 1e-7), 1.0) ** REST_BLOCK
+    fall_nmda = min(float(net.syn_decay[NMDA, i]) * (1.0 + 1e-7), 1.0) ** REST_BLOCK
+    fastest = relax_rate(excitation_bound(dc, 0.0, 0.0), shunt, leak, gain, tau, dt_s, i0_A)
+    done, k, n = 0.0, 0, n_steps - 2  # two steps' margin
+    while k < n:
+        if done + fastest * (n - k) < need:
+            return False  # not even at the rate of no input left
+        rate = relax_rate(excitation_bound(dc, ampa, nmda), shunt, leak, gain, tau, dt_s, i0_A)
+        steps = min(REST_BLOCK, n - k)
+        done += rate * steps
+        if done >= need:
+            return True
+        k += steps
+        ampa, nmda = ampa * fall_ampa, nmda * fall_nmda
+    return False
 
 
 @jit_inline
@@ -203,10 +232,7 @@ def begin_catch_up(i, t, dt_s, i0_A, net, state, m):
     state.asleep_at[i] = t
     if n_steps <= 0:
         return m
-    syn = state.syn
-    i_exc = excitation_bound(net.dc[i], syn[AMPA, i], syn[NMDA, i])
-    if n_steps >= steps_to_rest(state.imem[i], i_exc, syn[SHUNT, i], net.leak[i], net.gain[i], net.tau_mem[i],
-                                dt_s, i0_A):
+    if surely_at_rest(i, n_steps, dt_s, i0_A, net, state):
         state.imem[i] = i0_A
         settled_decays(i, n_steps, net, state)
         return m
