@@ -1,6 +1,7 @@
 """The compiled, activity-driven engine against the plain reference implementation (every neuron
 stepped every step), spike for spike, and in the final state up to the float32 rounding of the
-decays the compiled engine takes in closed form."""
+decays the compiled engine takes in closed form (measured ≤ 5e-5 relative, or under 2e-19 A:
+currents a million times under I_0, after thousands of steps' decay)."""
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from spikearm.dynapse2.build import from_spec
 from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
 from spikearm.experiments.protocol import RunSettings
+from spikearm.experiments.sweeps import sweep_interpolator
 from spikearm.network import spec, topologies
 
 
@@ -22,7 +24,7 @@ def assert_same_as_reference(sim, duration_s, inputs):
     assert got == expected
     assert np.array_equal(sim.state.refr_left, final.pop("refr_left"))
     for name, value in final.items():  # a sleeper's decays in closed form: float32 rounding apart
-        np.testing.assert_allclose(getattr(sim.state, name), value, rtol=1e-3, atol=1e-20, err_msg=name)
+        np.testing.assert_allclose(getattr(sim.state, name), value, rtol=2e-4, atol=1e-18, err_msg=name)  # A
 
 
 @pytest.mark.parametrize("network,active", [
@@ -101,3 +103,12 @@ def test_a_sleeper_is_taken_for_at_rest_only_once_stepping_brings_it_there():
                 assert kernel.surely_at_rest(i, int(steps * 1.05) + 3, sim.dt_s, limits.I0_A, sim.net, st)
                 checked += 1
     assert checked >= 10
+
+
+def test_the_paper_sweep_with_long_sleeps_matches_the_reference():
+    """The full-network sweep's first three cases (bursts 0.6 s apart): neurons sleep through each
+    read-out and gap, their decays taken in closed form, and wake at the next burst."""
+    sweep = sweep_interpolator(4, 4, 1, None, RunSettings(seed=5))
+    first = sweep.inputs.times_s < 1.8
+    sim = Simulator(sweep.chip)
+    assert_same_as_reference(sim, 1.8, InputSpikes(sweep.inputs.times_s[first], sweep.inputs.channels[first]))

@@ -12,11 +12,14 @@ Only *awake* neurons are stepped. A neuron falls asleep after a step that leaves
 refractory, with no pulse still due, and with dc + AMPA + NMDA ≤ leak: its membrane can only
 relax to I_0 and stay there (excitation only decays, inhibition only lowers the drive), and each
 of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
-(`catch_up`), the steps it slept are made up: its membrane's relaxation replayed step by step (the
-same float operations in the same order; the neurons woken together side by side), and once it is
-at I_0 its currents' decays in closed form, I · c^n — what stepping gives, but for the float32
-rounding of n multiplies (≈ 1e-5 relative). A network with no neuron awake and no spike to
-deliver is `at_rest`: nothing changes until the next input.
+(`catch_up`), the steps it slept are made up: its membrane set to I_0 at once if a bound says it
+is surely there by then (`surely_at_rest`), else its relaxation replayed step by step, the same
+float operations in the same order (the neurons woken together side by side), until it is; then
+its currents' decays in closed form, I · c^n, exact but for the float32 rounding of the n
+multiplies stepping would do (≈ 1e-5 relative). Spikes are those of stepping every neuron
+(tests/test_engine_reference.py, tests/test_digests.py), states those to float32 rounding.
+A network with no neuron awake and no spike to deliver is `at_rest`: nothing changes until the
+next input.
 
 `Net` holds a chip instance's arrays as the kernel uses them (per synapse the current its pulse
 adds in each of its `syn_pulse` steps, from `syn_delay` steps on); `State` what changes in time.
@@ -67,8 +70,8 @@ class State(NamedTuple):
     """What the kernel advances: membrane and synaptic currents (A), refractory steps left, the
     ring of pending synaptic pulses (slot, dendrite, neuron; a power of two of slots) and the last
     step's spikes; which neurons are awake (a flag per neuron, those woken since the last step,
-    a count per block of BLOCK ids and in all), the last step a sleeping neuron's currents were brought to, and the last step a
-    pulse is due for each neuron."""
+    a count per block of BLOCK ids and in all), the last step a sleeping neuron's currents were
+    brought to, the last step a pulse is due for each neuron, and the lanes of a catch-up."""
 
     imem: np.ndarray
     syn: np.ndarray
@@ -170,11 +173,12 @@ def relax_rate(i_exc_A, shunt_A, leak, gain, tau_mem, dt_s, i0_A):
 
 @jit_inline
 def surely_at_rest(i, n_steps, dt_s, i0_A, net, state):
-    """Whether sleeping neuron i (dc + AMPA + NMDA ≤ leak) is surely at I_0 after `n_steps` steps
-    without pulses, stepped from its state now: its fall of ln I_mem summed by blocks of REST_BLOCK
-    steps, each at the rate its AMPA and NMDA allow at the block's start (they decay at most by
-    their factor c, float32 rounding included, each step; SHUNT, GABA and adaptation only slow
-    the fall less or not at all as they decay)."""
+    """Whether sleeping neuron i is surely at I_0 after `n_steps` steps without pulses, stepped from
+    its state now. At I_0 it stays there (the sleep's condition). Above it (it fell asleep with
+    dc + AMPA + NMDA < leak) its fall of ln I_mem is summed by blocks of REST_BLOCK steps, each at
+    the rate its AMPA and NMDA allow at the block's start (they decay at most by their factor c,
+    float32 rounding included, each step; SHUNT, GABA and adaptation only slow the fall less, or
+    not at all, as they decay)."""
     need = np.log(float(state.imem[i]) / i0_A)
     if need <= 0.0:
         return True
@@ -200,7 +204,8 @@ def surely_at_rest(i, n_steps, dt_s, i0_A, net, state):
 @jit_inline
 def settled_decays(i, n_steps, net, state):
     """Neuron i's currents after `n_steps` steps in which its membrane stays at I_0, in closed form:
-    I · c^n for a step's decay factor c (what n steps give, but for float32 rounding: ≈ 1e-5)."""
+    I · c^n for a step's decay factor c, zero under SYN_FLOOR_A — what n steps give, but for the
+    float32 rounding of their n multiplies (at most n · 6e-8 relative)."""
     syn, ahp = state.syn, state.ahp
     for d in range(4):
         if syn[d, i] != 0.0:
@@ -264,7 +269,8 @@ def replay_lanes(m, dt_s, i0_A, net, state):
 @jit
 def catch_up(i, t, dt_s, i0_A, net, state):
     """Bring sleeping neuron i to the end of step t as `network_step` would (no pulse arrives, it
-    cannot fire): its membrane replayed until it is at I_0, its currents' decays in closed form."""
+    cannot fire): its membrane set to I_0 or replayed until it is there, then its currents' decays
+    in closed form."""
     replay_lanes(begin_catch_up(i, t, dt_s, i0_A, net, state, 0), dt_s, i0_A, net, state)
 
 
@@ -307,7 +313,8 @@ def catch_up_all(t, dt_s, i0_A, net, state):
 def network_step(t, dt_s, i0_A, net, state):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
     `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
-    leaves it at I_0, not refractory, with no pulse due and dc + AMPA + NMDA ≤ leak."""
+    leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
+    at most the leak or above I_0 with dc + AMPA + NMDA below it."""
     leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
     nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
     imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
