@@ -37,7 +37,8 @@ def _network(instances, load):
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import topologies
 
-    chip = from_spec(topologies.joints([topologies.interpolator()] * instances), seed=0, mismatch_cv=0.2)
+    chip = from_spec(topologies.joints([topologies.interpolator()] * instances), seed=0, mismatch_cv=0.2,
+                     ideal_chip=True)  # up to 3 226 instances: far more than a board holds
     duration = LOADS[load]
     if load == "poisson":
         return chip, poisson(np.arange(chip.n_inputs), 100.0, 0.0, duration, np.random.default_rng(0)), duration
