@@ -265,6 +265,22 @@ def test_trajectory_points_are_reported_after_their_wait_and_cancel_stops_it(twi
     wait_for(lambda: min(abs(twin.positions_dsr()[0] - h) for h in held) <= 3, what="J1 holding a point")
 
 
+def home_arrival_order(link, names):
+    """Joints `names` in the order their encoders (the twin's UDP feedback on `link`) come back
+    within DEAD_BAND_DEG of their centre during a home search."""
+    back = {}
+
+    def all_back():
+        for name, c in zip(("J1", "J2", "J3", "J4"), link.latest(2.0)):
+            near = abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG
+            if name in names and name not in back and near:
+                back[name] = time.monotonic()
+        return len(back) == len(names)
+
+    wait_for(all_back, 30, "the home search")
+    return sorted(back, key=back.get)
+
+
 def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
     fb = free_port(UDP)
     twin = started_twin(broker, udp_feedback_port=fb, home_s=1.2)
@@ -276,17 +292,8 @@ def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
             a.move([-10.0, -10.0, -10.0, -5.0, 0, 0])
             a.next_moved(30)
             a.disconnect()
-            back = {}
-
-            def all_home():
-                counts = link.latest(2.0)
-                for name, c in zip(("J1", "J2", "J3", "J4"), counts):
-                    if abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG and name not in back:
-                        back[name] = time.monotonic()
-                return len(back) == 4
-
-            wait_for(all_home, 30, "the home search")
-        assert sorted(back, key=back.get) == list(HOME_ORDER)
+            order = home_arrival_order(link, ("J1", "J2", "J3", "J4"))
+        assert order == list(HOME_ORDER)
         wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
     finally:
         link.close()
@@ -306,18 +313,9 @@ def test_mocked_homes_j2_j3_j1_and_leaves_j4(broker):
                      30, "the move")  # (the controllers' angles: signs as their angle_to_ref gives them)
             a.disconnect()  # mocked does not home on disconnect: the next connect does
             a.connect()
-            back = {}
-
-            def home_but_j4():
-                counts = link.latest(2.0)
-                for name, c in zip(("J1", "J2", "J3"), counts[:3]):
-                    if abs(c - ENCODER_CENTRE) / JOINTS[name].counts_per_deg < DEAD_BAND_DEG and name not in back:
-                        back[name] = time.monotonic()
-                return len(back) == 3
-
-            wait_for(home_but_j4, 30, "the home search")
+            order = home_arrival_order(link, ("J1", "J2", "J3"))
             wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
-        assert sorted(back, key=back.get) == list(BEHAVIOURS["mocked"].home_order) == ["J2", "J3", "J1"]
+        assert order == list(BEHAVIOURS["mocked"].home_order) == ["J2", "J3", "J1"]
         assert abs(twin.angles_deg()[3]) == pytest.approx(5.0, abs=1.0)  # J4 is not searched
     finally:
         link.close()
