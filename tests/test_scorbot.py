@@ -281,45 +281,43 @@ def home_arrival_order(link, names):
     return sorted(back, key=back.get)
 
 
-def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
+@contextlib.contextmanager
+def moved_off_home(broker, **kw):
+    """(twin, its UDP feedback link, the owner's client) after the owner has homed the arm and sent
+    J1–J4 to −10, −10, −10, −5° (not waited for); the twin home-searches in 1.2 s."""
     fb = free_port(UDP)
-    twin = started_twin(broker, udp_feedback_port=fb, home_s=1.2)
+    twin = started_twin(broker, udp_feedback_port=fb, home_s=1.2, **kw)
     link = UdpLink("127.0.0.1", free_port(UDP), fb)
     try:
         with client(broker, "owner") as a:
             a.metainfo()
             a.connect(wait_home_s=30)
             a.move([-10.0, -10.0, -10.0, -5.0, 0, 0])
-            a.next_moved(30)
-            a.disconnect()
-            order = home_arrival_order(link, ("J1", "J2", "J3", "J4"))
-        assert order == list(HOME_ORDER)
-        wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
+            yield twin, link, a
     finally:
         link.close()
         twin.stop()
+
+
+def test_disconnect_homes_again_in_the_order_j3_j2_j1_j4(broker, tmp_path):
+    with moved_off_home(broker) as (twin, link, a):
+        a.next_moved(30)
+        a.disconnect()
+        order = home_arrival_order(link, ("J1", "J2", "J3", "J4"))
+        assert order == list(HOME_ORDER)
+        wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
 
 
 def test_mocked_homes_j2_j3_j1_and_leaves_j4(broker):
-    fb = free_port(UDP)
-    twin = started_twin(broker, dialect="mocked", udp_feedback_port=fb, home_s=1.2)
-    link = UdpLink("127.0.0.1", free_port(UDP), fb)
-    try:
-        with client(broker, "owner") as a:
-            a.metainfo()
-            a.connect(wait_home_s=30)
-            a.move([-10.0, -10.0, -10.0, -5.0, 0, 0])
-            wait_for(lambda: abs(abs(twin.angles_deg()[3]) - 5.0) < 1.0 and abs(abs(twin.angles_deg()[1]) - 10.0) < 1.0,
-                     30, "the move")  # (the controllers' angles: signs as their angle_to_ref gives them)
-            a.disconnect()  # mocked does not home on disconnect: the next connect does
-            a.connect()
-            order = home_arrival_order(link, ("J1", "J2", "J3"))
-            wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
+    with moved_off_home(broker, dialect="mocked") as (twin, link, a):
+        wait_for(lambda: abs(abs(twin.angles_deg()[3]) - 5.0) < 1.0 and abs(abs(twin.angles_deg()[1]) - 10.0) < 1.0,
+                 30, "the move")  # (the controllers' angles: signs as their angle_to_ref gives them)
+        a.disconnect()  # mocked does not home on disconnect: the next connect does
+        a.connect()
+        order = home_arrival_order(link, ("J1", "J2", "J3"))
+        wait_for(lambda: twin.homed, what="ARM_HOME_SEARCHED")
         assert order == list(BEHAVIOURS["mocked"].home_order) == ["J2", "J3", "J1"]
         assert abs(twin.angles_deg()[3]) == pytest.approx(5.0, abs=1.0)  # J4 is not searched
-    finally:
-        link.close()
-        twin.stop()
 
 
 @pytest.mark.parametrize("dialect", ["servitization", "c-cpp"])
