@@ -40,6 +40,8 @@ BLOCK = 64
 """Neurons per block: blocks without an awake neuron are passed over at once."""
 QUIET_STEPS = 32
 """A neuron may sleep only this many steps after its last pulse (busy ones would wake at once)."""
+DENSE = 4
+"""A block with at least BLOCK / DENSE neurons awake has its currents stepped all at once (vectorised)."""
 REST_BLOCK = 64
 """Steps per block of the bound on a sleeping membrane's way back to I_0 (`surely_at_rest`)."""
 
@@ -282,9 +284,10 @@ def deliver(pre, t, net, state):
     syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = net.syn_post, net.syn_dend, net.syn_jump, net.syn_delay, net.syn_pulse
     mask = pending.shape[0] - 1
     for e in range(net.syn_ptr[pre], net.syn_ptr[pre + 1]):
-        post, start, d, jump = syn_post[e], t + syn_delay[e], syn_dend[e], syn_jump[e]
+        # indices unsigned: Numba adds a negative-index wrap to every signed one (≈ 15 % of a step)
+        post, start, d, jump = np.uint64(syn_post[e]), t + syn_delay[e], np.uint64(syn_dend[e]), syn_jump[e]
         for k in range(syn_pulse[e]):  # the pulse charges the DPI over its steps
-            pending[(start + k) & mask, d, post] += jump
+            pending[np.uint64((start + k) & mask), d, post] += jump
         due[post] = max(due[post], start + syn_pulse[e] - 1)
         if not is_awake[post]:
             is_awake[post] = True
@@ -310,13 +313,47 @@ def catch_up_all(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
+def decay_awake(lo, hi, slot, net, state):
+    """The awake neurons lo..hi−1 of a block: each dendrite's DPI current one step on with the
+    pulse due in ring slot `slot` (taken from the ring), and the adaptation current."""
+    syn, pending, ahp, is_awake, syn_decay, ahp_decay = (state.syn, state.pending, state.ahp, state.is_awake,
+                                                         net.syn_decay, net.ahp_decay)
+    for i in range(lo, hi):
+        if not is_awake[i]:
+            continue
+        for d in range(4):
+            p = pending[slot, d, i]
+            if syn[d, i] == 0.0 and p == 0.0:
+                continue  # a silent dendrite stays silent (most of them, most of the time)
+            syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
+            pending[slot, d, i] = 0.0
+        ahp[i] *= ahp_decay[i]
+
+
+@jit_inline
+def decay_block(lo, hi, slot, net, state):
+    """As `decay_awake`, as one vectorised pass over the whole block: a sleeping neuron keeps its
+    currents, and has no pulse due (`deliver` wakes it), so zeroing its slot changes nothing;
+    a silent dendrite gives 0 · c + 0 = 0, as `decay_awake` leaves it."""
+    syn, pending, ahp, is_awake, syn_decay, ahp_decay = (state.syn, state.pending, state.ahp, state.is_awake,
+                                                         net.syn_decay, net.ahp_decay)
+    for d in range(4):
+        for i in range(lo, hi):
+            v = decayed(syn[d, i], syn_decay[d, i], pending[slot, d, i])
+            syn[d, i] = v if is_awake[i] else syn[d, i]
+            pending[slot, d, i] = 0.0
+    for i in range(lo, hi):
+        ahp[i] = ahp[i] * ahp_decay[i] if is_awake[i] else ahp[i]
+
+
+@jit_inline
 def network_step(t, dt_s, i0_A, net, state):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
     `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
     leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
     at most the leak or above I_0 with dc + AMPA + NMDA below it."""
     leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
-    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
+    nmda_thr, ahp_jump = net.nmda_thr, net.ahp_jump
     imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
         state.pending, state.spiked, state.n_spiked
     is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
@@ -337,17 +374,15 @@ def network_step(t, dt_s, i0_A, net, state):
     for b in range(block_awake.shape[0]):
         if block_awake[b] == 0:
             continue
-        for i in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+        lo, hi = np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))  # unsigned: see `deliver`
+        if block_awake[b] * DENSE >= BLOCK:
+            decay_block(lo, hi, slot, net, state)
+        else:
+            decay_awake(lo, hi, slot, net, state)
+        for i in range(lo, hi):
             if not is_awake[i]:
                 continue
             sleeps = False
-            for d in range(4):
-                p = pending[slot, d, i]
-                if syn[d, i] == 0.0 and p == 0.0:
-                    continue  # a silent dendrite stays silent (most of them, most of the time)
-                syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
-                pending[slot, d, i] = 0.0
-            ahp[i] *= ahp_decay[i]
             if refr_left[i] > 0:
                 refr_left[i] -= 1
                 imem[i] = i0_A
