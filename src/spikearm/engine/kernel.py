@@ -313,28 +313,24 @@ def catch_up_all(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
-def decay_awake(lo, hi, slot, net, state):
-    """The awake neurons lo..hi−1 of a block: each dendrite's DPI current one step on with the
-    pulse due in ring slot `slot` (taken from the ring), and the adaptation current."""
-    syn, pending, ahp, is_awake, syn_decay, ahp_decay = (state.syn, state.pending, state.ahp, state.is_awake,
-                                                         net.syn_decay, net.ahp_decay)
-    for i in range(lo, hi):
-        if not is_awake[i]:
-            continue
-        for d in range(4):
-            p = pending[slot, d, i]
-            if syn[d, i] == 0.0 and p == 0.0:
-                continue  # a silent dendrite stays silent (most of them, most of the time)
-            syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
-            pending[slot, d, i] = 0.0
-        ahp[i] *= ahp_decay[i]
+def decay_currents(i, slot, net, state):
+    """Awake neuron i's currents one step on: each dendrite's DPI current with the pulse due in
+    ring slot `slot` (taken from the ring), and the adaptation current."""
+    syn, pending, syn_decay = state.syn, state.pending, net.syn_decay
+    for d in range(4):
+        p = pending[slot, d, i]
+        if syn[d, i] == 0.0 and p == 0.0:
+            continue  # a silent dendrite stays silent (most of them, most of the time)
+        syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
+        pending[slot, d, i] = 0.0
+    state.ahp[i] *= net.ahp_decay[i]
 
 
 @jit_inline
 def decay_block(lo, hi, slot, net, state):
-    """As `decay_awake`, as one vectorised pass over the whole block: a sleeping neuron keeps its
-    currents, and has no pulse due (`deliver` wakes it), so zeroing its slot changes nothing;
-    a silent dendrite gives 0 · c + 0 = 0, as `decay_awake` leaves it."""
+    """`decay_currents` of every awake neuron lo..hi−1, as one vectorised pass over the block: a
+    sleeping neuron keeps its currents, and has no pulse due (`deliver` wakes it), so zeroing its
+    slot changes nothing; a silent dendrite gives 0 · c + 0 = 0, as `decay_currents` leaves it."""
     syn, pending, ahp, is_awake, syn_decay, ahp_decay = (state.syn, state.pending, state.ahp, state.is_awake,
                                                          net.syn_decay, net.ahp_decay)
     for d in range(4):
@@ -375,13 +371,14 @@ def network_step(t, dt_s, i0_A, net, state):
         if block_awake[b] == 0:
             continue
         lo, hi = np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))  # unsigned: see `deliver`
-        if block_awake[b] * DENSE >= BLOCK:
+        dense = block_awake[b] * DENSE >= BLOCK
+        if dense:
             decay_block(lo, hi, slot, net, state)
-        else:
-            decay_awake(lo, hi, slot, net, state)
         for i in range(lo, hi):
             if not is_awake[i]:
                 continue
+            if not dense:
+                decay_currents(i, slot, net, state)
             sleeps = False
             if refr_left[i] > 0:
                 refr_left[i] -= 1
