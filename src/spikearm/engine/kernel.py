@@ -8,11 +8,11 @@ drive/shunt that the exact flow approaches but cannot cross — a large synaptic
 otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
-Only *awake* neurons are stepped, by blocks of BLOCK ids; in a block with many of them awake,
-their currents in one vectorised pass (`decay_block`), the same float operations. A neuron falls asleep after a step that leaves it not
-refractory, with no pulse still due, and with dc + AMPA + NMDA ≤ leak: its membrane can only
-relax to I_0 and stay there (excitation only decays, inhibition only lowers the drive), and each
-of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
+Only *awake* neurons are stepped, by blocks of BLOCK ids (in a block with many of them awake,
+their currents in one vectorised pass, `decay_block`: the same float operations). A neuron
+falls asleep after a step that leaves it not refractory, with no pulse still due, and with
+dc + AMPA + NMDA ≤ leak: its membrane can only relax to I_0 and stay there (excitation only
+decays, inhibition only lowers the drive), and each of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
 (`catch_up`), the steps it slept are made up: its membrane set to I_0 at once if a bound says it
 is surely there by then (`surely_at_rest`), else its relaxation replayed step by step, the same
 float operations in the same order (the neurons woken together side by side), until it is; then
