@@ -8,11 +8,10 @@ drive/shunt that the exact flow approaches but cannot cross — a large synaptic
 otherwise carry I_mem from rest over threshold in one step), threshold
 crossing emits a spike, resets I_mem to I_0 and holds it for the refractory period.
 
-Only *awake* neurons are stepped, by blocks of BLOCK ids (in a block with many of them awake,
-their currents in one vectorised pass, `decay_block`: the same float operations). A neuron
-falls asleep after a step that leaves it not refractory, with no pulse still due, and with
-dc + AMPA + NMDA ≤ leak: its membrane can only relax to I_0 and stay there (excitation only
-decays, inhibition only lowers the drive), and each of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
+Only *awake* neurons are stepped. A neuron falls asleep after a step that leaves it not
+refractory, with no pulse still due, and with dc + AMPA + NMDA ≤ leak: its membrane can only
+relax to I_0 and stay there (excitation only decays, inhibition only lowers the drive), and each
+of its currents only decays on its own. When a pulse wakes it (`deliver`) or the state is read
 (`catch_up`), the steps it slept are made up: its membrane set to I_0 at once if a bound says it
 is surely there by then (`surely_at_rest`), else its relaxation replayed step by step, the same
 float operations in the same order (the neurons woken together side by side), until it is; then
@@ -41,8 +40,6 @@ BLOCK = 64
 """Neurons per block: blocks without an awake neuron are passed over at once."""
 QUIET_STEPS = 32
 """A neuron may sleep only this many steps after its last pulse (busy ones would wake at once)."""
-DENSE = 4
-"""A block with at least BLOCK / DENSE neurons awake has its currents stepped all at once (vectorised)."""
 REST_BLOCK = 64
 """Steps per block of the bound on a sleeping membrane's way back to I_0 (`surely_at_rest`)."""
 
@@ -314,43 +311,13 @@ def catch_up_all(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
-def decay_currents(i, slot, net, state):
-    """Awake neuron i's currents one step on: each dendrite's DPI current with the pulse due in
-    ring slot `slot` (taken from the ring), and the adaptation current."""
-    syn, pending, syn_decay = state.syn, state.pending, net.syn_decay
-    for d in range(4):
-        p = pending[slot, d, i]
-        if syn[d, i] == 0.0 and p == 0.0:
-            continue  # a silent dendrite stays silent (most of them, most of the time)
-        syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
-        pending[slot, d, i] = 0.0
-    state.ahp[i] *= net.ahp_decay[i]
-
-
-@jit_inline
-def decay_block(lo, hi, slot, net, state):
-    """`decay_currents` of every awake neuron lo..hi−1, as one vectorised pass over the block: a
-    sleeping neuron keeps its currents, and has no pulse due (`deliver` wakes it), so zeroing its
-    slot changes nothing; a silent dendrite gives 0 · c + 0 = 0, as `decay_currents` leaves it."""
-    syn, pending, ahp, is_awake, syn_decay, ahp_decay = (state.syn, state.pending, state.ahp, state.is_awake,
-                                                         net.syn_decay, net.ahp_decay)
-    for d in range(4):
-        for i in range(lo, hi):
-            v = decayed(syn[d, i], syn_decay[d, i], pending[slot, d, i])
-            syn[d, i] = v if is_awake[i] else syn[d, i]
-            pending[slot, d, i] = 0.0
-    for i in range(lo, hi):
-        ahp[i] = ahp[i] * ahp_decay[i] if is_awake[i] else ahp[i]
-
-
-@jit_inline
 def network_step(t, dt_s, i0_A, net, state):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
     `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
     leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
     at most the leak or above I_0 with dc + AMPA + NMDA below it."""
     leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
-    nmda_thr, ahp_jump = net.nmda_thr, net.ahp_jump
+    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
     imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
         state.pending, state.spiked, state.n_spiked
     is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
@@ -371,16 +338,17 @@ def network_step(t, dt_s, i0_A, net, state):
     for b in range(block_awake.shape[0]):
         if block_awake[b] == 0:
             continue
-        lo, hi = np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))  # unsigned: see `deliver`
-        dense = block_awake[b] * DENSE >= BLOCK
-        if dense:
-            decay_block(lo, hi, slot, net, state)
-        for i in range(lo, hi):
+        for i in range(np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))):  # unsigned: see `deliver`
             if not is_awake[i]:
                 continue
-            if not dense:
-                decay_currents(i, slot, net, state)
             sleeps = False
+            for d in range(4):
+                p = pending[slot, d, i]
+                if syn[d, i] == 0.0 and p == 0.0:
+                    continue  # a silent dendrite stays silent (most of them, most of the time)
+                syn[d, i] = decayed(syn[d, i], syn_decay[d, i], p)
+                pending[slot, d, i] = 0.0
+            ahp[i] *= ahp_decay[i]
             if refr_left[i] > 0:
                 refr_left[i] -= 1
                 imem[i] = i0_A
