@@ -106,17 +106,17 @@ def hottest_blocks(ips, code_dir, n_blocks):
     """The `n_blocks` hottest basic blocks (runs of instructions up to a jump, call or return) of
     the spikearm function with the most samples among `ips` (sampled instruction addresses), as
     (samples, [(samples, instruction text)]), and that function's samples in all."""
-    functions = sorted(int(os.path.basename(f)[:-4], 16) for f in glob.glob(os.path.join(code_dir, "*.bin")))
-    per_function = collections.Counter()
+    sizes = {int(os.path.basename(f)[:-4], 16): os.path.getsize(f) for f in glob.glob(os.path.join(code_dir, "*.bin"))}
+    functions = sorted(sizes)
+    per_function, hits = collections.Counter(), collections.Counter()
     for ip in ips:
         k = bisect.bisect_right(functions, ip) - 1
-        if k >= 0 and ip - functions[k] < os.path.getsize(os.path.join(code_dir, f"{functions[k]:x}.bin")):
+        if k >= 0 and ip - functions[k] < sizes[functions[k]]:
             per_function[functions[k]] += 1
+            hits[ip] += 1
     if not per_function:
         return [], 0
     start, total = per_function.most_common(1)[0]
-    hits = collections.Counter(ip for ip in ips if start <= ip < start + os.path.getsize(
-        os.path.join(code_dir, f"{start:x}.bin")))
     listing = subprocess.run(["objdump", "-D", "-b", "binary", "-mi386:x86-64", f"--adjust-vma={start:#x}",
                               os.path.join(code_dir, f"{start:x}.bin")], capture_output=True, text=True,
                              check=True).stdout
