@@ -117,13 +117,47 @@ def _held_out_cases():
 
 HELD_OUT_OTHER_RESPONDERS = {"interpolator_4x4": [10, 11]}
 """Cases where the chip's responders differ from the model's: in the full network's cases 10 and 11
-(reference 3, robot in coarse cell 2) the chip's AND units 2 and 3 fire once each on one input."""
+(reference 3, robot in coarse cell 2) the chip's AND units 2 and 3 fire once each on one input —
+which no model with alike AND units can match together with cases 2, 3, 6, 7 (test below)."""
 
 
 @pytest.mark.parametrize("name", recordings.HELD_OUT)
 def test_held_out_recordings_have_the_same_responders(report, name):
     print(f"\n{name}: same responders in {report[name]['same_responders']:.0%} of {report[name]['cases']} cases")
     assert report[name]["mismatched_cases"] == HELD_OUT_OTHER_RESPONDERS.get(name, [])
+
+
+def _and_units(case, pop="cmpout"):
+    return {i: case.neurons[(p, i)][0] for p, i in case.active() if p == pop}
+
+
+def test_no_model_with_alike_and_units_gets_more_than_14_of_the_full_networks_16_cases():
+    """Why cases 10 and 11 stay wrong (issue #16): they are cases 2, 3, 6, 7 shifted by AND units.
+    In each the robot is in coarse cell k and the reference in k + 1, so AND units k and k + 1 each
+    get one input. The chip's units 0, 1 stay silent (k = 0, 1) and its units 2, 3 fire once
+    (k = 2); on a match its units 2, 3 fire 4-7 spikes, units 0, 1 only 1-2. Its units differ.
+    The mismatch-free model's are alike: the same answer to a match on every unit and the same
+    answer, shifted, to every one-input case. So it is right in cases 2, 3, 6, 7 or in 10, 11,
+    never in all six."""
+    chip = recordings.load("interpolator_4x4")
+    model = recordings.simulate("interpolator_4x4", RunSettings(mismatch_cv=0.0))
+    cell = [(min(i for p, i in c.active() if p == "cmprobp"), min(i for p, i in c.active() if p == "cmprefp"))
+            for c in chip]
+    one_input = [k for k, (robot, ref) in enumerate(cell) if ref == robot + 1]
+    assert one_input == [2, 3, 6, 7, 10, 11]
+    assert [_and_units(chip[k]) for k in one_input] == [{}] * 4 + [{2: 1, 3: 1}] * 2
+    match = [k for k, (robot, ref) in enumerate(cell) if robot == ref]
+    per_unit = {cell[k][0]: _and_units(chip[k])[cell[k][0]] for k in match}
+    assert max(per_unit[0], per_unit[1]) <= 2 < 4 <= min(per_unit[2], per_unit[3])
+    # the model: every unit alike, on a match and on one input
+    answers = {(model[k].neurons[("cmpout", cell[k][0])][0], round(model[k].neurons[("cmpout", cell[k][0])][1], 6))
+               for k in match}
+    assert len(answers) == 1
+    shifted = {frozenset(i - cell[k][0] for i in _and_units(model[k])) for k in one_input}
+    assert len(shifted) == 1
+    # so the best any such model can do on the six one-input cases: 4 (silent) or 2 (firing)
+    assert max(sum(_and_units(chip[k]) == {} for k in one_input),
+               sum(_and_units(chip[k]) != {} for k in one_input)) == 4
 
 
 @pytest.mark.parametrize("name,population", list(_held_out_cases()))
