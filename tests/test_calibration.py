@@ -147,8 +147,8 @@ def test_no_model_with_alike_and_units_gets_more_than_14_of_the_full_networks_16
     assert one_input == [2, 3, 6, 7, 10, 11]
     assert [_and_units(chip[k]) for k in one_input] == [{}] * 4 + [{2: 1, 3: 1}] * 2
     match = [k for k, (robot, ref) in enumerate(cell) if robot == ref]
-    per_unit = {cell[k][0]: _and_units(chip[k])[cell[k][0]] for k in match}
-    assert max(per_unit[0], per_unit[1]) <= 2 < 4 <= min(per_unit[2], per_unit[3])
+    per_unit = [[_and_units(chip[k])[unit] for k in match if cell[k][0] == unit] for unit in range(4)]
+    assert max(per_unit[0] + per_unit[1]) <= 2 < 4 <= min(per_unit[2] + per_unit[3])
     # the model: every unit alike, on a match and on one input
     answers = {(model[k].neurons[("cmpout", cell[k][0])][0], round(model[k].neurons[("cmpout", cell[k][0])][1], 6))
                for k in match}
