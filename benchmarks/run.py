@@ -30,9 +30,9 @@ SPIKE_TOLERANCE = 0.05
 
 def _network(name, quick):
     """(chip arrays, input spikes, simulated seconds, dt) of a network case."""
+    from spikearm.chip.settings import RunSettings
     from spikearm.dynapse2.build import from_spec
     from spikearm.engine.inputs import poisson
-    from spikearm.experiments.protocol import RunSettings
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import spec, topologies
 
@@ -75,9 +75,9 @@ def _montecarlo(quick):
     """Instances batched in one block-diagonal network (each with its own mismatch), two threads."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from spikearm.chip.settings import RunSettings
     from spikearm.dynapse2.build import from_spec
     from spikearm.engine import Simulator
-    from spikearm.experiments.protocol import RunSettings
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import topologies
 

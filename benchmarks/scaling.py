@@ -30,10 +30,10 @@ LOADS = {"bursts": 0.6, "poisson": 0.2}
 
 def _network(instances, load):
     """(chip arrays, input spikes, simulated seconds) of a point."""
+    from spikearm.chip.settings import RunSettings
     from spikearm.dynapse2.build import from_spec
     from spikearm.engine import InputSpikes
     from spikearm.engine.inputs import poisson
-    from spikearm.experiments.protocol import RunSettings
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import topologies
 

@@ -1,6 +1,6 @@
 import pytest
 
-from spikearm.experiments.protocol import RunSettings
+from spikearm.chip.settings import RunSettings
 
 
 @pytest.fixture

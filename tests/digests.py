@@ -29,8 +29,12 @@ def spikes_digest(record) -> str:
 
 
 def sweeps():
-    from spikearm.experiments.protocol import RunSettings
-    from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
+    from spikearm.chip.settings import RunSettings
+    from spikearm.experiments.sweeps import (
+        sweep_comparator,
+        sweep_interpolator,
+        sweep_wta,
+    )
 
     out = {}
     for label, settings in (("nominal", RunSettings(seed=0, mismatch_cv=0.0)), ("seed3", RunSettings(seed=3))):

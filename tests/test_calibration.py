@@ -6,10 +6,10 @@ from importlib import resources
 
 import pytest
 
+from spikearm.chip.settings import RunSettings
 from spikearm.dynapse2 import calibration
 from spikearm.dynapse2.calibration import BOUNDED
 from spikearm.experiments import calibrate, recordings
-from spikearm.experiments.protocol import RunSettings
 
 TOLERANCE = 0.25
 """±25 % on each population's median spike count per burst and response duration."""

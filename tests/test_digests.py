@@ -3,9 +3,8 @@ sweeps, closed loops on one and four joints, and the remote loop against a lock-
 
 import json
 
-import pytest
-
 import digests
+import pytest
 
 RECORDED = json.loads(digests.FILE.read_text())
 

@@ -12,7 +12,6 @@ from spikearm.engine.simulator import DEFAULT_DT_S
 from spikearm.network import parameters, topologies
 from spikearm.network.spec import Connection, Network, Population
 
-
 # SynSense's measured bias-generator currents (A) at bias points the authors use, before the
 # circuit's scale factor (`synsense/rockpool`, rockpool/devices/dynapse/lookup/paramgen.py).
 SYNSENSE_TABLE_A = {("N", 0, 50): 1.452e-11, ("N", 3, 80): 1.162e-08, ("N", 2, 250): 4.469e-09,

@@ -5,13 +5,13 @@ currents a million times under I_0, after thousands of steps' decay)."""
 
 import numpy as np
 import pytest
-
 import reference_engine
+
+from spikearm.chip.settings import RunSettings
 from spikearm.dynapse2 import limits
 from spikearm.dynapse2.build import from_spec
 from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
-from spikearm.experiments.protocol import RunSettings
 from spikearm.experiments.sweeps import sweep_interpolator
 from spikearm.network import spec, topologies
 

@@ -3,9 +3,14 @@
 import numpy as np
 import pytest
 
+from spikearm.chip.settings import RunSettings
 from spikearm.experiments.montecarlo import comparator_case_correct, wta_case_correct
-from spikearm.experiments.protocol import RunSettings
-from spikearm.experiments.sweeps import comparator_cases, sweep_comparator, sweep_interpolator, sweep_wta
+from spikearm.experiments.sweeps import (
+    comparator_cases,
+    sweep_comparator,
+    sweep_interpolator,
+    sweep_wta,
+)
 
 
 @pytest.mark.parametrize("n,x", [(4, 1), (4, 2), (8, 3), (16, 3), (6, -1)])

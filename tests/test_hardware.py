@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from spikearm import trajectory
+from spikearm.chip.settings import HARDWARE, RunSettings
 from spikearm.cli import main
 from spikearm.dynapse2 import limits
 from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec, table
 from spikearm.engine import Simulator, SpikeRecord
-from spikearm.experiments.protocol import HARDWARE, RunSettings, run_case
+from spikearm.experiments.cases import run_case
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place

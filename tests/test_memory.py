@@ -10,8 +10,8 @@ import pytest
 from spikearm import loop
 from spikearm.dynapse2.build import from_spec
 from spikearm.engine import Simulator
-from spikearm.engine.simulator import SpikeRecord
 from spikearm.engine.inputs import burst
+from spikearm.engine.simulator import SpikeRecord
 from spikearm.experiments import memory as E
 from spikearm.experiments.tune import tune_comparator_shunt
 from spikearm.hardware.placement import Board, place

@@ -5,8 +5,8 @@ import json
 import sys
 
 import pytest
-
 import strict_samna
+
 from spikearm import cli
 from spikearm.dynapse2 import biases
 from spikearm.experiments import recordings

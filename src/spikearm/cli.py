@@ -23,7 +23,7 @@ from .scorbot import transports, twin
 
 
 def _settings(seed, mismatch, dt, ideal_chip=False):
-    from .experiments.protocol import RunSettings
+    from .chip.settings import RunSettings
     from .dynapse2.mismatch import check_cv
 
     check_cv(mismatch)
@@ -748,7 +748,7 @@ def calibrate(fit, generations, table_name, ranges, range_sweeps, json_path, plo
     the held-out ones (or one's own); optionally refit the table first, and profile how far each
     factor may move before the fit to the recordings worsens (its range)."""
     from .experiments import calibrate as cal
-    from .experiments.protocol import RunSettings
+    from .chip.settings import RunSettings
 
     if own:
         offsets = _comma_list(offset, int, f"offset {offset!r} must be integers separated by commas, e.g. 3 or 3,2,2,4")

@@ -22,9 +22,9 @@ import numpy as np
 from scipy.optimize import brentq, differential_evolution
 from tqdm import tqdm
 
+from ..chip.settings import RunSettings
 from ..dynapse2.calibration import CALIBRATION, NOMINAL, Calibration
 from . import recordings
-from .protocol import RunSettings
 
 AND_INPUTS = ("cmprobp", "cmprefp", "linh")
 """The coarse AND's relays and local inhibitor: their balance in the onset window is the AND."""

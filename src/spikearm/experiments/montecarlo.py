@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import loop
+from ..chip.settings import RunSettings
 from ..dynapse2 import biases, limits, mismatch
 from ..robot.joints import joint
 from . import cluster
-from .protocol import RunSettings
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from .tune import tuning_trajectories
 

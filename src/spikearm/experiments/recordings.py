@@ -15,12 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..chip.settings import HARDWARE, RunSettings
 from ..dynapse2 import limits
 from ..dynapse2.build import table
 from ..io import atomic_path
 from ..network import parameters, topologies
 from ..network.spec import compose
-from .protocol import HARDWARE, RunSettings, run_case
+from .cases import run_case
 
 EARLY_MS = 2.0
 """The onset window in which an AND unit decides (before its delayed GABA arrives): the spikes a

@@ -5,9 +5,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
+from ..chip.settings import RunSettings
 from ..engine import InputSpikes, SpikeRecord
 from ..network import parameters, topologies
-from .protocol import RunSettings, last_spike_ms, population_counts, run_case
+from .cases import last_spike_ms, population_counts, run_case
 
 
 @dataclass(frozen=True, eq=False)

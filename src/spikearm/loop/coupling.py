@@ -52,7 +52,7 @@ class Coupling:
 
     burst_spikes: int = 10
     burst_interval_s: float = 0.0
-    """As the chip receives the hardware protocol's bursts (see experiments.protocol.HARDWARE)."""
+    """As the chip receives the hardware protocol's bursts (see chip.settings.HARDWARE)."""
     min_gap_s: float = 0.08
     refresh_s: float = 0.3
     """Longest time without a burst: the input rate while nothing changes is 1/refresh_s bursts/s."""
