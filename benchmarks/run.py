@@ -30,8 +30,8 @@ SPIKE_TOLERANCE = 0.05
 
 def _network(name, quick):
     """(chip arrays, input spikes, simulated seconds, dt) of a network case."""
+    from spikearm.chip.instance import from_spec
     from spikearm.chip.settings import RunSettings
-    from spikearm.dynapse2.build import from_spec
     from spikearm.engine.inputs import poisson
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import spec, topologies
@@ -75,8 +75,8 @@ def _montecarlo(quick):
     """Instances batched in one block-diagonal network (each with its own mismatch), two threads."""
     from concurrent.futures import ThreadPoolExecutor
 
+    from spikearm.chip.instance import from_spec
     from spikearm.chip.settings import RunSettings
-    from spikearm.dynapse2.build import from_spec
     from spikearm.engine import Simulator
     from spikearm.experiments.sweeps import sweep_interpolator
     from spikearm.network import topologies

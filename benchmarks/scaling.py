@@ -30,8 +30,8 @@ LOADS = {"bursts": 0.6, "poisson": 0.2}
 
 def _network(instances, load):
     """(chip arrays, input spikes, simulated seconds) of a point."""
+    from spikearm.chip.instance import from_spec
     from spikearm.chip.settings import RunSettings
-    from spikearm.dynapse2.build import from_spec
     from spikearm.engine import InputSpikes
     from spikearm.engine.inputs import poisson
     from spikearm.experiments.sweeps import sweep_interpolator

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from spikearm.chip.instance import from_spec
 from spikearm.dynapse2 import biases, limits
-from spikearm.dynapse2.build import from_spec
 from spikearm.dynapse2.calibration import CALIBRATION
 from spikearm.engine import InputSpikes, Simulator
 from spikearm.engine.inputs import burst
@@ -24,7 +24,8 @@ def test_bias_generator_follows_synsenses_measured_table(point):
     kind, coarse, fine = point
     name = NAME_OF_TYPE[kind]
     scale = biases.PARAMETERS[name][1]
-    assert biases.current_A(name, biases.BiasPair(coarse, fine)) / scale == pytest.approx(SYNSENSE_TABLE_A[point], rel=0.04)
+    current_A = biases.current_A(name, biases.BiasPair(coarse, fine))
+    assert current_A / scale == pytest.approx(SYNSENSE_TABLE_A[point], rel=0.04)
 
 
 def test_fine_zero_leaves_the_generators_leakage_floor_and_scale_factors_are_synsenses():
@@ -121,7 +122,8 @@ def shunted_nmda_response(nmda_repeat):
     peak I_mem / threshold, peak equilibrium I_mem / threshold after the burst)."""
     net = Network([Population("in", 2, virtual=True), Population("n", 1, core=2)],
                   [Connection("in", "n", "NMDA", [[0, 0]], weight_mask=0b1111, repeat=nmda_repeat),
-                   Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)], {2: parameters.AUTHORS_COMPARATOR_CORE})
+                   Connection("in", "n", "SHUNT", [[1, 0]], weight_mask=0b0001)],
+                  {2: parameters.AUTHORS_COMPARATOR_CORE})
     chip = from_spec(net, seed=0, mismatch_cv=0.0)
     shunt_times = np.arange(0.0, 0.01, 2e-4)
     rec = Simulator(chip).run(0.01, burst(0, 1e-3) + InputSpikes(shunt_times, np.ones(shunt_times.size, int)),

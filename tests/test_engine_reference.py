@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import reference_engine
 
+from spikearm.chip.instance import from_spec
 from spikearm.chip.settings import RunSettings
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import from_spec
 from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
 from spikearm.experiments.sweeps import sweep_interpolator

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from spikearm import trajectory
+from spikearm.chip.instance import from_configuration, from_spec
 from spikearm.chip.settings import HARDWARE, RunSettings
 from spikearm.cli import main
 from spikearm.dynapse2 import limits
-from spikearm.dynapse2.build import ChipLimitError, from_configuration, from_spec, table
+from spikearm.dynapse2.table import ChipLimitError, table
 from spikearm.engine import Simulator, SpikeRecord
 from spikearm.experiments.cases import run_case
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
@@ -111,7 +112,8 @@ def test_sram_overflow_names_the_neuron_and_monitoring():
         SOIF_DC_P=(0, k + 2)) for k in range(4)}}
     net = Network([Population("in", 1, virtual=True)] + pops,
                   [Connection("src", f"t{k}", "AMPA", [[0, 0]]) for k in range(4)], params)
-    with pytest.raises(PlacementError, match=r"SRAM full: population 'src' neuron 0 projects to 4 chips.*monitor=False"):
+    with pytest.raises(PlacementError,
+                       match=r"SRAM full: population 'src' neuron 0 projects to 4 chips.*monitor=False"):
         place(net, Board(4))
     # pinned so that three of the targets share chips: fits with monitoring kept
     pinned = {1: 1, 5: 2, 9: 5, 13: 6}
@@ -249,7 +251,8 @@ def broken(config, path, value):
     (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "x_hop"), -8, r"x_hop: -8 is outside -7\.\.7"),
     (("chips", 0, "cores", 0, "neurons", 1, "synapses"), [CLEARED_SYNAPSE | {"dendrite": "ampa"}] * 65,
      r"neurons\[1\]\.synapses: 65 CAM entries; 0\.\.64 allowed"),
-    (("chips", 0, "cores", 0, "neurons", 1, "latches"), ["latch_so_dc", "latch_turbo"], r"latches: .*must list latches"),
+    (("chips", 0, "cores", 0, "neurons", 1, "latches"), ["latch_so_dc", "latch_turbo"],
+     r"latches: .*must list latches"),
     (("chips", 0, "cores", 0, "parameters", "SOIF_TURBO_N"), {"coarse_value": 1, "fine_value": 1},
      r"unknown parameter 'SOIF_TURBO_N'"),
     (("chips", 0, "cores", 1, "neurons", 0, "colour"), "red", r"neurons\[0\]: unknown field 'colour'"),
@@ -266,7 +269,8 @@ def broken(config, path, value):
      r"neurons\[3\]\.synapses\[0\]\.tag: 0 is reserved .*use a tag in 1\.\.2047"),
     (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "tag"), 0,
      r"neurons\[1\]\.destinations\[0\]\.tag: 0 is reserved"),
-    (("spikearm", "inputs", "0", "destinations", 0, "tag"), 0, r"spikearm\.inputs\.0\.destinations\[0\]\.tag: 0 is reserved"),
+    (("spikearm", "inputs", "0", "destinations", 0, "tag"), 0,
+     r"spikearm\.inputs\.0\.destinations\[0\]\.tag: 0 is reserved"),
     (("chips", 0, "cores", 2, "neurons", 3, "synapses", 0, "stp"), True,
      r"neurons\[3\]\.synapses\[0\]\.stp: true: spikearm does not model short-term plasticity"),
     (("chips", 0, "cores", 0, "neurons", 1, "destinations", 0, "core"), [False] * 4,
@@ -344,8 +348,8 @@ def test_the_exported_loop_network_replays_spike_for_spike(seed, cv, tmp_path):
     for j in range(4):  # winners 2 + 1, 9 − 1, 15, 5 + 1; `signal` in the first three cases only
         assert [a.of(direct.ids(f"j{j}.inR")[k]).ids.size > 0 for k in (3, 8, 15, 6)] == [True] * 4
         signal = a.of(direct.ids(f"j{j}.signal")).times_s
-        assert cv > 0 or [np.any((signal >= k * HARDWARE.case_s) & (signal < (k + 1) * HARDWARE.case_s)) for k in range(4)] \
-            == [True, True, True, False]
+        in_case = [np.any((signal >= k * HARDWARE.case_s) & (signal < (k + 1) * HARDWARE.case_s)) for k in range(4)]
+        assert cv > 0 or in_case == [True, True, True, False]
 
 
 ARM = Path(__file__).parents[1] / "docs" / "arm.toml"
@@ -391,7 +395,8 @@ def test_beyond_the_chip_only_when_asked_and_the_results_say_so(tmp_path):
     main(["sweep", "wta", "--positions", "16", "--offset", "3", "--mismatch", "0", "--json", str(tmp_path / "a.json")])
     deployed = json.loads((tmp_path / "a.json").read_text())
     assert "ideal_chip" not in deployed
-    assert [c["inner_counts"].index(max(c["inner_counts"])) for c in deployed["cases"]] == [(i + 3) % 16 for i in range(16)]
+    winners = [c["inner_counts"].index(max(c["inner_counts"])) for c in deployed["cases"]]
+    assert winners == [(i + 3) % 16 for i in range(16)]
     main(["sweep", "wta", "--positions", "17", "--offset", "3", "--mismatch", "0", "--ideal-chip",
           "--json", str(tmp_path / "b.json")])
     assert json.loads((tmp_path / "b.json").read_text())["ideal_chip"] is True

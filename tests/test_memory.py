@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from spikearm import loop
-from spikearm.dynapse2.build import from_spec
+from spikearm.chip.instance import from_spec
 from spikearm.engine import Simulator
 from spikearm.engine.inputs import burst
 from spikearm.engine.simulator import SpikeRecord
@@ -171,7 +171,7 @@ def test_cli_learn_from_a_run(tmp_path, capsys):
 def test_the_exported_memory_replays_spike_for_spike(tmp_path):
     """A joint with its memory, exported as samna JSON and read back, fires as its description:
     the cue starts point 0 and a robot burst fires point 0's relay (`reference_stop` cell 0)."""
-    from spikearm.dynapse2.build import from_configuration
+    from spikearm.chip.instance import from_configuration
     from spikearm.hardware import configuration
 
     task = JointTask(joint("J1"), (0, 3, 1, 2))

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from spikearm.dynapse2.build import from_spec, table
+from spikearm.chip.instance import from_spec
+from spikearm.dynapse2.table import table
 from spikearm.network import parameters, topologies
 from spikearm.network.spec import Connection, Network, ParameterSet, Population
 
@@ -23,7 +24,8 @@ def test_synapses_keep_the_authors_efficacy_on_the_deployed_sets():
     paper's network, and for a 16-ring whose inner neurons keep 4 entries per synapse."""
     for ours, theirs in (
             (topologies.interpolator(), topologies.interpolator(repeat=parameters.AUTHORS_REPEAT, core_parameters=(
-                parameters.AUTHORS_WTA_CORE, parameters.AUTHORS_FINE_COMPARATOR_CORE, parameters.AUTHORS_COMPARATOR_CORE))),
+                parameters.AUTHORS_WTA_CORE, parameters.AUTHORS_FINE_COMPARATOR_CORE,
+                parameters.AUTHORS_COMPARATOR_CORE))),
             (topologies.shifted_wta(16, 3), topologies.shifted_wta(16, 3, repeat=parameters.AUTHORS_REPEAT,
                                                                    core_parameters=parameters.AUTHORS_WTA_CORE))):
         a, b = from_spec(ours, 0, 0.0), from_spec(theirs, 0, 0.0, ideal_chip=True)

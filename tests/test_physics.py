@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from spikearm.chip.instance import from_spec
 from spikearm.dynapse2 import biases, limits
-from spikearm.dynapse2.build import from_spec
 from spikearm.dynapse2.calibration import CALIBRATION
 from spikearm.engine import InputSpikes, Simulator
 from spikearm.network import parameters

@@ -129,9 +129,11 @@ def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
     (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value3"].update(dendrite=3),
      r"samna configuration value0\.chips\[0\]\.cores\[2\]\.neurons\[5\]\.synapses\[3\]\.dendrite: 3 is not a "
      r"samna Dendrite \(none 0, ampa 1024, gaba 512, nmda 256, shunt 128\)"),
-    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"].update(dendrite=False),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"]
+     .update(dendrite=False),
      r"synapses\[40\]\.dendrite: False is not a samna Dendrite"),
-    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"].update(dendrite=0.0),
+    (lambda d: d["value0"]["chips"][0]["cores"]["value2"]["neurons"]["value5"]["synapses"]["value40"]
+     .update(dendrite=0.0),
      r"synapses\[40\]\.dendrite: 0\.0 is not a samna Dendrite"),
     (lambda d: d["value0"]["chips"][0]["cores"]["value1"]["neurons"]["value9"].update(latchTurbo=True),
      r"neurons\[9\]: unknown field 'latchTurbo'"),
@@ -304,7 +306,8 @@ def test_a_board_run_becomes_a_recording_that_calibrate_reads(samna, tmp_path):
     samna.spikes = [(tag("inR", 1), 3000), (tag("signal", 0), 9000)]  # what the chip answers each case
     cases = []
     for robot in (0, 1):
-        channels = [channel("robot_coarse", robot)] * 10 + [channel("robot_fine", 1)] * 10 + [channel("reference", 0)] * 10
+        channels = ([channel("robot_coarse", robot)] * 10 + [channel("robot_fine", 1)] * 10
+                    + [channel("reference", 0)] * 10)
         cases.append(samna_board.run(samna, config, channels, list(range(10)) * 3, listen_us=500_000))
     recordings.write(rec, cases)
     read = recordings.read(rec)

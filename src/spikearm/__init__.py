@@ -2,12 +2,14 @@
 
 The pipeline, one layer a folder:
 
-- spec → build → simulate: `network.topologies` builds frozen specs (shifted WTA, comparator,
-  interpolator, several joints); `dynapse2.build.from_spec` turns a spec, a mismatch seed and the
-  calibrated chip model into arrays, once; `engine.Simulator` only advances them in time.
+- spec → instance → simulate: `network.topologies` builds frozen specs (shifted WTA, comparator,
+  interpolator, several joints); `dynapse2.table` turns a spec into the chip table (what a chip
+  holds) and `dynapse2.build` a chip table, a mismatch seed and the calibrated chip model into
+  arrays; `chip.instance.from_spec` does both, once, after checking the spec fits a board;
+  `engine.Simulator` only advances the arrays in time.
 - place → export: `hardware.placement.place` puts a spec on a DYNAP-SE2 board's cores within the
-  chip's limits; `hardware.configuration` exports it as samna's configuration (and reads it back,
-  `dynapse2.build.from_configuration`); `hardware.samna_board` applies it to a real board.
+  chip's limits; `hardware.configuration` exports it as samna's configuration (and reads its chip
+  table back: `chip.instance.from_configuration`); `hardware.samna_board` applies it to a real board.
 - task → loop: `loop.JointTask` is one joint's range, cells and points; `loop.run` couples the
   chip model with the ED-Scorbot joint model (`robot`) step by step; `scorbot.remote` runs the
   same coupling against a real arm or the twin over UDP or MQTT.

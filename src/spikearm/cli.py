@@ -868,7 +868,7 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
     task = JointTask(template.joint, points, coarse, fine, range_deg=template.range_deg)
     mem = E.learn(task, neurons or NEURONS_PER_POINT, source=given[0][2:])
     net = mem.network()
-    from .dynapse2.build import check_cam, table
+    from .dynapse2.table import check_cam, table
 
     check_cam(table(net))
     mem.save(out)

@@ -1,1 +1,2 @@
-"""The chip as the layers above see it: run settings (and, to come, one interface for the model, a virtual board and a DYNAP-SE2 board)."""
+"""The chip as the layers above see it: a chip instance made from a spec or from an exported
+configuration (`instance`), and the run settings (`settings`)."""

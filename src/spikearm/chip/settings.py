@@ -4,11 +4,10 @@ CV, time step, calibration, bias overrides, whether to go beyond the chip's limi
 from dataclasses import dataclass
 
 from ..dynapse2 import mismatch
-from ..dynapse2.build import from_spec
 from ..dynapse2.calibration import CALIBRATION
-from ..engine import Simulator
-from ..engine.simulator import DEFAULT_DT_S
+from ..engine.simulator import DEFAULT_DT_S, Simulator
 from ..network.spec import with_biases
+from .instance import from_spec
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Spec + parameters + mismatch seed → the arrays the engine steps (built once per chip instance).
+"""Chip table + mismatch seed + calibration → the arrays the engine steps (built once per chip instance).
 
 Equations and units: docs/model.md. Neuron ids are global, in the order of the spec's
 non-virtual populations; presynaptic ids ≥ n_neurons are the virtual (input) channels.
@@ -6,12 +6,13 @@ non-virtual populations; presynaptic ids ≥ n_neurons are the virtual (input) c
 
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from . import limits, mismatch
 from .calibration import CALIBRATION, Calibration
+from .table import ChipTable
 
 N_DENDRITES = len(limits.DENDRITES)
 
@@ -76,141 +77,6 @@ def _dpi_jump_ratio(i_gain_A, i_tau_A, pulse_s, tau_s):
         ratio = np.where(i_tau_A > 0, i_gain_A / np.maximum(i_tau_A, 1e-30), 0.0)
         charge = np.where(np.isfinite(pulse_s), -np.expm1(-pulse_s / tau_s), 1.0)
     return ratio * charge
-
-
-LATCHES = ("latch_so_dc", "latch_so_adaptation", "latch_denm_nmda")
-"""The neuron latches the model simulates, each switching a circuit on: DC injection (SOIF_DC_P),
-spike-frequency adaptation (SOAD_*), NMDA voltage gating (DENM_NMREV_N; off, NMDA passes ungated).
-The chip's other latches stay off in every network spikearm builds."""
-
-
-def latches(parameters, has_nmda: bool) -> tuple:
-    """The LATCHES a neuron of a core with `parameters` needs, as bools: DC when SOIF_DC_P is on,
-    adaptation when SOAD_W_N, SOAD_GAIN_P and SOAD_TAU_P are, NMDA gating when the neuron has NMDA
-    synapses and DENM_NMREV_N is on ("on": a fine value above 0)."""
-    on = lambda *names: all(parameters.is_on(n) for n in names)  # noqa: E731
-    return on("SOIF_DC_P"), on("SOAD_W_N", "SOAD_GAIN_P", "SOAD_TAU_P"), has_nmda and on("DENM_NMREV_N")
-
-
-@dataclass(frozen=True, eq=False)
-class ChipTable:
-    """What a configured chip holds, however it was described: every neuron's core (and that
-    core's parameter set) and its CAM as rows of `repeat` identical consecutive entries, in CAM
-    order per neuron.
-
-    Presynaptic ids ≥ n_neurons are input channels. Built from a spec (`table`) or from an
-    exported configuration (`spikearm.hardware.configuration.table`); `from_spec` / `from_configuration` make arrays of it.
-    """
-
-    neuron_slices: Mapping[str, slice]
-    input_slices: Mapping[str, slice]
-    core_of: np.ndarray  # (n_neurons,) global core of each neuron
-    core_parameters: Mapping  # global core → ParameterSet
-    latches: np.ndarray  # (n_neurons, len(LATCHES)) bool: which modelled circuits each neuron has switched on
-    pre: np.ndarray  # one row per run of identical CAM entries
-    post: np.ndarray
-    dendrite: np.ndarray  # index into limits.DENDRITES
-    weight_mask: np.ndarray
-    precise_delay: np.ndarray
-    mismatched_delay: np.ndarray
-    repeat: np.ndarray  # CAM entries of the row
-
-    @property
-    def n_neurons(self) -> int:
-        return len(self.core_of)
-
-    @property
-    def n_inputs(self) -> int:
-        return sum(s.stop - s.start for s in self.input_slices.values())
-
-    def cam_entries(self) -> np.ndarray:
-        """CAM entries used per neuron."""
-        return np.bincount(self.post, weights=self.repeat, minlength=self.n_neurons).astype(np.int64)
-
-    def name_of(self, i: int) -> str:
-        """Source id `i` (a neuron, or an input channel when ≥ n_neurons) as the user named it."""
-        for names, base in ((self.neuron_slices, 0), (self.input_slices, self.n_neurons)):
-            for name, sl in names.items():
-                if sl.start <= i - base < sl.stop:
-                    return f"{'population' if base == 0 else 'input'} {name!r} " \
-                           f"{'neuron' if base == 0 else 'channel'} {i - base - sl.start}"
-        return f"source {i}"
-
-    def first_slot(self) -> np.ndarray:
-        """Each row's first CAM slot in its neuron (rows in table order fill slots 0, 1, ...)."""
-        order = np.argsort(self.post, kind="stable")
-        ends = np.cumsum(self.repeat[order])
-        starts_of_post = np.concatenate([[0], np.cumsum(self.cam_entries())[:-1]])
-        first = np.empty(len(order), np.int64)
-        first[order] = ends - self.repeat[order] - starts_of_post[self.post[order]]
-        return first
-
-
-class ChipLimitError(ValueError):
-    """A network breaks a DYNAP-SE2 limit: the message names where, the count, the limit and the fix."""
-
-
-def check_cam(chip: ChipTable) -> None:
-    """Every neuron's CAM entries fit the chip's CAM_ENTRIES_PER_NEURON, or ChipLimitError."""
-    used = chip.cam_entries()
-    over = np.flatnonzero(used > limits.CAM_ENTRIES_PER_NEURON)
-    if not over.size:
-        return
-    i = over[np.argmax(used[over])]
-    incoming = chip.post == i
-    sources = len(set(zip(chip.pre[incoming].tolist(), chip.dendrite[incoming].tolist())))
-    fit_repeat = limits.CAM_ENTRIES_PER_NEURON // max(sources, 1)
-    fix = (f"use repeat ≤ {fit_repeat} for its {sources} incoming synapses or give it fewer" if fit_repeat >= 1 else
-           f"it has {sources} distinct presynaptic sources, more than {limits.CAM_ENTRIES_PER_NEURON}: "
-           f"reduce its fan-in")
-    raise ChipLimitError(
-        f"CAM full: {chip.name_of(int(i))} needs {used[i]} CAM entries, "
-        f"{used[i] - limits.CAM_ENTRIES_PER_NEURON} more than the {limits.CAM_ENTRIES_PER_NEURON} "
-        f"a neuron has ({len(over)} neuron(s) over); {fix}")
-
-
-COLUMNS = {"pre": np.int32, "post": np.int32, "dendrite": np.int8, "weight_mask": np.int8,
-           "precise_delay": bool, "mismatched_delay": bool, "repeat": np.int16}
-"""Column types of a ChipTable (compact: large networks have millions of rows)."""
-
-
-def table(network) -> ChipTable:
-    """The chip-level table of a spec: connections in order, one row per pair with its `repeat`."""
-    neuron_slices, input_slices, n, m = {}, {}, 0, 0
-    for p in network.populations:
-        if p.virtual:
-            input_slices[p.name] = slice(m, m + p.size)
-            m += p.size
-        else:
-            neuron_slices[p.name] = slice(n, n + p.size)
-            n += p.size
-    core_of = np.empty(n, dtype=np.int64)
-    for p in network.neurons:
-        core_of[neuron_slices[p.name]] = p.core
-    cols = {k: [] for k in COLUMNS}
-    for c in network.connections:
-        src = network.population(c.source)
-        offset = (input_slices[c.source].start + n) if src.virtual else neuron_slices[c.source].start
-        k = len(c.pairs)
-        cols["pre"].append(c.pairs[:, 0] + offset)
-        cols["post"].append(c.pairs[:, 1] + neuron_slices[c.target].start)
-        for name, value in (("dendrite", c.dendrite_index), ("weight_mask", c.weight_mask), ("repeat", c.repeat),
-                            ("precise_delay", c.precise_delay), ("mismatched_delay", c.mismatched_delay)):
-            cols[name].append(np.full(k, value))
-    cols = columns(cols)
-    has_nmda = np.zeros(n, bool)
-    has_nmda[cols["post"][cols["dendrite"] == limits.DENDRITES.index("NMDA")]] = True
-    latch = np.zeros((n, len(LATCHES)), bool)
-    for core, params in network.core_parameters.items():
-        for nmda in (False, True):
-            latch[(core_of == core) & (has_nmda == nmda)] = latches(params, nmda)
-    return ChipTable(MappingProxyType(neuron_slices), MappingProxyType(input_slices), core_of,
-                     MappingProxyType(dict(network.core_parameters)), latches=latch, **cols)
-
-
-def columns(cols: dict) -> dict:
-    """Lists of column pieces → the ChipTable's arrays."""
-    return {k: np.concatenate(v).astype(COLUMNS[k]) if len(v) else np.zeros(0, COLUMNS[k]) for k, v in cols.items()}
 
 
 ENTRY_CHUNK = 1 << 20
@@ -288,9 +154,11 @@ def _neuron_circuits(cores: _Cores, rng, mismatch_cv, calibration) -> _Neurons:
         i_tau = per_neuron(tau_name) * draw(n)
         i_gain = per_neuron(gain_name) * draw(n)
         core_tau = cores.per_neuron_factor(calibration.core_synapse_tau, lambda c: (c, dendrite))
-        syn_tau[d] = calibration.synapse_tau * core_tau * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau)
+        syn_tau[d] = (calibration.synapse_tau * core_tau
+                      * _tau_s(limits.DENDRITE_CAPACITANCE_F[dendrite], limits.KAPPA_P, i_tau))
         core_eff = cores.per_neuron_factor(calibration.core_efficacy, lambda c: (c, dendrite))
-        syn_gain_ratio[d] = calibration.efficacy[dendrite] * core_eff * _dpi_jump_ratio(i_gain, i_tau, np.inf, syn_tau[d])
+        syn_gain_ratio[d] = (calibration.efficacy[dendrite] * core_eff
+                             * _dpi_jump_ratio(i_gain, i_tau, np.inf, syn_tau[d]))
     ahp_tau = _tau_s(limits.C_AHP_F, limits.KAPPA_P, per_neuron("SOAD_TAU_P") * draw(n))
     ahp_jump = _dpi_jump_ratio(per_neuron("SOAD_GAIN_P") * draw(n), per_neuron("SOAD_TAU_P"),
                                _pulse_s(limits.C_PULSE_F, per_neuron("SOAD_PWTAU_N") * draw(n)), ahp_tau)
@@ -346,18 +214,25 @@ def _cam_entries(cores: _Cores, neurons: _Neurons, seed, mismatch_cv, calibratio
         of = np.repeat(np.arange(len(rows)), rep)
         post_e, dend_e = chip.post[rows][of], chip.dendrite[rows][of]
         entry_pulse = neurons.pulse_s[post_e] / p_f  # t_pulse ∝ 1 / I_ext
-        charge = np.where(np.isfinite(entry_pulse), -np.expm1(-entry_pulse / neurons.synapse_tau_s[dend_e, post_e]), 1.0)
+        charge = np.where(np.isfinite(entry_pulse), -np.expm1(-entry_pulse / neurons.synapse_tau_s[dend_e, post_e]),
+                          1.0)
         entry_jump = row_w[rows][of] * w_f * charge
         spread = chip.mismatched_delay[rows]
         fixed = ~spread[of]
         starts = np.concatenate([[0], np.cumsum(rep)[:-1]])
         summed = np.add.reduceat(np.where(fixed, entry_jump, 0.0), starts) if len(rows) else np.zeros(0)
         keep = ~spread
-        pres.append(chip.pre[rows][keep]); posts.append(chip.post[rows][keep]); dends.append(chip.dendrite[rows][keep])
-        jumps.append(summed[keep]); delays.append(row_delay[rows][keep])
+        pres.append(chip.pre[rows][keep])
+        posts.append(chip.post[rows][keep])
+        dends.append(chip.dendrite[rows][keep])
+        jumps.append(summed[keep])
+        delays.append(row_delay[rows][keep])
         mm = ~fixed
-        pres.append(chip.pre[rows][of][mm]); posts.append(post_e[mm]); dends.append(dend_e[mm])
-        jumps.append(entry_jump[mm]); delays.append((row_delay[rows][of] * d_f)[mm])
+        pres.append(chip.pre[rows][of][mm])
+        posts.append(post_e[mm])
+        dends.append(dend_e[mm])
+        jumps.append(entry_jump[mm])
+        delays.append((row_delay[rows][of] * d_f)[mm])
         start = stop
     cat = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
     delay = cat(delays, np.float64)
@@ -391,7 +266,8 @@ def _check_instance(seed, mismatch_cv) -> None:
         raise ValueError(f"seed {seed!r} must be an integer ≥ 0")
 
 
-def _from_table(chip: ChipTable, seed, mismatch_cv, calibration) -> ChipArrays:
+def from_table(chip: ChipTable, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
+               calibration: Calibration = CALIBRATION) -> ChipArrays:
     """Engine arrays of one chip instance of a chip table, its mismatch frozen by `seed`: per-neuron
     circuit values from the seed's stream, per-CAM-entry factors from three streams of their own."""
     _check_instance(seed, mismatch_cv)
@@ -401,7 +277,8 @@ def _from_table(chip: ChipTable, seed, mismatch_cv, calibration) -> ChipArrays:
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     return ChipArrays(
         n_neurons=chip.n_neurons, n_inputs=chip.n_inputs,
-        neuron_slices=MappingProxyType(dict(chip.neuron_slices)), input_slices=MappingProxyType(dict(chip.input_slices)),
+        neuron_slices=MappingProxyType(dict(chip.neuron_slices)),
+        input_slices=MappingProxyType(dict(chip.input_slices)),
         leak_A=f32(neurons.leak_A), gain_A=f32(neurons.gain_A), threshold_A=f32(neurons.threshold_A),
         dc_A=f32(neurons.dc_A), tau_mem_s=f32(_tau_s(limits.C_MEM_F, limits.KAPPA_N, neurons.leak_A)),
         refractory_s=f32(neurons.refractory_s), nmda_threshold_A=f32(neurons.nmda_threshold_A),
@@ -410,30 +287,3 @@ def _from_table(chip: ChipTable, seed, mismatch_cv, calibration) -> ChipArrays:
         syn_ptr=_csr_pointers(syn.pre, chip.n_neurons + chip.n_inputs), syn_post=syn.post.astype(np.int32),
         syn_dendrite=syn.dendrite.astype(np.int8), syn_jump_A=f32(syn.jump_A), syn_delay_s=f32(syn.delay_s),
     )
-
-
-def from_spec(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
-              calibration: Calibration = CALIBRATION, ideal_chip: bool = False) -> ChipArrays:
-    """Engine arrays of one chip instance of a network spec (mismatch frozen by `seed`).
-
-    The network must fit a board of limits.MAX_CHIPS chips (the placement's checks, ChipLimitError
-    otherwise); `ideal_chip=True` simulates it beyond the hardware's limits."""
-    if not ideal_chip:
-        from ..hardware.placement import Board, place  # the hardware layer places it
-
-        try:
-            place(network, Board(limits.MAX_CHIPS))
-        except ChipLimitError as err:
-            raise ChipLimitError(f"{err} (or simulate beyond the chip: ideal_chip=True, --ideal-chip)") from None
-    return _from_table(table(network), seed, mismatch_cv, calibration)
-
-
-def from_configuration(config: dict, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
-                       calibration: Calibration = CALIBRATION) -> ChipArrays:
-    """Engine arrays of one chip instance of an exported board configuration (what the chip is
-    programmed with); the same seed gives the same instance as `from_spec` of its network."""
-    from ..hardware.configuration import table as configuration_table  # the hardware layer reads it
-
-    chip = configuration_table(config)
-    check_cam(chip)
-    return _from_table(chip, seed, mismatch_cv, calibration)

@@ -1,6 +1,6 @@
 """Activity-driven, compiled time stepping of a built chip instance (exact: as if every neuron were stepped)."""
 
-from .simulator import Simulator, SpikeRecord
 from .inputs import InputSpikes
+from .simulator import Simulator, SpikeRecord
 
 __all__ = ["Simulator", "SpikeRecord", "InputSpikes"]

@@ -7,8 +7,8 @@ import numpy as np
 
 from ..dynapse2 import limits
 from ..dynapse2.build import ChipArrays
-from . import kernel
 from .inputs import InputSpikes
+from .kernel import BLOCK, Events, Net, Probe, Spikes, State, run_steps
 
 DEFAULT_DT_S = 25e-6
 """Default time step: halving it changes the experiments' spike counts by < 5 % (tested)."""
@@ -88,13 +88,14 @@ class Simulator:
         self._refr_steps = np.rint(chip.refractory_s.astype(float) / self.dt_s).astype(np.int64)
         self._syn_delay, self._syn_pulse, self._syn_step_jump = synapse_steps(chip, self.dt_s, self._syn_decay)
         ring = 1 << int(np.ceil(np.log2((self._syn_delay + self._syn_pulse).max(initial=1))))
-        self.state = kernel.State(
+        self.state = State(
             imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32), refr_left=np.zeros(n, np.int64),
             pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
-            is_awake=np.zeros(n, bool), woken=np.zeros(n, np.int64), n_woken=np.zeros(1, np.int64), block_awake=np.zeros(-(-n // kernel.BLOCK), np.int64),
+            is_awake=np.zeros(n, bool), woken=np.zeros(n, np.int64), n_woken=np.zeros(1, np.int64),
+            block_awake=np.zeros(-(-n // BLOCK), np.int64),
             n_awake=np.zeros(1, np.int64), asleep_at=np.zeros(n, np.int64), due=np.zeros(n, np.int64),
             lane_id=np.zeros(n, np.int64), lane_steps=np.zeros(n, np.int64))
-        self.net = kernel.Net(
+        self.net = Net(
             leak=chip.leak_A, gain=chip.gain_A, thr=chip.threshold_A, dc=chip.dc_A, tau_mem=chip.tau_mem_s,
             refr_steps=self._refr_steps, nmda_thr=chip.nmda_threshold_A, syn_decay=self._syn_decay,
             ahp_decay=self._ahp_decay, ahp_jump=chip.ahp_jump_A, syn_ptr=chip.syn_ptr, syn_post=chip.syn_post,
@@ -113,7 +114,7 @@ class Simulator:
             a[...] = 0
         self.state.imem[...] = limits.I0_A
         self.state.is_awake[...] = True
-        self.state.block_awake[...] = np.bincount(np.arange(self.chip.n_neurons) // kernel.BLOCK)
+        self.state.block_awake[...] = np.bincount(np.arange(self.chip.n_neurons) // BLOCK)
         self.state.n_awake[0] = self.chip.n_neurons
         self.state.due[...] = -1
         self._step = 0
@@ -132,19 +133,19 @@ class Simulator:
             if bad.any():
                 raise ValueError(f"input channel {inputs.channels[bad][0]} does not exist: "
                                  f"this network has {chip.n_inputs} input channels (0..{chip.n_inputs - 1})")
-        return int(round(duration_s / self.dt_s)), kernel.Events(
+        return int(round(duration_s / self.dt_s)), Events(
             np.floor(inputs.times_s / self.dt_s + 1e-6).astype(np.int64), inputs.channels.astype(np.int64),
             np.zeros(1, np.int64))
 
-    def _chunks(self, n_steps: int, events: kernel.Events, probe: kernel.Probe, grow: bool):
+    def _chunks(self, n_steps: int, events: Events, probe: Probe, grow: bool):
         """Advance `n_steps`, yielding the spikes as (steps stamped at their end, ids) chunk by chunk;
         `grow` doubles the chunk size whenever a chunk fills (fewer, larger chunks)."""
         done = 0
         while done < n_steps:
-            out = kernel.Spikes(np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32),
+            out = Spikes(np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32),
                                 np.zeros(1, np.int64))
-            k = kernel.run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
-                                 out, kernel.Probe(probe.ids, probe.imem[done:], probe.syn[done:]))
+            k = run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
+                                 out, Probe(probe.ids, probe.imem[done:], probe.syn[done:]))
             done += k
             self._step += k
             if grow and done < n_steps and out.n[0] + self.chip.n_neurons > self._capacity:
@@ -155,7 +156,7 @@ class Simulator:
         """Advance `duration_s` as `run` does, keeping only each neuron's spike count (memory O(neurons))."""
         n_steps, events = self._events(duration_s, inputs)
         counts = np.zeros(self.chip.n_neurons, np.int64)
-        no_probe = kernel.Probe(np.zeros(0, np.int64), np.zeros((0, 0), np.float32), np.zeros((0, 4, 0), np.float32))
+        no_probe = Probe(np.zeros(0, np.int64), np.zeros((0, 0), np.float32), np.zeros((0, 4, 0), np.float32))
         for _, ids in self._chunks(n_steps, events, no_probe, grow=False):
             counts += np.bincount(ids, minlength=self.chip.n_neurons)
         return counts
@@ -167,7 +168,7 @@ class Simulator:
         rec_ids = np.asarray([] if trace_ids is None else trace_ids, dtype=np.int64)
         rec_imem = np.zeros((n_steps if rec_ids.size else 0, rec_ids.size), np.float32)
         rec_syn = np.zeros((n_steps if rec_ids.size else 0, 4, rec_ids.size), np.float32)
-        chunks = list(self._chunks(n_steps, events, kernel.Probe(rec_ids, rec_imem, rec_syn), grow=True))
+        chunks = list(self._chunks(n_steps, events, Probe(rec_ids, rec_imem, rec_syn), grow=True))
         total = sum(len(ids) for _, ids in chunks)
         steps, ids, k = np.empty(total, np.int32), np.empty(total, np.int32), 0
         while chunks:  # fill the record chunk by chunk, freeing each (long runs hold many spikes)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..dynapse2.build import from_spec
+from ..chip.instance import from_spec
 from ..engine import Simulator
 from ..engine.inputs import burst, poisson
 from ..engine.simulator import DEFAULT_DT_S

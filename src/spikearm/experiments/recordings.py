@@ -17,7 +17,7 @@ import numpy as np
 
 from ..chip.settings import HARDWARE, RunSettings
 from ..dynapse2 import limits
-from ..dynapse2.build import table
+from ..dynapse2.table import table
 from ..io import atomic_path
 from ..network import parameters, topologies
 from ..network.spec import compose

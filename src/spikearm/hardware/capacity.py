@@ -1,8 +1,7 @@
 """How large a closed-loop network fits a board: the search behind `spikearm capacity`."""
 
-from ..loop.task import joint_network
+from ..dynapse2.table import ChipLimitError
 from ..network import topologies
-from ..dynapse2.build import ChipLimitError
 from .placement import Board, place
 
 SEARCH_MAX = 1024
@@ -11,7 +10,7 @@ SEARCH_MAX = 1024
 
 def network(coarse, fine, joints, offset=1, fine_threshold=None):
     """`joints` closed-loop joints of C × F positions, composed as `loop.task.network` composes a run's."""
-    nets = [joint_network(coarse, fine, offset, fine_threshold) for _ in range(joints)]
+    nets = [topologies.joint_network(coarse, fine, offset, fine_threshold) for _ in range(joints)]
     return nets[0] if joints == 1 else topologies.joints(nets)
 
 

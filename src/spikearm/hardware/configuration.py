@@ -2,7 +2,8 @@
 formats, its checks, and the chip table read back from one.
 
 The configuration is a JSON-ready dict: chips[] → shared parameter maps and cores[] →
-parameters{NAME: {coarse_value, fine_value}} (every parameter spikearm knows; (0, 0), the bias generator's floor, for the unset ones) and 256 neurons[] → latches (the ones switched on),
+parameters{NAME: {coarse_value, fine_value}} (every parameter spikearm knows; (0, 0), the bias
+generator's floor, for the unset ones) and 256 neurons[] → latches (the ones switched on),
 synapses[] (CAM slots 0, 1, … in use; the rest of the 64 are cleared) and destinations[] (SRAM
 slots in use; the rest of the 4 are cleared); a "spikearm" section holds the board, the
 population ranges, the input-channel routes and the output map. Files: `write(path, config,
@@ -17,12 +18,12 @@ from types import MappingProxyType
 import numpy as np
 
 from ..dynapse2 import biases, limits
-from ..dynapse2.build import COLUMNS, LATCHES as MODELLED_LATCHES, ChipTable
+from ..dynapse2.table import COLUMNS, MODELLED_LATCHES, ChipTable
 from ..io import atomic_path
 from ..network.spec import ParameterSet
 from . import samna_json
 from .placement import HOST_CHIP, RESERVED_CORE, RESERVED_NEURON, RESERVED_TAG, Board, Placement, hops, place
-from .samna_model import CLEARED_SYNAPSE, LATCHES, MONITOR_HOP, SHARED_PARAMETER_MAPS, SHARED_PARAMETERS
+from .samna_model import CHIP_LATCHES, CLEARED_SYNAPSE, MONITOR_HOP, SHARED_PARAMETER_MAPS, SHARED_PARAMETERS
 
 FORMAT = "spikearm.dynapse2-configuration"
 VERSION = 2
@@ -46,7 +47,8 @@ def _pairs(values: dict) -> dict:
 
 
 def core_parameters(parameters: ParameterSet) -> dict:
-    """Every core parameter spikearm knows, as the chip gets it: the set's pairs, (0, 0) (its generator's floor) for the rest."""
+    """Every core parameter spikearm knows, as the chip gets it: the set's pairs, (0, 0) (its
+    generator's floor) for the rest."""
     return _pairs({name: (parameters.values[name].coarse, parameters.values[name].fine)
                    if name in parameters.values else (0, 0) for name in biases.PARAMETERS})
 
@@ -72,7 +74,8 @@ def export(placement: Placement) -> dict:
 
     def neuron(i):
         c = int(placement.core_of[i])
-        return chips[c // limits.CORES_PER_CHIP]["cores"][c % limits.CORES_PER_CHIP]["neurons"][int(placement.slot_of[i])]
+        chip_core = chips[c // limits.CORES_PER_CHIP]["cores"][c % limits.CORES_PER_CHIP]
+        return chip_core["neurons"][int(placement.slot_of[i])]
 
     for i in range(n):
         neuron(i)["latches"] = [name for name, on in zip(MODELLED_LATCHES, t.latches[i]) if on]
@@ -209,8 +212,8 @@ def _synapse(s, where):
 
 def _neuron(nrn, where):
     _object(nrn, where, ("latches", "synapses", "destinations"))
-    if not isinstance(nrn["latches"], list) or any(name not in LATCHES for name in nrn["latches"]):
-        _fail(f"{where}.latches", f"{nrn['latches']!r} must list latches switched on, from {', '.join(LATCHES)}")
+    if not isinstance(nrn["latches"], list) or any(name not in CHIP_LATCHES for name in nrn["latches"]):
+        _fail(f"{where}.latches", f"{nrn['latches']!r} must list latches switched on, from {', '.join(CHIP_LATCHES)}")
     _list(nrn["synapses"], f"{where}.synapses", 0, limits.CAM_ENTRIES_PER_NEURON, "CAM entries")
     for k, s in enumerate(nrn["synapses"]):
         _synapse(s, f"{where}.synapses[{k}]")
@@ -390,7 +393,8 @@ def table(config: dict) -> ChipTable:
         latch[i] = [name in c["neurons"][slot]["latches"] for name in MODELLED_LATCHES]
         gcore = chip * limits.CORES_PER_CHIP + core
         if gcore not in core_params:
-            core_params[gcore] = ParameterSet({k: (v["coarse_value"], v["fine_value"]) for k, v in c["parameters"].items()})
+            core_params[gcore] = ParameterSet({k: (v["coarse_value"], v["fine_value"])
+                                               for k, v in c["parameters"].items()})
         previous = None
         for k, s in enumerate(c["neurons"][slot]["synapses"]):
             if (chip, core, s["tag"]) not in source_at:

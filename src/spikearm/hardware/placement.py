@@ -16,7 +16,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..dynapse2 import limits
-from ..dynapse2.build import ChipLimitError, check_cam, table
+from ..dynapse2.table import ChipLimitError, check_cam, table
 
 RESERVED_CORE, RESERVED_NEURON = 0, 0
 """Neuron 0 of core 0 of every chip stays unused, as the authors' scripts keep it ("not working
@@ -70,7 +70,7 @@ class Placement:
 
     network: object
     board: Board
-    table: object  # dynapse2.build.ChipTable of the network (logical cores)
+    table: object  # dynapse2.table.ChipTable of the network (logical cores)
     core_of: np.ndarray  # (n_neurons,) physical global core
     slot_of: np.ndarray  # (n_neurons,) neuron index 0..255 in its core
     physical_core: MappingProxyType  # logical core → tuple of physical cores it uses
@@ -178,7 +178,8 @@ def place(network, board: Board = Board(), pinned=None) -> Placement:
                 f"SRAM full: {chip_table.name_of(src)} projects to {len(chips)} chips but a neuron has "
                 f"{board.destinations_per_neuron} destination(s) left "
                 f"({limits.SRAM_DESTINATIONS_PER_NEURON}{' minus one kept for monitoring' if board.monitor else ''}); "
-                f"place its targets on fewer chips" + (" or give up monitoring (monitor=False)" if board.monitor else ""))
+                f"place its targets on fewer chips"
+                + (" or give up monitoring (monitor=False)" if board.monitor else ""))
         dest = []
         for chip in chips:
             on_chip = cores[cores // limits.CORES_PER_CHIP == chip]

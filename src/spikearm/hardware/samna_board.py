@@ -13,8 +13,17 @@ import time
 from pathlib import Path
 
 from .configuration import check, empty_chip
-from .samna_model import (CORE_MONITOR_OFF, END_MARKER, END_MARKER_COPIES, INPUT_INTERFACE, LATCHES, MONITOR_HOP,
-                          PROBE, SHARED_PARAMETER_MAPS, all_slots)
+from .samna_model import (
+    CHIP_LATCHES,
+    CORE_MONITOR_OFF,
+    END_MARKER,
+    END_MARKER_COPIES,
+    INPUT_INTERFACE,
+    MONITOR_HOP,
+    PROBE,
+    SHARED_PARAMETER_MAPS,
+    all_slots,
+)
 
 INSTALL_HINT = ("samna, SynSense's DYNAP-SE2 runtime, is not importable here (its PyPI package is only a stub); "
                 "install the real runtime from SynSense on the machine the board is plugged into")
@@ -107,7 +116,7 @@ def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
                 setattr(target, name, value)
             for i, nrn in enumerate(core["neurons"]):
                 neuron = target.neurons[i]
-                for name in LATCHES:
+                for name in CHIP_LATCHES:
                     setattr(neuron, name, name in nrn["latches"])
                 neuron.synapses, neuron.destinations = slots[c][k][i]
     model.apply_configuration(cfg)

@@ -15,8 +15,16 @@ import copy
 import json
 
 from ..dynapse2 import limits
-from .samna_model import (CLEARED_DESTINATION, CLEARED_SYNAPSE, CORE_MONITOR_OFF, DENDRITE_CODES, LATCHES,
-                          PARAMETER_TYPE_CODES, SHARED_PARAMETER_MAPS, all_slots)
+from .samna_model import (
+    CHIP_LATCHES,
+    CLEARED_DESTINATION,
+    CLEARED_SYNAPSE,
+    CORE_MONITOR_OFF,
+    DENDRITE_CODES,
+    PARAMETER_TYPE_CODES,
+    SHARED_PARAMETER_MAPS,
+    all_slots,
+)
 
 ROOT = "value0"
 
@@ -96,7 +104,7 @@ def _neuron(nrn: dict) -> dict:
     synapses, destinations = all_slots(nrn)
     return {"synapses": _array([_synapse(s) for s in synapses]),
             "destinations": _array([_destination(d) for d in destinations]),
-            **{camel(name): name in nrn["latches"] for name in LATCHES}}
+            **{camel(name): name in nrn["latches"] for name in CHIP_LATCHES}}
 
 
 def _core(core: dict, index: int) -> dict:
@@ -204,7 +212,8 @@ def _read_synapse(s, where) -> dict:
     _only(s, where, ("dendrite", "stp", "weight", "preciseDelay", "mismatchedDelay", "tag"))
     code = _get(s, where, "dendrite")
     if type(code) is not int or code not in CODE_DENDRITES:  # not false, not 0.0: samna writes the enum's integer
-        _fail(f"{where}.dendrite", f"{code!r} is not a samna Dendrite ({', '.join(f'{n} {c}' for n, c in DENDRITE_CODES.items())})")
+        known = ", ".join(f"{n} {c}" for n, c in DENDRITE_CODES.items())
+        _fail(f"{where}.dendrite", f"{code!r} is not a samna Dendrite ({known})")
     return {"dendrite": CODE_DENDRITES[code], "weight": _items(_get(s, where, "weight"), f"{where}.weight",
                                                                limits.WEIGHT_BITS),
             "tag": _get(s, where, "tag"), "precise_delay": _get(s, where, "preciseDelay"),
@@ -226,13 +235,13 @@ def _used(slots, cleared, key, where, what, unused) -> list:
 
 
 def _read_neuron(nrn, where) -> dict:
-    _only(nrn, where, ("synapses", "destinations", *(camel(n) for n in LATCHES)))
+    _only(nrn, where, ("synapses", "destinations", *(camel(n) for n in CHIP_LATCHES)))
     synapses = [_read_synapse(s, f"{where}.synapses[{k}]") for k, s in
                 enumerate(_items(_get(nrn, where, "synapses"), f"{where}.synapses", limits.CAM_ENTRIES_PER_NEURON))]
     destinations = [_read_destination(d, f"{where}.destinations[{k}]") for k, d in enumerate(
         _items(_get(nrn, where, "destinations"), f"{where}.destinations", limits.SRAM_DESTINATIONS_PER_NEURON))]
     latches = []
-    for name in LATCHES:
+    for name in CHIP_LATCHES:
         on = _get(nrn, where, camel(name))
         if not isinstance(on, bool):
             _fail(f"{where}.{camel(name)}", f"{on!r} must be true or false")

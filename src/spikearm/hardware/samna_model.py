@@ -7,10 +7,11 @@ authors drive their board with.
 
 from ..dynapse2 import limits
 
-LATCHES = ("latch_so_dc", "latch_so_adaptation", "latch_soif_kill", "latch_coho_ca_mem", "latch_ho_enable",
+CHIP_LATCHES = ("latch_so_dc", "latch_so_adaptation", "latch_soif_kill", "latch_coho_ca_mem", "latch_ho_enable",
            "latch_ho_so_de", "latch_deam_ampa", "latch_denm_nmda", "latch_de_conductance", "latch_deam_alpha",
            "latch_denm_alpha", "latch_de_mux", "latch_soif_type", "latch_ho_active")
-"""A neuron's circuit switches (`Dynapse2Neuron.latch_*`), in samna's field order."""
+"""Every circuit switch of a chip's neuron (`Dynapse2Neuron.latch_*`), in samna's field order; the
+model simulates dynapse2.table.MODELLED_LATCHES of them, the rest stay off."""
 
 DENDRITE_CODES = {"none": 0, "ampa": 1024, "gaba": 512, "nmda": 256, "shunt": 128}
 """samna's `Dendrite` enum: name → integer value (its JSON form)."""

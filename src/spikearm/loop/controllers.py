@@ -14,8 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import jit, jit_arrays
+from ..chip.instance import from_spec
 from ..dynapse2 import mismatch
-from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..engine.kernel import deliver
 from ..engine.simulator import DEFAULT_DT_S

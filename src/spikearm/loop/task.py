@@ -6,7 +6,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynapse2.biases import BiasPair
-from ..network import parameters, topologies
+from ..network import topologies
+from ..network.topologies import joint_network
 from ..robot import joints as J
 
 MODE_INPUTS = {1: topologies.DIRECTION_INPUTS["up"], -1: topologies.DIRECTION_INPUTS["down"],
@@ -103,18 +104,6 @@ class JointTask:
 
     def network(self):
         return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain)
-
-
-def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None):
-    """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
-    input, its outer ring on the leaky relay core (a stray input event does not reach the WTA), on
-    the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given)."""
-    comparator = parameters.COMPARATOR_CORE
-    if comparator_shunt_gain is not None:
-        comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
-    return topologies.interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
-                                   core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
-                                   relay=(topologies.RELAY_CORE, parameters.RELAY_CORE))
 
 
 class Geometry(NamedTuple):

@@ -152,7 +152,7 @@ def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT,
 
 
 def attach(joint, memory) -> Network:
-    """A joint's network (loop.task.joint_network) with `memory` driving its reference inputs: the
+    """A joint's network (network.topologies.joint_network) with `memory` driving its reference inputs: the
     memory's relays take the place of the joint's virtual `reference*` inputs, the joint's relays of
     those (which need a host burst's coincident events) move to the WTA core, where the memory
     relays' bursts drive them spike by spike, and the memory's `signal` input is the joint's
@@ -164,7 +164,7 @@ def attach(joint, memory) -> Network:
     missing = taken - {p.name for p in joint.populations}
     if missing:
         raise ValueError(f"the joint's network has no {', '.join(sorted(missing))}: a memory drives the "
-                         f"bidirectional interpolator of a closed-loop joint (loop.task.joint_network)")
+                         f"bidirectional interpolator of a closed-loop joint (network.topologies.joint_network)")
     return Network(pops, joint.connections + memory.connections,
                    {**joint.core_parameters, **memory.core_parameters})
 

@@ -3,7 +3,7 @@
 A spec holds no simulation state. Indices inside a population are 0-based; a population lives
 on one core (global core index = chip * 4 + core). Hardware capacity (neurons per core, CAM,
 SRAM, tags, chips per board) is checked where a network is placed or built
-(`hardware.placement.place`, `dynapse2.build.from_spec`), not here.
+(`hardware.placement.place`, `chip.instance.from_spec`), not here.
 """
 
 from dataclasses import dataclass, field, replace

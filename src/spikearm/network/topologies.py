@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..dynapse2 import limits
-from ..dynapse2.build import table
+from ..dynapse2.table import table
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
@@ -104,7 +104,8 @@ def _wta_parts(positions, offset, boundary, core, repeat, reference, rings=None,
     else:
         conns = [Connection(source, "outR", "AMPA", outer(shift), repeat=repeat) for source, shift in rings.items()]
         conns.append(Connection("outR", "inR", "AMPA", same, repeat=repeat))
-    pops = [Population("outR", positions, core if outer_core is None else outer_core), Population("inR", positions, core)]
+    pops = [Population("outR", positions, core if outer_core is None else outer_core),
+            Population("inR", positions, core)]
     conns.append(Connection("inR", "inR", "SHUNT", all_to_all(positions, positions, exclude_self=True), repeat=repeat))
     return pops, conns
 
@@ -179,6 +180,29 @@ DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "refere
 """Bidirectional interpolator: the input population the trajectory source drives per segment."""
 
 
+def _fine_parts(coarse, fine, fine_threshold, bidirectional, cores, relay, repeat):
+    """The fine comparator `fine`: fires when `robot_fine` reaches the threshold (or, bidirectional,
+    its mirror F−1−f*), through relays `fineR` if `relay` = (core, parameters) is given, and on
+    any fine cell through `stop` while `reference_stop` is driven. `cores` = (WTA core, fine core)."""
+    wta_core, fine_core = cores
+    # with relays the fine comparator, which has AMPA inputs only (where the fine core's set is the
+    # WTA core's), joins the WTA core, and the joint keeps to a chip's four cores
+    fine_pops = [Population("fine", 1, fine_core if relay is None else wta_core)]
+    thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
+    if relay is None:
+        fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
+    else:  # the thresholds reach the fine comparator through relays
+        fine_pops.append(Population("fineR", len(thresholds), relay[0]))
+        fine_conns = [Connection("robot_fine", "fineR", "AMPA", [[f, k] for k, f in enumerate(thresholds)],
+                                 repeat=repeat),
+                      Connection("fineR", "fine", "AMPA", all_to_all(len(thresholds), 1), repeat=repeat)]
+    if bidirectional:  # a stop point is reached anywhere in its cell: `stop` meets the fine comparator
+        fine_pops.append(Population("stop", 1, fine_core if relay is None else relay[0]))
+        fine_conns += [Connection(DIRECTION_INPUTS["stop"], "stop", "AMPA", all_to_all(coarse, 1), repeat=repeat),
+                       Connection("stop", "fine", "AMPA", [[0, 0]], repeat=repeat)]
+    return fine_pops, fine_conns
+
+
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
                  bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=None,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
@@ -220,21 +244,8 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
         cmp_pops, cmp_conns = _coarse_parts(coarse, cmp_core, repeat, "robot_coarse", "refR", "NMDA")
         cmp_pops.append(Population("refR", coarse, relay[0]))
         cmp_conns += [Connection(r, "refR", "AMPA", one_to_one(coarse), repeat=repeat) for r in refs]
-    # with relays the fine comparator, which has AMPA inputs only (where the fine core's set is the
-    # WTA core's), joins the WTA core, and the joint keeps to a chip's four cores
-    fine_pops = [Population("fine", 1, fine_core if relay is None else wta_core)]
-    thresholds = sorted({fine_threshold, fine - 1 - fine_threshold} if bidirectional else {fine_threshold})
-    if relay is None:
-        fine_conns = [Connection("robot_fine", "fine", "AMPA", [[f, 0] for f in thresholds], repeat=repeat)]
-    else:  # the thresholds reach the fine comparator through relays
-        fine_pops.append(Population("fineR", len(thresholds), relay[0]))
-        fine_conns = [Connection("robot_fine", "fineR", "AMPA", [[f, k] for k, f in enumerate(thresholds)],
-                                 repeat=repeat),
-                      Connection("fineR", "fine", "AMPA", all_to_all(len(thresholds), 1), repeat=repeat)]
-    if bidirectional:  # a stop point is reached anywhere in its cell: `stop` meets the fine comparator
-        fine_pops.append(Population("stop", 1, fine_core if relay is None else relay[0]))
-        fine_conns += [Connection(DIRECTION_INPUTS["stop"], "stop", "AMPA", all_to_all(coarse, 1), repeat=repeat),
-                       Connection("stop", "fine", "AMPA", [[0, 0]], repeat=repeat)]
+    fine_pops, fine_conns = _fine_parts(coarse, fine, fine_threshold, bidirectional, (wta_core, fine_core), relay,
+                                        repeat)
     gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
     gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
                   Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
@@ -246,6 +257,18 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
         params[relay[0]] = relay[1]
     return _entries(Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
                             wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params), given)
+
+
+def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None):
+    """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
+    input, its outer ring on the leaky relay core (a stray input event does not reach the WTA), on
+    the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given)."""
+    comparator = parameters.COMPARATOR_CORE
+    if comparator_shunt_gain is not None:
+        comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
+    return interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
+                        core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
+                        relay=(RELAY_CORE, parameters.RELAY_CORE))
 
 
 def joints(networks):

@@ -9,8 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..chip.instance import from_spec
 from ..dynapse2 import mismatch
-from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces, result
