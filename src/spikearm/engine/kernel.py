@@ -279,7 +279,8 @@ def deliver(pre, t, net, state):
     """Queue the pulses of presynaptic id `pre` firing at step t (after each entry's delay); a
     sleeping target is marked awake and listed in `woken`, to be caught up before the step."""
     pending, due, is_awake, woken, n_woken = state.pending, state.due, state.is_awake, state.woken, state.n_woken
-    syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = net.syn_post, net.syn_dend, net.syn_jump, net.syn_delay, net.syn_pulse
+    syn_post, syn_dend, syn_jump, syn_delay, syn_pulse = (net.syn_post, net.syn_dend, net.syn_jump, net.syn_delay,
+                                                          net.syn_pulse)
     mask = pending.shape[0] - 1
     for e in range(net.syn_ptr[pre], net.syn_ptr[pre + 1]):
         # indices unsigned: Numba adds a negative-index wrap to every signed one (≈ 15 % of a step)
@@ -311,17 +312,10 @@ def catch_up_all(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
-def network_step(t, dt_s, i0_A, net, state):
-    """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
-    `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
-    leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
-    at most the leak or above I_0 with dc + AMPA + NMDA below it."""
-    leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
-    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
-    imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
-        state.pending, state.spiked, state.n_spiked
-    is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
-                                                      state.asleep_at, state.due)
+def deliver_spikes(t, dt_s, i0_A, net, state):
+    """Deliver the last step's spikes (`spiked`, then emptied) from step t on; the neurons their
+    pulses wake, and any input events woke, are caught up to the end of step t − 1 and counted awake."""
+    spiked, n_spiked, block_awake, n_awake = state.spiked, state.n_spiked, state.block_awake, state.n_awake
     for s in range(n_spiked[0]):
         deliver(spiked[s], t, net, state)
     n_spiked[0] = 0
@@ -333,6 +327,21 @@ def network_step(t, dt_s, i0_A, net, state):
         n_awake[0] += 1
     replay_lanes(m, dt_s, i0_A, net, state)
     state.n_woken[0] = 0
+
+
+@jit_inline
+def network_step(t, dt_s, i0_A, net, state):
+    """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
+    `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
+    leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
+    at most the leak or above I_0 with dc + AMPA + NMDA below it."""
+    leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
+    nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
+    imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
+        state.pending, state.spiked, state.n_spiked
+    is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
+                                                      state.asleep_at, state.due)
+    deliver_spikes(t, dt_s, i0_A, net, state)
     slot = t & (pending.shape[0] - 1)
     n = imem.shape[0]
     for b in range(block_awake.shape[0]):
@@ -358,7 +367,8 @@ def network_step(t, dt_s, i0_A, net, state):
             i_exc, i_in = input_current(dc[i], syn[AMPA, i], i_nmda, syn[GABA, i], ahp[i])
             if x <= i0_A and i_in <= leak[i]:
                 imem[i] = i0_A  # at rest with no net drive: the step below would only clamp it back to I_0
-                if i_exc <= leak[i] and due[i] + QUIET_STEPS <= t and imem[i] == x:  # excitation only decays: it stays so
+                # excitation only decays: it stays so
+                if i_exc <= leak[i] and due[i] + QUIET_STEPS <= t and imem[i] == x:
                     sleeps = True
             else:
                 x = membrane(x, i_in, syn[SHUNT, i], leak[i], gain[i], tau_mem[i], dt_s, i0_A)
