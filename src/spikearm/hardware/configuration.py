@@ -353,18 +353,10 @@ def read(path) -> dict:
 # --- the chip table a configuration programs -----------------------------------------------------
 
 
-def table(config: dict) -> ChipTable:
-    """The chip table a configuration programs (biases, CAM, SRAM), for building the simulator from it.
-
-    Neuron ids follow the output map; each CAM entry's source is found by routing: the neuron or
-    input channel whose destination reaches that core with that tag."""
-    check(config)
-    meta, chips = config["spikearm"], config["chips"]
-    n = len(meta["outputs"])
-    loc = np.zeros((n, 3), np.int64)
-    for key, o in meta["outputs"].items():
-        loc[int(key)] = (o["chip"], o["core"], o["neuron"])
-    source_at = {}  # (chip, core, tag) → source id
+def _sources(meta: dict, chips: list, loc: np.ndarray) -> dict:
+    """(chip, core, tag) → the source id (neuron `i` at `loc[i]` = (chip, core, slot), or input
+    channel n + k) whose SRAM destination reaches that core with that tag; monitoring ones skipped."""
+    n, source_at = len(loc), {}
 
     def route(source, from_chip, d, where):
         if (d["x_hop"], d["y_hop"]) == MONITOR_HOP:
@@ -384,6 +376,21 @@ def table(config: dict) -> ChipTable:
     for key, inp in meta["inputs"].items():
         for k, d in enumerate(inp["destinations"]):
             route(n + int(key), HOST_CHIP, d, f"spikearm.inputs.{key}.destinations[{k}]")
+    return source_at
+
+
+def table(config: dict) -> ChipTable:
+    """The chip table a configuration programs (biases, CAM, SRAM), for building the simulator from it.
+
+    Neuron ids follow the output map; each CAM entry's source is found by routing: the neuron or
+    input channel whose destination reaches that core with that tag."""
+    check(config)
+    meta, chips = config["spikearm"], config["chips"]
+    n = len(meta["outputs"])
+    loc = np.zeros((n, 3), np.int64)
+    for key, o in meta["outputs"].items():
+        loc[int(key)] = (o["chip"], o["core"], o["neuron"])
+    source_at = _sources(meta, chips, loc)
     cols = {k: [] for k in COLUMNS}
     core_params = {}
     latch = np.zeros((n, len(MODELLED_LATCHES)), bool)
