@@ -8,9 +8,11 @@ The pipeline, one layer a folder:
 - place → export: `hardware.placement.place` puts a spec on a DYNAP-SE2 board's cores within the
   chip's limits; `hardware.configuration` exports it as samna's configuration (and reads it back,
   `dynapse2.build.from_configuration`); `hardware.samna_board` applies it to a real board.
-- task → loop: `loop.JointTask` is one joint's range, cells and points; `loop.run` couples the
-  chip model with the ED-Scorbot joint model (`robot`) step by step; `scorbot.remote` runs the
-  same coupling against a real arm or the twin over UDP or MQTT.
+- task → loop: `loop.JointTask` is one joint's range, cells and points (`trajectory_file` reads
+  them from TOML); `loop.run` (loop/run.py: its checks and set-up) couples the chip model with
+  the ED-Scorbot joint model (`robot`) step by step in the compiled loops of `loop.controllers`,
+  a learned `network.memory.Memory` on the chip giving the references if asked; `scorbot.remote`
+  runs the same coupling against a real arm or the twin over UDP or MQTT.
 
 `experiments` holds the paper's sweeps, the calibration against real-chip recordings and the
 instance tuning; `plots` draws every result (`result.plot()`); `cli` is the `spikearm` command.

@@ -7,6 +7,8 @@
 - `direct`: each point as the reference until the joint is within one fine cell of it (settled,
   for the last point), then the next;
 - `stepped`: the stock host tool — the next point every 250 ms, open loop.
+
+Only the compiled loops and the state they step; `run.py` checks a run's input and sets it up.
 """
 
 from typing import NamedTuple
@@ -14,21 +16,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import jit, jit_arrays
-from ..dynapse2 import mismatch
-from ..dynapse2.build import from_spec
-from ..engine import Simulator, SpikeRecord
-from ..engine.kernel import deliver
-from ..engine.simulator import DEFAULT_DT_S
-from ..network import memory
-from ..network.spec import with_biases
 from ..robot import joints as J
 from ..robot import model as M
-from . import coupling as C
-from .coupling import Coupling, Status
-from .faults import NO_FAULTS
-from .metrics import RECORD_DT_S, STOP_MIN_S, measure
-from .results import LoopResult
-from .task import geometry, network, trajectory
+from .coupling import Status, coupled_step, end_of_step, mode, on_signal, read_position, run_over, sense, spid_reference
 
 CONTROLLERS = ("snn", "lookahead", "direct", "stepped")
 SIGNALLED = ("snn", "lookahead")
@@ -93,7 +83,7 @@ def _joint_physics(t, clock, joints, geo, cs, flow, traces):
     p, s = joints
     dt = clock.dt_s * clock.joint_every
     for j in range(p.gear_ratio.shape[0]):
-        centre = geo.lo_deg[j] + (C.spid_reference(j, t, cs, flow) + 0.5) * geo.coarse_w_deg[j]
+        centre = geo.lo_deg[j] + (spid_reference(j, t, cs, flow) + 0.5) * geo.coarse_w_deg[j]
         v = M.spid_step(p, s, j, centre * geo.dsr_per_deg[j], flow.sensed[j], dt)
         M.joint_step(p, s, j, v, dt)
         traces.drive_V[t // clock.record_every, j] += v * clock.joint_every / clock.record_every
@@ -110,23 +100,26 @@ def _record(t, clock, joints, traj, flow, traces):
 
 
 @jit
-def _snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spikes):
+def _read_joint(j, t, joints, geo, wiring, traj, cs, flow):
+    """Joint j's encoder count and drive at step t into the coupling (coupling.read_position)."""
+    p, s = joints
+    read_position(j, t, M.encoder_count(p, s, j), s.voltage_V[j], p.counts_per_deg[j], geo, wiring, traj, cs, flow)
+
+
+@jit
+def snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spikes):
     """Until every joint has completed or stalled (+ settle), or clock.n_steps pass; returns steps run.
 
     Per joint step: each joint's fine cell to the coupling, one coupled network step, the joint
     physics; then coupled network steps until the next joint step."""
-    p, s = joints
     finished_at = -1
     for t in range(clock.n_steps):
         physics = t % clock.joint_every == 0
         if physics:
             for j in range(flow.k_point.shape[0]):
-                if C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow):
-                    cell = C.fine_cell(flow.sensed[j], p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
-                                       geo.n_coarse[j] * geo.n_fine[j])
-                    C.observe(j, t, cell, geo, wiring, traj, cs, flow)
-        C.coupled_step(t, clock.dt_s, net, state, wiring, traj, cs, flow, spikes)
-        finished_at, over = C.end_of_step(t, cs, flow, finished_at)
+                _read_joint(j, t, joints, geo, wiring, traj, cs, flow)
+        coupled_step(t, clock.dt_s, net, state, wiring, traj, cs, flow, spikes)
+        finished_at, over = end_of_step(t, cs, flow, finished_at)
         if physics:
             _joint_physics(t, clock, joints, geo, cs, flow, traces)
             _record(t, clock, joints, traj, flow, traces)
@@ -141,36 +134,32 @@ def _decide(j, t, geo, traj, policy, cs, flow):
     the next point when the robot is in the reference's coarse cell on a fine threshold — anywhere
     in the cell for a point it stops at (a turn or the last), as the network's stop relay does."""
     k = min(flow.k_point[j], traj.n_points[j] - 1)
-    ref, mode = traj.points[j, k], C.mode(j, k, traj, flow)
-    flow.command[j] = min(max(ref + mode * policy.offset[j], 0), geo.n_coarse[j] - 1)
-    on_threshold = mode == 0 or flow.rf[j] == policy.threshold_up[j] or flow.rf[j] == policy.threshold_down[j]
+    ref, approach = traj.points[j, k], mode(j, k, traj, flow)
+    flow.command[j] = min(max(ref + approach * policy.offset[j], 0), geo.n_coarse[j] - 1)
+    on_threshold = approach == 0 or flow.rf[j] == policy.threshold_up[j] or flow.rf[j] == policy.threshold_down[j]
     if flow.status[j] == Status.RUNNING and flow.rc[j] == ref and on_threshold:
-        C.on_signal(j, t, traj, cs, flow)
+        on_signal(j, t, traj, cs, flow)
 
 
 @jit
-def _lookahead_loop(clock, joints, geo, wires, traj, policy, cs, flow, traces):
-    """As `_snn_loop`, with `_decide` in place of the network; returns steps run."""
-    p, s = joints
+def lookahead_loop(clock, joints, geo, wires, traj, policy, cs, flow, traces):
+    """As `snn_loop`, with `_decide` in place of the network; returns steps run."""
     finished_at = -1
     for t in range(clock.n_steps):
         for j in range(flow.k_point.shape[0]):
-            if C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow):
-                cell = C.fine_cell(flow.sensed[j], p.counts_per_deg[j], geo.lo_deg[j], geo.fine_w_deg[j],
-                                   geo.n_coarse[j] * geo.n_fine[j])
-                C.observe(j, t, cell, geo, wires, traj, cs, flow)
+            _read_joint(j, t, joints, geo, wires, traj, cs, flow)
             if flow.burst_at[j] == t:
                 _decide(j, t, geo, traj, policy, cs, flow)
         _joint_physics(t, clock, joints, geo, cs, flow, traces)
         _record(t, clock, joints, traj, flow, traces)
-        finished_at, over = C.end_of_step(t, cs, flow, finished_at)
+        finished_at, over = end_of_step(t, cs, flow, finished_at)
         if over:
             return t + 1
     return clock.n_steps
 
 
 @jit_arrays
-def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
+def baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
     """`direct`: next point once within rule.tol_deg (records what it reached); `stepped`: next
     point every period, open loop (records what it issued; the first point at t = 0). Both
     complete once settled on the last point."""
@@ -183,9 +172,9 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
         for j in range(n_joints):
             k = flow.k_point[j]
             target = rule.targets_deg[j, k]
-            C.sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow)
+            sense(j, t, M.encoder_count(p, s, j), s.voltage_V[j], cs, flow)
             flow.command[j] = k  # the SPID's reference: the point it last got (faults may lose one)
-            sent = rule.targets_deg[j, C.spid_reference(j, t, cs, flow)]
+            sent = rule.targets_deg[j, spid_reference(j, t, cs, flow)]
             v = M.spid_step(p, s, j, sent * geo.dsr_per_deg[j], flow.sensed[j], clock.dt_s)
             M.joint_step(p, s, j, v, clock.dt_s)
             traces.drive_V[t // clock.record_every, j] += v / clock.record_every
@@ -224,180 +213,7 @@ def _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces):
             if flow.status[j] == Status.ENCODER_STUCK:
                 return t + 1
             all_done = all_done and flow.status[j] != Status.RUNNING
-        finished_at, over = C.run_over(all_done, t, finished_at, cs.settle)
+        finished_at, over = run_over(all_done, t, finished_at, cs.settle)
         if over:
             return t + 1
     return clock.n_steps
-
-
-def _references_only(tasks) -> C.Wiring:
-    """A Wiring whose reference channels only tell references apart (what `observe` needs)."""
-    n_j, max_c = len(tasks), max(t.coarse for t in tasks)
-    codes = np.arange(3 * max_c, dtype=np.int64).reshape(3, max_c)
-    none = np.zeros(0, np.int64)
-    return C.Wiring(np.repeat(codes[None], n_j, axis=0), np.zeros((n_j, max_c), np.int64),
-                    np.zeros((n_j, max(t.fine for t in tasks)), np.int64), none, none, none,
-                    np.zeros((n_j, 0), np.int64), np.zeros(n_j, np.int64))
-
-
-def _policy(tasks) -> Policy:
-    return Policy(np.array([t.offset for t in tasks], np.int64), np.array([t.fine_threshold for t in tasks], np.int64),
-                  np.array([t.fine - 1 - t.fine_threshold for t in tasks], np.int64))
-
-
-def _checked(tasks) -> tuple:
-    tasks = tuple(tasks)
-    if not tasks:
-        raise ValueError("a run needs at least one joint task")
-    names = [t.joint.name for t in tasks]
-    if len(set(names)) != len(names):
-        raise ValueError(f"joint listed twice in one run: {names}; give each joint once")
-    return tasks
-
-
-def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None, faults=NO_FAULTS, memories=None, biases=(), ideal_chip=False) -> LoopResult:
-    """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
-    `seed` and `mismatch_cv` make the chip instance (snn), `biases` replace some of its per-core
-    biases (network.spec.with_biases), `max_s` bounds the run (s), `faults` are injected
-    (loop.faults; a controller without a chip meets those off the AER link). `memories` (snn; one
-    experiments.memory.Memory per task): each joint's references come from its memory on the chip,
-    the host sends its cue. `ideal_chip` (snn) simulates a network beyond the chip's limits; the
-    run's settings then say `"ideal_chip": true`."""
-    if controller not in CONTROLLERS:
-        raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
-    tasks = _checked(tasks)
-    check_stop_at_turns(coupling, controller, faults)
-    if memories is not None:
-        _check_memories(tasks, memories, controller, coupling)
-    traj = trajectory(tasks)
-    if max_s is None:
-        max_s = coupling.max_s(int(traj.n_points.max()), max(t.coarse for t in tasks))
-    if not (np.isfinite(max_s) and max_s > 0):
-        raise ValueError(f"max_s {max_s!r} must be a finite duration > 0 (s)")
-    joints = Joints(M.parameters([t.joint for t in tasks]), M.initial_state(len(tasks), [t.start_deg for t in tasks]))
-    geo = geometry(tasks)
-    spikes = chip = None
-    step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
-    clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),
-                  max(1, int(round(RECORD_DT_S / step_s))))
-    if controller != "snn":
-        faults = faults.without_aer()
-    cs = coupling.steps(step_s, faults)
-    flow = C.new_flow([t.start_cell for t in tasks], int(traj.n_points.max()), max(t.coarse for t in tasks), cs)
-    if faults.any:
-        C.seed_faults(faults.seed)
-    traces = Traces.empty(clock.n_steps // clock.record_every + 1, len(tasks))
-    if controller == "snn":
-        spec = network(tasks) if memories is None else memory.with_memories(
-            [t.network() for t in tasks], [m.network() for m in memories])
-        chip = from_spec(with_biases(spec, biases), seed, mismatch_cv, ideal_chip=ideal_chip)
-        sim = Simulator(chip, dt_s)
-        buffer = C.SpikeBuffer.empty()
-        if memories is not None:
-            _cue(chip, sim, len(tasks))
-            flow.burst_at[:] = int(round(memory.CUE_LEAD_S / step_s)) - cs.gap  # the first position after the lead
-        steps = _snn_loop(clock, sim.net, sim.state, joints, geo, C.wiring(chip, tasks), traj, cs, flow, traces,
-                          buffer)
-        n = buffer.n[0]
-        spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
-        if memories is not None:
-            recalled = _recalled_cells(flow, spikes, chip, memories)
-    elif controller == "lookahead":
-        steps = _lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow, traces)
-    else:
-        targets = np.zeros(traj.points.shape)
-        for j, t in enumerate(tasks):
-            targets[j, :len(t.points)] = [t.cell_centre_deg(p) for p in t.points]
-        tol = np.min([t.fine_width_deg for t in tasks])  # within one fine cell, as the metrics
-        if controller == "stepped":  # the first point is issued at t = 0
-            flow.advance_step[:, 0], flow.advance_cell[:, 0], flow.n_adv[:] = 0, traj.points[:, 0], 1
-        flow.spid_cell[:] = 0  # a baseline's SPID reference is a point's index: the first, to begin with
-        rule = BaselineRule(controller == "stepped", targets, float(tol), int(round(STOP_MIN_S / step_s)),
-                            int(round(STEPPED_PERIOD_S / step_s)))
-        steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
-    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
-    if ideal_chip and controller == "snn":
-        settings["ideal_chip"] = True
-    if memories is not None:
-        settings["memories"] = [{"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
-                                 "points_started": order} for t, m, order in zip(tasks, memories, recalled)]
-    if faults.any:
-        settings["faults"] = faults.to_dict()
-    if biases:
-        settings["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(biases).items()}
-    return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
-                  spikes, chip)
-
-
-def check_stop_at_turns(coupling, controller, faults):
-    """`coupling.stop_at_turns` for `controller` under `faults`, or a one-line error."""
-    if not coupling.stop_at_turns:
-        return
-    if controller not in SIGNALLED:
-        raise ValueError(f"--stop-at-turns holds a turning point's signal; {controller} has none "
-                         f"({' and '.join(SIGNALLED)} have); drop it")
-    if faults.encoder_noise_counts > 0:
-        raise ValueError(f"--stop-at-turns tells standing still by an unchanged encoder count, which encoder noise "
-                         f"({faults.encoder_noise_counts:g} counts) changes at every reading; drop one of them")
-
-
-def _check_memories(tasks, memories, controller, coupling):
-    if controller != "snn":
-        raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
-    if coupling.stop_at_turns:
-        raise ValueError("--stop-at-turns holds a turning point on the host, but a memory on the chip steps on the "
-                         "comparator's signal itself; drop one of --memory and --stop-at-turns")
-    if coupling.min_gap_s < memory.CUE_LEAD_S + coupling.answer_s:
-        raise ValueError(f"a memory run sends the robot's first position {memory.CUE_LEAD_S * 1e3:g} ms after the cue "
-                         f"and needs min_gap_s ≥ that + answer_s ({(memory.CUE_LEAD_S + coupling.answer_s) * 1e3:g} ms), "
-                         f"not {coupling.min_gap_s * 1e3:g} ms")
-    if len(memories) != len(tasks):
-        raise ValueError(f"{len(memories)} memories for {len(tasks)} joints; give one memory per joint")
-    for t, m in zip(tasks, memories):
-        if (m.points, m.coarse, m.modes) != (t.points, t.coarse, t.modes()):
-            raise ValueError(f"{t.joint.name}: the memory holds points {list(m.points)} of C={m.coarse} "
-                             f"(modes {list(m.modes)}), the run {list(t.points)} of C={t.coarse} (modes "
-                             f"{list(t.modes())}); run the memory's own trajectory (loop.memory_tasks)")
-
-
-def _cue(chip, sim, n_joints):
-    """The host's only message to the memories: one burst on each joint's `cue` at step 0."""
-    for j in range(n_joints):
-        channel = chip.channels(f"j{j}.cue" if n_joints > 1 else "cue")[0]
-        for _ in range(memory.CUE_SPIKES):
-            deliver(chip.n_neurons + channel, 0, sim.net, sim.state)
-
-
-def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
-    """Each advance's cell as the memory had it: the cell of the point whose population fired
-    most in the `window_s` before the signal (−1: none fired; an active point fires every
-    ≈ 16–25 ms) — not the host's count. Returns per joint the memory's points in the order they
-    started."""
-    n_joints, orders = len(memories), []
-    for j, m in enumerate(memories):
-        ids = chip.ids(f"j{j}.mem" if n_joints > 1 else "mem")
-        mine = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
-        t, point = spikes.times_s[mine], (spikes.ids[mine] - ids[0]) // m.neurons
-        for a in range(flow.n_adv[j]):
-            at = flow.advance_step[j, a] * spikes.dt_s
-            recent = point[(t < at) & (t >= at - window_s)]
-            flow.advance_cell[j, a] = m.points[np.bincount(recent).argmax()] if recent.size else -1
-        first = {int(k): t[point == k][0] for k in np.unique(point)}
-        orders.append(sorted(first, key=first.get))
-    return orders
-
-
-def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,
-           reason=None) -> LoopResult:
-    """The LoopResult of a run that took `steps` steps of `clock` (`reason`: why it ended early, if known)."""
-    n_rec = (steps - 1) // clock.record_every + 1
-    theta, cmd, ref, volt = (a[:n_rec] for a in traces)
-    t_s = np.arange(n_rec) * clock.record_every * clock.dt_s
-    advances = tuple((flow.advance_step[j, :flow.n_adv[j]] * clock.dt_s, flow.advance_cell[j, :flow.n_adv[j]].copy())
-                     for j in range(len(tasks)))
-    status = tuple(Status(int(s)) for s in flow.status)
-    metrics = tuple(measure(t, controller, t_s, theta[:, j], cmd[:, j], advances[j], status[j], limit_hits[j],
-                            coupling, reason) for j, t in enumerate(tasks))
-    return LoopResult(tasks, controller, t_s, theta, cmd, ref, volt, advances, tuple(s.label for s in status),
-                      metrics, spikes, chip, settings)

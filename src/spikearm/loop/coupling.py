@@ -242,6 +242,17 @@ def fine_cell(count, counts_per_deg, lo_deg, fine_w_deg, n_cells):
     return min(max(int(np.floor((theta - lo_deg) / fine_w_deg)), 0), n_cells - 1)
 
 
+@jit
+def read_position(j, t, count, drive_V, counts_per_deg, geo, wiring, traj, cs, flow):
+    """Joint j's encoder `count` at step t into the coupling: as the loop reads it (`sense`), and on
+    a reading that reaches the coupling, its fine cell observed (`observe`). Returns whether it did."""
+    if not sense(j, t, count, drive_V, cs, flow):
+        return False
+    cell = fine_cell(flow.sensed[j], counts_per_deg, geo.lo_deg[j], geo.fine_w_deg[j], geo.n_coarse[j] * geo.n_fine[j])
+    observe(j, t, cell, geo, wiring, traj, cs, flow)
+    return True
+
+
 @jit_inline
 def mode(j, k, traj, flow):
     """How joint j's point k is approached: its mode (+1 up, −1 down, 0 stop there), or 0 once

@@ -9,19 +9,21 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import loop
 from ..dynapse2 import mismatch
 from ..dynapse2.build import from_spec
 from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
-from ..loop.controllers import Clock, Traces, result
+from ..loop.controllers import Clock, Traces
 from ..loop.coupling import Coupling, Status
 from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult
+from ..loop.run import result
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
 from . import protocol as P
 from .client import NoAnswer
-from .transports import UDP_MIN_INTERVAL_S, MqttTransport, UdpTransport, check_udp_interval
+from .transports import UDP_MIN_INTERVAL_S, MqttTransport, RobotLink, UdpTransport, check_udp_interval
 
 TICK_S = 0.01
 """The loop's period: read the position, step the network 10 ms, send the reference."""
@@ -74,6 +76,25 @@ def _go_to_start(transport, task, coupling, pacer):
         pacer.wait((tick + 1) * TICK_S)
     raise TimeoutError(f"{task.joint.name} did not reach its first point ({centre:g}°) within {START_TIMEOUT_S:g} s; "
                        f"check the robot and its limits")
+
+
+def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0, mismatch_cv=mismatch.DEFAULT_CV,
+                coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False) -> LoopResult:
+    """`tasks` in closed loop under `controller`: on the simulated joints (`robot` None; loop.run,
+    which `memories` and `ideal_chip` are for), or, snn on one joint, on the robot `robot` links to."""
+    if robot is None:
+        return loop.run(tasks, controller, seed, mismatch_cv, coupling, faults=faults, memories=memories,
+                        ideal_chip=ideal_chip)
+    if memories:
+        raise ValueError("--memory runs on the simulated joints; drop --robot")
+    if controller != "snn" or len(tasks) != 1:
+        raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
+    if ideal_chip:
+        raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
+    kw = dict(seed=seed, mismatch_cv=mismatch_cv, faults=faults, coupling=coupling)
+    if robot.kind == "udp":
+        return run_udp(tasks[0], robot.host, robot.port, robot.feedback_port, robot.udp_interval_s, **kw)
+    return run_mqtt(tasks[0], robot.host, robot.port, robot.name, robot.dialect, **kw)
 
 
 def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
@@ -136,10 +157,8 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
 def _compile(task, sim, st):
     """Compile (or load) every compiled step the ticks call, on scratch state, before the real-time loop."""
     scratch = C.new_flow([task.start_cell], len(task.points), task.coarse, st.cs)
-    cell = C.fine_cell(float(J.ENCODER_CENTRE), task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
-                       task.coarse * task.fine)
-    C.sense(0, 0, float(J.ENCODER_CENTRE), 0.0, st.cs, scratch)
-    C.observe(0, 0, cell, st.geo, st.wiring, st.traj, st.cs, scratch)
+    C.read_position(0, 0, float(J.ENCODER_CENTRE), 0.0, task.joint.counts_per_deg, st.geo, st.wiring, st.traj, st.cs,
+                    scratch)
     C.coupled_steps(0, 0, sim.dt_s, sim.net, sim.state, st.wiring, st.traj, st.cs, scratch, st.spikes, -1)
 
 
@@ -158,10 +177,8 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
                 return t, str(err)
             break
         count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
-        if C.sense(0, t, count, 0.0, cs, flow):  # the robot's drive is not seen here: no stuck-encoder watch
-            cell = C.fine_cell(flow.sensed[0], task.joint.counts_per_deg, task.range_deg[0], task.fine_width_deg,
-                               task.coarse * task.fine)
-            C.observe(0, t, cell, geo, wiring, traj, cs, flow)
+        # the robot's drive is not seen here: no stuck-encoder watch
+        C.read_position(0, t, count, 0.0, task.joint.counts_per_deg, geo, wiring, traj, cs, flow)
         done, finished_at, over = C.coupled_steps(t, clock.joint_every, sim.dt_s, sim.net, sim.state, wiring, traj,
                                                   cs, flow, spikes, finished_at)
         link.command(round(task.cell_centre_deg(flow.command[0]) * task.joint.dsr_per_deg))

@@ -7,6 +7,7 @@ the transport decides what goes on the wire and when) and `close()`."""
 
 import math
 import time
+from dataclasses import dataclass
 from urllib.parse import urlparse
 
 import numpy as np
@@ -44,6 +45,37 @@ def check_udp_interval(min_interval_s):
         raise ValueError(f"UDP reference interval {min_interval_s * 1e3:g} ms is faster than the bridge applies a "
                          f"packet ({P.UDP_APPLY_S * 1e3:g} ms, four sendRef runs): packets would pile up; give at least "
                          f"{P.UDP_APPLY_S * 1e3:g} ms")
+
+
+@dataclass(frozen=True)
+class RobotLink:
+    """Where a remote run's robot is and how its link is spoken: `kind` "udp" (reference port
+    `port` on `host`, counters back on `feedback_port`, a packet at most every `udp_interval_s`)
+    or "mqtt" (broker `host`:`port`, robot `name`, controller family `dialect`, None: detected)."""
+
+    kind: str
+    host: str
+    port: int
+    name: str | None = None
+    feedback_port: int = P.UDP_FEEDBACK_PORT
+    udp_interval_s: float = UDP_MIN_INTERVAL_S
+    dialect: str | None = None
+
+    @staticmethod
+    def parse(address, feedback_port=P.UDP_FEEDBACK_PORT, udp_interval_s=None, dialect=None) -> "RobotLink | None":
+        """The link to the robot at `address` (`parse_robot`), or None (no address: the simulated
+        joints); a one-line error for an option the link does not take."""
+        if address is None:
+            if udp_interval_s is not None or dialect:
+                raise ValueError("--udp-interval-ms and --dialect are for a robot link; add --robot or drop them")
+            return None
+        kind, host, port, *name = parse_robot(address)
+        if udp_interval_s is not None and kind != "udp":
+            raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
+        if dialect and kind != "mqtt":
+            raise ValueError("--dialect names an MQTT controller's family; drop it for udp://")
+        interval_s = UDP_MIN_INTERVAL_S if udp_interval_s is None else udp_interval_s
+        return RobotLink(kind, host, port, name[0] if name else None, feedback_port, interval_s, dialect)
 
 
 class UdpTransport:
