@@ -12,16 +12,18 @@ from spikearm.dynapse2.build import from_spec
 from spikearm.engine import Simulator
 from spikearm.engine.inputs import burst
 from spikearm.engine.simulator import SpikeRecord
-from spikearm.experiments import memory as E
+from spikearm.experiments import memory as memory_experiments
 from spikearm.experiments.tune import tune_comparator_shunt
 from spikearm.hardware.placement import Board, place
 from spikearm.loop import JointTask
-from spikearm.network import memory as M
+from spikearm.loop.task import learn_memory
+from spikearm.network import memory as memory_network
+from spikearm.network.memory import Memory
 from spikearm.robot.joints import joint
 
 
 def _memory(points, coarse=4):
-    return E.learn(JointTask(joint("J1"), tuple(points), coarse, 4))
+    return learn_memory(JointTask(joint("J1"), tuple(points), coarse, 4))
 
 
 def test_one_shot_rule_chains_the_points_and_maps_each_to_its_relay():
@@ -33,18 +35,18 @@ def test_one_shot_rule_chains_the_points_and_maps_each_to_its_relay():
     assert {tuple(r) for r in point["block"]} == {(0, 2), (1, 3)}
     assert np.all(point["hold"][:, 0] == point["hold"][:, 1])
     relay = np.asarray(mem.synapses["relay"])
-    stop = M.RELAYS.index("reference_stop") * 4  # 0,3,1,2 from the first point's cell: every point a stop
+    stop = memory_network.RELAYS.index("reference_stop") * 4  # 0,3,1,2 from the first point's cell: every point a stop
     assert {(p // n, c - stop) for p, c in relay} == {(0, 0), (1, 3), (2, 1), (3, 2)}
 
 
 def test_each_signal_starts_exactly_the_next_point():
-    mem = _memory(E.path(8))
-    r = E.recall(mem, seed=0, mismatch_cv=0.0)
+    mem = _memory(memory_experiments.path(8))
+    r = memory_experiments.recall(mem, seed=0, mismatch_cv=0.0)
     assert r.started_after == tuple(range(8)) and r.hit
 
 
 def test_signal_without_cue_starts_no_point():
-    mem = _memory(E.path(8))
+    mem = _memory(memory_experiments.path(8))
     chip = from_spec(mem.network(), 0, 0.0)
     sim = Simulator(chip)
     inp = burst(chip.channels("signal")[0], 0.05, 2, 0.8e-3)
@@ -58,68 +60,70 @@ def test_signal_without_cue_starts_no_point():
 def test_the_cue_burst_starts_point_zero_and_stray_cue_events_do_not(events, started):
     """Measured on 40 instances at CV 0.2: 1–2 coincident cue events start point 0 on none, 3 on 2,
     4 on 22, 5 on 38, 6–10 on all; the host's cue is a burst of 10."""
-    mem = _memory(E.path(4))
-    net = E.recall_network(mem)
+    mem = _memory(memory_experiments.path(4))
+    net = memory_experiments.recall_network(mem)
     hits = 0
     for s in range(10):
         chip = from_spec(net, s, 0.2)
         rec = Simulator(chip).run(0.2, burst(chip.channels("cue")[0], 0.02, events, 0.0))
-        hits += int(E.started_after(rec, chip, mem, np.array([0.0]))[0] == 0)
+        hits += int(memory_experiments.started_after(rec, chip, mem, np.array([0.0]))[0] == 0)
     assert hits == started
 
 
 def test_a_stray_onset_spike_is_no_start():
     """A point's start is its eighth spike within ONSET_S: a lone early spike (noise) before the
     signal does not date the point's start before that signal."""
-    mem = _memory(E.path(4))
-    chip = from_spec(E.recall_network(mem), 0, 0.0)
+    mem = _memory(memory_experiments.path(4))
+    chip = from_spec(memory_experiments.recall_network(mem), 0, 0.0)
     first = chip.ids("mem")[8]  # point 1
 
     def spikes(ids, steps):
         return SpikeRecord(np.asarray(steps, np.int32), np.asarray(ids), 1e-3, 0.0, 1.0)
 
     rec = spikes(np.r_[first, first + np.arange(8)], np.r_[290, 300 + np.arange(8)])
-    assert E.started_after(rec, chip, mem, np.array([0.0, 0.295]))[1] == 1
-    assert E.started_after(spikes(np.full(5, first), 300 + np.arange(5)), chip, mem, np.array([0.0]))[1] == -1
+    assert memory_experiments.started_after(rec, chip, mem, np.array([0.0, 0.295]))[1] == 1
+    lone = spikes(np.full(5, first), 300 + np.arange(5))
+    assert memory_experiments.started_after(lone, chip, mem, np.array([0.0]))[1] == -1
 
 
 def test_recall_survives_mismatch_at_sixteen_points():
-    mem = _memory(E.path(16))
-    net = E.recall_network(mem)
-    hits = [E.recall(mem, s, 0.2, chip=from_spec(net, s, 0.2)).hit for s in range(10)]
+    mem = _memory(memory_experiments.path(16))
+    net = memory_experiments.recall_network(mem)
+    hits = [memory_experiments.recall(mem, s, 0.2, chip=from_spec(net, s, 0.2)).hit for s in range(10)]
     assert np.mean(hits) >= 0.9  # measured: 40 of 40 instances
 
 
 def test_noise_on_the_cue_is_ridden_through():
-    rates = E.hit_rates((4,), instances=10, mismatch_cv=0.2, noise={"cue": 10.0})
+    rates = memory_experiments.hit_rates((4,), instances=10, mismatch_cv=0.2, noise={"cue": 10.0})
     assert rates[4] >= 0.9  # measured: 100 of 100 instances (the cue that one event fired: 10 %)
 
 
 def test_noise_on_the_signal_advances_the_memory_early():
-    rates = E.hit_rates((8,), instances=4, mismatch_cv=0.2, noise={"signal": 20.0})
+    rates = memory_experiments.hit_rates((8,), instances=4, mismatch_cv=0.2, noise={"signal": 20.0})
     assert rates[8] <= 0.5  # every spurious signal is a step: measured 0 of 10
 
 
 def test_four_joints_with_sixteen_point_memories_fit_a_four_chip_board():
     from spikearm.loop.task import network
 
-    tasks = [JointTask(joint(name), E.path(16)) for name in ("J1", "J2", "J3", "J4")]
-    spec = M.with_memories([t.network() for t in tasks], [E.learn(t).network() for t in tasks])
+    tasks = [JointTask(joint(name), memory_experiments.path(16)) for name in ("J1", "J2", "J3", "J4")]
+    spec = memory_network.with_memories([t.network() for t in tasks], [learn_memory(t).network() for t in tasks])
     placement = place(spec, Board(4))
     assert int(placement.cam_used.max()) <= 64
-    relays = len(M.RELAYS) * 4  # the host inputs they replace were no neurons
-    assert placement.table.n_neurons == network(tasks).n_neurons + 4 * (16 * M.NEURONS_PER_POINT + 1 + relays)
+    relays = len(memory_network.RELAYS) * 4  # the host inputs they replace were no neurons
+    per_memory = 16 * memory_network.NEURONS_PER_POINT + 1 + relays
+    assert placement.table.n_neurons == network(tasks).n_neurons + 4 * per_memory
 
 
 def test_too_many_points_for_a_core_is_refused():
-    k = M.capacity() + 1
-    with pytest.raises(ValueError, match=f"at most {M.capacity()} points"):
-        M.learn(E.path(k), [0] * k, 4)
+    k = memory_network.capacity() + 1
+    with pytest.raises(ValueError, match=f"at most {memory_network.capacity()} points"):
+        memory_network.hebbian_synapses(memory_experiments.path(k), [0] * k, 4)
 
 
 def test_closed_loop_memory_reaches_every_point_with_only_the_cue():
     task = JointTask(joint("J1"), (0, 3, 1, 2))
-    mem = E.learn(task)
+    mem = learn_memory(task)
     r = loop.run([task], "snn", seed=0, mismatch_cv=0.0, memories=[mem])
     m = r.metrics[0]
     assert m.reached == [0, 3, 1, 2] and m.completed and m.premature_advances == 0
@@ -128,7 +132,7 @@ def test_closed_loop_memory_reaches_every_point_with_only_the_cue():
     assert abs(r.angle_deg[-1, 0] - task.cell_centre_deg(2)) < task.fine_width_deg
     # point 0's relay answers the host's first position burst, CUE_LEAD_S after the cue (measured
     # 20.8 ms); a burst sent with the cue finds point 0 not yet active, and the next comes 0.3 s later
-    assert M.CUE_LEAD_S <= m.segment_s[0] < M.CUE_LEAD_S + 0.05
+    assert memory_network.CUE_LEAD_S <= m.segment_s[0] < memory_network.CUE_LEAD_S + 0.05
 
 
 def test_demonstration_points_are_its_stops():
@@ -136,15 +140,15 @@ def test_demonstration_points_are_its_stops():
     t = np.arange(0, 6, 1e-3)
     centres = task.cell_centre_deg(np.array([0, 3, 1, 2]))
     angle = np.interp(t, [0, 0.5, 1.5, 2.0, 3.0, 3.5, 4.0, 6.0], np.repeat(centres, 2))
-    assert E.demonstrated_points(task, t, angle) == (0, 3, 1, 2)
+    assert memory_experiments.demonstrated_points(task, t, angle) == (0, 3, 1, 2)
 
 
 def test_memory_file_round_trip(tmp_path):
     mem = _memory((0, 3, 1, 2))
     mem.save(tmp_path / "m.json")
-    back = E.Memory.load(tmp_path / "m.json")
+    back = Memory.load(tmp_path / "m.json")
     assert back.points == mem.points and back.modes == mem.modes
-    assert all(np.array_equal(back.synapses[r], mem.synapses[r]) for r in M.ROLES)
+    assert all(np.array_equal(back.synapses[r], mem.synapses[r]) for r in memory_network.ROLES)
 
 
 @pytest.mark.parametrize("argv, names", [
@@ -165,7 +169,7 @@ def test_cli_learn_from_a_run(tmp_path, capsys):
     run = tmp_path / "run.json"
     run.write_text(json.dumps({"joints": [{"joint": "J1", "reached": [0, 2, 1]}]}))
     main(["memory", "learn", "--from-run", str(run), "--out", str(tmp_path / "m.json")])
-    assert E.Memory.load(tmp_path / "m.json").points == (0, 2, 1)
+    assert Memory.load(tmp_path / "m.json").points == (0, 2, 1)
 
 
 def test_the_exported_memory_replays_spike_for_spike(tmp_path):
@@ -175,7 +179,7 @@ def test_the_exported_memory_replays_spike_for_spike(tmp_path):
     from spikearm.hardware import configuration
 
     task = JointTask(joint("J1"), (0, 3, 1, 2))
-    net = M.with_memories([task.network()], [E.learn(task).network()])
+    net = memory_network.with_memories([task.network()], [learn_memory(task).network()])
     configuration.write(tmp_path / "cfg.json", configuration.export_network(net, Board(1)), "samna")
     records = []
     for chip in (from_spec(net, 3, 0.2), from_configuration(configuration.read(tmp_path / "cfg.json"), 3, 0.2)):
@@ -184,7 +188,7 @@ def test_the_exported_memory_replays_spike_for_spike(tmp_path):
         records.append((Simulator(chip).run(0.2, inp), chip))
     (a, chip), (b, _) = records
     assert np.array_equal(a.ids, b.ids) and np.array_equal(a.times_s, b.times_s)
-    assert a.of(chip.ids("mem")[:M.NEURONS_PER_POINT]).ids.size > 0
+    assert a.of(chip.ids("mem")[:memory_network.NEURONS_PER_POINT]).ids.size > 0
     assert a.window(0.1, 0.12).of(chip.ids("reference_stop")[0]).ids.size >= 5
 
 
@@ -205,9 +209,11 @@ def test_learn_from_the_arms_counters(tmp_path):
     from spikearm.robot import joints as J
 
     counts = np.round(J.ENCODER_CENTRE - angle * j1.counts_per_deg)
-    rows = ["m1,m2,m3,m4,m5,m6,timestamp"] + [f"{c:.0f},32768,32768,32768,32768,32768,{s:.3f}" for c, s in zip(counts, t)]
+    rows = ["m1,m2,m3,m4,m5,m6,timestamp"] + [f"{c:.0f},32768,32768,32768,32768,32768,{s:.3f}"
+                                               for c, s in zip(counts, t)]
     (tmp_path / "COUNT.csv").write_text("\n".join(rows) + "\n")
-    assert E.demonstrated_points(task, *E.angles_from_counts(tmp_path / "COUNT.csv", j1)) == (0, 3, 1)
+    demonstration = memory_experiments.angles_from_counts(tmp_path / "COUNT.csv", j1)
+    assert memory_experiments.demonstrated_points(task, *demonstration) == (0, 3, 1)
 
 
 def test_cli_run_with_a_memory(tmp_path, capsys):
@@ -231,11 +237,12 @@ def test_tuned_for_the_memory_an_instance_completes_other_trajectories_from_its_
     assert mem.references == "memory" and mem.chosen == (0, 22)
     assert [all(c) for c in mem.completed] == [False, True, False] and all(host.completed[2])
     held = mem.tuned(replace(task, points=(3, 0, 2, 1)))
-    m = loop.run([held], "snn", 1, 0.2, memories=[E.learn(held)]).metrics[0]
+    m = loop.run([held], "snn", 1, 0.2, memories=[learn_memory(held)]).metrics[0]
     assert m.completed and m.reached == [3, 0, 2, 1]
 
 
 def test_stop_at_turns_with_a_memory_is_refused():
     task = JointTask(joint("J1"), (0, 3, 1, 2))
     with pytest.raises(ValueError, match="drop one of --memory and --stop-at-turns"):
-        loop.run([task], "snn", mismatch_cv=0.0, memories=[E.learn(task)], coupling=loop.Coupling(stop_at_turns=True))
+        loop.run([task], "snn", mismatch_cv=0.0, memories=[learn_memory(task)],
+                 coupling=loop.Coupling(stop_at_turns=True))

@@ -1,10 +1,9 @@
-"""The joint model against recordings of the real arm: the references a host sent (SR file:
-`m1..m4, elapsed_1, elapsed_2, exec_time`) replayed into the model at their times, the model's
-angles compared with the encoder counters the arm reported (COUNT file: `m1..m6, timestamp`).
+"""The joint model against recordings of the real arm: the references a host sent (SR file,
+scorbot.logs) replayed into the model at their times, the model's angles compared with the
+encoder counters the arm reported (COUNT file).
 
 The recording host logs a COUNT row (the counters it last received) when a reference arrives
-(`elapsed_1`), then applies the reference and logs `elapsed_2` when all four SPIDs have it. The
-arm's counters fall as the DSR rises: angle = (32768 − count) / counts per degree."""
+(`elapsed_1`), then applies the reference and logs `elapsed_2` when all four SPIDs have it."""
 
 from dataclasses import dataclass, replace
 
@@ -12,9 +11,8 @@ import numpy as np
 
 from ..robot import joints as J
 from ..robot import model as M
+from ..scorbot.logs import COUNTER_COLUMNS, REFERENCE_COLUMNS, counts_to_deg, read_log
 
-REFERENCE_COLUMNS = ("m1", "m2", "m3", "m4", "elapsed_1", "elapsed_2", "exec_time")
-COUNTER_COLUMNS = ("m1", "m2", "m3", "m4", "m5", "m6", "timestamp")
 REPLAY_JOINTS = ("J1", "J2", "J3", "J4")
 """The joints an SR file references (columns m1..m4)."""
 FITTED = ("counts_per_dsr", "torque_constant_Nm_per_A", "viscous_Nm_s_per_rad", "coulomb_Nm", "load_inertia_kg_m2")
@@ -23,25 +21,6 @@ GRAVITY_JOINTS = ("J2", "J3")
 """... and, for the joints that carry the arm, gravity_Nm."""
 GRAVITY_SCALE_NM = 0.02
 """The step size of gravity_Nm in the fit (N·m at the motor)."""
-
-
-def _read(path, columns, what) -> np.ndarray:
-    try:
-        with open(path) as f:
-            header = f.readline().strip().split(",")
-            if tuple(header) != columns:
-                raise ValueError(f"{path}: header {','.join(header)!r} is not a {what} file's "
-                                 f"{','.join(columns)!r}; give the {what} file here")
-            rows = [line.split(",") for line in f if line.strip()]
-    except FileNotFoundError:
-        raise ValueError(f"{what} file {str(path)!r} does not exist") from None
-    try:
-        data = np.array(rows, float)
-    except ValueError:
-        raise ValueError(f"{path}: a row is not {len(columns)} numbers; the file is damaged") from None
-    if data.ndim != 2 or data.shape[1] != len(columns) or len(data) < 2:
-        raise ValueError(f"{path}: needs at least 2 rows of {len(columns)} numbers, has {len(data)}")
-    return data
 
 
 @dataclass(frozen=True)
@@ -56,8 +35,8 @@ class Recording:
 
     @staticmethod
     def read(references, counters) -> "Recording":
-        sr = _read(references, REFERENCE_COLUMNS, "references (SR)")
-        ct = _read(counters, COUNTER_COLUMNS, "counters (COUNT)")
+        sr = read_log(references, REFERENCE_COLUMNS, "references (SR)")
+        ct = read_log(counters, COUNTER_COLUMNS, "counters (COUNT)")
         applied = sr[:, 5]
         if np.any(np.diff(applied) < 0) or np.any(np.diff(ct[:, 6]) < 0):
             raise ValueError(f"{references} / {counters}: times go backwards; the files are not one run's")
@@ -65,7 +44,7 @@ class Recording:
 
     def angle_deg(self, joint: J.Joint, j: int) -> np.ndarray:
         """Joint j's recorded angle (deg) at each counter sample, in the model's sign."""
-        return (J.ENCODER_CENTRE - self.counts[:, j]) / joint.counts_per_deg
+        return counts_to_deg(self.counts[:, j], joint)
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
-"""The trajectory memory: learning from a demonstration, recall on a chip instance, and its
-robustness to Poisson noise and device mismatch (docs/memory.md)."""
+"""The trajectory memory's experiments: the points a demonstration gives (network.memory.Memory
+learns them, loop.task.learn_memory), recall on a chip instance, and its robustness to Poisson
+noise and device mismatch (docs/memory.md)."""
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -10,16 +11,14 @@ from ..dynapse2.build import from_spec
 from ..engine import Simulator
 from ..engine.inputs import burst, poisson
 from ..engine.simulator import DEFAULT_DT_S
-from ..io import write_json
-from ..network import memory as M
+from ..loop.metrics import stop_angles_deg
+from ..loop.task import JointTask, learn_memory
+from ..network import memory as memory_network
+from ..network.memory import Memory
 from ..network.spec import Connection, Network, Population, one_to_one
+from ..robot import joints as J
+from ..scorbot.logs import COUNTER_COLUMNS, counts_to_deg, read_log
 
-RULE = ("one-shot Hebbian: one presentation, binary CAM entries between co-active (hold, relay), "
-        "successive (next) and, inhibitory, reversed (inhibit) and second-next (block) point populations")
-"""Why not triplet STDP (the authors' on DYNAP-SE1 learning hardware): DYNAP-SE2 has no on-chip
-learning, the host writes the CAM, and a CAM entry is present or not — so the rule's outcome is
-binary anyway, and one presentation of a trajectory suffices to write it."""
-KIND = "spikearm.memory"
 SIGNAL_PERIOD_S = 0.3
 """Recall on its own: one `signal` burst this often (the loop's point time is 0.2–0.3 s)."""
 SIGNAL_SPIKES, SIGNAL_INTERVAL_S = 2, 0.8e-3
@@ -32,74 +31,9 @@ NOISE_RATES_HZ = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 10.0)
 PATH_LENGTHS = (4, 8, 16)
 
 
-@dataclass(frozen=True)
-class Memory:
-    """A learned trajectory memory of one joint: its points (coarse cells) and modes, the cells
-    it was learned for, neurons per point, the learned synapses (role → (pre, post) pairs) and
-    where the demonstration came from."""
-
-    points: tuple
-    modes: tuple
-    coarse: int
-    fine: int
-    neurons: int = M.NEURONS_PER_POINT
-    synapses: dict = field(default_factory=dict)
-    source: str = "points"
-    joint: str = "J1"
-    range_deg: tuple = None
-
-    def network(self) -> Network:
-        return M.sequence_memory(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
-
-    def to_dict(self) -> dict:
-        return {"kind": KIND, "joint": self.joint, "range_deg": list(self.range_deg), "points": list(self.points),
-                "modes": list(self.modes),
-                "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "rule": RULE,
-                "source": self.source,
-                "synapses": {role: np.asarray(p).tolist() for role, p in self.synapses.items()}}
-
-    def save(self, path) -> None:
-        write_json(path, self.to_dict())
-
-    @staticmethod
-    def load(path) -> "Memory":
-        try:
-            with open(path) as f:
-                d = json.load(f)
-        except FileNotFoundError:
-            raise ValueError(f"memory file {str(path)!r} does not exist; make one with `spikearm memory learn`") from None
-        except json.JSONDecodeError as err:
-            raise ValueError(f"memory file {str(path)!r} is not JSON ({err.msg}); make one with `spikearm memory learn`") from None
-        if not isinstance(d, dict) or d.get("kind") != KIND:
-            raise ValueError(f"{path}: not a spikearm memory (kind {KIND!r}); make one with `spikearm memory learn`")
-        try:
-            syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in M.ROLES}
-            return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
-                          int(d["neurons_per_point"]), syn, d["source"], d["joint"], tuple(d["range_deg"]))
-        except (KeyError, TypeError, ValueError) as err:
-            raise ValueError(f"{path}: a damaged memory file ({err}); learn it again with `spikearm memory learn`") from None
-
-    def task(self, offset=1, fine_threshold=None, comparator_shunt_gain=None):
-        """The JointTask this memory recalls: its joint, cells, range and points."""
-        from ..loop.task import JointTask
-        from ..robot.joints import joint
-
-        return JointTask(joint(self.joint), self.points, self.coarse, self.fine, offset, self.range_deg, fine_threshold,
-                         comparator_shunt_gain=comparator_shunt_gain)
-
-
-def learn(task, neurons=M.NEURONS_PER_POINT, source="points") -> Memory:
-    """The memory of a JointTask's points (its cells and modes), by the one-shot rule (RULE)."""
-    syn = M.learn(task.points, task.modes(), task.coarse, neurons)
-    return Memory(task.points, task.modes(), task.coarse, task.fine, neurons, syn, source, task.joint.name,
-                  task.range_deg)
-
-
 def demonstrated_points(task, t_s, angle_deg) -> tuple:
     """The points a recorded motion (times s, angles deg) demonstrates in `task`'s cells: where it
     starts, each place it stops (loop.metrics.stop_angles_deg) and where it ends, repeats merged."""
-    from ..loop.metrics import stop_angles_deg
-
     t_s, angle_deg = np.asarray(t_s, float), np.asarray(angle_deg, float)
     if len(t_s) < 3 or len(t_s) != len(angle_deg) or not np.all(np.isfinite(angle_deg)):
         raise ValueError(f"a demonstration needs ≥ 3 finite samples of time and angle, has {len(angle_deg)}")
@@ -125,12 +59,9 @@ def points_from_run(path, joint) -> tuple:
 
 def angles_from_counts(path, joint):
     """(times s, angles deg) of `joint` in a real arm's COUNT file (m1..m6, timestamp)."""
-    from ..robot import joints as J
-    from .arm_replay import COUNTER_COLUMNS, _read
-
-    data = _read(path, COUNTER_COLUMNS, "counters (COUNT)")
+    data = read_log(path, COUNTER_COLUMNS, "counters (COUNT)")
     j = int(joint.name[1:]) - 1
-    return data[:, 6] - data[0, 6], (J.ENCODER_CENTRE - data[:, j]) / joint.counts_per_deg
+    return data[:, 6] - data[0, 6], counts_to_deg(data[:, j], joint)
 
 
 @dataclass(frozen=True)
@@ -148,7 +79,7 @@ def recall_network(memory: Memory) -> Network:
     """The memory alone with a `noise` input: one channel per memory neuron (signal-strength AMPA)."""
     net = memory.network()
     n = net.population("mem").size
-    dendrite, mask, repeat = M.SYNAPSES["signal"]
+    dendrite, mask, repeat = memory_network.SYNAPSES["signal"]
     return Network(list(net.populations) + [Population("noise", n, virtual=True)],
                    list(net.connections) + [Connection("noise", "mem", dendrite, one_to_one(n), mask, repeat)],
                    net.core_parameters)
@@ -168,7 +99,7 @@ def recall(memory: Memory, seed=0, mismatch_cv=0.2, noise_hz=None, dt_s=DEFAULT_
     t0 = 0.02
     edges = t0 + SIGNAL_PERIOD_S * np.arange(k)  # the cue, then each signal burst
     stop = edges[-1] + SIGNAL_PERIOD_S
-    inp = burst(chip.channels("cue")[0], t0, M.CUE_SPIKES, 0.0)
+    inp = burst(chip.channels("cue")[0], t0, memory_network.CUE_SPIKES, 0.0)
     for t in edges[1:]:
         inp = inp + burst(chip.channels("signal")[0], t, SIGNAL_SPIKES, SIGNAL_INTERVAL_S)
     rng = np.random.default_rng([seed, 7])
@@ -215,12 +146,9 @@ def path(k, coarse=4) -> tuple:
 def hit_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cv=0.2, noise=None, seed0=0, coarse=4, fine=4):
     """Hit rate (every point, in order) per path length over `instances` chip instances; `noise`
     as recall's noise_hz. Returns {length: hit rate}."""
-    from ..loop.task import JointTask
-    from ..robot.joints import joint
-
     out = {}
     for k in lengths:
-        mem = learn(JointTask(joint("J1"), path(k, coarse), coarse, fine))
+        mem = learn_memory(JointTask(J.joint("J1"), path(k, coarse), coarse, fine))
         net = recall_network(mem)
         hits = [recall(mem, s, mismatch_cv, noise, chip=from_spec(net, s, mismatch_cv)).hit
                 for s in range(seed0, seed0 + instances)]
@@ -240,7 +168,7 @@ class NoiseAnalysis:
 
     def to_dict(self) -> dict:
         return {"rates_hz": list(self.rates_hz), "path_lengths": list(self.lengths), "instances": self.instances,
-                "mismatch_cv": self.mismatch_cv, "rule": RULE,
+                "mismatch_cv": self.mismatch_cv, "rule": memory_network.RULE,
                 "hit_rate": {t: {str(r): {str(k): v for k, v in row.items()} for r, row in d.items()}
                              for t, d in self.by_target.items()}}
 

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
-from .memory import learn
+from ..loop.task import learn_memory
 
 FINE_VALUES = tuple(range(10, 41))
 """`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting, also deployed, is (0, 20))."""
@@ -65,7 +65,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
         done = [[] for _ in tasks]
         for k in range(len(plans[0])):
             runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
-            memories = [learn(r) for r in runs] if with_memory else None
+            memories = [learn_memory(r) for r in runs] if with_memory else None
             for j, m in enumerate(loop.run(runs, "snn", seed, mismatch_cv, memories=memories).metrics):
                 done[j].append(m.completed)
         for j in range(len(tasks)):

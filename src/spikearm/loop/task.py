@@ -1,4 +1,5 @@
-"""One joint's part of a closed-loop run: its range split into C × F cells, its points, its network."""
+"""One joint's part of a closed-loop run: its range split into C × F cells, its points, its network;
+the memory of its points and the task a memory recalls."""
 
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -6,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynapse2.biases import BiasPair
-from ..network import parameters, topologies
+from ..network import memory, parameters, topologies
 from ..robot import joints as J
 
 MODE_INPUTS = {1: topologies.DIRECTION_INPUTS["up"], -1: topologies.DIRECTION_INPUTS["down"],
@@ -115,6 +116,20 @@ def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_ga
     return topologies.interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
                                    core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
                                    relay=(topologies.RELAY_CORE, parameters.RELAY_CORE))
+
+
+def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
+    """The memory of `task`'s points (its cells and modes) by the one-shot rule (network.memory.RULE);
+    `source` says where the points were demonstrated."""
+    synapses = memory.hebbian_synapses(task.points, task.modes(), task.coarse, neurons)
+    return memory.Memory(task.points, task.modes(), task.coarse, task.fine, neurons, synapses, source,
+                         task.joint.name, task.range_deg)
+
+
+def memory_task(learned, offset=1, fine_threshold=None, comparator_shunt_gain=None) -> JointTask:
+    """The JointTask the memory `learned` recalls: its joint, cells, range and points."""
+    return JointTask(J.joint(learned.joint), learned.points, learned.coarse, learned.fine, offset, learned.range_deg,
+                     fine_threshold, comparator_shunt_gain=comparator_shunt_gain)
 
 
 class Geometry(NamedTuple):

@@ -16,11 +16,13 @@ Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on th
   neurons that stand where the host's reference inputs stood.
 """
 
-from dataclasses import replace
+import json
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..dynapse2 import limits
+from ..io import write_json
 from . import parameters
 from .spec import Connection, Network, Population, all_to_all, compose
 from .topologies import DIRECTION_INPUTS, WTA_CORE, check_positions
@@ -33,7 +35,7 @@ MODE_RELAYS = {1: DIRECTION_INPUTS["up"], -1: DIRECTION_INPUTS["down"], 0: DIREC
 """The reference relay a point drives, by its mode (+1 ahead up, −1 ahead down, 0 stop)."""
 RELAYS = tuple(MODE_RELAYS[m] for m in sorted(MODE_RELAYS))
 ROLES = ("hold", "next", "inhibit", "block", "relay")
-"""The learned connections (memory.learn), besides the fixed cue and signal ones."""
+"""The learned connections (hebbian_synapses), besides the fixed cue and signal ones."""
 
 SYNAPSES = {"cue": ("AMPA", 0b0100, 1), "hold": ("AMPA", 0b0100, 2), "next": ("NMDA", 0b0001, 2),
             "inhibit": ("GABA", 0b1000, 1), "block": ("GABA", 0b0100, 1), "signal": ("AMPA", 0b0010, 4),
@@ -97,7 +99,7 @@ def check_size(n_points, neurons):
                          f"use fewer points or neurons per point")
 
 
-def learn(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
+def hebbian_synapses(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
     """One-shot Hebbian learning from one presentation of the trajectory `points` (coarse cells)
     with `modes` (+1/−1/0 per point, JointTask.modes). During the demonstration point k's neurons
     and its relay (mode, cell) are active in step k; a binary synapse (a CAM entry) is written
@@ -120,10 +122,70 @@ def learn(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
     return {role: np.argwhere(w > 0) for role, w in weights.items()}
 
 
+RULE = ("one-shot Hebbian: one presentation, binary CAM entries between co-active (hold, relay), "
+        "successive (next) and, inhibitory, reversed (inhibit) and second-next (block) point populations")
+"""Why not triplet STDP (the authors' on DYNAP-SE1 learning hardware): DYNAP-SE2 has no on-chip
+learning, the host writes the CAM, and a CAM entry is present or not — so the rule's outcome is
+binary anyway, and one presentation of a trajectory suffices to write it."""
+KIND = "spikearm.memory"
+"""A memory file's `kind`."""
+LEARN = "spikearm memory learn"
+"""The command that writes a memory file."""
+
+
+@dataclass(frozen=True)
+class Memory:
+    """A learned trajectory memory of one joint: its points (coarse cells) and modes, the cells
+    it was learned for, neurons per point, the learned synapses (role → (pre, post) pairs), where
+    the demonstration came from, the joint's name and range (deg). loop.task makes one from a
+    JointTask (learn_memory) and the JointTask it recalls (memory_task)."""
+
+    points: tuple
+    modes: tuple
+    coarse: int
+    fine: int
+    neurons: int = NEURONS_PER_POINT
+    synapses: dict = field(default_factory=dict)
+    source: str = "points"
+    joint: str = "J1"
+    range_deg: tuple = None
+
+    def network(self) -> Network:
+        return sequence_memory(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
+
+    def to_dict(self) -> dict:
+        return {"kind": KIND, "joint": self.joint, "range_deg": list(self.range_deg), "points": list(self.points),
+                "modes": list(self.modes),
+                "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "rule": RULE,
+                "source": self.source,
+                "synapses": {role: np.asarray(p).tolist() for role, p in self.synapses.items()}}
+
+    def save(self, path) -> None:
+        write_json(path, self.to_dict())
+
+    @staticmethod
+    def load(path) -> "Memory":
+        try:
+            with open(path) as f:
+                d = json.load(f)
+        except FileNotFoundError:
+            raise ValueError(f"memory file {str(path)!r} does not exist; make one with `{LEARN}`") from None
+        except json.JSONDecodeError as err:
+            raise ValueError(f"memory file {str(path)!r} is not JSON ({err.msg}); make one with `{LEARN}`") from None
+        if not isinstance(d, dict) or d.get("kind") != KIND:
+            raise ValueError(f"{path}: not a spikearm memory (kind {KIND!r}); make one with `{LEARN}`")
+        try:
+            syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in ROLES}
+            return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
+                          int(d["neurons_per_point"]), syn, d["source"], d["joint"], tuple(d["range_deg"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{path}: a damaged memory file ({err}); learn it again with `{LEARN}`") from None
+
+
 def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT, *, core=MEMORY_CORE,
                     core_parameters=MEMORY_CORE_PARAMETERS, relay_core=RELAY_CORE,
                     relay_parameters=RELAY_CORE_PARAMETERS):
-    """The memory network of `n_points` learned `synapses` (learn): inputs `cue[1]`, `signal[1]`
+    """The memory network of `n_points` learned `synapses` (hebbian_synapses): inputs `cue[1]`, `signal[1]`
     and `robot_fine[fine]` (virtual), the population `mem` (points × neurons) on `core` and the
     three reference relays of `coarse` cells on `relay_core`. A relay fires when a robot burst
     (`clock`, any fine cell) opens the NMDA gate its active point's `relay` synapses wait behind."""
