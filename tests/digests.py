@@ -50,7 +50,7 @@ def loop_metrics(result) -> list:
 
 
 def loops():
-    from spikearm import loop, trajectory
+    from spikearm import loop, trajectory_file
     from spikearm.robot.joints import JOINTS
 
     out = {}
@@ -62,7 +62,7 @@ def loops():
             if r.spikes is not None:
                 d["spikes"] = spikes_digest(r.spikes)
             out[f"loop_J1_{''.join(map(str, pts))}_{controller}"] = d
-    r = loop.run(trajectory.load(HERE.parent / "docs" / "arm.toml"), "snn", seed=0, mismatch_cv=0.0)
+    r = loop.run(trajectory_file.load(HERE.parent / "docs" / "arm.toml"), "snn", seed=0, mismatch_cv=0.0)
     out["loop_arm_toml_snn"] = {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
                                 "spikes": spikes_digest(r.spikes)}
     return out

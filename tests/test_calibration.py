@@ -110,7 +110,7 @@ HELD_OUT_GAPS = {
 
 def _held_out_cases():
     for name in recordings.HELD_OUT:
-        for pop in recordings.summary(recordings.load(name)):
+        for pop in recordings.population_medians(recordings.load(name)):
             gap = HELD_OUT_GAPS.get((name, pop))
             yield pytest.param(name, pop, marks=pytest.mark.xfail(strict=True, reason=gap) if gap else ())
 

@@ -8,22 +8,24 @@ import pytest
 from spikearm import loop
 from spikearm.cli import main
 from spikearm.experiments import evaluate as E
+from spikearm.experiments.intervals import bootstrap_ci95
+from spikearm.experiments.trajectories import MAX_POINTS, MIN_POINTS, random_trajectory
 
 
 def test_random_trajectories_turn_and_never_repeat_a_point():
     for k in range(200):
-        pts = E.random_trajectory(np.random.default_rng(k), 4)
+        pts = random_trajectory(k, 4)
         steps = np.sign(np.diff(pts))
-        assert E.MIN_POINTS <= len(pts) <= E.MAX_POINTS and np.all(steps != 0)
+        assert MIN_POINTS <= len(pts) <= MAX_POINTS and np.all(steps != 0)
         assert np.any(steps[1:] != steps[:-1]), pts
-    assert E.random_trajectory(np.random.default_rng(3), 4) == E.random_trajectory(np.random.default_rng(3), 4)
+    assert random_trajectory(3, 4) == random_trajectory(3, 4)
 
 
-def test_summary_is_the_mean_and_its_interval():
-    s = E.summary([1.0, 2.0, 3.0, None])
+def test_mean_and_ci95_is_the_mean_and_its_bootstrap_interval():
+    s = E.mean_and_ci95([1.0, 2.0, 3.0, None])
     assert s["mean"] == pytest.approx(2.0)
-    assert s["ci95"] == pytest.approx([2.0 - 1.96 / np.sqrt(3), 2.0 + 1.96 / np.sqrt(3)])
-    assert E.summary([None]) == {"mean": None, "ci95": [None, None]}
+    assert s["ci95"] == pytest.approx(list(bootstrap_ci95([1.0, 2.0, 3.0])))
+    assert E.mean_and_ci95([None]) == {"mean": None, "ci95": [None, None]}
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +55,7 @@ def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
     assert data["trajectories"] == 2 and data["seeds"] == 1 and list(data["controllers"]) == list(loop.CONTROLLERS)
     for row in data["controllers"].values():
         assert 0.0 <= row["completion_rate"] <= 1.0
-        for key in E.METRICS:
+        for key in E.SUMMARISED:
             assert set(row[key]) == {"mean", "ci95"} and len(row[key]["ci95"]) == 2
     assert png.stat().st_size > 10_000
 
@@ -71,7 +73,7 @@ def test_cli_stop_at_turns_stops_at_each_turn_and_says_so(tmp_path):
     main(["evaluate", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--stop-at-turns", "--json", str(out)])
     data = json.loads(out.read_text())
     snn, direct = data["controllers"]["snn"], data["controllers"]["direct"]
-    turns = int(np.sum(np.diff(np.sign(np.diff(E.random_trajectory(np.random.default_rng(0), 4)))) != 0))
+    turns = int(np.sum(np.diff(np.sign(np.diff(random_trajectory(0, 4)))) != 0))
     assert data["stop_at_turns"] is True and snn["completion_rate"] == 1.0
     assert snn["stops"]["mean"] == turns + 1 and snn["stops_beyond_turns"]["mean"] == 0  # at each turn and the end
     assert direct["stops"]["mean"] == 1 and snn["rms_jerk_deg_s3"]["mean"] < 0.6 * direct["rms_jerk_deg_s3"]["mean"]

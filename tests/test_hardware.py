@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spikearm import trajectory
+from spikearm import trajectory_file
 from spikearm.chip.settings import HARDWARE, RunSettings
 from spikearm.cli import main
 from spikearm.dynapse2 import limits
@@ -358,7 +358,7 @@ def test_export_writes_the_network_run_simulates(tmp_path, capsys):
     main(["export", "--file", str(ARM), "--out", str(tmp_path / "arm.json")])
     config = configuration.read(tmp_path / "arm.json")
     assert_within_limits(config)
-    simulated = table(loop_network(trajectory.load(ARM)))
+    simulated = table(loop_network(trajectory_file.load(ARM)))
     exported = configuration.table(config)
     assert {n for n in exported.input_slices} >= {f"j{j}.reference_{d}" for j in range(4) for d in ("down", "stop")}
     assert dict(exported.neuron_slices) == dict(simulated.neuron_slices)

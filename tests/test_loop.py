@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from spikearm import loop, trajectory
+from spikearm import loop, trajectory_file
 from spikearm.cli import main
 from spikearm.robot.joints import JOINTS
 
@@ -185,15 +185,15 @@ def test_trajectory_file_snaps_degrees_with_a_warning(tmp_path):
                  '[[joint]]\nname = "J2"\nrange_deg = [-40, 40]\npoints_deg = [-30.0, 12.0]\n')
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        tasks = trajectory.load(f)
+        tasks = trajectory_file.load(f)
     assert [t.points for t in tasks] == [(0, 2), (0, 2)]
     assert any("12° snapped to cell 2 (centre 10°)" in str(w.message) for w in caught)
     f.write_text('[[joint]]\nname = "J1"\npoints = [0, 2]\nspeed = 3\n')
     with pytest.raises(ValueError, match="unknown keys \\['speed'\\]"):
-        trajectory.load(f)
+        trajectory_file.load(f)
     f.write_text('[[joint]]\nname = "J1"\npoints_deg = [170.0]\n')
     with pytest.raises(ValueError, match="170° is outside the range"):
-        trajectory.load(f)
+        trajectory_file.load(f)
 
 
 def test_cli_run_writes_the_documented_json(tmp_path, capsys):

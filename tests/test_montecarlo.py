@@ -7,13 +7,13 @@ import pytest
 
 from spikearm.chip.settings import RunSettings
 from spikearm.cli import main
+from spikearm.experiments.intervals import wilson_ci95
 from spikearm.experiments.montecarlo import (
     LOOP_SUITE,
     BiasAxis,
     instance_ok,
     loop_suite_completed,
     run_yield,
-    wilson_ci95,
 )
 
 # core 2's SHUNT gain: the authors' (0, 20) and a tenth of it, at which the AND answers one input alone

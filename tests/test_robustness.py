@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from spikearm.experiments.robustness import Campaign, random_trajectory, run_campaign
+from spikearm.experiments.robustness import Campaign, run_campaign
+from spikearm.experiments.trajectories import random_trajectory
 from spikearm.loop.faults import Faults
 
 NOMINAL = Campaign(mismatch_cv=0.0)

@@ -5,7 +5,7 @@ import json
 import pytest
 from test_tune_held_out import SCAN, stops_allowed, task
 
-from spikearm import loop, trajectory
+from spikearm import loop, trajectory_file
 from spikearm.cli import main
 from spikearm.experiments.tune import tune_comparator_shunt, tuning_trajectories
 
@@ -60,8 +60,8 @@ def test_a_trajectory_file_sets_each_joints_shunt_gain(tmp_path):
     path = tmp_path / "arm.toml"
     path.write_text('[[joint]]\nname = "J1"\npoints = [0, 1]\ncomparator_shunt_gain = [0, 18]\n'
                     '[[joint]]\nname = "J2"\npoints = [1, 0]\n')
-    j1, j2 = trajectory.load(path)
+    j1, j2 = trajectory_file.load(path)
     assert j1.comparator_shunt_gain == (0, 18) and j2.comparator_shunt_gain is None
     path.write_text('[[joint]]\nname = "J1"\npoints = [0, 1]\ncomparator_shunt_gain = [0]\n')
     with pytest.raises(ValueError, match="must be a bias pair"):
-        trajectory.load(path)
+        trajectory_file.load(path)

@@ -209,7 +209,7 @@ def _tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, f
     """JointTasks from the command line or from a trajectory file (warnings printed, not raised)."""
     import warnings
 
-    from . import trajectory as trajectory_file
+    from . import trajectory_file
     from .loop import JointTask
     from .robot.joints import joint as joint_named
 
@@ -328,52 +328,22 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
             memory_paths, settle_s,
             stop_at_turns, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
-    from . import loop
     from .dynapse2.mismatch import check_cv
     from .loop.faults import Faults
+    from .loop.task import memory_task
+    from .network.memory import Memory
+    from .scorbot import remote
 
     check_cv(mismatch)
     faults = Faults.parse(faults or "", seed=seed)
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
-    from .experiments.memory import Memory
-
     memories = [Memory.load(p) for p in memory_paths] or None
-    tasks = [m.task(joints["offset"], joints["fine_threshold"], _gain(joints["shunt_gain"])) for m in memories] \
+    tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], _gain(joints["shunt_gain"])) for m in memories] \
         if memories and not (joints["trajectory"] or joints["file"]) else _tasks(**joints)
-    if memories:
-        by_joint = {m.joint: m for m in memories}
-        missing = [t.joint.name for t in tasks if t.joint.name not in by_joint]
-        if missing or len(by_joint) != len(memories):
-            raise ValueError(f"--memory: give one memory per joint of the run ({', '.join(t.joint.name for t in tasks)}); "
-                             f"the memories are for {', '.join(m.joint for m in memories)}")
-        memories = [by_joint[t.joint.name] for t in tasks]
-        if robot:
-            raise ValueError("--memory runs on the simulated joints; drop --robot")
-    if not robot and (udp_interval_ms is not None or dialect):
-        raise ValueError("--udp-interval-ms and --dialect are for a robot link; add --robot or drop them")
+    link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
+                                      dialect)
     t = time.perf_counter()
-    if robot:
-        from .scorbot import remote
-
-        kind, host, port, *name = transports.parse_robot(robot)
-        if controller != "snn" or len(tasks) != 1:
-            raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
-        if ideal_chip:
-            raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
-        if udp_interval_ms is not None and kind != "udp":
-            raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
-        if dialect and kind != "mqtt":
-            raise ValueError("--dialect names an MQTT controller's family; drop it for udp://")
-        if kind == "udp":
-            interval_s = transports.UDP_MIN_INTERVAL_S if udp_interval_ms is None else udp_interval_ms / 1e3
-            result = remote.run_udp(tasks[0], host, port, feedback_port, interval_s, seed=seed, mismatch_cv=mismatch,
-                                    faults=faults, coupling=coupling)
-        else:
-            result = remote.run_mqtt(tasks[0], host, port, name[0], dialect, seed=seed, mismatch_cv=mismatch,
-                                     faults=faults, coupling=coupling)
-    else:
-        result = loop.run(tasks, controller, seed, mismatch, coupling, faults=faults, memories=memories,
-                          ideal_chip=ideal_chip)
+    result = remote.closed_loop(tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip)
     elapsed = time.perf_counter() - t
     if json_path:
         write_json(json_path, result.to_dict())
@@ -411,11 +381,11 @@ def _interval(v) -> str:
 
 def evaluation_table(evaluation) -> str:
     """One row per controller: completion rate and the mean [95 % interval] of each metric."""
-    from .experiments.evaluate import METRICS
+    from .experiments.evaluate import SUMMARISED
 
-    rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in METRICS)]
+    rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in SUMMARISED)]
     for c, row in evaluation.to_dict()["controllers"].items():
-        rows.append(f"{c:10s} {row['completion_rate']:5.0%} " + " ".join(f"{_interval(row[k]):>26s}" for k in METRICS))
+        rows.append(f"{c:10s} {row['completion_rate']:5.0%} " + " ".join(f"{_interval(row[k]):>26s}" for k in SUMMARISED))
     return "\n".join(rows)
 
 
@@ -575,15 +545,14 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor):
 def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt, memory_paths):
     """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
     network `spikearm run` simulates with the same --file (or --memory), or --joints joints of --coarse × --fine."""
-    from .experiments.memory import Memory
     from .hardware import capacity, configuration
     from .hardware.placement import Board, place
-    from .loop.task import network
-    from .network.memory import with_memories
+    from .loop.task import memory_task, network
+    from .network.memory import Memory, with_memories
 
     memories = [Memory.load(p) for p in memory_paths]
     if memories:
-        net = with_memories([m.task(offset, fine_threshold).network() for m in memories],
+        net = with_memories([memory_task(m, offset, fine_threshold).network() for m in memories],
                             [m.network() for m in memories])
     else:
         net = (network(_tasks(None, None, coarse, fine, offset, None, fine_threshold, file)) if file
@@ -850,7 +819,8 @@ def memory():
 def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, range_deg, neurons, out):
     """One-shot Hebbian learning of a demonstration into the memory's CAM entries."""
     from .experiments import memory as E
-    from .network.memory import NEURONS_PER_POINT
+    from .loop.task import learn_memory
+    from .network.memory import NEURONS_PER_POINT, RULE
     from .robot.joints import joint as joint_named
 
     given = [name for name, v in (("--trajectory", trajectory), ("--from-run", from_run),
@@ -866,7 +836,7 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
     else:
         points = E.demonstrated_points(template, *E.angles_from_counts(from_counts, joint_named(joint)))
     task = JointTask(template.joint, points, coarse, fine, range_deg=template.range_deg)
-    mem = E.learn(task, neurons or NEURONS_PER_POINT, source=given[0][2:])
+    mem = learn_memory(task, neurons or NEURONS_PER_POINT, source=given[0][2:])
     net = mem.network()
     from .dynapse2.build import check_cam, table
 
@@ -874,7 +844,7 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
     mem.save(out)
     click.echo(f"wrote {out}: {task.joint.name} points {list(points)} (C={coarse}, F={fine}), "
                f"{net.population('mem').size} memory neurons ({mem.neurons} per point), "
-               f"{int(table(net).repeat.sum())} CAM entries; rule: {E.RULE}")
+               f"{int(table(net).repeat.sum())} CAM entries; rule: {RULE}")
 
 
 @memory.command("recall")

@@ -323,12 +323,12 @@ def evaluation_figure(evaluation, ax=None):
     """Per metric, its distribution under each controller (box: quartiles, whiskers 5–95 %,
     diamond: mean), completion rates in the labels. Drawn on `ax` (one axes per metric), or a new
     figure; returns the figure."""
-    from .experiments.evaluate import METRICS
+    from .experiments.evaluate import SUMMARISED
 
     fig, axes = _figure(ax, (2, 3), "the evaluation (a panel per metric)", (12, 6.5), 110)
     names = list(evaluation.runs)
     labels = [f"{c}\n{np.mean([m.completed for m in evaluation.runs[c]]):.0%} done" for c in names]
-    for key, ax in zip(METRICS, axes):
+    for key, ax in zip(SUMMARISED, axes):
         data = [[getattr(m, key) for m in evaluation.runs[c] if getattr(m, key) is not None
                  and (m.completed or key != "completion_s")] for c in names]
         data = [d if d else [np.nan] for d in data]

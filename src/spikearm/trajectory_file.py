@@ -1,4 +1,4 @@
-"""Trajectory files (TOML): per joint its range, C, F, offset and points as cells or degrees.
+"""Trajectory files (TOML) → JointTasks: per joint its range, C, F, offset and points as cells or degrees.
 
     [defaults]            # optional, for every joint
     coarse = 4

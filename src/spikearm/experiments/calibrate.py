@@ -154,8 +154,8 @@ def cost(cal: Calibration, names=recordings.NAMES, populations=None) -> float:
     for name in names:
         recorded, simulated = recordings.load(name), recordings.simulate(name, settings)
         scored = lambda pop: populations is None or pop in populations  # noqa: E731
-        sim_summary = recordings.summary(simulated)
-        for pop, rec in recordings.summary(recorded).items():
+        sim_summary = recordings.population_medians(simulated)
+        for pop, rec in recordings.population_medians(recorded).items():
             if scored(pop):
                 sim = sim_summary.get(pop, {"count": 0.0, "duration_ms": 0.0})
                 total += _log_ratio(sim["count"], rec["count"]) ** 2

@@ -8,39 +8,27 @@ from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
-from ..loop.controllers import SIGNALLED, check_stop_at_turns
+from ..loop.controllers import SIGNALLED
 from ..loop.faults import NO_FAULTS
+from ..loop.metrics import METRICS
+from ..loop.run import check_stop_at_turns
 from ..robot import joints as J
+from .intervals import bootstrap_ci95
+from .trajectories import random_trajectory
 
-METRICS = ("completion_s", "stops", "stops_beyond_turns", "max_overshoot_deg", "rms_jerk_deg_s3", "final_error_deg")
-"""Summarised per controller (completion_s over the completed runs only)."""
-MIN_POINTS, MAX_POINTS = 3, 6
-"""Length of a random trajectory."""
+SUMMARISED = tuple(key for key, _ in METRICS if key not in ("completed", "limit_violations"))
+"""The metrics summarised per controller (completion_s over the completed runs only); `completed`
+is the completion rate, limit violations are `spikearm robustness`'s count."""
 RANGE_DEG = (-60.0, 60.0)
 """Each joint's range in the evaluation (inside every joint's limits)."""
 
 
-def random_trajectory(rng, coarse: int) -> tuple:
-    """Points (coarse cells) with no repeat back to back and at least one change of direction."""
-    while True:
-        n = int(rng.integers(MIN_POINTS, MAX_POINTS + 1))
-        pts = [int(rng.integers(coarse))]
-        while len(pts) < n:
-            p = int(rng.integers(coarse))
-            if p != pts[-1]:
-                pts.append(p)
-        steps = np.sign(np.diff(pts))
-        if np.any(steps[1:] != steps[:-1]):
-            return tuple(pts)
-
-
-def summary(values) -> dict:
-    """Mean and 95 % interval of the mean (normal approximation; a single value is its own interval)."""
-    v = np.asarray([x for x in values if x is not None], float)
-    if v.size == 0:
+def mean_and_ci95(values) -> dict:
+    """Mean and 95 % bootstrap interval of the mean (intervals.bootstrap_ci95) of the values not None."""
+    v = [x for x in values if x is not None]
+    if not v:
         return {"mean": None, "ci95": [None, None]}
-    half = 1.96 * v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0
-    return {"mean": float(v.mean()), "ci95": [float(v.mean() - half), float(v.mean() + half)]}
+    return {"mean": float(np.mean(v)), "ci95": list(bootstrap_ci95(v))}
 
 
 @dataclass(frozen=True)
@@ -60,8 +48,8 @@ class Evaluation:
     def controller_summary(self, controller) -> dict:
         runs = self.runs[controller]
         out = {"completion_rate": float(np.mean([m.completed for m in runs])), "runs": len(runs)}
-        for key in METRICS:
-            out[key] = summary(getattr(m, key) for m in runs if m.completed or key != "completion_s")
+        for key in SUMMARISED:
+            out[key] = mean_and_ci95(getattr(m, key) for m in runs if m.completed or key != "completion_s")
         return out
 
     def to_dict(self) -> dict:
@@ -99,7 +87,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
         chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv, progress=progress)[0] if tuned else None)
                  for seed in range(first_seed, first_seed + seeds)]
         for k in range(trajectories):
-            task = replace(base, points=random_trajectory(np.random.default_rng(k), coarse), start_deg=None)
+            task = replace(base, points=random_trajectory(k, coarse), start_deg=None)
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
                     drawn = replace(faults, seed=k * 1000)

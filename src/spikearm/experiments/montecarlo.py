@@ -6,7 +6,6 @@ many workers run them, or in which order.
 """
 
 import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +15,7 @@ from ..chip.settings import RunSettings
 from ..dynapse2 import biases, limits, mismatch
 from ..robot.joints import joint
 from . import cluster
+from .intervals import wilson_ci95
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from .tune import tuning_trajectories
 
@@ -27,7 +27,6 @@ loop's network driving J1, whose cases are the trajectories of LOOP_SUITE."""
 LOOP_SUITE = tuning_trajectories(4)
 """The closed loop's cases: J1 (C = F = 4, offset 1, −60° … 60°) up through every cell, down, and
 0-3-1-2; each must complete every point in order (loop metrics' `completed`)."""
-Z_95 = 1.959963984540054
 
 
 def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
@@ -130,16 +129,6 @@ def bias_points(axes) -> list:
     """Every combination of the axes' values, as ((core, name), (coarse, fine)) tuples."""
     return [tuple(((a.core, a.name), (a.coarse, f)) for a, f in zip(axes, fines))
             for fines in itertools.product(*(a.fines for a in axes))]
-
-
-def wilson_ci95(successes: int, n: int) -> tuple:
-    """Wilson score interval of a proportion, 95 %."""
-    if n == 0:
-        return 0.0, 1.0
-    p, z2 = successes / n, Z_95 ** 2
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = Z_95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def instance_ok(network: str, point: tuple, seed: int, cv: float) -> bool:

@@ -263,7 +263,7 @@ def simulate(name, settings: RunSettings = RunSettings()) -> list:
     return _reduced(replay(name, settings))
 
 
-def summary(cases: list) -> dict:
+def population_medians(cases: list) -> dict:
     """Per population: median spike count and median last-spike time (ms) of responding neurons."""
     per = {}
     for case in cases:
@@ -301,8 +301,8 @@ def compare(name, settings: RunSettings = RunSettings(), replayed=None) -> dict:
     recorded, simulated = load(name), _reduced(replayed)
     same = [r.active() == s.active() for r, s in zip(recorded, simulated)]
     ideal = {"ideal_chip": True} if _recording(name).ideal_chip else {}
-    return {"recording": _label(name), **ideal, "recorded": summary(recorded), "simulated": summary(simulated),
-            "cases": len(recorded), "same_responders": float(np.mean(same)),
+    return {"recording": _label(name), **ideal, "recorded": population_medians(recorded),
+            "simulated": population_medians(simulated), "cases": len(recorded), "same_responders": float(np.mean(same)),
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
 

@@ -6,29 +6,16 @@ import json
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
 from .. import loop
 from ..dynapse2 import mismatch
 from ..loop.faults import Faults
 from ..robot.joints import joint as joint_named
 from . import cluster
-from .montecarlo import wilson_ci95
+from .intervals import wilson_ci95
+from .trajectories import random_trajectory
 
 STOPPED = ("stalled", "no feedback", "encoder stuck")
 """Statuses of a run that ended early and cleanly, with its reason."""
-
-
-def random_trajectory(k: int, coarse: int) -> tuple:
-    """Trajectory `k` of a campaign: 3 to 6 coarse cells, no point twice in a row, at least one turn."""
-    rng = np.random.default_rng([k, coarse, 20])
-    while True:
-        points = [int(rng.integers(coarse))]
-        for _ in range(int(rng.integers(2, 6))):
-            points.append(int((points[-1] + rng.integers(1, coarse)) % coarse))
-        steps = np.sign(np.diff(points))
-        if np.any(steps[1:] != steps[:-1]):
-            return tuple(points)
 
 
 @dataclass(frozen=True)
@@ -70,8 +57,9 @@ def one_run(campaign: Campaign, k: int, seed: int, faults: Faults, shunt_gain) -
             "premature_advances": m.premature_advances, "ended_s": float(r.t_s[-1]), "max_s": max_s}
 
 
-def summary(runs: list) -> dict:
-    """The campaign's figures over `runs` (one_run's records)."""
+def level_outcomes(runs: list) -> dict:
+    """What the runs of one fault level came to (`runs`: one_run's records): completion rate and its
+    interval, limit violations, premature advances, stops, hangs."""
     n, done = len(runs), sum(r["completed"] for r in runs)
     return {"runs": n, "completion_rate": done / n if n else 0.0, "ci95": list(wilson_ci95(done, n)),
             "limit_violations": sum(r["limit_violations"] for r in runs),
@@ -144,7 +132,7 @@ def run_campaign(levels, trajectories=100, seeds=4, campaign=Campaign(), schedul
     calls = [(campaign, k, s, levels[lv], gains[s]) for lv, k, s in todo]
     cluster.run_all(one_run, calls, scheduler, workers, "robustness", progress,
                     lambda i, run: kept.keep(todo[i], run))
-    per_level = [{"faults": lv.to_dict(), **summary([kept.done[(i, k, s)] for k in range(trajectories)
+    per_level = [{"faults": lv.to_dict(), **level_outcomes([kept.done[(i, k, s)] for k in range(trajectories)
                                                      for s in range(seeds)])} for i, lv in enumerate(levels)]
     out = {"trajectories": trajectories, "seeds": seeds, "joint": campaign.joint, "mismatch_cv": campaign.mismatch_cv,
            "tuned": campaign.tuned, **per_level[0]}

@@ -7,6 +7,11 @@ import numpy as np
 from ..robot import joints as J
 from .coupling import Coupling, Status
 
+METRICS = (("completed", "done"), ("completion_s", "time s"), ("stops", "stops"),
+           ("stops_beyond_turns", "stops off turns"), ("final_error_deg", "final err °"),
+           ("max_overshoot_deg", "overshoot °"), ("rms_jerk_deg_s3", "RMS jerk °/s³"),
+           ("limit_violations", "limit viol."))
+"""The Metrics fields a run is judged by, with their short labels (column heads), in the order shown."""
 RECORD_DT_S = 1e-3
 """Sampling interval of the recorded traces."""
 STOP_MIN_S = 0.05
