@@ -9,7 +9,7 @@ from spikearm.robot import model
 
 
 def test_every_compiled_function_is_stamped_with_the_whole_package():
-    for f in (kernel.network_step, coupling.coupled_step, controllers._snn_loop, model.spid_step):
+    for f in (kernel.network_step, coupling.coupled_step, controllers.snn_loop, model.spid_step):
         locator = f._cache._impl.locator
         assert type(locator).__name__.startswith("Package"), f
         assert locator.get_source_stamp() == _jit.compiled_sources_digest()
