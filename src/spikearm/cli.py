@@ -338,8 +338,9 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
     faults = Faults.parse(faults or "", seed=seed)
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
     memories = [Memory.load(p) for p in memory_paths] or None
-    tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], _gain(joints["shunt_gain"])) for m in memories] \
-        if memories and not (joints["trajectory"] or joints["file"]) else _tasks(**joints)
+    own = memories and not (joints["trajectory"] or joints["file"])  # the memories' own trajectories
+    tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], _gain(joints["shunt_gain"]))
+             for m in memories] if own else _tasks(**joints)
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
     t = time.perf_counter()
@@ -385,7 +386,8 @@ def evaluation_table(evaluation) -> str:
 
     rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in SUMMARISED)]
     for c, row in evaluation.to_dict()["controllers"].items():
-        rows.append(f"{c:10s} {row['completion_rate']:5.0%} " + " ".join(f"{_interval(row[k]):>26s}" for k in SUMMARISED))
+        rows.append(f"{c:10s} {row['completion_rate']:5.0%} "
+                    + " ".join(f"{_interval(row[k]):>26s}" for k in SUMMARISED))
     return "\n".join(rows)
 
 

@@ -51,7 +51,8 @@ def points_from_run(path, joint) -> tuple:
     except FileNotFoundError:
         raise ValueError(f"run file {str(path)!r} does not exist; write one with `spikearm run --json`") from None
     except (json.JSONDecodeError, KeyError, TypeError):
-        raise ValueError(f"{path}: not a run's JSON (`spikearm run --json`): no joints with their reached points") from None
+        raise ValueError(f"{path}: not a run's JSON (`spikearm run --json`): no joints with their reached "
+                         f"points") from None
     if not rows or not rows[0]["reached"]:
         raise ValueError(f"{path}: joint {joint} reached no points there; learn from another run or give --trajectory")
     return tuple(int(c) for c in rows[0]["reached"])

@@ -201,7 +201,8 @@ def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT,
         return Connection(source, target, dendrite, pairs, weight_mask=mask, repeat=repeat)
 
     conns = [conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
-             conn("trigger", "signal", "signal_relay", [[0, 0]]), conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
+             conn("trigger", "signal", "signal_relay", [[0, 0]]),
+             conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
              conn("signal", "signal_relay", "mem", all_to_all(1, n))]
     conns += [conn(role, "mem", "mem", synapses[role]) for role in ROLES[:-1] if len(synapses[role])]
     relay = np.asarray(synapses["relay"]).reshape(-1, 2)
@@ -235,4 +236,6 @@ def with_memories(joint_networks, memory_networks) -> Network:
     """Joints' networks each with its memory attached (`attach`), `jK.` names: joint k on logical
     chip 2k, its memory on chip 2k + 1 (placement packs them onto a board)."""
     nets = [attach(j, m) for j, m in zip(joint_networks, memory_networks)]
-    return compose({f"j{k}": net for k, net in enumerate(nets)}, 2 * limits.CORES_PER_CHIP) if len(nets) > 1 else nets[0]
+    if len(nets) > 1:
+        return compose({f"j{k}": net for k, net in enumerate(nets)}, 2 * limits.CORES_PER_CHIP)
+    return nets[0]
