@@ -22,8 +22,23 @@ from ..dynapse2.table import COLUMNS, MODELLED_LATCHES, ChipTable
 from ..io import atomic_path
 from ..network.spec import ParameterSet
 from . import samna_json
-from .placement import HOST_CHIP, RESERVED_CORE, RESERVED_NEURON, RESERVED_TAG, Board, Placement, hops, place
-from .samna_model import CHIP_LATCHES, CLEARED_SYNAPSE, MONITOR_HOP, SHARED_PARAMETER_MAPS, SHARED_PARAMETERS
+from .placement import (
+    HOST_CHIP,
+    RESERVED_CORE,
+    RESERVED_NEURON,
+    RESERVED_TAG,
+    Board,
+    Placement,
+    hops,
+    place,
+)
+from .samna_model import (
+    CHIP_LATCHES,
+    CLEARED_SYNAPSE,
+    MONITOR_HOP,
+    SHARED_PARAMETER_MAPS,
+    SHARED_PARAMETERS,
+)
 
 FORMAT = "spikearm.dynapse2-configuration"
 VERSION = 2

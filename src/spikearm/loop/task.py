@@ -1,4 +1,5 @@
-"""One joint's part of a closed-loop run: its range split into C × F cells, its points, its network."""
+"""One joint's part of a closed-loop run: its range split into C × F cells, its points, its network;
+the memory of its points and the task a memory recalls."""
 
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -6,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynapse2.biases import BiasPair
-from ..network import topologies
+from ..network import memory, topologies
 from ..network.topologies import joint_network
 from ..robot import joints as J
 
@@ -104,6 +105,20 @@ class JointTask:
 
     def network(self):
         return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain)
+
+
+def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
+    """The memory of `task`'s points (its cells and modes) by the one-shot rule (network.memory.RULE);
+    `source` says where the points were demonstrated."""
+    synapses = memory.hebbian_synapses(task.points, task.modes(), task.coarse, neurons)
+    return memory.Memory(task.points, task.modes(), task.coarse, task.fine, neurons, synapses, source,
+                         task.joint.name, task.range_deg)
+
+
+def memory_task(learned, offset=1, fine_threshold=None, comparator_shunt_gain=None) -> JointTask:
+    """The JointTask the memory `learned` recalls: its joint, cells, range and points."""
+    return JointTask(J.joint(learned.joint), learned.points, learned.coarse, learned.fine, offset, learned.range_deg,
+                     fine_threshold, comparator_shunt_gain=comparator_shunt_gain)
 
 
 class Geometry(NamedTuple):
