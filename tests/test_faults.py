@@ -22,7 +22,7 @@ def test_a_fault_run_is_reproducible_and_its_seed_matters():
     assert np.array_equal(a.spikes.ids, b.spikes.ids) and np.array_equal(a.spikes.steps, b.spikes.steps)
     assert a.metrics == b.metrics
     assert not (len(a.spikes.ids) == len(c.spikes.ids) and np.array_equal(a.spikes.ids, c.spikes.ids))
-    assert a.settings["faults"]["loss"] == 0.05 and "faults" not in run("").settings
+    assert a.to_dict()["settings"]["faults"]["loss"] == 0.05 and "faults" not in run("").to_dict()["settings"]
 
 
 def test_every_event_lost_leaves_the_chip_silent_and_the_run_stalls():
@@ -76,7 +76,7 @@ def test_every_reference_update_lost_keeps_the_joint_where_it_started():
 
 def test_a_controller_without_a_chip_meets_the_faults_off_the_aer_link():
     lost = loop.run([task()], "direct", faults=Faults(loss=0.5, drop_ref=1.0))
-    assert lost.settings["faults"]["loss"] == 0.0 and lost.settings["faults"]["drop_ref"] == 1.0
+    assert lost.settings.faults.loss == 0.0 and lost.settings.faults.drop_ref == 1.0
     assert np.max(np.abs(lost.angle_deg[:, 0] - task().start_deg)) < task().fine_width_deg  # never told to move
     assert lost.status == ("stalled",)
     for controller in ("lookahead", "direct", "stepped"):

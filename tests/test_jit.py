@@ -23,5 +23,5 @@ def test_editing_an_inlined_file_changes_the_stamp_of_its_callers(tmp_path):
     kernel_py.write_text(kernel_py.read_text().replace("SYN_FLOOR_A = 1e-21", "SYN_FLOOR_A = 1e-22"))
     edited = _jit.compiled_sources_digest(copy)
     assert edited != before
-    (copy / "cli.py").write_text((copy / "cli.py").read_text() + "\n# not compiled\n")
+    (copy / "cli" / "common.py").write_text((copy / "cli" / "common.py").read_text() + "\n# not compiled\n")
     assert _jit.compiled_sources_digest(copy) == edited  # a file without compiled code does not count

@@ -280,7 +280,7 @@ def test_a_loop_beyond_the_chip_is_refused_unless_asked_and_then_says_so(one_lin
     task = loop.JointTask(JOINTS["J1"], (0, 1), 32, 2, 1, (-90.0, 90.0))
     result = loop.run([task], "snn", 0, 0.0, max_s=0.3, ideal_chip=True)
     inner = result.chip.neuron_slices["inR"]
-    assert result.settings["ideal_chip"] is True
+    assert result.settings.ideal_chip is True
     assert np.count_nonzero((result.spikes.ids >= inner.start) & (result.spikes.ids < inner.stop)) > 0
     out = tmp_path / "r.json"
     main(args + ["--ideal-chip", "--json", str(out)])

@@ -124,7 +124,7 @@ def test_closed_loop_memory_reaches_every_point_with_only_the_cue():
     m = r.metrics[0]
     assert m.reached == [0, 3, 1, 2] and m.completed and m.premature_advances == 0
     assert not any(name.startswith("reference") for name in r.chip.input_slices)  # no host reference input
-    assert r.settings["memories"][0]["points_started"] == [0, 1, 2, 3]
+    assert r.settings.memories[0]["points_started"] == [0, 1, 2, 3]
     assert abs(r.angle_deg[-1, 0] - task.cell_centre_deg(2)) < task.fine_width_deg
     # point 0's relay answers the host's first position burst, CUE_LEAD_S after the cue (measured
     # 20.8 ms); a burst sent with the cue finds point 0 not yet active, and the next comes 0.3 s later

@@ -1,5 +1,5 @@
-"""Figures: each result's `plot(ax=None)` returns the figure it drew (on the axes given, if any),
-and `plots.save` writes a figure or an animation whole or not at all."""
+"""Figures: `plots.plot(result, ax=None)` returns the figure registered for the result's type (drawn
+on the axes given, if any), and `plots.save` writes a figure or an animation whole or not at all."""
 
 import os
 import stat
@@ -19,6 +19,7 @@ from spikearm import loop, plots
 from spikearm.cli import main
 from spikearm.experiments import recordings
 from spikearm.experiments.sweeps import sweep_wta
+from spikearm.loop.results import Comparison
 from spikearm.robot import kinematics
 from spikearm.robot.joints import JOINTS
 
@@ -58,7 +59,7 @@ def tick_rows(ax):
 
 def test_sweep_raster_shows_each_case_winner_in_its_column(nominal):
     result = sweep_wta(4, 1, "wrap", nominal)
-    fig = result.plot()
+    fig = plots.plot(result)
     assert isinstance(fig, Figure) and len(fig.axes) == 1
     ax = fig.axes[0]
     assert ax.get_title().startswith("Shifted WTA sweep — positions 4, offset 1, boundary wrap")
@@ -75,23 +76,24 @@ def test_sweep_raster_shows_each_case_winner_in_its_column(nominal):
 def test_plot_draws_on_the_axes_or_the_empty_figure_given(nominal):
     result = sweep_wta(4, 1, "wrap", nominal)
     fig, ax = plt.subplots()
-    assert result.plot(ax=ax) is fig and fig.axes == [ax] and ax.collections
+    assert plots.plot(result, ax=ax) is fig and fig.axes == [ax] and ax.collections
     empty = plt.figure()
-    assert result.plot(ax=empty) is empty and len(empty.axes) == 1 and empty.axes[0].collections
+    assert plots.plot(result, ax=empty) is empty and len(empty.axes) == 1 and empty.axes[0].collections
     with pytest.raises(ValueError, match="already holds 1 axes; pass an empty figure"):
-        result.plot(ax=empty)
+        plots.plot(result, ax=empty)
     with pytest.raises(ValueError, match="a sweep raster draws on 1 axes, not on 2 axes"):
-        result.plot(ax=plt.subplots(2, 1)[1])
+        plots.plot(result, ax=plt.subplots(2, 1)[1])
     for wrong, given in (([], "0 axes"), ("top", "a str")):
         with pytest.raises(ValueError, match=f"draws on 1 axes, not on {given}: pass 1 matplotlib axes"):
-            result.plot(ax=wrong)
+            plots.plot(result, ax=wrong)
 
 
 def test_recording_raster_puts_the_chip_above_the_model(nominal):
     name = "wta_ring4_offset1"
-    replayed = recordings.replay(name, nominal)
+    comparison = recordings.comparison(name, nominal)
+    replayed = comparison.replayed
     fig, axes = plt.subplots(2, 1)
-    assert recordings.plot(name, nominal, replayed, ax=axes) is fig
+    assert plots.plot(comparison, ax=axes) is fig
     chip, model = axes
     assert (chip.get_ylabel(), model.get_ylabel()) == ("chip (recorded)", "model (replayed)")
     assert chip.get_title().startswith("wta_ring4_offset1 — fitted; model seed 0, mismatch CV 0")
@@ -101,7 +103,7 @@ def test_recording_raster_puts_the_chip_above_the_model(nominal):
 
 
 def test_loop_figure_holds_the_run(snn_run):
-    fig = snn_run.plot()
+    fig = plots.plot(snn_run)
     angle_ax, raster_ax, drive_ax = fig.axes
     lines = {line.get_label(): line for line in angle_ax.get_lines()}
     np.testing.assert_array_equal(lines["joint angle"].get_xdata(), snn_run.t_s)
@@ -118,17 +120,18 @@ def test_loop_figure_holds_the_run(snn_run):
 
 def test_a_baseline_run_has_no_raster_and_takes_one_axes_per_panel(two_joint_runs):
     direct = two_joint_runs[0]
-    assert [ax.get_ylabel() for ax in direct.plot().axes] == ["J1 (deg)", "J2 (deg)", "motor drive (V,\n1 ms mean)"]
+    labels = [ax.get_ylabel() for ax in plots.plot(direct).axes]
+    assert labels == ["J1 (deg)", "J2 (deg)", "motor drive (V,\n1 ms mean)"]
     fig, axes = plt.subplots(3, 1)
-    assert direct.plot(ax=axes) is fig
+    assert plots.plot(direct, ax=axes) is fig
     angle = [line for line in axes[1].get_lines() if line.get_label() == "joint angle"]
     np.testing.assert_array_equal(angle[0].get_ydata(), direct.angle_deg[:, 1])
     with pytest.raises(ValueError, match=r"the loop figure \(a panel per joint, the drive\) draws on 3 axes, not on 2"):
-        direct.plot(ax=axes[:2])
+        plots.plot(direct, ax=axes[:2])
 
 
 def test_side_by_side_overlays_the_controllers_per_joint(two_joint_runs):
-    fig = plots.side_by_side(two_joint_runs)
+    fig = plots.plot(Comparison(tuple(two_joint_runs)))
     assert len(fig.axes) == 2
     for j, ax in enumerate(fig.axes):
         lines = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
@@ -137,14 +140,14 @@ def test_side_by_side_overlays_the_controllers_per_joint(two_joint_runs):
             np.testing.assert_array_equal(line.get_ydata(), run.angle_deg[:, j])
     assert fig.axes[0].get_title(loc="left") == "J1: points [0, 3, 1, 2] (dotted: cell centres)"
     fig, axes = plt.subplots(2, 1)
-    assert plots.side_by_side(two_joint_runs, ax=axes) is fig and axes[1].get_lines()
+    assert plots.plot(Comparison(tuple(two_joint_runs)), ax=axes) is fig and axes[1].get_lines()
 
 
 def test_side_by_side_refuses_runs_of_other_tasks(two_joint_runs, snn_run):
     with pytest.raises(ValueError, match="the snn run.* followed other tasks than the direct run"):
-        plots.side_by_side([two_joint_runs[0], snn_run])
+        Comparison((two_joint_runs[0], snn_run))
     with pytest.raises(ValueError, match="no results to compare"):
-        plots.side_by_side([])
+        Comparison(())
 
 
 def test_arm_animation_draws_the_arm_at_each_frame_and_saves_as_gif(snn_run, tmp_path):
@@ -171,7 +174,7 @@ def test_arm_animation_refuses_what_it_cannot_draw(snn_run):
 
 
 def test_save_writes_the_png_and_closes_the_figure(two_joint_runs, tmp_path):
-    fig = two_joint_runs[0].plot()
+    fig = plots.plot(two_joint_runs[0])
     out = plots.save(fig, tmp_path / "sub" / "run.png")
     with Image.open(out) as png:
         assert png.format == "PNG" and png.size == (1100, round((2.2 * 2 + 1.4 + 0.8) * 110))
@@ -183,7 +186,7 @@ def test_save_writes_the_png_and_closes_the_figure(two_joint_runs, tmp_path):
 
 
 def test_save_refuses_a_wrong_suffix_and_keeps_the_figure(two_joint_runs, tmp_path):
-    fig = two_joint_runs[0].plot()
+    fig = plots.plot(two_joint_runs[0])
     with pytest.raises(ValueError, match=r"a figure is written as \.png; name the file \*\.png"):
         plots.save(fig, tmp_path / "run.gif")
     anim = plots.arm_animation(two_joint_runs[0], max_s=0.1)
@@ -198,7 +201,7 @@ def test_save_refuses_a_wrong_suffix_and_keeps_the_figure(two_joint_runs, tmp_pa
 
 def test_save_into_an_unwritable_folder_is_one_clear_error_and_leaves_nothing(two_joint_runs, tmp_path):
     (tmp_path / "notes").write_text("a file where the folder should be")
-    fig = two_joint_runs[0].plot()
+    fig = plots.plot(two_joint_runs[0])
     with pytest.raises(ValueError, match=r"cannot write '.*notes/run.png'.*choose a folder one can write to"):
         plots.save(fig, tmp_path / "notes" / "run.png")
     assert [p.name for p in tmp_path.iterdir()] == ["notes"]
@@ -218,7 +221,7 @@ def test_a_write_failing_half_way_leaves_the_old_file_and_no_partial_one(two_joi
 
     monkeypatch.setattr(Figure, "savefig", fail_half_way)
     with pytest.raises(OSError, match="No space left"):
-        plots.save(two_joint_runs[0].plot(), target)
+        plots.save(plots.plot(two_joint_runs[0]), target)
     assert [p.name for p in tmp_path.iterdir()] == ["run.png"]
     assert target.read_bytes() == b"the previous figure"
 

@@ -21,7 +21,7 @@ def test_random_trajectories_turn_never_repeat_a_point_and_are_the_same_every_ti
 
 
 def test_levels_are_reported_each_and_every_run_ends_cleanly():
-    report = run_campaign([Faults(), Faults(loss=1.0)], trajectories=2, seeds=1, campaign=NOMINAL, workers=1)
+    report = run_campaign([Faults(), Faults(loss=1.0)], trajectories=2, seeds=1, campaign=NOMINAL, workers=1).to_dict()
     clean, deaf = report["levels"]
     assert report["completion_rate"] == clean["completion_rate"] == 1.0 and clean["runs"] == 2
     assert deaf["completion_rate"] == 0.0 and deaf["stalls"] == 2 and deaf["stalls_without_reason"] == 0

@@ -734,7 +734,7 @@ def test_spiking_loop_over_mqtt_advances_on_moved_and_never_moves_while_moving(b
         wait_for(lambda: twin.owner is None, what="the loop giving the arm back")
         assert twin.angles_deg()[0] == pytest.approx(15.0, abs=1.0)  # on the last point's cell centre
     assert wire.completed and wire.reached == [0, 1, 2, 3]
-    assert result.settings["transport"] == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
+    assert result.settings.transport == f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim"
     assert not twin.refused  # not one move sent while another ran
     if twin.dialect.readback == "encoder":  # J1–J4 read from the counters
         j1 = [c[0] for _, c in twin.executed]

@@ -13,5 +13,5 @@ The pipeline, one layer a folder:
   same coupling against a real arm or the twin over UDP or MQTT.
 
 `experiments` holds the paper's sweeps, the calibration against real-chip recordings and the
-instance tuning; `plots` draws every result (`result.plot()`); `cli` is the `spikearm` command.
+instance tuning; `plots` draws every result (`plots.plot(result)`); `cli` is the `spikearm` command.
 """

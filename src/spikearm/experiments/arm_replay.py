@@ -86,10 +86,10 @@ class Replay:
     def to_dict(self) -> dict:
         return {"joints": self.errors()}
 
-    def plot(self, ax=None):
-        """Recorded against simulated angles (`plots.arm_replay_figure`); returns the figure."""
-        from .. import plots
-        return plots.arm_replay_figure(self, ax)
+    def summary(self) -> str:
+        """A line per joint: its RMS and maximum error (deg)."""
+        return "\n".join(f"{name}: RMS error {e['rms_error_deg']:.2f}°, max {e['max_error_deg']:.2f}°"
+                         for name, e in self.errors().items())
 
 
 def check_joints(names) -> tuple:
@@ -156,3 +156,43 @@ def fit(recordings, name, max_evaluations=40):
     z0 = np.zeros(len(FITTED) + gravity)
     z = least_squares(residuals, z0, diff_step=0.03, max_nfev=max_evaluations).x
     return entry(z), mean_rms(J.JOINTS), mean_rms({name: entry(z)})
+
+
+@dataclass(frozen=True)
+class JointFits:
+    """Per joint fitted (`fit`), its fitted table entry and the mean RMS error (deg) over the
+    recordings before and after."""
+
+    joints: tuple
+    entries: tuple
+    before_deg: tuple
+    after_deg: tuple
+
+    def fitted(self, k) -> dict:
+        """Joint k's fitted values: FITTED, and gravity_Nm for the joints that carry the arm."""
+        names = FITTED + (("gravity_Nm",) if self.joints[k] in GRAVITY_JOINTS else ())
+        return {f: getattr(self.entries[k], f) for f in names}
+
+    def to_dict(self) -> dict:
+        return {"joints": {name: {"mean_rms_error_deg": {"before": b, "after": a}, "fitted": self.fitted(k)}
+                           for k, (name, b, a) in enumerate(zip(self.joints, self.before_deg, self.after_deg))}}
+
+    def summary(self) -> str:
+        """A line per joint: the mean RMS error before → after, and the fitted values."""
+        return "\n".join(f"{name}: mean RMS error {b:.2f}° → {a:.2f}°; "
+                         + ", ".join(f"{f} = {v:.3g}" for f, v in self.fitted(k).items())
+                         for k, (name, b, a) in enumerate(zip(self.joints, self.before_deg, self.after_deg)))
+
+
+def replay_files(references, counters, joints=REPLAY_JOINTS, fit_joints=False):
+    """The recordings (SR and COUNT files, pairwise) replayed into the model: the Replay of one
+    pair, or with `fit_joints` the JointFits of `joints` over every pair."""
+    names = check_joints(joints)
+    if len(references) != len(counters) or (len(references) > 1 and not fit_joints):
+        raise ValueError(f"{len(references)} --references and {len(counters)} --counters: give one of each "
+                         f"(several pairs only with --fit)")
+    recordings = [Recording.read(r, c) for r, c in zip(references, counters)]
+    if not fit_joints:
+        return replay(recordings[0], names)
+    rows = [fit(recordings, name) for name in names]
+    return JointFits(names, *(tuple(col) for col in zip(*rows)))

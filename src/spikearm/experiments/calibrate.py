@@ -15,15 +15,15 @@ population spread (`fit_neuron_mismatch`).
 held, for the range over which the recordings cannot tell it from the table's value.
 """
 
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import brentq, differential_evolution
+import scipy  # scipy.optimize loads on first use (≈1 s): the `spikearm` command starts without it
 from tqdm import tqdm
 
 from ..chip.settings import RunSettings
-from ..dynapse2.calibration import CALIBRATION, NOMINAL, Calibration
+from ..dynapse2.calibration import CALIBRATION, NOMINAL, TABLES, Calibration
 from . import recordings
 
 AND_INPUTS = ("cmprobp", "cmprefp", "linh")
@@ -140,7 +140,7 @@ def fit_neuron_mismatch(cal: Calibration, cv=0.2, seeds=SPREAD_SEEDS) -> float:
     gap = lambda share: np.log(unit_spread(put(cal, NEURON_MISMATCH, share), cv, seeds) / target)  # noqa: E731
     if gap(0.0) >= 0:
         return 0.0
-    return float(brentq(gap, 0.0, 1.0, xtol=0.01))
+    return float(scipy.optimize.brentq(gap, 0.0, 1.0, xtol=0.01))
 
 
 def _log_ratio(sim, rec):
@@ -233,7 +233,7 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
             edges = np.log([box(f, bounds, exempt) for f in stage.factors])
             lo, hi = np.maximum(lo, edges[:, 0]), np.minimum(hi, edges[:, 1])
         args = (cal, stage.recording, stage.populations, stage.constrained, stage.factors)
-        res = differential_evolution(
+        res = scipy.optimize.differential_evolution(
             _stage_objective, list(zip(lo, hi)), args=args, x0=x0, maxiter=generations,
             popsize=population, seed=seed, workers=workers, updating="deferred", polish=False, tol=0, atol=0,
         )
@@ -440,7 +440,8 @@ def neuron_mismatch_range(cal: Calibration, cv=0.2, seeds=None, tolerance=SPREAD
     for lo_hi, r in zip(((0.0, get(cal, NEURON_MISMATCH)), (get(cal, NEURON_MISMATCH), 1.0)), tolerance):
         gap = lambda share: ratio(share) - r  # noqa: E731,B023
         a, b = lo_hi
-        edges.append(None if np.sign(gap(a)) == np.sign(gap(b)) else float(brentq(gap, a, b, xtol=0.005)))
+        same_side = np.sign(gap(a)) == np.sign(gap(b))
+        edges.append(None if same_side else float(scipy.optimize.brentq(gap, a, b, xtol=0.005)))
     return edges
 
 
@@ -465,3 +466,119 @@ def recording_report(name, compared: dict) -> dict:
     return {"name": compared["recording"], "held_out": held_out,
             "same_responders": [n - len(compared["mismatched_cases"]), n], "populations": populations,
             **{k: v for k, v in compared.items() if k not in ("recording", "same_responders")}}
+
+
+def _side(edge, value) -> str:
+    return "unbounded" if edge is None else f"{edge:.4g} (x{edge / value:.3g})"
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationReport:
+    """A table against the recordings (`calibration_report`): per recording its ReplayComparison;
+    for the shipped recordings also the units' spread, the table's cost and sweep errors and,
+    if profiled, each factor's range (`factor_ranges`). `fitted`: (cost, per-stage costs) when
+    the table was refitted first."""
+
+    label: str
+    table: Calibration
+    comparisons: tuple
+    fitted: tuple = None
+    own: bool = False
+    unit_spread: tuple = None  # (chip, model)
+    cost: float = None
+    sweep_errors: tuple = None  # (nominal chip, with MISMATCH_SEEDS)
+    ranges: dict = None  # factor name → factor_range's dict; None: not profiled
+    range_sweeps: tuple = None  # the sweeps the profiles scored, None: none
+
+    def _scored(self) -> str:
+        return "cost() over the fitted recordings" + (
+            f" + {SWEEP_ERROR_COST:g} per wrong case of the paper's sweeps on the nominal chip and on "
+            f"MISMATCH_SEEDS {list(MISMATCH_SEEDS)} at CV 0.2" if self.range_sweeps else " (no sweep term)")
+
+    def _ranges_dict(self) -> dict:
+        if self.ranges is None:
+            return {"factor_ranges": None, "factor_ranges_computed": False}
+        return {"factor_ranges": {name: p["range"] for name, p in self.ranges.items()},
+                "factor_range_margin": FACTOR_RANGE_MARGIN,
+                "factor_range_objective": f"experiments.calibrate.profile_objective: {self._scored()}, one factor "
+                                          "changed, the others held; neuron_mismatch: model / chip unit spread "
+                                          f"within {list(SPREAD_TOLERANCE)}",
+                "factor_range_grid": [10.0 ** -PROFILE_DECADES, 10.0 ** PROFILE_DECADES],
+                "factor_range_unbounded": "null: the objective stays within the margin up to the grid's end "
+                                          "(x factor_range_grid of the value): the recordings do not bound that side",
+                "factor_profiles": {name: p["profile"] for name, p in self.ranges.items()}}
+
+    def to_dict(self) -> dict:
+        """The layout `spikearm calibrate --json` writes."""
+        report = [recording_report(c.recording, c.compared) for c in self.comparisons]
+        if self.own:
+            return {"recordings": report}
+        nominal_errors, all_errors = self.sweep_errors
+        return {"table": self.label, "factors": factors_dict(self.table), "cost": self.cost,
+                "sweep_errors": {"nominal": nominal_errors, "with_mismatched": all_errors}, **self._ranges_dict(),
+                "recordings": report, "unit_spread": {"chip": self.unit_spread[0], "model": self.unit_spread[1]}}
+
+    def summary(self, rasters=None) -> str:
+        """The refit (if any), each recording's comparison (and the file of its raster, `rasters`:
+        recording label → path), then the table's spread, cost and sweep errors, and its factors'
+        ranges (if profiled)."""
+        rasters, lines = rasters or {}, []
+        if self.fitted:
+            final, stages = self.fitted
+            lines.append(f"fitted (cost {final:.4f}; per stage {', '.join(f'{c:.4f}' for c in stages)}):\n{self.table}")
+        for c in self.comparisons:
+            lines += [c.summary()] + ([f"  raster: {rasters[c.label]}"] if c.label in rasters else [])
+        if self.own:
+            return "\n".join(lines)
+        chip, model = self.unit_spread
+        lines.append(f"spike-count spread across the units of a population (CV 0.2, {len(SPREAD_SEEDS)} instances): "
+                     f"chip {chip:.1%}, model {model:.1%}")
+        lines.append(f"table {self.label!r}: cost {self.cost:.4f} on the fitted recordings; "
+                     "paper's sweeps wrong cases: "
+                     f"{self.sweep_errors[0]} on the nominal chip, {self.sweep_errors[1]} with MISMATCH_SEEDS "
+                     f"{MISMATCH_SEEDS} (CV 0.2)")
+        if self.ranges is not None:
+            lines.append(f"factor ranges ({self._scored()} within {FACTOR_RANGE_MARGIN} of its value at the table; "
+                         f"unbounded: no rise within x10^-{PROFILE_DECADES}..x10^{PROFILE_DECADES}):")
+            factors = factors_dict(self.table)
+            for name, p in self.ranges.items():
+                low, high = p["range"]
+                value = factors[name]
+                lines.append(f"  {name:26s} {value:10.4g}   {_side(low, value):>22s} .. {_side(high, value)}")
+        return "\n".join(lines)
+
+
+def refit(table_name: str, generations=12) -> tuple:
+    """The table `table_name` of dynapse2.calibration.TABLES refitted: `fit` for "calibration",
+    `fit_bounded` from the calibration table for "bounded". Returns (table, cost, per-stage costs)."""
+    if table_name == "bounded":
+        return fit_bounded(TABLES["calibration"], generations)
+    if table_name != "calibration":
+        raise ValueError(f"--fit refits --table calibration or bounded, not {table_name} (docs/model.md "
+                         "gives how the others were fitted)")
+    return fit(TABLES[table_name], generations)
+
+
+def calibration_report(table_name="calibration", refit_first=False, generations=12, recording=None, ranges=False,
+                       range_sweeps=False, progress=True) -> CalibrationReport:
+    """The table `table_name` (refitted first with `refit_first`) against the shipped recordings
+    (or only `recording`, one's own: a Recording), on the chip model without mismatch; for the
+    shipped ones also the units' spread, the cost, the sweep errors and, with `ranges`, each
+    factor's range (`range_sweeps`: scored with the paper's sweeps too)."""
+    table, fitted = TABLES[table_name], None
+    if refit_first:
+        table, final, stages = refit(table_name, generations)
+        fitted = (final, tuple(stages))
+    settings = RunSettings(mismatch_cv=0.0, calibration=table)
+    names = [recording] if recording is not None else list(recordings.RECORDINGS)
+    comparisons = tuple(recordings.comparison(name, settings) for name in names)
+    label = f"{table_name} refitted" if refit_first else table_name
+    if recording is not None:
+        return CalibrationReport(label, table, comparisons, fitted, own=True)
+    spread = (chip_unit_spread(), unit_spread(table))
+    objective = cost(table)
+    errors = (sweep_errors(table, [(0, 0.0)]), sweep_errors(table))
+    sweeps = [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS] if range_sweeps else None
+    profiles = factor_ranges(table, sweeps=sweeps, progress=progress) if ranges else None
+    return CalibrationReport(label, table, comparisons, fitted, False, spread, objective, errors, profiles,
+                             tuple(sweeps) if sweeps else None)

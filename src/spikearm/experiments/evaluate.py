@@ -72,10 +72,17 @@ class Evaluation:
             out["faults"] = self.faults
         return out
 
-    def plot(self, ax=None):
-        """The distributions side by side (`plots.evaluation_figure`); returns the figure."""
-        from .. import plots
-        return plots.evaluation_figure(self, ax)
+    def summary(self) -> str:
+        """A row per controller: completion rate and the mean [95 % interval] of each metric."""
+        rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in METRICS)]
+        for c, row in self.to_dict()["controllers"].items():
+            cells = " ".join(f"{_interval(row[k]):>26s}" for k in METRICS)
+            rows.append(f"{c:10s} {row['completion_rate']:5.0%} {cells}")
+        return "\n".join(rows)
+
+
+def _interval(v) -> str:
+    return "-" if v["mean"] is None else f"{v['mean']:.3g} [{v['ci95'][0]:.3g}, {v['ci95'][1]:.3g}]"
 
 
 def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=1, tuned=False, first_seed=1,
@@ -85,6 +92,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
     SHUNT gain tuned first, experiments.tune); `faults` injected into every run, their draws seeded
     by the trajectory and the chip instance (0 for the controllers without a chip); every run on
     `coupling` (the tuning on its own)."""
+    mismatch.check_cv(mismatch_cv)
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
     check_stop_at_turns(coupling, "snn", faults)

@@ -2,17 +2,19 @@
 robustness to Poisson noise and device mismatch (docs/memory.md)."""
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..dynapse2.build import from_spec
+from ..dynapse2 import mismatch
+from ..dynapse2.build import check_cam, from_spec, table
 from ..engine import Simulator
 from ..engine.inputs import burst, poisson
 from ..engine.simulator import DEFAULT_DT_S
 from ..io import write_json
 from ..network import memory as M
 from ..network.spec import Connection, Network, Population, one_to_one
+from ..robot.joints import joint as joint_named
 
 RULE = ("one-shot Hebbian: one presentation, binary CAM entries between co-active (hold, relay), "
         "successive (next) and, inhibitory, reversed (inhibit) and second-next (block) point populations")
@@ -244,17 +246,87 @@ class NoiseAnalysis:
                 "hit_rate": {t: {str(r): {str(k): v for k, v in row.items()} for r, row in d.items()}
                              for t, d in self.by_target.items()}}
 
-    def plot(self):
-        from .. import plots
-        return plots.memory_noise_figure(self)
+    def summary(self) -> str:
+        """A line per noise target: the hit rates (%) per rate, one per path length."""
+        return "\n".join(f"{target:>7s} noise: " + "; ".join(
+            f"{r:g} Hz " + "/".join(f"{100 * v:.0f}" for v in row.values()) for r, row in by_rate.items())
+            + f" % (lengths {'/'.join(map(str, self.lengths))})" for target, by_rate in self.by_target.items())
 
 
 def noise_analysis(rates_hz=NOISE_RATES_HZ, lengths=PATH_LENGTHS, instances=20, mismatch_cv=0.2) -> NoiseAnalysis:
     """Recall hit rate against Poisson noise on each of NOISE_TARGETS, by path length, each point
     over `instances` chip instances at `mismatch_cv` (rate 0: mismatch alone)."""
+    mismatch.check_cv(mismatch_cv)
     base = hit_rates(lengths, instances, mismatch_cv)
     by_target = {}
     for target in NOISE_TARGETS:
         by_target[target] = {r: (base if r == 0 else hit_rates(lengths, instances, mismatch_cv, {target: r}))
                              for r in rates_hz}
     return NoiseAnalysis(tuple(rates_hz), tuple(lengths), instances, mismatch_cv, by_target)
+
+
+@dataclass(frozen=True)
+class RecallRates:
+    """Recall hit rate without noise by mismatch CV and path length (`hit_rates` at each CV)."""
+
+    lengths: tuple
+    instances: int
+    rates: dict  # CV → {length: hit rate}
+
+    def to_dict(self) -> dict:
+        return {"instances": self.instances, "hit_rate": {
+            f"{cv:g}": {str(k): v for k, v in row.items()} for cv, row in self.rates.items()}}
+
+    def summary(self) -> str:
+        """A line per (CV, path length): its hit rate (%)."""
+        return "\n".join(f"{k:3d} points: hit rate {100 * v:.1f} % over {self.instances} instances at CV {cv:g}"
+                         for cv, row in self.rates.items() for k, v in row.items())
+
+
+def recall_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cvs=(0.2,)) -> RecallRates:
+    """`hit_rates` (no noise) of each path length at each of `mismatch_cvs`."""
+    for cv in mismatch_cvs:
+        mismatch.check_cv(cv)
+    return RecallRates(tuple(lengths), instances, {cv: hit_rates(lengths, instances, cv) for cv in mismatch_cvs})
+
+
+@dataclass(frozen=True)
+class LearnedMemory:
+    """A memory learned from a demonstration and written to `path`: its network's memory neurons and CAM entries."""
+
+    memory: Memory
+    path: str
+    memory_neurons: int
+    cam_entries: int
+
+    def to_dict(self) -> dict:
+        """The memory file's content (Memory.to_dict)."""
+        return self.memory.to_dict()
+
+    def summary(self) -> str:
+        m = self.memory
+        return (f"wrote {self.path}: {m.joint} points {list(m.points)} (C={m.coarse}, F={m.fine}), "
+                f"{self.memory_neurons} memory neurons ({m.neurons} per point), {self.cam_entries} CAM entries; "
+                f"rule: {RULE}")
+
+
+def learn_demonstration(template, out, points=None, from_run=None, from_counts=None, neurons=None) -> LearnedMemory:
+    """Learn the memory of one demonstration in `template`'s cells (a JointTask: joint, C, F,
+    range) and write it to `out`: the `points` given (coarse cells), the points a run reached
+    (`from_run`, its JSON), or those a real arm's recorded motion shows (`from_counts`, a COUNT
+    file); the memory must fit the chip's CAM."""
+    given = [name for name, v in (("--trajectory", points), ("--from-run", from_run), ("--from-counts", from_counts))
+             if v]
+    if len(given) != 1:
+        raise ValueError(f"give exactly one demonstration (--trajectory 0,3,1,2, --from-run RUN.json or "
+                         f"--from-counts COUNT.csv), not {len(given) or 'none'}")
+    if from_run:
+        points = points_from_run(from_run, template.joint.name)
+    elif from_counts:
+        points = demonstrated_points(template, *angles_from_counts(from_counts, joint_named(template.joint.name)))
+    task = replace(template, points=tuple(points), start_deg=None)
+    mem = learn(task, neurons or M.NEURONS_PER_POINT, source=given[0][2:])
+    net = mem.network()
+    check_cam(table(net))
+    mem.save(out)
+    return LearnedMemory(mem, str(out), net.population("mem").size, int(table(net).repeat.sum()))

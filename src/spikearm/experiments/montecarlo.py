@@ -167,9 +167,14 @@ class YieldResult:
         best = max(rows, key=lambda r: (r["yield"], r["ci95"][0])) if rows else None
         return {"network": self.network, "mismatch_cv": self.mismatch_cv, "points": rows, "best": best}
 
-    def plot(self, ax=None):
-        from .. import plots
-        return plots.yield_figure(self, ax)
+    def summary(self) -> str:
+        """A line per bias point: its yield and 95 % interval."""
+        lines = []
+        for row in self.to_dict()["points"]:
+            where = ", ".join(f"{k}={tuple(v)}" for k, v in row["biases"].items()) or "the network's own biases"
+            lines.append(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
+                         f"over {row['instances']} instances")
+        return "\n".join(lines)
 
 
 def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, scheduler="local", workers=None,

@@ -306,15 +306,39 @@ def compare(name, settings: RunSettings = RunSettings(), replayed=None) -> dict:
             "mismatched_cases": [k for k, ok in enumerate(same) if not ok]}
 
 
-def plot(name, settings: RunSettings = RunSettings(), replayed=None, ax=None):
-    """The recording above the model's replay of it, drawn on `ax` (two axes) or a new figure;
-    returns the figure. `replayed`: `replay(name, settings)`, if already run."""
-    from .. import plots
+@dataclass(frozen=True, eq=False)
+class ReplayComparison:
+    """A recording beside the model's replay of it: both sides' cases as `read` gives them, and
+    `compare`'s figures (`compared`)."""
 
-    rec = _recording(name)
-    sizes = {p.name: p.size for p in rec.network.populations}
-    rows = [(p, sizes[p]) for p in rec.real]
-    title = (f"{_label(name)} — {'fitted' if rec.fitted else 'held out'}; model seed {settings.seed}, "
-             f"mismatch CV {settings.mismatch_cv:g}{'; ideal chip (CAM beyond 64)' if rec.ideal_chip else ''}")
-    replayed = replay(name, settings) if replayed is None else replayed
-    return plots.recording_raster(title, rows, read(name), replayed, ax)
+    recording: Recording
+    label: str
+    settings: RunSettings
+    recorded: list
+    replayed: list
+    compared: dict
+
+    def to_dict(self) -> dict:
+        return dict(self.compared)
+
+    def summary(self) -> str:
+        """How many cases have the chip's responding neurons, then per population the model's
+        median count and last spike against the chip's."""
+        n = self.compared["cases"]
+        k = n - len(self.compared["mismatched_cases"])
+        lines = [f"{self.label} ({'fitted' if self.recording.fitted else 'held out'}): same responding neurons in "
+                 f"{k / n:.0%} of {n} cases"]
+        for pop, rec in self.compared["recorded"].items():
+            sim = self.compared["simulated"].get(pop, {"count": 0.0, "duration_ms": 0.0})
+            lines.append(f"  {pop:10s} count chip {rec['count']:5.1f} model {sim['count']:5.1f} "
+                         f"({sim['count'] / rec['count'] - 1:+.0%})   last spike chip {rec['duration_ms']:5.1f} ms "
+                         f"model {sim['duration_ms']:5.1f} ms "
+                         f"({sim['duration_ms'] / max(rec['duration_ms'], 1.0) - 1:+.0%})")
+        return "\n".join(lines)
+
+
+def comparison(name, settings: RunSettings = RunSettings()) -> ReplayComparison:
+    """The recording `name` against its replay on the model (replayed once, for `compare` and the figure)."""
+    replayed = replay(name, settings)
+    return ReplayComparison(_recording(name), _label(name), settings, read(name), replayed,
+                            compare(name, settings, replayed))

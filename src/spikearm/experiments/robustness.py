@@ -118,7 +118,7 @@ class Checkpoint:
 
 
 def run_campaign(levels, trajectories=100, seeds=4, campaign=Campaign(), scheduler="local", workers=None,
-                 progress=False, checkpoint=None) -> dict:
+                 progress=False, checkpoint=None) -> "CampaignReport":
     """Every trajectory on every chip instance (seeds 0 …) per fault level (Faults); the figures per
     level, and for the first at the top level. `checkpoint`: a file to keep finished runs in."""
     levels = list(levels)
@@ -146,12 +146,43 @@ def run_campaign(levels, trajectories=100, seeds=4, campaign=Campaign(), schedul
                     lambda i, run: kept.keep(todo[i], run))
     per_level = [{"faults": lv.to_dict(), **summary([kept.done[(i, k, s)] for k in range(trajectories)
                                                      for s in range(seeds)])} for i, lv in enumerate(levels)]
-    out = {"trajectories": trajectories, "seeds": seeds, "joint": campaign.joint, "mismatch_cv": campaign.mismatch_cv,
-           "tuned": campaign.tuned, **per_level[0]}
-    if len(levels) > 1:
-        out["levels"] = per_level
-    out["failures"] = [r for r in (kept.done[key] for key in keys if key[0] == 0) if not r["completed"]][:20]
-    return out
+    failures = [r for r in (kept.done[key] for key in keys if key[0] == 0) if not r["completed"]][:20]
+    return CampaignReport(campaign, trajectories, seeds, tuple(per_level), tuple(failures))
+
+
+@dataclass(frozen=True)
+class CampaignReport:
+    """A campaign's figures per fault level (`summary`'s of its runs) and the first level's
+    failed runs (at most 20, one_run's records)."""
+
+    campaign: Campaign
+    trajectories: int
+    seeds: int
+    levels: tuple
+    failures: tuple
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the campaign, the first level's figures at the top level (every level's
+        under `levels` when there are several), the first level's failures."""
+        c = self.campaign
+        out = {"trajectories": self.trajectories, "seeds": self.seeds, "joint": c.joint, "mismatch_cv": c.mismatch_cv,
+               "tuned": c.tuned, **self.levels[0]}
+        if len(self.levels) > 1:
+            out["levels"] = list(self.levels)
+        out["failures"] = list(self.failures)
+        return out
+
+    def summary(self) -> str:
+        """A line per fault level: completion rate (95 % interval), limit violations, premature
+        advances, stopped runs, hangs."""
+        lines = []
+        for level in self.levels:
+            text = ",".join(f"{k}={v}" for k, v in level["faults"].items() if v not in (0, 0.0, None) and k != "seed")
+            lines.append(f"{text or 'no faults':40s} completed {level['completion_rate']:.1%} "
+                         f"(95 % {level['ci95'][0]:.1%}-{level['ci95'][1]:.1%}) of {level['runs']}; limit violations "
+                         f"{level['limit_violations']}, premature {level['premature_advances']}, stopped "
+                         f"{level['stalls']}, hangs {level['hangs']}")
+        return "\n".join(lines)
 
 
 SWEEPS = {"loss": ("loss", (0.0, 0.01, 0.02, 0.05, 0.1, 0.2)), "spurious": ("spurious_hz", (0.0, 1.0, 2.0, 5.0, 10.0))}

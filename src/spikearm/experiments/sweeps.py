@@ -30,14 +30,19 @@ class SweepResult:
         return {**self.header, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
                 "dt_s": self.settings.dt_s, **ideal, "cases": self.cases}
 
-    def plot(self, ax=None):
-        """The sweep's raster, drawn on `ax` (one axes) or a new figure; returns the figure (titled
-        "ideal chip" when simulated beyond the chip's limits)."""
-        from .. import plots
-        fig = plots.sweep_raster(self, ax)
-        if self.settings.ideal_chip:
-            fig.suptitle("ideal chip: beyond the DYNAP-SE2's limits", color="tab:red")
-        return fig
+    def summary(self) -> str:
+        """A line per case telling what it did."""
+        lines = []
+        for case in self.cases:
+            if self.kind == "wta":
+                winner = [i for i, c in enumerate(case["inner_counts"]) if c]
+                lines.append(f"input {case['input']}: inner winners {winner} counts {case['inner_counts']}")
+            elif self.kind == "comparator":
+                lines.append(f"robot {case['robot']} reference {case['reference']}: output {case['output_counts']}")
+            else:
+                lines.append(f"robot c{case['robot_coarse']} f{case['robot_fine']} ref {case['reference']}: "
+                             f"signal {case['signal_count']} inner {case['inner_counts']}")
+        return "\n".join(lines)
 
 
 def _progress(items, label, show):
@@ -87,7 +92,8 @@ def sweep_comparator(positions=4, settings=RunSettings(), progress=False) -> Swe
         inputs.append(sent)
         cases.append({"robot": robot, "reference": reference,
                       "output_counts": population_counts(rec, sim.chip, "cmpout")})
-    return SweepResult("comparator", {"positions": positions}, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+    return SweepResult("comparator", {"positions": positions}, cases, SpikeRecord.join(records), _join_inputs(inputs),
+                       net, sim.chip, starts, settings)
 
 
 def ascending_references(coarse, offset):
@@ -115,4 +121,5 @@ def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings
         if signal and k + 1 < len(refs):
             k += 1
     header = {"coarse": coarse, "fine": fine, "offset": offset, "fine_threshold": fine_threshold}
-    return SweepResult("interpolator", header, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+    return SweepResult("interpolator", header, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip,
+                       starts, settings)

@@ -82,3 +82,32 @@ def _middle_of_longest_run(rows, fine_values):
         if run_len > best_len:
             best_len, best_start = run_len, i - run_len + 1
     return (0, fine_values[best_start + (best_len - 1) // 2]) if best_len else None
+
+
+@dataclass(frozen=True)
+class TuneScan:
+    """The TuneResult of each joint tuned together."""
+
+    results: tuple
+
+    def to_dict(self):
+        """JSON-ready: the one joint's scan (TuneResult.to_dict), or a list of them for several."""
+        return self.results[0].to_dict() if len(self.results) == 1 else [r.to_dict() for r in self.results]
+
+    def summary(self) -> str:
+        """The scan as a table: per joint, + where every tuning trajectory completes; the chosen pair."""
+        first = self.results[0]
+        lines = [f"DESC_IGAIN_P (0, fine), closed loop, seed {first.seed}, CV {first.mismatch_cv:g}: "
+                 "+ every tuning trajectory completes",
+                 "      fine " + "".join(f"{f:>3d}" for f in first.fine_values)]
+        for r in self.results:
+            chosen = "none" if r.chosen is None else f"{r.chosen[0]},{r.chosen[1]}"
+            lines.append(f"{r.task.joint.name:>10s} " + "".join(f"{'+' if all(c) else '.':>3s}" for c in r.completed)
+                         + f"   chosen: {chosen}")
+        return "\n".join(lines)
+
+
+def tune_scan(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, progress=False, with_memory=False) -> TuneScan:
+    """`tune_comparator_shunt` of `tasks` over FINE_VALUES, as one result."""
+    mismatch.check_cv(mismatch_cv)
+    return TuneScan(tuple(tune_comparator_shunt(tasks, seed, mismatch_cv, progress=progress, with_memory=with_memory)))

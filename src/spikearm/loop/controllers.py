@@ -27,7 +27,7 @@ from . import coupling as C
 from .coupling import Coupling, Status
 from .faults import NO_FAULTS
 from .metrics import RECORD_DT_S, STOP_MIN_S, measure
-from .results import LoopResult
+from .results import LoopResult, LoopSettings
 from .task import geometry, network, trajectory
 
 CONTROLLERS = ("snn", "lookahead", "direct", "stepped")
@@ -316,16 +316,10 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         rule = BaselineRule(controller == "stepped", targets, float(tol), int(round(STOP_MIN_S / step_s)),
                             int(round(STEPPED_PERIOD_S / step_s)))
         steps = _baseline_loop(clock, joints, geo, traj, rule, cs, flow, traces)
-    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
-    if ideal_chip and controller == "snn":
-        settings["ideal_chip"] = True
-    if memories is not None:
-        settings["memories"] = [{"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
-                                 "points_started": order} for t, m, order in zip(tasks, memories, recalled)]
-    if faults.any:
-        settings["faults"] = faults.to_dict()
-    if biases:
-        settings["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(biases).items()}
+    rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
+                                             "points_started": order} for t, m, order in zip(tasks, memories, recalled))
+    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=tuple(dict(biases).items()),
+                            ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults)
     return result(tasks, controller, clock, steps, flow, traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
 

@@ -16,7 +16,7 @@ from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces, result
 from ..loop.coupling import Coupling, Status
 from ..loop.faults import NO_FAULTS
-from ..loop.results import LoopResult
+from ..loop.results import LoopResult, LoopSettings
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
 from . import protocol as P
@@ -126,9 +126,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name)
-    if faults.any:
-        settings["faults"] = faults.to_dict()
+    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=name)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 

@@ -1,0 +1,5 @@
+"""`python -m spikearm.cli`: the `spikearm` command."""
+
+from . import main
+
+main()

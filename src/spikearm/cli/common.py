@@ -1,0 +1,155 @@
+"""What the commands share: the `spikearm` group, the option decorators, parsing the comma lists
+and trajectories options give, and `emit` — a command's result as JSON (`to_dict`), a figure
+(`plots.plot`) and text (`summary`)."""
+
+import warnings
+
+import click
+
+from .. import plots
+from .. import trajectory as trajectory_file
+from ..dynapse2.mismatch import DEFAULT_CV
+from ..io import write_json
+from ..loop.task import JointTask
+from ..robot.joints import joint as joint_named
+
+
+@click.group()
+def cli():
+    """spikearm: spiking trajectory interpolation for event-driven robot arms on a DYNAP-SE2 model."""
+
+
+def emit(result, json_path=None, plot=None, gif=None):
+    """Write `result.to_dict()` as JSON to `json_path`, its figure (PNG) to `plot`, the arm
+    following it (GIF) to `gif`, each if given; then print `result.summary()`."""
+    if json_path:
+        write_json(json_path, result.to_dict())
+    if plot:
+        plots.save(plots.plot(result), plot)
+    if gif:
+        plots.save(plots.arm_animation(result), gif)
+    click.echo(result.summary())
+
+
+def simulated(stop_s, elapsed_s, ideal_chip):
+    """The closing line of a simulation: simulated and wall time (s), and an ideal chip if it was one."""
+    ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if ideal_chip else ""
+    return f"simulated {stop_s:.2f} s{ideal} in {elapsed_s:.2f} s wall time"
+
+
+def options(*decorators):
+    """One decorator applying `decorators` in the order given (as they appear in --help)."""
+    def apply(f):
+        for opt in reversed(decorators):
+            f = opt(f)
+        return f
+    return apply
+
+
+def _saved_as(kind):
+    """A click callback refusing, before anything runs, a path `plots.save` would refuse for a `kind`."""
+    return lambda ctx, param, path: path and plots.check_path(path, kind)
+
+
+def outputs(json_help, plot_help):
+    """The --json FILE and --plot FILE (PNG, refused before anything runs if it cannot be one) options."""
+    return options(click.option("--json", "json_path", type=click.Path(dir_okay=False), help=json_help),
+                   click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
+                                help=plot_help))
+
+
+GIF = click.option("--gif", type=click.Path(dir_okay=False), callback=_saved_as("animation"),
+                   help="Write an animation of the arm (GIF) here.")
+SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+                    help="Mismatch seed (a frozen chip instance).")
+MISMATCH = click.option("--mismatch", type=float, default=DEFAULT_CV, show_default=True,
+                        help="Device mismatch coefficient of variation, in [0, 1).")
+STOP_AT_TURNS = click.option(
+    "--stop-at-turns", is_flag=True,
+    help="Reach a turning point only once the joint stands still there, so it reverses from rest: smoother "
+         "and slower (docs/robot.md); by default it reverses at speed. snn and lookahead, simulated joints.")
+IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
+                          help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
+TUNED = click.option("--tuned", is_flag=True,
+                     help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
+SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."
+WORKERS = click.option("--workers", type=click.IntRange(min=1),
+                       help="Worker processes of the local cluster [one per core].")
+
+JOINT_OPTIONS = dict(
+    joint=click.option("--joint", default="J1", show_default=True, help="Joint J1..J6 (single-joint runs)."),
+    coarse=click.option("--coarse", type=int, default=JointTask.coarse, show_default=True),
+    fine=click.option("--fine", type=int, default=JointTask.fine, show_default=True),
+    offset=click.option("--offset", type=int, default=JointTask.offset, show_default=True,
+                        help="Cells commanded ahead (≥ 0)."),
+    range=click.option("--range", "range_deg",
+                       help="Joint range split into cells, LOW,HIGH in deg [±45 inside limits]."),
+    file=click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
+    seed=SEED,
+    mismatch=MISMATCH,
+)
+"""What says which joints run, and on which chip instance: shared by the loop commands and `tune`."""
+
+joint_options = options(*JOINT_OPTIONS.values())
+loop_options = options(
+    JOINT_OPTIONS["joint"],
+    click.option("--trajectory", help="Points as coarse cells, e.g. 0,3,1,2."),
+    JOINT_OPTIONS["coarse"], JOINT_OPTIONS["fine"], JOINT_OPTIONS["offset"], JOINT_OPTIONS["range"],
+    click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point."),
+    JOINT_OPTIONS["file"], JOINT_OPTIONS["seed"], JOINT_OPTIONS["mismatch"],
+    click.option("--comparator-shunt-gain", "shunt_gain",
+                 help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
+                      "finds one for a chip instance."),
+)
+"""The options saying a closed loop's joints and trajectory (`tasks` makes the JointTasks of them)."""
+
+
+def comma_list(text, convert, fix, count=None):
+    """`text`'s comma-separated values as `convert` makes them (exactly `count` if given), or the
+    one-line error `fix`."""
+    try:
+        values = tuple(convert(v) for v in text.split(","))
+    except ValueError:
+        values = None
+    if values is None or (count is not None and len(values) != count):
+        raise ValueError(fix)
+    return values
+
+
+def parse_joints(text):
+    return comma_list(text, str.strip, f"joints {text!r} must be joint names separated by commas, e.g. J1,J2")
+
+
+def parse_range(text):
+    """--range LOW,HIGH (deg), or None if not given."""
+    return comma_list(text, float, f"range {text!r} must be two angles LOW,HIGH in degrees, e.g. -60,60",
+                      count=2) if text else None
+
+
+def parse_points(text):
+    """--trajectory's coarse cells."""
+    return comma_list(text, int, f"trajectory {text!r} must be comma-separated coarse cell indices, e.g. 0,3,1,2")
+
+
+def parse_gain(text):
+    """--comparator-shunt-gain COARSE,FINE, or None if not given."""
+    return comma_list(text, int, f"comparator SHUNT gain {text!r} must be a bias pair COARSE,FINE, e.g. 0,20",
+                      count=2) if text else None
+
+
+def tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None):
+    """JointTasks from the command line or from a trajectory file (its warnings printed, not raised)."""
+    if file:
+        if shunt_gain:
+            raise ValueError("--comparator-shunt-gain is per joint in a trajectory file: set "
+                             "comparator_shunt_gain = [COARSE, FINE] in its [[joint]] table")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            loaded = trajectory_file.load(file)
+        for w in caught:
+            click.echo(f"spikearm: warning: {w.message}", err=True)
+        return loaded
+    if not trajectory:
+        raise ValueError("no trajectory: give --trajectory 0,3,1,2 (coarse cells) or --file TRAJECTORY.toml")
+    cells, rng, gain = parse_points(trajectory), parse_range(range_deg), parse_gain(shunt_gain)
+    return [JointTask(joint_named(joint), cells, coarse, fine, offset, rng, fine_threshold, comparator_shunt_gain=gain)]

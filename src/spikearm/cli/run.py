@@ -1,0 +1,148 @@
+"""`spikearm run`, `compare` and `demo`: the closed loop on simulated joints (or a robot)."""
+
+import time
+from pathlib import Path
+
+import click
+
+from .. import loop, plots
+from ..dynapse2.mismatch import check_cv
+from ..experiments.demo import compare_controllers, demo
+from ..experiments.memory import Memory
+from ..io import write_json
+from ..loop.controllers import CONTROLLERS
+from ..loop.coupling import Coupling
+from ..loop.faults import Faults
+from ..scorbot import protocol as P
+from ..scorbot import remote, transports
+from .common import (
+    GIF,
+    IDEAL_CHIP,
+    MISMATCH,
+    SEED,
+    STOP_AT_TURNS,
+    cli,
+    emit,
+    loop_options,
+    options,
+    outputs,
+    parse_gain,
+    simulated,
+    tasks,
+)
+
+ROBOT_OPTIONS = options(
+    click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
+                                 "mqtt://BROKER[:PORT]/NAME."),
+    click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
+                 help="Local UDP port the robot streams its counters to (with --robot)."),
+    click.option("--udp-interval-ms", type=float, default=None,
+                 help=f"Shortest time between reference packets on the UDP link, ms (with --robot udp://; default "
+                      f"{transports.UDP_MIN_INTERVAL_S * 1e3:g}, never below the bridge's {P.UDP_APPLY_S * 1e3:g} ms "
+                      "apply time)."),
+    click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=None,
+                 help="The MQTT controller's family (with --robot mqtt://); default: told from its metainfo "
+                      "(mocked_server must be named: its table is c-cpp's)."),
+)
+
+
+def _on_robot(robot, tasks, controller, ideal_chip, udp_interval_ms, dialect, feedback_port, **run):
+    """The run on a robot link (udp:// or mqtt://), its options checked."""
+    kind, host, port, *name = transports.parse_robot(robot)
+    if controller != "snn" or len(tasks) != 1:
+        raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
+    if ideal_chip:
+        raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
+    if udp_interval_ms is not None and kind != "udp":
+        raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
+    if dialect and kind != "mqtt":
+        raise ValueError("--dialect names an MQTT controller's family; drop it for udp://")
+    if kind == "udp":
+        interval_s = transports.UDP_MIN_INTERVAL_S if udp_interval_ms is None else udp_interval_ms / 1e3
+        return remote.run_udp(tasks[0], host, port, feedback_port, interval_s, **run)
+    return remote.run_mqtt(tasks[0], host, port, name[0], dialect, **run)
+
+
+def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths, coupling,
+         seed, mismatch, joints):
+    """The run the options ask for, its memory and robot options checked."""
+    check_cv(mismatch)
+    faults = Faults.parse(faults or "", seed=seed)
+    memories = [Memory.load(p) for p in memory_paths] or None
+    run_tasks = [m.task(joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]))
+                 for m in memories] if memories and not (joints["trajectory"] or joints["file"]) else tasks(**joints)
+    if memories:
+        by_joint = {m.joint: m for m in memories}
+        missing = [t.joint.name for t in run_tasks if t.joint.name not in by_joint]
+        if missing or len(by_joint) != len(memories):
+            names = ", ".join(t.joint.name for t in run_tasks)
+            raise ValueError(f"--memory: give one memory per joint of the run ({names}); "
+                             f"the memories are for {', '.join(m.joint for m in memories)}")
+        memories = [by_joint[t.joint.name] for t in run_tasks]
+        if robot:
+            raise ValueError("--memory runs on the simulated joints; drop --robot")
+    if not robot and (udp_interval_ms is not None or dialect):
+        raise ValueError("--udp-interval-ms and --dialect are for a robot link; add --robot or drop them")
+    if robot:
+        return _on_robot(robot, run_tasks, controller, ideal_chip, udp_interval_ms, dialect, feedback_port, seed=seed,
+                         mismatch_cv=mismatch, faults=faults, coupling=coupling)
+    return loop.run(run_tasks, controller, seed, mismatch, coupling, faults=faults, memories=memories,
+                    ideal_chip=ideal_chip)
+
+
+@cli.command("run")
+@loop_options
+@click.option("--controller", type=click.Choice(CONTROLLERS), default="snn", show_default=True)
+@outputs("Write the metrics (JSON) here.", "Write the run's figure (PNG) here.")
+@GIF
+@ROBOT_OPTIONS
+@click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
+                               "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
+@IDEAL_CHIP
+@click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="A memory file (`spikearm memory learn`) per joint: its memory on the chip gives the references, "
+                   "the host sends only the cue. Without --trajectory/--file the memories' points are run.")
+@click.option("--settle-s", "settle_s", type=click.FloatRange(min=0, min_open=True), default=Coupling.settle_s,
+              show_default=True,
+              help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
+                   "drive winds the SPID's integrator up: it may need several seconds to come back).")
+@STOP_AT_TURNS
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
+            memory_paths, settle_s, stop_at_turns, seed, mismatch, **joints):
+    """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
+    coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
+    t = time.perf_counter()
+    result = _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths,
+                  coupling, seed, mismatch, joints)
+    elapsed = time.perf_counter() - t
+    emit(result, json_path, plot, gif)
+    click.echo(simulated(result.t_s[-1], elapsed, result.settings.ideal_chip))
+
+
+@cli.command("compare")
+@loop_options
+@outputs("Write every controller's metrics (JSON).", "Write the side-by-side figure (PNG) here.")
+def compare_cmd(json_path, plot, seed, mismatch, **joints):
+    """Every controller (snn, lookahead, direct, stepped) on one trajectory, metrics side by side."""
+    emit(compare_controllers(tasks(**joints), seed, mismatch), json_path, plot)
+
+
+@cli.command("demo")
+@click.option("--out", type=click.Path(file_okay=False), default="spikearm-demo", show_default=True,
+              help="Folder for the figures and results.")
+@SEED
+@MISMATCH
+def demo_cmd(out, seed, mismatch):
+    """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
+    trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run
+    (each mismatched chip's comparator tuned first, as `spikearm tune` does)."""
+    out = Path(out)
+    t = time.perf_counter()
+    result = demo(seed, mismatch)
+    for name, content in result.json_files().items():
+        write_json(out / name, content)
+    for name, part in result.figures().items():
+        plots.save(plots.plot(part), out / name)
+    plots.save(plots.arm_animation(result.arm), out / "arm.gif")
+    click.echo(result.summary())
+    click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")

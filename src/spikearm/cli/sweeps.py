@@ -1,0 +1,71 @@
+"""`spikearm sweep wta|comparator|interpolator`: the paper's experiments on the chip model."""
+
+import time
+
+import click
+
+from ..chip.settings import RunSettings
+from ..engine.simulator import DEFAULT_DT_S
+from ..experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
+from ..network import topologies
+from .common import IDEAL_CHIP, MISMATCH, SEED, cli, emit, options, outputs, simulated
+
+sweep_options = options(
+    IDEAL_CHIP,
+    outputs("Write the results (JSON) here.", "Write the raster plot (PNG) here."),
+    click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="Time step (s)."),
+    MISMATCH,
+    SEED,
+)
+
+
+def _emit(result, plot, json_path, elapsed_s):
+    emit(result, json_path, plot)
+    click.echo(simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip))
+
+
+def _settings(seed, mismatch, dt, ideal_chip):
+    return RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt, ideal_chip=ideal_chip)
+
+
+@cli.group()
+def sweep():
+    """The paper's experiments, on the chip model, with the hardware stimulus protocol."""
+
+
+@sweep.command("wta")
+@click.option("--positions", type=int, default=4, show_default=True)
+@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--boundary", type=click.Choice(topologies.BOUNDARIES), default="wrap", show_default=True)
+@sweep_options
+def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path, ideal_chip):
+    """Shifted WTA: one burst per input position."""
+    t = time.perf_counter()
+    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt, ideal_chip), progress=True)
+    _emit(result, plot, json_path, time.perf_counter() - t)
+
+
+@sweep.command("comparator")
+@click.option("--positions", type=int, default=4, show_default=True)
+@sweep_options
+def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_chip):
+    """Coarse comparator: every robot/reference combination, with the biases of the authors'
+    comparator experiment (core 2 with DENM_EGAIN_P (4,80), DEGA_IGAIN_P (2,40))."""
+    t = time.perf_counter()
+    result = sweep_comparator(positions, _settings(seed, mismatch, dt, ideal_chip), progress=True)
+    _emit(result, plot, json_path, time.perf_counter() - t)
+
+
+@sweep.command("interpolator")
+@click.option("--coarse", type=int, default=4, show_default=True)
+@click.option("--fine", type=int, default=4, show_default=True)
+@click.option("--offset", type=int, default=1, show_default=True)
+@click.option("--fine-threshold", type=int, default=None,
+              help="Fine position that requests the next point [ceil(F/2)-1].")
+@sweep_options
+def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path, ideal_chip):
+    """Full network: robot sweeps coarse × fine; the reference advances on `signal`."""
+    t = time.perf_counter()
+    result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt, ideal_chip),
+                                progress=True)
+    _emit(result, plot, json_path, time.perf_counter() - t)

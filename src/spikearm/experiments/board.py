@@ -1,0 +1,93 @@
+"""The closed loop's network on a DYNAP-SE2 board: what it uses of the chips and how large a
+network fits (`spikearm capacity`), and its configuration written (`spikearm export`)."""
+
+from dataclasses import dataclass
+
+from ..hardware import capacity, configuration
+from ..hardware.placement import Board, place
+from ..loop.task import network
+from ..network.memory import with_memories
+
+
+def _usage_table(usage) -> list:
+    lines = [f"{'chip':>4} {'core':>4} {'neurons':>7} {'CAM max':>7} {'CAM total':>9} "
+             f"{'SRAM max':>8}"]
+    lines += [f"{u['chip']:4d} {u['core']:4d} {u['neurons']:7d} {u['cam_max']:7d} {u['cam_total']:9d} "
+              f"{u['sram_max']:8d}"
+              for u in usage]
+    return lines
+
+
+@dataclass(frozen=True, eq=False)
+class CapacityReport:
+    """The loop's network of C × F positions per joint placed on `board`: neurons, per core its
+    usage (Placement.usage()), and per board size (chips) the largest C, F and joints that fit
+    (the others held; None: none; capacity.SEARCH_MAX: that or more)."""
+
+    coarse: int
+    fine: int
+    joints: int
+    board: Board
+    neurons: int
+    usage: tuple
+    largest: dict  # chips → {"coarse" | "fine" | "joints": largest}
+
+    def to_dict(self) -> dict:
+        return {"coarse": self.coarse, "fine": self.fine, "joints": self.joints, "chips": self.board.chips,
+                "monitor": self.board.monitor, "neurons": self.neurons, "cores": list(self.usage),
+                "largest": {str(n): sizes for n, sizes in self.largest.items()}}
+
+    def summary(self) -> str:
+        lines = [f"C={self.coarse} F={self.fine} joints={self.joints} on {self.board.chips} chip(s): "
+                 f"{self.neurons} neurons, {len(self.usage)} cores", *_usage_table(self.usage)]
+        for n_chips, sizes in self.largest.items():
+            parts = [f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}"
+                     for vary, v in sizes.items()]
+            lines.append(f"largest that fit {n_chips} chip(s), the others held: " + ", ".join(parts))
+        return "\n".join(lines)
+
+
+def capacity_report(coarse=4, fine=4, joints=1, board=Board(), board_sizes=(1, 4)) -> CapacityReport:
+    """`joints` loop joints of C × F (offset 1, or 0 for C = 2) placed on `board`, and the largest
+    sizes that fit boards of `board_sizes` chips."""
+    placement = place(capacity.network(coarse, fine, joints, min(1, coarse - 2)), board)
+    largest = {n: {vary: capacity.largest(vary, coarse, fine, joints, n, board.monitor)
+                   for vary in ("coarse", "fine", "joints")} for n in board_sizes}
+    return CapacityReport(coarse, fine, joints, board, placement.table.n_neurons, tuple(placement.usage()), largest)
+
+
+@dataclass(frozen=True, eq=False)
+class ExportResult:
+    """A configuration written to `path` (`fmt`): the placed network's neurons, CAM entries (in
+    all, and most per neuron) and per core its usage."""
+
+    path: str
+    fmt: str
+    neurons: int
+    cam_entries: int
+    cam_max: int
+    usage: tuple
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "format": self.fmt, "neurons": self.neurons, "cam_entries": self.cam_entries,
+                "cam_max_per_neuron": self.cam_max, "cores": list(self.usage)}
+
+    def summary(self) -> str:
+        return (f"wrote {self.path} ({self.fmt}): {self.neurons} neurons on {len(self.usage)} cores, "
+                f"{self.cam_entries} CAM entries, at most {self.cam_max} per neuron")
+
+
+def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offset=1, fine_threshold=None, tasks=None,
+           memories=()) -> ExportResult:
+    """Place the loop's network on `board` and write its configuration to `out` (`fmt`: spikearm
+    or samna): the network `loop.run` simulates for `memories` (one per joint, with their
+    memories) or `tasks` (JointTasks), else `joints` joints of C × F."""
+    if memories:
+        net = with_memories([m.task(offset, fine_threshold).network() for m in memories],
+                            [m.network() for m in memories])
+    else:
+        net = network(tasks) if tasks else capacity.network(coarse, fine, joints, offset, fine_threshold)
+    placement = place(net, board)
+    configuration.write(out, configuration.export(placement), fmt)
+    return ExportResult(str(out), fmt, placement.table.n_neurons, int(placement.table.repeat.sum()),
+                        int(placement.cam_used.max()), tuple(placement.usage()))

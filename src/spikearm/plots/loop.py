@@ -1,0 +1,150 @@
+"""Closed-loop runs: a run on one time axis (with its memories' raster when the chip held them),
+and runs of one trajectory under several controllers side by side."""
+
+import numpy as np
+
+from ..experiments.demo import DemoResult
+from ..loop.results import Comparison, LoopResult
+from .base import CONTROLLER_COLOURS, colours, figure, pyplot, raster, register
+
+
+def _joint_panel(ax, result, j):
+    """Joint j: the reference cell, the commanded (interpolated) cell and the joint angle (deg)."""
+    task, t = result.tasks[j], result.t_s
+    lo, hi = task.range_deg
+    for edge in np.linspace(lo, hi, task.coarse * task.fine + 1):
+        ax.axhline(edge, color="0.93", lw=0.5, zorder=0)
+    for edge in np.linspace(lo, hi, task.coarse + 1):
+        ax.axhline(edge, color="0.8", lw=0.7, zorder=0)
+    ax.step(t, task.cell_centre_deg(result.reference_cell[:, j]), where="post", color="tab:blue", lw=1.2,
+            label="reference cell")
+    ax.step(t, task.cell_centre_deg(result.command_cell[:, j]), where="post", color="tab:orange", lw=1.2,
+            ls="--", label="commanded cell (interpolated)")
+    ax.plot(t, result.angle_deg[:, j], color="k", lw=1.4, label="joint angle")
+    adv_t, adv_c = result.advances[j]
+    ax.plot(adv_t, task.cell_centre_deg(adv_c), "v", color="tab:red", ms=5, label="next point requested")
+    m = result.metrics[j]
+    done = f"done in {m.completion_s:.2f} s" if m.completed else f"not completed: {m.reason or m.status}"
+    ax.set_ylabel(f"{task.joint.name} (deg)")
+    ideal = " on an ideal chip (beyond the DYNAP-SE2)" if result.settings.ideal_chip else ""
+    ax.set_title(f"{task.joint.name} {result.controller}{ideal}: points {list(task.points)}, C={task.coarse} "
+                 f"F={task.fine} offset {task.offset} — {done}, {m.stops} stops, final error {m.final_error_deg:.2f}°",
+                 fontsize=8, loc="left")
+    ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+
+
+def _network_raster(ax, result):
+    """The network's spikes, a row per neuron: labelled by population (one joint) or by joint's network."""
+    chip, spikes, n_joints = result.chip, result.spikes, len(result.tasks)
+    row, ticks, labels = 0, [], []
+    cmap = colours()
+    for g, (name, sl) in enumerate(chip.neuron_slices.items()):
+        m = (spikes.ids >= sl.start) & (spikes.ids < sl.stop)
+        raster(ax, spikes.times_s[m], row + spikes.ids[m] - sl.start, cmap(g % 20), dense=True)
+        if n_joints == 1:
+            ticks.append(row + (sl.stop - sl.start - 1) / 2)
+            labels.append(name)
+        row += sl.stop - sl.start
+    if n_joints > 1:
+        per = row / n_joints
+        ticks = [per * (b + 0.5) for b in range(n_joints)]
+        labels = [f"{t.joint.name} network" for t in result.tasks]
+        for b in range(1, n_joints):
+            ax.axhline(per * b - 0.5, color="0.8", lw=0.6)
+    ax.set_yticks(ticks, labels, fontsize=5 if n_joints == 1 else 7)
+    ax.set_ylim(-1, row)
+    ax.set_ylabel("network")
+
+
+def _drive_panel(ax, result):
+    for j, task in enumerate(result.tasks):
+        ax.plot(result.t_s, result.drive_V[:, j], lw=0.8, label=task.joint.name)
+    ax.set_ylabel("motor drive (V,\n1 ms mean)")
+    ax.set_xlabel("time (s)")
+    if len(result.tasks) > 1:
+        ax.legend(fontsize=7, ncol=len(result.tasks), loc="upper right")
+
+
+def loop_figure(result, ax=None):
+    """A closed-loop run on one time axis: per joint the reference cell, the commanded
+    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V).
+    Drawn on `ax` (one axes per panel), or a new figure; returns the figure."""
+    with_raster = result.spikes is not None
+    heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + [1.4]
+    fig, axes = figure(ax, (len(heights), 1), "the loop figure (a panel per joint, "
+                       f"{'the raster, ' if with_raster else ''}the drive)", (10, sum(heights) + 0.8), 110,
+                       sharex=True, gridspec_kw={"height_ratios": heights})
+    for j in range(len(result.tasks)):
+        _joint_panel(axes[j], result, j)
+    axes[0].legend(fontsize=7, loc="upper left", ncol=4)
+    if with_raster:
+        _network_raster(axes[len(result.tasks)], result)
+    _drive_panel(axes[-1], result)
+    return fig
+
+
+def memory_loop_figure(result):
+    """A closed-loop run whose references came from memories on the chip: each joint's memory
+    raster (its point populations, labelled with their cells) above `loop_figure`'s panels."""
+    n_loop = len(result.tasks) + 2
+    heights = [2.0] + [2.2] * len(result.tasks) + [2.6, 1.4]
+    fig = pyplot().figure(figsize=(10, sum(heights) + 0.8), dpi=110, layout="tight")
+    axes = fig.subplots(n_loop + 1, 1, sharex=True, gridspec_kw={"height_ratios": heights})
+    loop_figure(result, axes[1:])
+    ax, chip, spikes = axes[0], result.chip, result.spikes
+    many = len(result.tasks) > 1
+    row, ticks, labels = 0, [], []
+    cmap = colours("tab10")
+    for j, task in enumerate(result.tasks):
+        ids = chip.ids(f"j{j}.mem" if many else "mem")
+        per = len(ids) // len(task.points)
+        m = (spikes.ids >= ids[0]) & (spikes.ids <= ids[-1])
+        point = (spikes.ids[m] - ids[0]) // per
+        raster(ax, spikes.times_s[m], row + spikes.ids[m] - ids[0], [cmap(p % 10) for p in point], dense=True)
+        ticks += [row + per * (k + 0.5) for k in range(len(task.points))]
+        labels += [f"{task.joint.name} p{k}: cell {c}" for k, c in enumerate(task.points)]
+        row += len(ids)
+    ax.set_yticks(ticks, labels, fontsize=6)
+    ax.set_ylim(-1, row)
+    ax.set_ylabel("memory")
+    ax.set_title("trajectory memory on the chip (the host sent only the cue at t = 0)", fontsize=8, loc="left")
+    return fig
+
+
+@register(LoopResult)
+def run_figure(result, ax=None):
+    """`memory_loop_figure` for a run whose references came from memories on the chip (it draws
+    on a figure of its own: `ax` must be None), else `loop_figure`."""
+    if not result.settings.memories:
+        return loop_figure(result, ax)
+    if ax is not None:
+        raise ValueError("the memory run's figure lays out its own panels: pass ax=None")
+    return memory_loop_figure(result)
+
+
+@register(Comparison)
+def side_by_side(comparison, ax=None):
+    """Runs of one trajectory under several controllers: each run's joint angle against the
+    points, one panel per joint. Drawn on `ax` (one axes per joint), or a new figure; returns the figure."""
+    results = comparison.runs
+    tasks = results[0].tasks
+    fig, axes = figure(ax, (len(tasks), 1), "the comparison (a panel per joint)", (10, 2.6 * len(tasks) + 0.6), 110)
+    for j, (task, ax) in enumerate(zip(tasks, axes)):
+        for r in results:
+            m = r.metrics[j]
+            end = f"{m.completion_s:.2f} s" if m.completed else m.status
+            ax.plot(r.t_s, r.angle_deg[:, j], color=CONTROLLER_COLOURS.get(r.controller), lw=1.3,
+                    label=f"{r.controller}: {end}, {m.stops} stops")
+        for p in task.cell_centre_deg(task.points):
+            ax.axhline(p, color="tab:blue", lw=0.6, ls=":")
+        ax.set_ylabel(f"{task.joint.name} (deg)")
+        ax.legend(fontsize=7, loc="best")
+        ax.set_title(f"{task.joint.name}: points {list(task.points)} (dotted: cell centres)", fontsize=8, loc="left")
+    axes[-1].set_xlabel("time (s)")
+    return fig
+
+
+@register(DemoResult)
+def demo_figure(demo, ax=None):
+    """The demo's central figure: J1 under every controller (its other figures: `DemoResult.figures`)."""
+    return side_by_side(demo.comparison, ax)

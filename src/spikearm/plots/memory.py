@@ -1,0 +1,71 @@
+"""The trajectory memory: what was learned, and its recall hit rate against mismatch and against noise."""
+
+import numpy as np
+
+from ..experiments.memory import LearnedMemory, NoiseAnalysis, RecallRates
+from .base import figure, register
+
+
+@register(LearnedMemory)
+def learned_figure(learned, ax=None):
+    """The learned CAM entries, a panel per role: how many connect each point's population (row:
+    from, column: to). Drawn on `ax` (one axes per role) or a new figure."""
+    mem = learned.memory
+    roles = list(mem.synapses)
+    k = len(mem.points)
+    fig, axes = figure(ax, (1, len(roles)), "the learned memory (a panel per role)", (2.4 * len(roles) + 1, 2.8), 110)
+    for role, a in zip(roles, axes):
+        pairs = np.asarray(mem.synapses[role], int).reshape(-1, 2) // mem.neurons
+        counts = np.zeros((k, k))
+        np.add.at(counts, (pairs[:, 0], pairs[:, 1]), 1)
+        a.imshow(counts, cmap="Blues", origin="upper")
+        a.set_xticks(range(k), [str(c) for c in mem.points], fontsize=6)
+        a.set_yticks(range(k), [str(c) for c in mem.points], fontsize=6)
+        a.set_title(role, fontsize=8)
+        a.set_xlabel("to point (cell)", fontsize=7)
+    axes[0].set_ylabel("from point (cell)", fontsize=7)
+    fig.suptitle(f"{mem.joint} memory of points {list(mem.points)}: {learned.cam_entries} CAM entries", fontsize=9)
+    return fig
+
+
+@register(NoiseAnalysis)
+def memory_noise_figure(analysis, ax=None):
+    """Recall hit rate against Poisson noise rate (Hz), a panel per noise target, a line per path
+    length. Drawn on `ax` (one axes per target) or a new figure; returns the figure."""
+    targets = list(analysis.by_target)
+    fig, axes = figure(ax, (1, len(targets)), "the noise figure (a panel per noise target)",
+                       (4 * len(targets), 3.4), 110, sharey=True)
+    rates = np.array(analysis.rates_hz, float)
+    x = np.where(rates > 0, rates, rates[rates > 0].min() / 2 if (rates > 0).any() else 1.0)
+    for ax, target in zip(axes, targets):
+        for k in analysis.lengths:
+            ax.plot(x, [100 * analysis.by_target[target][r][k] for r in analysis.rates_hz], "o-", ms=4,
+                    label=f"{k} points")
+        ax.set_xscale("log")
+        ax.set_xticks(x, [f"{r:g}" for r in rates])
+        ax.set_xlabel(f"Poisson noise on the {target} (Hz{' per neuron' if target == 'memory' else ''})")
+        ax.set_ylim(-3, 103)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("recall hit rate (%)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Trajectory memory: every point in order, {analysis.instances} chip instances per point, "
+                 f"mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
+    return fig
+
+
+@register(RecallRates)
+def memory_mismatch_figure(result, ax=None):
+    """Recall hit rate (%) against mismatch CV, a line per path length. Drawn on `ax` or a new
+    figure; returns the figure."""
+    rates = result.rates
+    fig, (ax,) = figure(ax, (1, 1), "the mismatch figure", (5, 3.4), 110)
+    cvs = sorted(rates)
+    for k in next(iter(rates.values())):
+        ax.plot(cvs, [100 * rates[cv][k] for cv in cvs], "o-", ms=4, label=f"{k} points")
+    ax.set_xlabel("device mismatch CV")
+    ax.set_ylabel("recall hit rate (%)")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"Trajectory memory without noise, {result.instances} chip instances per point", fontsize=9)
+    return fig
