@@ -249,3 +249,17 @@ def test_importing_spikearm_does_not_import_matplotlib():
             "spikearm.experiments.recordings; print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_plot_is_chosen_by_the_result_type_and_refuses_what_has_none(two_joint_runs):
+    assert plots.plot(two_joint_runs[0]).axes[0].get_ylabel() == "J1 (deg)"  # the loop figure
+    with pytest.raises(ValueError, match=r"no figure for a dict: plot draws .*LoopResult.*SweepResult"):
+        plots.plot({"controller": "direct"})
+
+
+def test_no_result_imports_plotting():
+    code = ("import sys, spikearm.loop, spikearm.scorbot.remote, spikearm.experiments.demo, "
+            "spikearm.experiments.board, spikearm.experiments.calibrate, spikearm.experiments.robustness, "
+            "spikearm.experiments.montecarlo; print(sorted(m for m in sys.modules if m.startswith('spikearm.plots')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

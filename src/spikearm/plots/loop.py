@@ -5,7 +5,7 @@ import numpy as np
 
 from ..experiments.demo import DemoResult
 from ..loop.results import Comparison, LoopResult
-from .base import CONTROLLER_COLOURS, colours, figure, pyplot, raster, register
+from .base import CONTROLLER_COLOURS, colours, figure, raster, register
 
 
 def _joint_panel(ax, result, j):
@@ -83,13 +83,13 @@ def loop_figure(result, ax=None):
     return fig
 
 
-def memory_loop_figure(result):
+def memory_loop_figure(result, ax=None):
     """A closed-loop run whose references came from memories on the chip: each joint's memory
-    raster (its point populations, labelled with their cells) above `loop_figure`'s panels."""
-    n_loop = len(result.tasks) + 2
+    raster (its point populations, labelled with their cells) above `loop_figure`'s panels.
+    Drawn on `ax` (one axes per panel), or a new figure; returns the figure."""
     heights = [2.0] + [2.2] * len(result.tasks) + [2.6, 1.4]
-    fig = pyplot().figure(figsize=(10, sum(heights) + 0.8), dpi=110, layout="tight")
-    axes = fig.subplots(n_loop + 1, 1, sharex=True, gridspec_kw={"height_ratios": heights})
+    fig, axes = figure(ax, (len(heights), 1), "the memory run's figure (the memories, a panel per joint, the raster, "
+                       "the drive)", (10, sum(heights) + 0.8), 110, sharex=True, gridspec_kw={"height_ratios": heights})
     loop_figure(result, axes[1:])
     ax, chip, spikes = axes[0], result.chip, result.spikes
     many = len(result.tasks) > 1
@@ -113,13 +113,8 @@ def memory_loop_figure(result):
 
 @register(LoopResult)
 def run_figure(result, ax=None):
-    """`memory_loop_figure` for a run whose references came from memories on the chip (it draws
-    on a figure of its own: `ax` must be None), else `loop_figure`."""
-    if not result.settings.memories:
-        return loop_figure(result, ax)
-    if ax is not None:
-        raise ValueError("the memory run's figure lays out its own panels: pass ax=None")
-    return memory_loop_figure(result)
+    """`memory_loop_figure` for a run whose references came from memories on the chip, else `loop_figure`."""
+    return (memory_loop_figure if result.settings.memories else loop_figure)(result, ax)
 
 
 @register(Comparison)

@@ -3,26 +3,34 @@
 import numpy as np
 
 from ..experiments.memory import LearnedMemory, NoiseAnalysis, RecallRates
+from ..network.memory import RELAYS
 from .base import figure, register
+
+
+def _relay_labels(coarse):
+    return [f"{relay} {cell}" for relay in RELAYS for cell in range(coarse)]
 
 
 @register(LearnedMemory)
 def learned_figure(learned, ax=None):
     """The learned CAM entries, a panel per role: how many connect each point's population (row:
-    from, column: to). Drawn on `ax` (one axes per role) or a new figure."""
+    from) to each point's (column: to) — for `relay`, to each relay (mode, cell). Drawn on `ax`
+    (one axes per role) or a new figure."""
     mem = learned.memory
     roles = list(mem.synapses)
     k = len(mem.points)
-    fig, axes = figure(ax, (1, len(roles)), "the learned memory (a panel per role)", (2.4 * len(roles) + 1, 2.8), 110)
+    fig, axes = figure(ax, (1, len(roles)), "the learned memory (a panel per role)", (2.6 * len(roles) + 1, 3.0), 110)
     for role, a in zip(roles, axes):
-        pairs = np.asarray(mem.synapses[role], int).reshape(-1, 2) // mem.neurons
-        counts = np.zeros((k, k))
-        np.add.at(counts, (pairs[:, 0], pairs[:, 1]), 1)
-        a.imshow(counts, cmap="Blues", origin="upper")
-        a.set_xticks(range(k), [str(c) for c in mem.points], fontsize=6)
+        pairs = np.asarray(mem.synapses[role], int).reshape(-1, 2)
+        to_relays = role == "relay"
+        labels = _relay_labels(mem.coarse) if to_relays else [str(c) for c in mem.points]
+        counts = np.zeros((k, len(labels)))
+        np.add.at(counts, (pairs[:, 0] // mem.neurons, pairs[:, 1] if to_relays else pairs[:, 1] // mem.neurons), 1)
+        a.imshow(counts, cmap="Blues", origin="upper", aspect="auto")
+        a.set_xticks(range(len(labels)), labels, fontsize=5 if to_relays else 6, rotation=90 if to_relays else 0)
         a.set_yticks(range(k), [str(c) for c in mem.points], fontsize=6)
         a.set_title(role, fontsize=8)
-        a.set_xlabel("to point (cell)", fontsize=7)
+        a.set_xlabel("to relay (mode, cell)" if to_relays else "to point (cell)", fontsize=7)
     axes[0].set_ylabel("from point (cell)", fontsize=7)
     fig.suptitle(f"{mem.joint} memory of points {list(mem.points)}: {learned.cam_entries} CAM entries", fontsize=9)
     return fig
