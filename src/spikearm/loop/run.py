@@ -40,7 +40,7 @@ from .coupling import (
 )
 from .faults import NO_FAULTS
 from .metrics import RECORD_DT_S, STOP_MIN_S, measure
-from .results import LoopResult
+from .results import LoopResult, LoopSettings
 from .task import Geometry, Trajectory, geometry, network, trajectory
 
 
@@ -230,19 +230,13 @@ def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
     return orders
 
 
-def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults, biases) -> dict:
+def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults,
+              biases) -> LoopSettings:
     """The run's settings as its result reports them."""
-    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s)
-    if ideal_chip and controller == "snn":
-        settings["ideal_chip"] = True
-    if memories is not None:
-        settings["memories"] = [{"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
-                                 "points_started": order} for t, m, order in zip(tasks, memories, recalled)]
-    if faults.any:
-        settings["faults"] = faults.to_dict()
-    if biases:
-        settings["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(biases).items()}
-    return settings
+    rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
+                                             "points_started": order} for t, m, order in zip(tasks, memories, recalled))
+    return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=tuple(dict(biases).items()),
+                        ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults)
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -17,7 +17,7 @@ from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces
 from ..loop.coupling import Coupling, Status
 from ..loop.faults import NO_FAULTS
-from ..loop.results import LoopResult
+from ..loop.results import LoopResult, LoopSettings
 from ..loop.run import result
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
@@ -88,6 +88,7 @@ def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0,
                 coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False) -> LoopResult:
     """`tasks` in closed loop under `controller`: on the simulated joints (`robot` None; loop.run,
     which `memories` and `ideal_chip` are for), or, snn on one joint, on the robot `robot` links to."""
+    mismatch.check_cv(mismatch_cv)
     if robot is None:
         return loop.run(tasks, controller, seed, mismatch_cv, coupling, faults=faults, memories=memories,
                         ideal_chip=ideal_chip)
@@ -153,9 +154,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    settings = dict(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, transport=name)
-    if faults.any:
-        settings["faults"] = faults.to_dict()
+    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=name)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 

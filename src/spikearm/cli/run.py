@@ -1,0 +1,117 @@
+"""`spikearm run`, `compare` and `demo`: the closed loop on simulated joints (or a robot)."""
+
+import time
+from pathlib import Path
+
+import click
+
+from .. import plots
+from ..experiments.demo import compare_controllers, demo
+from ..io import write_json
+from ..loop.controllers import CONTROLLERS
+from ..loop.coupling import Coupling
+from ..loop.faults import Faults
+from ..loop.task import memory_task
+from ..network.memory import Memory
+from ..scorbot import protocol as P
+from ..scorbot import remote, transports
+from .common import (
+    GIF,
+    IDEAL_CHIP,
+    MISMATCH,
+    SEED,
+    STOP_AT_TURNS,
+    cli,
+    emit,
+    loop_options,
+    options,
+    outputs,
+    parse_gain,
+    simulated,
+    tasks,
+)
+
+ROBOT_OPTIONS = options(
+    click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
+                                 "mqtt://BROKER[:PORT]/NAME."),
+    click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
+                 help="Local UDP port the robot streams its counters to (with --robot)."),
+    click.option("--udp-interval-ms", type=float, default=None,
+                 help=f"Shortest time between reference packets on the UDP link, ms (with --robot udp://; default "
+                      f"{transports.UDP_MIN_INTERVAL_S * 1e3:g}, never below the bridge's {P.UDP_APPLY_S * 1e3:g} ms "
+                      "apply time)."),
+    click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=None,
+                 help="The MQTT controller's family (with --robot mqtt://); default: told from its metainfo "
+                      "(mocked_server must be named: its table is c-cpp's)."),
+)
+
+
+def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths, coupling,
+         seed, mismatch, joints):
+    """The run the options ask for: the memories' own points unless --trajectory/--file are given."""
+    memories = [Memory.load(p) for p in memory_paths] or None
+    own = memories and not (joints["trajectory"] or joints["file"])
+    run_tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]))
+                 for m in memories] if own else tasks(**joints)
+    link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
+                                      dialect)
+    return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, Faults.parse(faults or "", seed=seed),
+                              memories, ideal_chip)
+
+
+@cli.command("run")
+@loop_options
+@click.option("--controller", type=click.Choice(CONTROLLERS), default="snn", show_default=True)
+@outputs("Write the metrics (JSON) here.", "Write the run's figure (PNG) here.")
+@GIF
+@ROBOT_OPTIONS
+@click.option("--faults", help="Inject faults (snn, seeded by --seed), e.g. loss=0.05,spurious_hz=2,jitter_ms=0.5,"
+                               "encoder_noise_counts=3,encoder_stuck_s=1.0@2.0,feedback_gap_s=0.8@3.0,drop_ref=0.02.")
+@IDEAL_CHIP
+@click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="A memory file (`spikearm memory learn`) per joint: its memory on the chip gives the references, "
+                   "the host sends only the cue. Without --trajectory/--file the memories' points are run.")
+@click.option("--settle-s", "settle_s", type=click.FloatRange(min=0, min_open=True), default=Coupling.settle_s,
+              show_default=True,
+              help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
+                   "drive winds the SPID's integrator up: it may need several seconds to come back).")
+@STOP_AT_TURNS
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
+            memory_paths, settle_s, stop_at_turns, seed, mismatch, **joints):
+    """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
+    coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
+    t = time.perf_counter()
+    result = _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths,
+                  coupling, seed, mismatch, joints)
+    elapsed = time.perf_counter() - t
+    emit(result, json_path, plot, gif)
+    click.echo(simulated(result.t_s[-1], elapsed, result.settings.ideal_chip))
+
+
+@cli.command("compare")
+@loop_options
+@outputs("Write every controller's metrics (JSON).", "Write the side-by-side figure (PNG) here.")
+def compare_cmd(json_path, plot, seed, mismatch, **joints):
+    """Every controller (snn, lookahead, direct, stepped) on one trajectory, metrics side by side."""
+    emit(compare_controllers(tasks(**joints), seed, mismatch), json_path, plot)
+
+
+@cli.command("demo")
+@click.option("--out", type=click.Path(file_okay=False), default="spikearm-demo", show_default=True,
+              help="Folder for the figures and results.")
+@SEED
+@MISMATCH
+def demo_cmd(out, seed, mismatch):
+    """The paper's system end to end: the full-network sweep (C = F = 4), then the ascending
+    trajectory on J1 in closed loop against the direct and stepped baselines, and a 4-joint run
+    (each mismatched chip's comparator tuned first, as `spikearm tune` does)."""
+    out = Path(out)
+    t = time.perf_counter()
+    result = demo(seed, mismatch)
+    for name, content in result.json_files().items():
+        write_json(out / name, content)
+    for name, part in result.figures().items():
+        plots.save(plots.plot(part), out / name)
+    plots.save(plots.arm_animation(result.arm), out / "arm.gif")
+    click.echo(result.summary())
+    click.echo(f"done in {time.perf_counter() - t:.1f} s; wrote figures, JSON and arm.gif to {out}/")
