@@ -15,9 +15,9 @@ import sys
 import tempfile
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-from wire import Broker, run_load  # noqa: E402
-
 from spikearm.scorbot.twin import TICK_S  # noqa: E402
+
+from wire import Broker, run_load  # noqa: E402
 
 
 def main():

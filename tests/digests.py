@@ -70,11 +70,11 @@ def loops():
 
 def remote():
     sys.path.insert(0, str(HERE))
-    from lockstep_robot import LockstepRobot
-
     from spikearm import loop
     from spikearm.robot.joints import JOINTS
     from spikearm.scorbot.remote import run_remote
+
+    from lockstep_robot import LockstepRobot
 
     task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-60.0, 60.0))
     r = run_remote(task, LockstepRobot(JOINTS["J1"]), seed=0, mismatch_cv=0.0, paced=False)

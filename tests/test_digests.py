@@ -3,8 +3,9 @@ sweeps, closed loops on one and four joints, and the remote loop against a lock-
 
 import json
 
-import digests
 import pytest
+
+import digests
 
 RECORDED = json.loads(digests.FILE.read_text())
 

@@ -5,7 +5,6 @@ currents a million times under I_0, after thousands of steps' decay)."""
 
 import numpy as np
 import pytest
-import reference_engine
 
 from spikearm.chip.instance import from_spec
 from spikearm.chip.settings import RunSettings
@@ -14,6 +13,8 @@ from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
 from spikearm.experiments.sweeps import sweep_interpolator
 from spikearm.network import spec, topologies
+
+import reference_engine
 
 
 def assert_same_as_reference(sim, duration_s, inputs):

@@ -23,7 +23,6 @@ import time
 
 import paho.mqtt.client as mqtt
 import pytest
-from wire import Broker, free_port, port_free, wait_for
 
 from spikearm import loop
 from spikearm.robot import joints as J
@@ -32,6 +31,8 @@ from spikearm.scorbot import protocol as P
 from spikearm.scorbot import remote
 from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
 from spikearm.scorbot.transports import UDP_MIN_INTERVAL_S, UdpTransport
+
+from wire import Broker, free_port, port_free, wait_for
 
 SIM = os.environ.get("SPIKEARM_EDSCORBOT_SIM") or shutil.which("simulated_server")
 BRIDGE = os.environ.get("SPIKEARM_UDP_BRIDGE")

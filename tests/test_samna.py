@@ -5,7 +5,6 @@ import json
 import sys
 
 import pytest
-import strict_samna
 
 from spikearm import cli
 from spikearm.dynapse2 import biases
@@ -13,6 +12,8 @@ from spikearm.experiments import recordings
 from spikearm.hardware import capacity, configuration, samna_board, samna_json
 from spikearm.hardware.placement import Board, place
 from spikearm.network import topologies
+
+import strict_samna
 
 
 @pytest.fixture(scope="module")

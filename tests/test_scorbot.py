@@ -11,13 +11,14 @@ import time
 import numpy as np
 import paho.mqtt.client as mqtt
 import pytest
-from wire import Broker, free_port, wait_for
 
 from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
 from spikearm.scorbot import transports
 from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
 from spikearm.scorbot.twin import BEHAVIOURS, HOME_ORDER, TICK_S, Twin
+
+from wire import Broker, free_port, wait_for
 
 J1 = JOINTS["J1"]
 UDP = socket.SOCK_DGRAM
@@ -589,10 +590,10 @@ def test_udp_transport_sends_an_unchanged_reference_again_every_second():
 def test_a_silent_robot_ends_the_run_with_the_reason(silent_after):
     # the robot falls silent after a given number of position reads: before the first, while the
     # joint is brought to its first point, or during the trajectory — an event the test sets, not a clock
-    from lockstep_robot import LockstepRobot
-
     from spikearm import loop
     from spikearm.scorbot import remote
+
+    from lockstep_robot import LockstepRobot
 
     task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
     robot = LockstepRobot(J1, silent_after=silent_after)

@@ -3,11 +3,12 @@
 import json
 
 import pytest
-from test_tune_held_out import SCAN, stops_allowed, task
 
 from spikearm import loop, trajectory_file
 from spikearm.cli import main
 from spikearm.experiments.tune import tune_comparator_shunt, tuning_trajectories
+
+from test_tune_held_out import SCAN, stops_allowed, task
 
 
 def test_tuning_trajectories_cover_both_directions_and_a_turn():

@@ -14,9 +14,6 @@ from collections import Counter
 
 import paho.mqtt.client as mqtt
 import pytest
-import test_scorbot
-from test_scorbot import client, running_twin
-from wire import free_port, wait_for
 
 from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
@@ -24,6 +21,10 @@ from spikearm.scorbot import transports
 from spikearm.scorbot.client import COUNTER_MAX, QUEUE_LIMIT, ArmClient, UdpLink
 from spikearm.scorbot.protocol import Signal
 from spikearm.scorbot.twin import BEHAVIOURS
+
+import test_scorbot
+from test_scorbot import client, running_twin
+from wire import free_port, wait_for
 
 broker = test_scorbot.broker  # the fixture
 ROBOT = "EDScorbotSim"

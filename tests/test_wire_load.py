@@ -2,11 +2,12 @@
 full 10 000 commands and the latency figures are `benchmarks/wire_load.py`'s; this is its small run."""
 
 import numpy as np
-import test_scorbot
-from wire import run_load
 
 from spikearm.robot.joints import JOINTS
 from spikearm.scorbot.twin import ARRIVED_DSR
+
+import test_scorbot
+from wire import run_load
 
 broker = test_scorbot.broker  # the fixture
 
