@@ -146,7 +146,8 @@ def spawn(case, engine, quick, baseline=None):
     if engine == "baseline":
         env["PYTHONPATH"] = os.pathsep.join([baseline] + [p for p in [env.get("PYTHONPATH")] if p])
         engine = "spikearm"
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", case, "--engine", engine] + (["--quick"] if quick else [])
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", case, "--engine", engine]
+    cmd += ["--quick"] if quick else []
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if proc.returncode:
         return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}"}
@@ -218,7 +219,8 @@ def main():
             if abs(spikes - row["spikearm_spikes"]) <= SPIKE_TOLERANCE * max(row["spikearm_spikes"], 1):
                 row[f"ratio_vs_{key}"] = row[f"{key}_s"] / row["spikearm_s"]
             else:
-                row["notes"].append(f"{e}: {spikes} spikes vs spikearm {row['spikearm_spikes']} (> 5 % apart): no ratio")
+                row["notes"].append(f"{e}: {spikes} spikes vs spikearm {row['spikearm_spikes']} "
+                                    "(> 5 % apart): no ratio")
         results.append(row)
     machine = {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
                "date": time.strftime("%Y-%m-%d")}
@@ -238,8 +240,8 @@ def print_table(results, machine):
         if "error" in r:
             print(f"{r['name']:11s} error: {r['error']}")
             continue
-        print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} {fmt(r['spikearm_s']):>10s} "
-              f"{fmt(r['simulated_s'] / r['spikearm_s']):>7s} {fmt(r['brian2_cpp_s']):>9s} "
+        print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} "
+              f"{fmt(r['spikearm_s']):>10s} {fmt(r['simulated_s'] / r['spikearm_s']):>7s} {fmt(r['brian2_cpp_s']):>9s} "
               f"{fmt(r['brian2_cpp_compile_s']):>9s} {fmt(r['brian2_cython_s']):>11s} "
               f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
         if r.get("instance_s_per_wall_s"):

@@ -40,7 +40,8 @@ def main():
                "watcher_answers": dict(r.watcher_answers), "position_error_deg": round(r.position_error_deg, 2),
                "move_to_moved_ms": r.percentiles_ms(r.move_latency_s),
                "refusal_ms": r.percentiles_ms(r.refusal_latency_s),
-               "physics_ticks_per_s": round(r.physics_rate_hz(), 1), "physics_nominal_ticks_per_s": round(1 / TICK_S, 1)}
+               "physics_ticks_per_s": round(r.physics_rate_hz(), 1),
+               "physics_nominal_ticks_per_s": round(1 / TICK_S, 1)}
     width = max(map(len, figures))
     for key, value in figures.items():
         print(f"{key:<{width}}  {value}")

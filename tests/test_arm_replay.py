@@ -79,7 +79,8 @@ def test_the_joint_model_tracks_the_real_arm(recordings, name):
         rec = R.Recording.read(sr, count)
         e = R.replay(rec, [name]).errors()[name]
         rows.append((label, e["rms_error_deg"], repetition_spread_deg(rec, name)))
-    print("\n" + "\n".join(f"{name} {lb}: model RMS {rms:.2f}°, arm's repetition spread {sp:.2f}°" for lb, rms, sp in rows))
+    print("\n" + "\n".join(f"{name} {lb}: model RMS {rms:.2f}°, arm's repetition spread {sp:.2f}°"
+                           for lb, rms, sp in rows))
     assert len(rows) == 15
     assert np.mean([r[1] for r in rows]) <= GOAL_MEAN_RMS_DEG
     for label, rms, spread in rows:

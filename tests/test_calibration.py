@@ -272,7 +272,8 @@ def test_the_bounded_table_keeps_every_factor_within_its_bounds():
         ratio = calibrate.get(BOUNDED, factor) / calibrate.nominal(factor)
         assert low * (1 - 1e-6) <= ratio <= high * (1 + 1e-6), calibrate.factor_name(factor)
     clipped = calibrate.clipped(calibrate.CALIBRATION, calibrate.BOUNDS)
-    assert all(low <= calibrate.get(clipped, f) / calibrate.nominal(f) <= high for f in calibrate.table_factors(clipped))
+    assert all(low <= calibrate.get(clipped, f) / calibrate.nominal(f) <= high
+               for f in calibrate.table_factors(clipped))
 
 
 def test_in_the_box_the_wta_fits_but_the_and_answers_one_input():
@@ -283,7 +284,8 @@ def test_in_the_box_the_wta_fits_but_the_and_answers_one_input():
     settings = lambda table: RunSettings(mismatch_cv=0.0, calibration=table)  # noqa: E731
     wta = recordings.compare("wta_ring4_offset1", settings(BOUNDED))
     assert wta["same_responders"] == 1.0
-    assert all(abs(wta["simulated"][p]["count"] / chip["count"] - 1) <= TOLERANCE for p, chip in wta["recorded"].items())
+    assert all(abs(wta["simulated"][p]["count"] / chip["count"] - 1) <= TOLERANCE
+               for p, chip in wta["recorded"].items())
     assert recordings.compare("comparator_4pos", settings(BOUNDED))["same_responders"] < 0.5
     exempt = calibration.BOUNDED_EXCEPT_SHUNT
     outside = [calibrate.factor_name(f) for f in calibrate.table_factors(exempt)

@@ -78,7 +78,8 @@ def broker(tmp_path_factory):
 @pytest.fixture(scope="module")
 def controller(request):
     if not SIM:
-        pytest.skip("edscorbot-c-cpp simulated_server not found: set SPIKEARM_EDSCORBOT_SIM (README, A real ED-Scorbot)")
+        pytest.skip("edscorbot-c-cpp simulated_server not found: "
+                    "set SPIKEARM_EDSCORBOT_SIM (README, A real ED-Scorbot)")
     request.getfixturevalue("broker")
     spy = Spy()
     sim = subprocess.Popen(["nice", "-n", "19", SIM], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -96,7 +97,8 @@ def test_arm_client_connects_reads_metainfo_moves_in_degrees_and_disconnects(con
         info = c.metainfo()
         assert c.dialect.name == "c-cpp"
         limits = P.limits_dsr(info, c.dialect, list(JOINTS.values()))
-        assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [(-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
+        assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [
+            (-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
         assert c.status()["signal"] == P.Signal.ARM_STATUS
         assert c.connect(wait_home_s=30)["client"] == {"id": c.id}
         with pytest.raises(NoAnswer, match="did not answer ARM_CONNECT within 1 s: is another client connected"):

@@ -27,13 +27,15 @@ DEAD_BAND_DEG = 2.5
 and in the joint model fitted to it (docs/robot.md), with margin."""
 C_CPP_METAINFO = {  # what edscorbot-c-cpp's simulated_server publishes (ref_to_angle of the DSR limits)
     "signal": 2, "name": "EDScorbotSim", "joints": [
-        {"maximum": -166.66666666666666, "minimum": 150.0}, {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
+        {"maximum": -166.66666666666666, "minimum": 150.0},
+        {"maximum": -85.1063829787234, "minimum": 101.06382978723404},
         {"maximum": -112.90322580645162, "minimum": 112.90322580645162}, {"maximum": -90.849272, "minimum": 85.1711925},
         {"maximum": 360.0, "minimum": -360.0}, {"maximum": 100.0, "minimum": 0.0}]}
 SERVITIZATION_METAINFO = {  # ED_Scorbot_Servitization's metainfo.cpp through JointInfo::to_json: no names
     "signal": 2, "name": "EDScorbotSim", "joints": [
-        {"maximum": -155.0, "minimum": 155.0}, {"maximum": 110.0, "minimum": -60.0}, {"maximum": 80.0, "minimum": -145.0},
-        {"maximum": 90.0, "minimum": -90.0}, {"maximum": 180.0, "minimum": -180.0}, {"maximum": 180.0, "minimum": -180.0}]}
+        {"maximum": -155.0, "minimum": 155.0}, {"maximum": 110.0, "minimum": -60.0},
+        {"maximum": 80.0, "minimum": -145.0}, {"maximum": 90.0, "minimum": -90.0},
+        {"maximum": 180.0, "minimum": -180.0}, {"maximum": 180.0, "minimum": -180.0}]}
 JAVA_METAINFO = {  # edscorbot-java-mqtt's Constants.joints through gson: DSR, whole numbers
     "signal": 2, "name": "EDScorbotSim", "joints": [
         {"minimum": -450, "maximum": 500}, {"minimum": -950, "maximum": 800}, {"minimum": -350, "maximum": 350},
@@ -100,7 +102,8 @@ def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected(
     dia = P.detect_dialect(C_CPP_METAINFO)
     assert dia.name == "c-cpp"
     limits = P.limits_dsr(C_CPP_METAINFO, dia, joints)
-    assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [(-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
+    assert [tuple(round(v) for v in lim) for lim in limits[:4]] == [
+        (-450, 500), (-950, 800), (-350, 350), (-1500, 1600)]
     # told apart by their limit tables (Servitization sends no joint names)
     assert P.detect_dialect(SERVITIZATION_METAINFO).name == "servitization"
     servitization = P.limits_dsr(SERVITIZATION_METAINFO, P.DIALECTS["servitization"], joints)[:4]
@@ -111,8 +114,9 @@ def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected(
     edited_java = {"joints": [{"minimum": -450, "maximum": 500}] + [{"minimum": 0, "maximum": 1}] * 5}
     assert P.detect_dialect(edited_java).name == "java"  # J1's limits are its DSR limits
     unknown = {"signal": 2, "name": "EDScorbot", "joints": [{"minimum": 100, "maximum": -100}] * 6}
-    with pytest.raises(P.ProtocolError, match=r"metainfo limits \(J1 100, -100, …\) are no known controller's, so its "
-                                              r"units are unknown: name its dialect \(c-cpp, servitization, mocked, java"):
+    with pytest.raises(P.ProtocolError, match=r"metainfo limits \(J1 100, -100, …\) are no known controller's, "
+                                              r"so its units are unknown: "
+                                              r"name its dialect \(c-cpp, servitization, mocked, java"):
         P.detect_dialect(unknown)
     with pytest.raises(P.ProtocolError, match="needs numeric minimum and maximum"):
         P.limits_dsr({"joints": [{"min": 1}]}, dia, joints)
@@ -214,7 +218,8 @@ def test_a_read_back_with_j5_j6_unset_is_taken_as_long_as_j1_to_j4_are_numbers(b
     try:
         with client(broker, "owner") as c:
             taken = []
-            for _ in range(60):  # until the client's subscription is in place: each round, J4 not a number, then a number
+            # until the client's subscription is in place: each round, J4 not a number, then a number
+            for _ in range(60):
                 for j4 in ("null", "4.0"):
                     raw.publish(P.moved_topic("EDScorbotSim"), payload(j4), qos=1).wait_for_publish(5)
                 with contextlib.suppress(NoAnswer):
@@ -388,7 +393,8 @@ def test_any_clients_disconnect_homes_servitization_and_none_homes_c_cpp(broker,
                 b.disconnect()  # not the owner: no answer
             assert a.status()["signal"] == P.Signal.ARM_STATUS  # requests are handled in order: the disconnect is done
             if dialect == "servitization":  # homes all the same, and says so to the owner, still the owner
-                wait_for(lambda: watch.seen == ["owner", "owner"], what="the home search after the intruder's disconnect")
+                wait_for(lambda: watch.seen == ["owner", "owner"],
+                         what="the home search after the intruder's disconnect")
                 assert twin.owner == "owner"
             else:  # a home search would take 3 s of the arm's time: none is under way
                 assert twin.homed and not twin.busy and watch.seen == ["owner"]
@@ -407,7 +413,8 @@ def test_owner_vanishing_mid_trajectory_frees_the_arm_which_homes_while_the_traj
     a.next_moved(30)
     a.close(abrupt=True)  # no clean disconnect: the broker sends its will
     wait_for(lambda: twin.owner is None, what="the will's disconnect")
-    wait_for(lambda: len(twin.executed) == len(far) and twin.homed and not twin.busy, what="the trajectory and the home")
+    wait_for(lambda: len(twin.executed) == len(far) and twin.homed and not twin.busy,
+             what="the trajectory and the home")
     with client(broker, "next") as b:
         assert b.connect()["client"] == {"id": "next"}
 

@@ -98,7 +98,8 @@ def twin_cases():
         for name, raw in PAYLOADS.items():
             yield "not a message", f"{topic}: {name}", topic, raw, "ignored"
         for name, sig in SIGNALS.items():
-            yield "unknown signal", f"{topic}: signal={name}", topic, payload({"signal": sig, "client": {"id": "x"}}), "ignored"
+            yield ("unknown signal", f"{topic}: signal={name}", topic,
+                   payload({"signal": sig, "client": {"id": "x"}}), "ignored")
     for sig in map(Signal, sorted(ANSWERS)):
         yield "an answer, not a request", sig.name, commands, P.encode(sig, "spoof"), "ignored"
     owner = requests("owner")
@@ -206,7 +207,8 @@ def test_the_twin_ignores_or_refuses_every_hostile_message_and_the_arm_stays(bro
         for kind, row in table.items():
             print(f"  {kind}: {row[0]}, {dict(row[1])}, {dict(row[2])}")
         for kind, (n, expected, answers) in table.items():
-            assert answers == (Counter({"error": expected["refused"]}) if replies and expected["refused"] else Counter()), kind
+            assert answers == (Counter({"error": expected["refused"]}) if replies and expected["refused"]
+                               else Counter()), kind
         assert sum(sent.values()) >= 100 and sent["refused"] >= 100
         assert grown < 16 * MB, f"the twin kept {grown / MB:.0f} MB of what it refused"
         assert len(twin.refused) <= 1000
@@ -287,8 +289,10 @@ def client_cases(cid):
     for kind, template in answers(cid).items():
         for name, raw in PAYLOADS.items():
             yield kind, topics[kind], raw
-        # a missing flag is no error; names are free; J5, J6 of a read-back may be anything (Servitization leaves them unset)
-        skip = [("error",)] + [("joints", k, "name") for k in range(6)] + [("content", "coordinates", k) for k in (4, 5)]
+        # a missing flag is no error; names are free; J5, J6 of a read-back may be anything
+        # (Servitization leaves them unset)
+        skip = ([("error",)] + [("joints", k, "name") for k in range(6)]
+                + [("content", "coordinates", k) for k in (4, 5)])
         for name, msg in mutations(template, skip=skip, bad=CLIENT_BAD, keep_lengths=True):
             yield kind, topics[kind], payload(msg)
         if "error" in template:
@@ -302,7 +306,8 @@ def test_the_arm_client_takes_no_hostile_answer_and_keeps_its_queues_bounded(bro
     spy = Spy(broker)
     c = ArmClient(broker.address, ROBOT, "victim", timeout_s=60, dialect="servitization").open()
     good = answers("victim")
-    sentinel = {"connected": {**good["connected"], "sentinel": True}, "metainfo": {**good["metainfo"], "sentinel": True},
+    sentinel = {"connected": {**good["connected"], "sentinel": True},
+                "metainfo": {**good["metainfo"], "sentinel": True},
                 "moved": put(good["moved"], ("content", "coordinates"), [7.0] * 6)}
     cases = list(client_cases("victim"))
     got = {}

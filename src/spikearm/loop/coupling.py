@@ -98,7 +98,8 @@ class Coupling:
         for name in ("burst_interval_s", "min_gap_s", "refresh_s", "holdoff_s", "answer_s", "stall_s", "settle_s",
                      "feedback_gap_s", "confirm_after_s", "confirm_within_s", "turn_still_s"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and (v > 0 or (v == 0 and name == "burst_interval_s"))):
+            if not (isinstance(v, (int, float)) and np.isfinite(v)
+                    and (v > 0 or (v == 0 and name == "burst_interval_s"))):
                 raise ValueError(f"coupling {name} = {v!r} must be a finite time > 0 (s)")
         if self.confirm_after_s >= self.confirm_within_s:
             raise ValueError(f"confirm_after_s = {self.confirm_after_s:g} s must be shorter than confirm_within_s = "
@@ -300,7 +301,8 @@ def on_signal(j, t, traj, cs, flow):
         first = flow.confirm[j]
         turn = 0 < k < traj.n_points[j] - 1 and traj.modes[j, k] == 0  # not the start, the end or a point passed
         moving = cs.turn_still > 0 and turn and t - flow.moved_at[j] < cs.turn_still
-        unconfirmed = cs.confirm_stops and not (0 <= first < flow.burst_at[j] and flow.burst_at[j] - first <= cs.confirm_within)
+        unconfirmed = cs.confirm_stops and not (0 <= first < flow.burst_at[j]
+                                                and flow.burst_at[j] - first <= cs.confirm_within)
         if moving or unconfirmed:
             flow.confirm[j] = flow.burst_at[j]  # a first answer: ask again
             return

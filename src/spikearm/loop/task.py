@@ -37,7 +37,8 @@ class JointTask:
         topologies.check_positions(self.fine, "fine positions")
         topologies.check_offset(self.coarse, self.offset, "clamp")
         if self.offset < 0:
-            raise ValueError(f"offset {self.offset} must be ≥ 0: the loop shifts ahead in the direction of motion itself")
+            raise ValueError(f"offset {self.offset} must be ≥ 0: "
+                             "the loop shifts ahead in the direction of motion itself")
         lo_lim, hi_lim = self.joint.range_deg
         rng = self.range_deg if self.range_deg is not None else (max(lo_lim, -45.0), min(hi_lim, 45.0))
         lo, hi = (float(v) for v in rng)
@@ -45,14 +46,16 @@ class JointTask:
             raise ValueError(f"{self.joint.name}: range {rng!r} must be two finite angles, low < high (deg)")
         if lo < lo_lim - 1e-9 or hi > hi_lim + 1e-9:
             raise ValueError(f"{self.joint.name}: range [{lo:g}, {hi:g}]° leaves the joint's limits "
-                             f"[{lo_lim:.1f}, {hi_lim:.1f}]° (software bounds and DSR limits); choose a range inside them")
+                             f"[{lo_lim:.1f}, {hi_lim:.1f}]° (software bounds and DSR limits); "
+                             "choose a range inside them")
         object.__setattr__(self, "range_deg", (lo, hi))
         pts = tuple(self.points)
         if not pts:
             raise ValueError(f"{self.joint.name}: the trajectory is empty; give at least one point")
         for p in pts:
             if not isinstance(p, (int, np.integer)) or isinstance(p, bool) or not 0 <= p < self.coarse:
-                raise ValueError(f"{self.joint.name}: trajectory point {p!r} is not a coarse cell 0..{self.coarse - 1}; "
+                raise ValueError(f"{self.joint.name}: trajectory point {p!r} "
+                                 f"is not a coarse cell 0..{self.coarse - 1}; "
                                  f"points are cell indices (or use degrees in a trajectory file)")
         if any(a == b for a, b in zip(pts, pts[1:])):
             raise ValueError(f"{self.joint.name}: trajectory {list(pts)} repeats a point back to back; drop the repeat")

@@ -51,7 +51,8 @@ class ArmClient:
     What cannot be one of the controller's answers (not JSON, wrong types, non-finite coordinates,
     metainfo without numeric limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
 
-    def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), robot="EDScorbot", client_id=None, timeout_s=5.0, dialect=None):
+    def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), robot="EDScorbot", client_id=None, timeout_s=5.0,
+                 dialect=None):
         self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)
         self.dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
@@ -151,7 +152,8 @@ class ArmClient:
                 break
             if msg["signal"] == signal:
                 if P.is_error(msg):
-                    raise Refused(f"the arm {self.robot!r} refused {hint}: {P.short(msg.get('reason', 'no reason given'))}")
+                    reason = P.short(msg.get("reason", "no reason given"))
+                    raise Refused(f"the arm {self.robot!r} refused {hint}: {reason}")
                 return msg
         raise NoAnswer(f"the arm {self.robot!r} on {self.broker[0]}:{self.broker[1]} did not answer "
                        f"{hint} within {timeout_s:g} s: {HINTS[hint]}")
@@ -342,5 +344,6 @@ def facing(ip: str) -> str:
         try:
             s.connect((ip, 9))
         except OSError as err:
-            raise ValueError(f"no route to the robot at {ip} ({err}); check its address and this host's network") from None
+            raise ValueError(f"no route to the robot at {ip} ({err}); "
+                             "check its address and this host's network") from None
         return s.getsockname()[0]

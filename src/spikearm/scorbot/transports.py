@@ -43,8 +43,8 @@ def check_udp_interval(min_interval_s):
                          f"{P.UDP_APPLY_S * 1e3:g} ms")
     if not min_interval_s >= P.UDP_APPLY_S:
         raise ValueError(f"UDP reference interval {min_interval_s * 1e3:g} ms is faster than the bridge applies a "
-                         f"packet ({P.UDP_APPLY_S * 1e3:g} ms, four sendRef runs): packets would pile up; give at least "
-                         f"{P.UDP_APPLY_S * 1e3:g} ms")
+                         f"packet ({P.UDP_APPLY_S * 1e3:g} ms, four sendRef runs): packets would pile up; "
+                         f"give at least {P.UDP_APPLY_S * 1e3:g} ms")
 
 
 @dataclass(frozen=True)
