@@ -11,6 +11,7 @@ import numpy as np
 from .. import loop
 from ..dynapse2 import mismatch
 from ..loop.faults import Faults
+from ..loop.metrics import RECORD_DT_S
 from ..robot.joints import joint as joint_named
 from . import cluster
 from .montecarlo import wilson_ci95
@@ -71,14 +72,17 @@ def one_run(campaign: Campaign, k: int, seed: int, faults: Faults, shunt_gain) -
 
 
 def summary(runs: list) -> dict:
-    """The campaign's figures over `runs` (one_run's records)."""
+    """The campaign's figures over `runs` (one_run's records). A stall without a reason is one its
+    traces do not bear out (loop.metrics); a hang, a run that did not end by its own rule — still
+    running, or stopped by its time cap (`max_s`, within the traces' last samples) rather than
+    `settle_s` after it completed or stopped."""
     n, done = len(runs), sum(r["completed"] for r in runs)
     return {"runs": n, "completion_rate": done / n if n else 0.0, "ci95": list(wilson_ci95(done, n)),
             "limit_violations": sum(r["limit_violations"] for r in runs),
             "premature_advances": sum(r["premature_advances"] > 0 for r in runs),
             "stalls": sum(r["status"] in STOPPED for r in runs),
             "stalls_without_reason": sum(r["status"] in STOPPED and not r["reason"] for r in runs),
-            "hangs": sum(r["status"] == "timeout" or r["ended_s"] > r["max_s"] for r in runs)}
+            "hangs": sum(r["status"] == "timeout" or r["ended_s"] > r["max_s"] - 2 * RECORD_DT_S for r in runs)}
 
 
 class Checkpoint:

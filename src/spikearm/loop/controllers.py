@@ -397,7 +397,8 @@ def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, 
     advances = tuple((flow.advance_step[j, :flow.n_adv[j]] * clock.dt_s, flow.advance_cell[j, :flow.n_adv[j]].copy())
                      for j in range(len(tasks)))
     status = tuple(Status(int(s)) for s in flow.status)
+    started = [m["points_started"] for m in settings["memories"]] if "memories" in settings else [None] * len(tasks)
     metrics = tuple(measure(t, controller, t_s, theta[:, j], cmd[:, j], advances[j], status[j], limit_hits[j],
-                            coupling, reason) for j, t in enumerate(tasks))
+                            coupling, reason, started[j]) for j, t in enumerate(tasks))
     return LoopResult(tasks, controller, t_s, theta, cmd, ref, volt, advances, tuple(s.label for s in status),
                       metrics, spikes, chip, settings)

@@ -20,7 +20,8 @@ STOP_TAIL_S = 0.2
 @dataclass(frozen=True)
 class Metrics:
     """One joint's run. Angles in degrees, times in seconds; `reached` the points whose arrival was
-    signalled (stepped: issued), `segment_s` the time between advances."""
+    signalled (stepped: issued), `segment_s` the time between advances; `reason` what kept it from
+    completing (None: it completed, or it stopped in a way its traces do not bear out)."""
 
     joint: str
     trajectory: list
@@ -74,17 +75,40 @@ def _beyond_turns(task, stops_deg) -> int:
     return int(np.sum(~inside.any(axis=1)))
 
 
-def _reason(status: Status, coupling: Coupling, early: int) -> str:
-    if status == Status.STALLED:
-        return f"no signal and no progress for {coupling.stall_s:g} s: held at its last reference"
-    if status == Status.NO_FEEDBACK:
-        return f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference"
-    if status == Status.ENCODER_STUCK:
-        return (f"encoder count frozen for {coupling.feedback_gap_s:g} s while the SPID drove the joint: "
-                f"run stopped before an end stop")
-    if early:
-        return f"{early} point(s) requested before the joint was there"
-    return f"did not settle on the last point within {coupling.settle_s:g} s (give it longer: --settle-s)"
+def _waiting_for(task, controller, n_advances) -> str:
+    """The point the joint was on its way to (stepped: the last one issued), as a phrase."""
+    k = n_advances - (controller == "stepped")
+    return f"point {k} (cell {task.points[k]})" if 0 <= k < len(task.points) else "settling on the last point"
+
+
+def _explanations(task, controller, t_s, advances, status: Status, coupling: Coupling, early_cells, settled,
+                  points_started) -> list:
+    """What kept the run from completing, one phrase each, from what its traces show: none for a run
+    that completed. A stall is explained only if the traces bear it out (no advance for `stall_s`
+    before its settling); the host alone knows a feedback gap or a frozen encoder."""
+    adv_t, _ = advances
+    waiting = _waiting_for(task, controller, len(adv_t))
+    out = []
+    if status == Status.STALLED and len(t_s) > 1:
+        silent_s = t_s[-1] - coupling.settle_s - (adv_t[-1] if len(adv_t) else 0.0)
+        if silent_s >= coupling.stall_s - 2 * (t_s[1] - t_s[0]):  # the traces' end: within a sample or two
+            out.append(f"no signal and no progress for {coupling.stall_s:g} s: held at its last reference, waiting "
+                       f"for {waiting} {silent_s:.2f} s after its last advance")
+    elif status == Status.NO_FEEDBACK:
+        out.append(f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference")
+    elif status == Status.ENCODER_STUCK:
+        out.append(f"encoder count frozen for {coupling.feedback_gap_s:g} s while the SPID drove the joint: "
+                   f"run stopped before an end stop")
+    elif status == Status.RUNNING:
+        out.append(f"timed out: still running when the run stopped, waiting for {waiting}")
+    if len(early_cells):
+        out.append(f"{len(early_cells)} point(s) requested before the joint was there "
+                   f"(cells {', '.join(str(int(c)) for c in early_cells)})")
+    if status == Status.COMPLETED and not settled:
+        out.append(f"did not settle on the last point within {coupling.settle_s:g} s (give it longer: --settle-s)")
+    if points_started is not None and list(points_started) != list(range(len(task.points))):
+        out.append(f"the memory's points started in the order {list(points_started)}, not one after the other")
+    return out
 
 
 def _max_overshoot_deg(task, t_s, angle, adv_t, settle_s) -> float:
@@ -106,9 +130,10 @@ def _max_overshoot_deg(task, t_s, angle, adv_t, settle_s) -> float:
 
 
 def measure(task, controller, t_s, angle, command, advances, status: Status, limit_hits, coupling,
-            reason=None) -> Metrics:
+            reason=None, points_started=None) -> Metrics:
     """The metrics of `task`'s joint from its traces (time s, angle deg, commanded cell), its
-    advances (times s, cells), final status, end-stop hits and (if known) why it ended early."""
+    advances (times s, cells), final status, end-stop hits, (if known) why it ended early and (a
+    memory run) the memory's points in the order they started: completed only if in order."""
     last = task.cell_centre_deg(task.points[-1])
     tol = task.fine_width_deg  # "ends within one fine cell of the last point"
     adv_t, adv_cells = advances
@@ -121,19 +146,24 @@ def measure(task, controller, t_s, angle, command, advances, status: Status, lim
     # an advance counts only if the joint was there: inside the point's coarse cell (± a fine cell)
     at = np.clip(np.searchsorted(t_s, adv_t), 0, max(len(t_s) - 1, 0))
     lo_edge = task.range_deg[0] + np.asarray(adv_cells) * task.coarse_width_deg - tol
-    early = int(np.sum((angle[at] < lo_edge) | (angle[at] > lo_edge + task.coarse_width_deg + 2 * tol))) \
-        if len(t_s) and controller != "stepped" else 0  # stepped issues points blind: it claims no arrivals
-    completed = status == Status.COMPLETED and bool(settled.any()) and early == 0
+    hi_edge = lo_edge + task.coarse_width_deg + 2 * tol
+    early_cells = np.asarray(adv_cells)[(angle[at] < lo_edge) | (angle[at] > hi_edge)] \
+        if len(t_s) and controller != "stepped" else np.zeros(0, int)  # stepped issues points blind: no arrivals
+    early = len(early_cells)
+    why = _explanations(task, controller, t_s, advances, status, coupling, early_cells, bool(settled.any()),
+                        points_started)
+    completed = status == Status.COMPLETED and not why
     completion = float(t_s[np.argmax(settled)]) if completed else None
     end = np.searchsorted(t_s, completion) + 1 if completion is not None else len(t_s)
-    jerk = np.gradient(np.gradient(np.gradient(angle[:end], t_s[:end]), t_s[:end]), t_s[:end]) if end > 3 else np.zeros(1)
+    t_in = t_s[:end]
+    jerk = np.gradient(np.gradient(np.gradient(angle[:end], t_in), t_in), t_in) if end > 3 else np.zeros(1)
     tail = end + int(STOP_TAIL_S / RECORD_DT_S)
     lo, hi = task.range_deg
     outside = int(np.sum((command < 0) | (command >= task.coarse))) + int(limit_hits)
     stops = stop_angles_deg(t_s[:tail], angle[:tail])
     return Metrics(
         joint=task.joint.name, trajectory=list(task.points), controller=controller,
-        completed=completed, status=status.label, reason=None if completed else (reason or _reason(status, coupling, early)),
+        completed=completed, status=status.label, reason=None if completed else (reason or "; ".join(why) or None),
         reached=[int(c) for c in adv_cells], premature_advances=early, completion_s=completion,
         stops=len(stops), stops_beyond_turns=_beyond_turns(task, stops),
         final_error_deg=float(abs(angle[-1] - last)) if len(angle) else None,
