@@ -36,14 +36,19 @@ def test_every_controller_runs_every_trajectory_snn_on_each_chip(evaluation):
     assert [m.trajectory for m in evaluation.runs["snn"][::2]] == [m.trajectory for m in evaluation.runs["direct"]]
 
 
+SNN_COST_S = 0.1
+"""On a nominal chip snn completes within this of `lookahead` (measured on these 8: 0.003–0.013 s)."""
+
+
 def test_on_a_nominal_chip_snn_is_its_exact_policy(evaluation):
-    """No mismatch: the spiking interpolator does what `lookahead` computes — same completions, the
-    same stops, none beyond a turn — on every trajectory."""
-    snn, exact = evaluation.runs["snn"][::2], evaluation.runs["lookahead"]
-    for s, e in zip(snn, exact):
-        assert s.completed == e.completed and s.stops == e.stops and s.stops_beyond_turns == 0, (s, e)
-        if s.completed:
-            assert abs(s.completion_s - e.completion_s) < 0.1, (s, e)
+    """No mismatch: the spiking interpolator does what `lookahead` computes — both complete every
+    trajectory (measured 8 of 8, snn on both chip instances), with the same stops, none beyond a
+    turn, and as fast."""
+    snn, exact = evaluation.runs["snn"], evaluation.runs["lookahead"]
+    assert all(m.completed for m in snn + exact), [(m.trajectory, m.reason) for m in snn + exact if not m.completed]
+    for s, e in zip(snn[::2], exact):
+        assert s.stops == e.stops and s.stops_beyond_turns == 0, (s, e)
+        assert abs(s.completion_s - e.completion_s) < SNN_COST_S, (s, e)
 
 
 def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
@@ -52,9 +57,14 @@ def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
     data = json.loads(out.read_text())
     assert data["trajectories"] == 2 and data["seeds"] == 1 and list(data["controllers"]) == list(loop.CONTROLLERS)
     for row in data["controllers"].values():
-        assert 0.0 <= row["completion_rate"] <= 1.0
+        assert row["completion_rate"] == 1.0 and row["runs"] == 2, row  # measured: every controller 2 of 2
         for key in E.METRICS:
             assert set(row[key]) == {"mean", "ci95"} and len(row[key]["ci95"]) == 2
+            assert row[key]["ci95"][0] <= row[key]["mean"] <= row[key]["ci95"][1], (key, row[key])
+    snn, exact = data["controllers"]["snn"], data["controllers"]["lookahead"]
+    # the same 2 trajectories: measured 6.695 s and 6.690 s
+    assert abs(snn["completion_s"]["mean"] - exact["completion_s"]["mean"]) < SNN_COST_S
+    assert snn["stops"]["mean"] == exact["stops"]["mean"] and snn["stops_beyond_turns"]["mean"] == 0
     assert png.stat().st_size > 10_000
 
 
@@ -62,7 +72,8 @@ def test_snn_is_about_as_smooth_as_direct(evaluation):
     """RMS jerk, trajectory by trajectory, snn / direct on these 8 (J1, nominal chip): 1.04–1.13,
     mean 1.08, since the stop relay lets a turning point count anywhere in its cell and the joint
     reverses sooner (0.92–0.97 before it); both reverse at speed at the turns (docs/robot.md)."""
-    ratios = [s.rms_jerk_deg_s3 / d.rms_jerk_deg_s3 for s, d in zip(evaluation.runs["snn"][::2], evaluation.runs["direct"])]
+    ratios = [s.rms_jerk_deg_s3 / d.rms_jerk_deg_s3
+              for s, d in zip(evaluation.runs["snn"][::2], evaluation.runs["direct"])]
     assert np.mean(ratios) < 1.2 and np.max(ratios) < 1.3, ratios
 
 

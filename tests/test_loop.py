@@ -8,7 +8,7 @@ import pytest
 
 from spikearm import loop, trajectory
 from spikearm.cli import main
-from spikearm.robot.joints import JOINTS
+from spikearm.robot.joints import JOINTS, STOP_SPEED_DEG_S
 
 RANGE = (-60.0, 60.0)
 
@@ -26,6 +26,25 @@ def fine_cell_deg(t):
     return t.fine_width_deg
 
 
+def outside_cell_deg(result, j=0) -> np.ndarray:
+    """Per advance k of joint j, how far (deg) the measured angle at it lay outside the coarse cell of
+    the trajectory's point k (< 0: inside, by that much): the order read off the joint, not off the
+    list of points the host appends in order."""
+    t = result.tasks[j]
+    times, _ = result.advances[j]
+    angle = result.angle_deg[np.clip(np.searchsorted(result.t_s, times), 0, len(result.t_s) - 1), j]
+    lo = t.range_deg[0] + np.asarray(t.points[:len(times)]) * t.coarse_width_deg
+    return np.maximum(lo - angle, angle - (lo + t.coarse_width_deg))
+
+
+def assert_reached_in_order(result, j=0):
+    """Every point of joint j reached, in order, by the joint: at its k-th advance the measured angle lies
+    inside the coarse cell of point k. Nominal chip, measured on every run this file checks: snn ≥ 2.2°
+    inside (J3; 30° cells), direct 7.5° (it advances within a fine cell of the centre)."""
+    away = outside_cell_deg(result, j)
+    assert len(away) == len(result.tasks[j].points) and np.all(away < 0), away
+
+
 SPIKING_COST_S = 0.75
 """On a nominal chip the spiking interpolator completes within this of `lookahead`, its policy
 computed exactly (measured: within 0.015 s on J1–J4 ascending and on J1, J4 turning; 0.51 s on
@@ -35,10 +54,11 @@ J2 and J3 turning, where the network answers a later burst in a turning point's 
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_snn_follows_the_ascending_trajectory_as_its_exact_policy_does(name):
     t = task(name)
-    snn = loop.run([t], "snn", seed=0, mismatch_cv=0.0).metrics[0]
-    exact = loop.run([t], "lookahead").metrics[0]
+    run = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
+    snn, exact = run.metrics[0], loop.run([t], "lookahead").metrics[0]
     assert snn.completed and snn.premature_advances == 0, snn
     assert snn.reached == [0, 1, 2, 3]
+    assert_reached_in_order(run)
     assert snn.final_error_deg < fine_cell_deg(t)
     assert snn.limit_violations == 0
     # moving on before arriving: one stop, at the end
@@ -55,6 +75,7 @@ def test_snn_stops_only_where_the_direction_changes(name):
     m = snn.metrics[0]
     assert m.premature_advances == 0, m
     assert m.completed and m.reached == [0, 3, 1, 2]
+    assert_reached_in_order(snn)
     assert m.stops <= STOPS_ALLOWED[(0, 3, 1, 2)] and m.stops_beyond_turns == 0
     assert m.final_error_deg < fine_cell_deg(t)
     assert abs(m.completion_s - exact.completion_s) < SPIKING_COST_S
@@ -76,6 +97,7 @@ def test_stop_at_turns_reverses_from_rest_at_a_fraction_of_the_jerk(name):
     r = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stop_at_turns=True))
     m = r.metrics[0]
     assert m.completed and m.reached == [0, 3, 1, 2] and m.premature_advances == 0
+    assert_reached_in_order(r)
     assert m.stops == STOPS_ALLOWED[(0, 3, 1, 2)] and m.stops_beyond_turns == 0
     assert m.rms_jerk_deg_s3 < 0.6 * at_speed.rms_jerk_deg_s3
     assert m.completion_s > at_speed.completion_s
@@ -106,8 +128,10 @@ def test_lookahead_commands_one_cell_ahead_and_asks_at_the_threshold():
 
 
 def test_direct_does_not_stop_on_its_way():
-    direct = loop.run([task()], "direct").metrics[0]
+    run = loop.run([task()], "direct")
+    direct = run.metrics[0]
     assert direct.completed and direct.reached == [0, 1, 2, 3]
+    assert_reached_in_order(run)
     assert direct.stops == 1  # only at the end: within a fine cell of a point is enough to move on
 
 
@@ -126,10 +150,71 @@ def test_a_loop_that_stops_advancing_ends_cleanly_inside_the_range():
     t = task("J1", (0, 3), start_deg=-50.0)
     result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stall_s=0.3))
     m = result.metrics[0]
-    assert not m.completed and m.status == "stalled"
-    assert "no signal and no progress for 0.3 s" in m.reason
+    assert not m.completed and m.status == "stalled" and m.reached == [0]
+    said, after = m.reason.split(" s after its last advance")
+    assert said.startswith("no signal and no progress for 0.3 s: held at its last reference, waiting for point 1 "
+                           "(cell 3) ") and not after, m.reason
+    assert float(said.rsplit(" ", 1)[1]) >= 0.3 - 2e-3  # the traces bear the stall out (measured 0.30 s)
     assert m.limit_violations == 0
     assert result.t_s[-1] < 3.0  # ended, did not run on
+
+
+@pytest.mark.parametrize("controller", loop.CONTROLLERS)
+def test_a_run_cut_short_by_its_time_says_it_timed_out(controller):
+    """0.5 s for a 4-point run: still on its way to point 1 (stepped: issued at 0.25 s) when the time is up."""
+    m = loop.run([task()], controller, seed=0, mismatch_cv=0.0, max_s=0.5).metrics[0]
+    assert m.status == "timeout" and not m.completed and m.completion_s is None
+    assert m.reason == "timed out: still running when the run stopped, waiting for point 1 (cell 1)", m.reason
+
+
+def test_a_stall_its_traces_do_not_bear_out_has_no_reason():
+    """`reason` says what the traces show: a stall 5 s without an advance is explained, one 1 s
+    after the last advance (the stall rule firing early) is not, and a completed run has nothing to
+    explain; the robustness campaign counts stopped runs without a reason."""
+    t = task("J1", (0, 3))
+    t_s = np.arange(0, 8.0, 1e-3)
+    angle = np.full_like(t_s, t.cell_centre_deg(0))
+
+    def reason(last_advance_s, status=loop.Status.STALLED):
+        return loop.metrics.measure(t, "snn", t_s, angle, np.zeros_like(t_s), (np.array([last_advance_s]),
+                                    np.array([0])), status, 0, loop.Coupling()).reason
+
+    assert reason(0.5).startswith("no signal and no progress for 5 s: held at its last reference, waiting for "
+                                  "point 1 (cell 3) 5.50 s after its last advance")
+    assert reason(5.0) is None  # 8 s − 2 s settling − 5.0 s: 1 s without an advance, not 5
+    assert reason(0.5, loop.Status.COMPLETED).startswith("did not settle on the last point")  # point 1 never reached
+    done = loop.metrics.measure(t, "direct", t_s, np.where(t_s < 3, angle, t.cell_centre_deg(3)), np.zeros_like(t_s),
+                                (np.array([0.0, 3.0]), np.array([0, 3])), loop.Status.COMPLETED, 0, loop.Coupling())
+    assert done.completed and done.reason is None
+
+
+def test_a_memory_run_completes_only_with_its_points_started_in_order():
+    """0,2,1,2 from a memory whose point populations 1 and 3 are swapped (both cell 2): the host
+    counts every signal, the joint visits 0, 2, 1, 2 and settles — but the memory's points started
+    0, 3, 2, 1, so the run is not completed, and its reason says so. The true memory completes."""
+    from dataclasses import replace
+
+    from spikearm.experiments import memory as E
+
+    t = task("J1", (0, 2, 1, 2))
+    mem = E.learn(t)
+    perm = np.array([0, 3, 2, 1])
+
+    def moved(n):
+        return perm[n // mem.neurons] * mem.neurons + n % mem.neurons
+
+    swapped = replace(mem, synapses={role: np.stack([moved(p[:, 0]), p[:, 1] if role == "relay" else moved(p[:, 1])], 1)
+                                     for role, p in mem.synapses.items()})
+    runs = {name: loop.run([t], "snn", 0, 0.0, memories=[m]) for name, m in (("true", mem), ("swapped", swapped))}
+    for name, r in runs.items():
+        m = r.metrics[0]
+        assert m.status == "completed" and m.reached == [0, 2, 1, 2] and m.premature_advances == 0, (name, m)
+        assert_reached_in_order(r)
+        assert m.final_error_deg < fine_cell_deg(t)
+    assert runs["true"].settings["memories"][0]["points_started"] == [0, 1, 2, 3] and runs["true"].metrics[0].completed
+    m = runs["swapped"].metrics[0]
+    assert runs["swapped"].settings["memories"][0]["points_started"] == [0, 3, 2, 1] and not m.completed
+    assert m.reason == "the memory's points started in the order [0, 3, 2, 1], not one after the other", m.reason
 
 
 def test_a_move_longer_than_the_stall_time_completes_while_it_makes_progress():
@@ -139,6 +224,7 @@ def test_a_move_longer_than_the_stall_time_completes_while_it_makes_progress():
     result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=coupling)
     m = result.metrics[0]
     assert m.status == "completed" and m.reached == [0, 7] and m.limit_violations == 0
+    assert_reached_in_order(result)
     assert m.segment_s[1] > 2 * coupling.stall_s
     assert result.t_s[-1] <= coupling.max_s(2, 8)
 
@@ -147,10 +233,12 @@ def test_four_joints_at_once_each_on_its_own_network():
     tasks = [task(n, pts) for n, pts in
              (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]
     result = loop.run(tasks, "snn", seed=0, mismatch_cv=0.0)
-    assert result.chip.n_neurons == 4 * 38  # four bidirectional interpolators (one outer ring; input relays: 4 + 2 + stop)
-    for t, m in zip(tasks, result.metrics):
+    # four bidirectional interpolators (one outer ring; input relays: 4 + 2 + stop)
+    assert result.chip.n_neurons == 4 * 38
+    for j, (t, m) in enumerate(zip(tasks, result.metrics)):
         assert m.completed and m.premature_advances == 0, m
         assert m.reached == list(t.points)
+        assert_reached_in_order(result, j)
         assert m.final_error_deg < fine_cell_deg(t)
 
 
@@ -243,31 +331,64 @@ def test_cli_bad_trajectory_is_one_line(capsys):
     assert err.count("\n") == 1 and "comma-separated coarse cell indices" in err
 
 
+MISMATCH_SEEDS = range(1, 33)
+UNSETTLED = "; did not settle on the last point within 2 s (give it longer: --settle-s)"
+COMPLETED_OF_32 = {  # (joint, trajectory): (floor, measured on seeds 1–32, measured on seeds 1–200)
+    ("J1", (0, 1, 2, 3)): (12, 17, 117), ("J1", (0, 3, 1, 2)): (10, 16, 103),
+    ("J2", (0, 1, 2, 3)): (9, 16, 98), ("J2", (0, 3, 1, 2)): (8, 13, 88),
+    ("J3", (0, 1, 2, 3)): (9, 15, 99), ("J3", (0, 3, 1, 2)): (10, 16, 101),
+    ("J4", (0, 1, 2, 3)): (25, 31, 184), ("J4", (0, 3, 1, 2)): (10, 15, 102),
+}
+"""CV 0.2, the authors' SHUNT gain: how many of the 32 chip instances MISMATCH_SEEDS complete. The
+floor is the 1st percentile of 32 instances drawn at the rate measured on 200 (seeds 1–200: 44 % to
+59 %, J4 ascending 92 %): 5 to 7 runs (≈ 2 standard deviations) below the count measured on these
+32, and 3 to 5 below the fewest of the six blocks of 32 among the 200."""
+
+
 @pytest.mark.parametrize("points", list(STOPS_ALLOWED), ids=["ascending", "turning"])
 @pytest.mark.parametrize("name", ["J1", "J2", "J3", "J4"])
 def test_under_device_mismatch_each_run_completes_as_claimed_or_says_why_not(name, points):
-    """CV 0.2, 8 chip instances: a run that completes does what the paper claims (every point in
-    order, stopping only at turns and the end, within one fine cell of the last point). A
-    run whose AND units miss (see the experiments' mismatch test) is not counted as completed and
-    says why: it stalled and held, or a point was requested before the joint was there. No run
-    touches a limit. With the authors' SHUNT gain the yield is a floor against regressions:
-    measured 4 to 8 of 8 per joint and trajectory, 39 of 64 (the rest request a point early);
-    tuning each instance (tests/test_tune.py) completes every held-out run on these seeds."""
+    """CV 0.2, 32 chip instances: a run that completes does what the paper claims (every point in
+    order, read off the joint; stopping only at turns and the end; within one fine cell of the last
+    point). A run whose AND units miss (see the experiments' mismatch test) is not counted as
+    completed and says why: which points were requested before the joint was there (every failure
+    on seeds 1–200: 708 of 1600 runs, 1 to 3 points each), or that it stalled and held. "There" is
+    the point's coarse cell ± a fine cell (loop.metrics): of the 892 runs that completed, 846 were
+    inside the cell at every advance, the rest at most 7.46° outside. No run touches a limit.
+    Tuning each instance (tests/test_tune.py) completes every held-out run on the seeds it checks."""
     t = task(name, points)
+    floor, measured, _ = COMPLETED_OF_32[name, points]
     outcomes = []
-    for seed in range(1, 9):
-        m = loop.run([t], "snn", seed=seed, mismatch_cv=0.2).metrics[0]
+    for seed in MISMATCH_SEEDS:
+        r = loop.run([t], "snn", seed=seed, mismatch_cv=0.2)
+        m = r.metrics[0]
+        away = outside_cell_deg(r) > fine_cell_deg(t)  # requested before the joint was there
         assert m.limit_violations == 0, (seed, m)
-        assert m.reached == list(points[:len(m.reached)]), (seed, m)
+        assert m.premature_advances == away.sum(), (seed, m, outside_cell_deg(r))
         if m.completed:
-            assert m.premature_advances == 0 and m.final_error_deg < fine_cell_deg(t), (seed, m)
+            assert m.reason is None and m.status == "completed" and len(m.reached) == len(points), (seed, m)
+            assert m.final_error_deg < fine_cell_deg(t), (seed, m)  # measured ≤ 4.95° of 7.5°
             assert m.stops <= STOPS_ALLOWED[points] and m.stops_beyond_turns == 0, (seed, m)
             outcomes.append("completed")
+            continue
+        early = ", ".join(str(c) for c in np.asarray(points)[:len(away)][away])
+        said = f"{away.sum()} point(s) requested before the joint was there (cells {early})"
+        if m.status == "completed":  # every point signalled, some too soon (and 121 of 708 not settled either)
+            assert away.any() and m.reason in (said, said + UNSETTLED), (seed, m)
+            if m.reason.endswith(UNSETTLED):  # then at its end the joint does not stand within a fine cell of it
+                speed = abs(np.gradient(r.angle_deg[-3:, 0], r.t_s[-3:])[-1])
+                assert m.final_error_deg >= fine_cell_deg(t) or speed >= STOP_SPEED_DEG_S, (seed, m, speed)
+            outcomes.append("early")
         else:
-            assert m.reason, (seed, m)
-            outcomes.append("early" if m.premature_advances else "stalled")
-    print(f"\nCV 0.2, {name} {points}, seeds 1-8: " + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
-    assert outcomes.count("completed") >= 4
+            k = len(m.reached)
+            assert m.status == "stalled" and m.reason.startswith(
+                f"no signal and no progress for 5 s: held at its last reference, waiting for point {k} "
+                f"(cell {points[k]})"), (seed, m)
+            assert (f"requested before the joint was there (cells {early})" in m.reason) == away.any(), (seed, m)
+            outcomes.append("stalled")
+    print(f"\nCV 0.2, {name} {points}, seeds 1-32: "
+          + ", ".join(f"{k} {outcomes.count(k)}" for k in ("completed", "stalled", "early")))
+    assert outcomes.count("completed") >= floor, (outcomes.count("completed"), "measured", measured)
 
 
 def test_a_loop_beyond_the_chip_is_refused_unless_asked_and_then_says_so(one_line_error, tmp_path):
