@@ -93,7 +93,7 @@ def _explanations(task, controller, t_s, advances, status: Status, coupling: Cou
         silent_s = t_s[-1] - coupling.settle_s - (adv_t[-1] if len(adv_t) else 0.0)
         if silent_s >= coupling.stall_s - 2 * (t_s[1] - t_s[0]):  # the traces' end: within a sample or two
             out.append(f"no signal and no progress for {coupling.stall_s:g} s: held at its last reference, waiting "
-                       f"for {waiting} {silent_s:.2f} s after its last advance")
+                       f"for {waiting} {silent_s:.2f} s after {'its last advance' if len(adv_t) else 'the start'}")
     elif status == Status.NO_FEEDBACK:
         out.append(f"no feedback for {coupling.feedback_gap_s:g} s: held the last reference")
     elif status == Status.ENCODER_STUCK:
