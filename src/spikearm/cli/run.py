@@ -55,8 +55,8 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
                  for m in memories] if own else tasks(**joints)
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
-    return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, Faults.parse(faults or "", seed=seed),
-                              memories, ideal_chip)
+    faults = Faults.parse(faults or "", seed=seed)
+    return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip)
 
 
 @cli.command("run")

@@ -30,7 +30,8 @@ LOOP_SUITE = tuning_trajectories(4)
 
 
 def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
-    """The shifted WTA's case: only the target's inner neuron wins (≥ MIN_WINNER_SPIKES), only the input's outer fires."""
+    """The shifted WTA's case: only the target's inner neuron wins (≥ MIN_WINNER_SPIKES), only the
+    input's outer fires."""
     i = case["input"]
     target = (i + offset) % positions if boundary == "wrap" else min(max(i + offset, 0), positions - 1)
     inner, outer = case["inner_counts"], case["outer_counts"]
@@ -114,7 +115,8 @@ class BiasAxis:
             raise ValueError(fix)
         biases.check_name(name)
         if not 0 <= core < limits.CORES_PER_CHIP * limits.MAX_CHIPS:
-            raise ValueError(f"bias {text!r}: core {core} does not exist (0..{limits.CORES_PER_CHIP * limits.MAX_CHIPS - 1})")
+            last = limits.CORES_PER_CHIP * limits.MAX_CHIPS - 1
+            raise ValueError(f"bias {text!r}: core {core} does not exist (0..{last})")
         fines = tuple(range(parts[0], parts[1] + 1, parts[2]))
         for f in (fines[0], fines[-1]):
             biases.BiasPair(coarse, f)  # a range outside the generator's is refused here
