@@ -13,6 +13,7 @@ demo: $(STAMP)
 	$(VENV)/bin/spikearm demo --out demo-output
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
 	$(PY) -m pytest -n auto --dist loadfile
 
 bench: $(STAMP)

@@ -4,7 +4,7 @@ import click
 import numpy as np
 
 from ..dynapse2.mismatch import DEFAULT_CV
-from ..experiments import memory as E
+from ..experiments import memory as memory_experiments
 from ..loop.task import JointTask
 from .common import (
     JOINT_OPTIONS,
@@ -51,7 +51,7 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
     """One-shot Hebbian learning of a demonstration into the memory's CAM entries."""
     template = tasks(joint, "0,1", coarse, fine, JointTask.offset, range_deg, None, None)[0]
     points = parse_points(trajectory) if trajectory else None
-    emit(E.learn_demonstration(template, out, points, from_run, from_counts, neurons))
+    emit(memory_experiments.learn_demonstration(template, out, points, from_run, from_counts, neurons))
 
 
 @memory.command("recall")
@@ -64,11 +64,11 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
 def memory_recall_cmd(lengths, instances, cvs, json_path, plot):
     """Recall hit rate (every point, in order, one per signal) without noise, by path length and mismatch."""
     levels = comma_list(cvs, float, f"mismatch {cvs!r} must be comma-separated CVs, e.g. 0,0.1,0.2")
-    emit(E.recall_rates(_lengths(lengths), instances, levels), json_path, plot)
+    emit(memory_experiments.recall_rates(_lengths(lengths), instances, levels), json_path, plot)
 
 
 @memory.command("noise")
-@click.option("--rates", default=",".join(f"{r:g}" for r in E.NOISE_RATES_HZ), show_default=True,
+@click.option("--rates", default=",".join(f"{r:g}" for r in memory_experiments.NOISE_RATES_HZ), show_default=True,
               help="Poisson noise rates (Hz), comma-separated.")
 @click.option("--lengths", default="4,8,16", show_default=True, help="Path lengths (points), comma-separated.")
 @click.option("--instances", type=click.IntRange(min=1), default=20, show_default=True,
@@ -77,4 +77,4 @@ def memory_recall_cmd(lengths, instances, cvs, json_path, plot):
 @outputs("Write the analysis (JSON) here.", "Write the hit-rate figure (PNG) here.")
 def memory_noise_cmd(rates, lengths, instances, mismatch, json_path, plot):
     """Recall hit rate against Poisson noise on the cue, the memory and the signal, by path length."""
-    emit(E.noise_analysis(_rates_hz(rates), _lengths(lengths), instances, mismatch), json_path, plot)
+    emit(memory_experiments.noise_analysis(_rates_hz(rates), _lengths(lengths), instances, mismatch), json_path, plot)
