@@ -7,6 +7,7 @@ from ..hardware import capacity, configuration
 from ..hardware.placement import Board, place
 from ..loop.task import memory_task, network
 from ..network.memory import with_memories
+from ..words import count
 
 
 def _usage_table(usage) -> list:
@@ -38,8 +39,8 @@ class CapacityReport:
                 "largest": {str(n): sizes for n, sizes in self.largest.items()}}
 
     def summary(self) -> str:
-        lines = [f"C={self.coarse} F={self.fine} joints={self.joints} on {self.board.chips} chip(s): "
-                 f"{self.neurons} neurons, {len(self.usage)} cores", *_usage_table(self.usage)]
+        lines = [f"C={self.coarse} F={self.fine} joints={self.joints} on {count(self.board.chips, 'chip')}: "
+                 f"{count(self.neurons, 'neuron')}, {count(len(self.usage), 'core')}", *_usage_table(self.usage)]
         for n_chips, sizes in self.largest.items():
             parts = [f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}"
                      for vary, v in sizes.items()]
@@ -73,7 +74,7 @@ class ExportResult:
                 "cam_max_per_neuron": self.cam_max, "cores": list(self.usage)}
 
     def summary(self) -> str:
-        return (f"wrote {self.path} ({self.fmt}): {self.neurons} neurons on {len(self.usage)} cores, "
+        return (f"wrote {self.path} ({self.fmt}): {count(self.neurons, 'neuron')} on {count(len(self.usage), 'core')}, "
                 f"{self.cam_entries} CAM entries, at most {self.cam_max} per neuron")
 
 

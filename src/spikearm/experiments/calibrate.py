@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from ..chip.settings import RunSettings
 from ..dynapse2.calibration import CALIBRATION, NOMINAL, TABLES, Calibration
+from ..words import count
 from . import recordings
 
 AND_INPUTS = ("cmprobp", "cmprefp", "linh")
@@ -531,8 +532,8 @@ class CalibrationReport:
         if self.own:
             return "\n".join(lines)
         chip, model = self.unit_spread
-        lines.append(f"spike-count spread across the units of a population (CV 0.2, {len(SPREAD_SEEDS)} instances): "
-                     f"chip {chip:.1%}, model {model:.1%}")
+        lines.append(f"spike-count spread across the units of a population "
+                     f"(CV 0.2, {count(len(SPREAD_SEEDS), 'instance')}): chip {chip:.1%}, model {model:.1%}")
         lines.append(f"table {self.label!r}: cost {self.cost:.4f} on the fitted recordings; "
                      "paper's sweeps wrong cases: "
                      f"{self.sweep_errors[0]} on the nominal chip, {self.sweep_errors[1]} with MISMATCH_SEEDS "

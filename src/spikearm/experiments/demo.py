@@ -8,6 +8,7 @@ from ..dynapse2 import mismatch
 from ..engine.simulator import DEFAULT_DT_S
 from ..loop.results import Comparison, LoopResult, metrics_table
 from ..robot.joints import JOINTS
+from ..words import count
 from .sweeps import SweepResult, sweep_interpolator
 from .tune import tune_comparator_shunt
 
@@ -62,7 +63,8 @@ class DemoResult:
             f"{r.task.joint.name} {'none found' if r.chosen is None else r.chosen}" for r in t)] if t else []
             for t in self.tunings)
         return "\n".join([
-            f"full-network sweep: signal for references {reached} in {len(reached)} of {len(self.sweep.cases)} cases",
+            f"full-network sweep: signal for references {reached} in {len(reached)} of "
+            f"{count(len(self.sweep.cases), 'case')}",
             *j1,
             f"J1, ascending 0,1,2,3 (C = F = 4, offset 1; chip seed {self.seed}, mismatch CV {self.mismatch_cv:g}):",
             self.comparison.summary(), *arm,

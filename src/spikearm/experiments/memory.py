@@ -20,6 +20,7 @@ from ..network.memory import Memory
 from ..network.spec import Connection, Network, Population, one_to_one
 from ..robot import joints as J
 from ..scorbot.logs import COUNTER_COLUMNS, counts_to_deg, read_log
+from ..words import count
 
 SIGNAL_PERIOD_S = 0.3
 """Recall on its own: one `signal` burst this often (the loop's point time is 0.2–0.3 s)."""
@@ -208,7 +209,8 @@ class RecallRates:
 
     def summary(self) -> str:
         """A line per (CV, path length): its hit rate (%)."""
-        return "\n".join(f"{k:3d} points: hit rate {100 * v:.1f} % over {self.instances} instances at CV {cv:g}"
+        over = count(self.instances, "instance")
+        return "\n".join(f"{k:3d} points: hit rate {100 * v:.1f} % over {over} at CV {cv:g}"
                          for cv, row in self.rates.items() for k, v in row.items())
 
 

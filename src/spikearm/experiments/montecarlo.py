@@ -14,6 +14,7 @@ from .. import loop
 from ..chip.settings import RunSettings
 from ..dynapse2 import biases, limits, mismatch
 from ..robot.joints import joint
+from ..words import count
 from . import cluster
 from .intervals import wilson_ci95
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
@@ -164,7 +165,7 @@ class YieldResult:
         for row in self.to_dict()["points"]:
             where = ", ".join(f"{k}={tuple(v)}" for k, v in row["biases"].items()) or "the network's own biases"
             lines.append(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
-                         f"over {row['instances']} instances")
+                         f"over {count(row['instances'], 'instance')}")
         return "\n".join(lines)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import words
 from ..chip.settings import HARDWARE, RunSettings
 from ..dynapse2 import limits
 from ..dynapse2.table import table
@@ -327,7 +328,7 @@ class ReplayComparison:
         n = self.compared["cases"]
         k = n - len(self.compared["mismatched_cases"])
         lines = [f"{self.label} ({'fitted' if self.recording.fitted else 'held out'}): same responding neurons in "
-                 f"{k / n:.0%} of {n} cases"]
+                 f"{k / n:.0%} of {words.count(n, 'case')}"]
         for pop, rec in self.compared["recorded"].items():
             sim = self.compared["simulated"].get(pop, {"count": 0.0, "duration_ms": 0.0})
             lines.append(f"  {pop:10s} count chip {rec['count']:5.1f} model {sim['count']:5.1f} "

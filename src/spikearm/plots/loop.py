@@ -5,6 +5,7 @@ import numpy as np
 
 from ..experiments.demo import DemoResult
 from ..loop.results import Comparison, LoopResult
+from ..words import count
 from .base import CONTROLLER_COLOURS, colours, figure, raster, register
 
 
@@ -28,7 +29,8 @@ def _joint_panel(ax, result, j):
     ax.set_ylabel(f"{task.joint.name} (deg)")
     ideal = " on an ideal chip (beyond the DYNAP-SE2)" if result.settings.ideal_chip else ""
     ax.set_title(f"{task.joint.name} {result.controller}{ideal}: points {list(task.points)}, C={task.coarse} "
-                 f"F={task.fine} offset {task.offset} — {done}, {m.stops} stops, final error {m.final_error_deg:.2f}°",
+                 f"F={task.fine} offset {task.offset} — {done}, {count(m.stops, 'stop')}, "
+                 f"final error {m.final_error_deg:.2f}°",
                  fontsize=8, loc="left")
     ax.set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
 
@@ -129,7 +131,7 @@ def side_by_side(comparison, ax=None):
             m = r.metrics[j]
             end = f"{m.completion_s:.2f} s" if m.completed else m.status
             ax.plot(r.t_s, r.angle_deg[:, j], color=CONTROLLER_COLOURS.get(r.controller), lw=1.3,
-                    label=f"{r.controller}: {end}, {m.stops} stops")
+                    label=f"{r.controller}: {end}, {count(m.stops, 'stop')}")
         for p in task.cell_centre_deg(task.points):
             ax.axhline(p, color="tab:blue", lw=0.6, ls=":")
         ax.set_ylabel(f"{task.joint.name} (deg)")

@@ -4,6 +4,7 @@ import numpy as np
 
 from ..experiments.memory import LearnedMemory, NoiseAnalysis, RecallRates
 from ..network.memory import RELAYS
+from ..words import count
 from .base import figure, register
 
 
@@ -48,7 +49,7 @@ def memory_noise_figure(analysis, ax=None):
     for ax, target in zip(axes, targets):
         for k in analysis.lengths:
             ax.plot(x, [100 * analysis.by_target[target][r][k] for r in analysis.rates_hz], "o-", ms=4,
-                    label=f"{k} points")
+                    label=count(k, "point"))
         ax.set_xscale("log")
         ax.set_xticks(x, [f"{r:g}" for r in rates])
         ax.set_xlabel(f"Poisson noise on the {target} (Hz{' per neuron' if target == 'memory' else ''})")
@@ -56,7 +57,7 @@ def memory_noise_figure(analysis, ax=None):
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("recall hit rate (%)")
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"Trajectory memory: every point in order, {analysis.instances} chip instances per point, "
+    fig.suptitle(f"Trajectory memory: every point in order, {count(analysis.instances, 'chip instance')} per point, "
                  f"mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
     return fig
 
@@ -69,11 +70,11 @@ def memory_mismatch_figure(result, ax=None):
     fig, (ax,) = figure(ax, (1, 1), "the mismatch figure", (5, 3.4), 110)
     cvs = sorted(rates)
     for k in next(iter(rates.values())):
-        ax.plot(cvs, [100 * rates[cv][k] for cv in cvs], "o-", ms=4, label=f"{k} points")
+        ax.plot(cvs, [100 * rates[cv][k] for cv in cvs], "o-", ms=4, label=count(k, "point"))
     ax.set_xlabel("device mismatch CV")
     ax.set_ylabel("recall hit rate (%)")
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"Trajectory memory without noise, {result.instances} chip instances per point", fontsize=9)
+    ax.set_title(f"Trajectory memory without noise, {count(result.instances, 'chip instance')} per point", fontsize=9)
     return fig

@@ -6,6 +6,7 @@ from ..experiments.evaluate import SUMMARISED, Evaluation
 from ..experiments.montecarlo import YieldResult
 from ..experiments.robustness import CampaignReport
 from ..experiments.tune import TuneScan
+from ..words import count
 from .base import CONTROLLER_COLOURS, figure, register
 
 
@@ -31,7 +32,7 @@ def yield_figure(result, ax=None):
     biases, one point), or a heat map over two."""
     rows = result.to_dict()["points"]
     fig, (a,) = figure(ax, (1, 1), "the yield map", (6.4, 4.2), 110)
-    title = f"{result.network}: yield over {result.instances} instances at CV {result.mismatch_cv:g}"
+    title = f"{result.network}: yield over {count(result.instances, 'instance')} at CV {result.mismatch_cv:g}"
     if len(result.axes) == 2:
         _yield_map(a, fig, result, rows)
     else:
@@ -73,7 +74,8 @@ def robustness_figure(campaign, ax=None):
                ha="center", va="bottom", fontsize=7)  # above the interval's cap
     a.set_ylim(0, 1.12)
     a.set_ylabel("trajectories completed in order")
-    a.set_title(f"{report['joint']}: {report['trajectories']} trajectories x {report['seeds']} chip instances "
+    a.set_title(f"{report['joint']}: {count(report['trajectories'], 'trajectory', 'trajectories')} x "
+                f"{count(report['seeds'], 'chip instance')} "
                 f"(CV {report['mismatch_cv']:g}{', tuned' if report['tuned'] else ''})", fontsize=9, loc="left")
     return fig
 
@@ -97,8 +99,9 @@ def evaluation_figure(evaluation, ax=None):
             patch.set_alpha(0.6)
         ax.set_xticks(range(1, len(names) + 1), labels, fontsize=7)
         ax.set_title(key + (" (completed runs)" if key == "completion_s" else ""), fontsize=9)
-    fig.suptitle(f"{', '.join(evaluation.joints)}: {evaluation.trajectories} random trajectories, snn on "
-                 f"{evaluation.seeds} chip instances", fontsize=10)
+    runs = count(evaluation.trajectories, "random trajectory", "random trajectories")
+    fig.suptitle(f"{', '.join(evaluation.joints)}: {runs}, snn on "
+                 f"{count(evaluation.seeds, 'chip instance')}", fontsize=10)
     return fig
 
 
