@@ -52,3 +52,8 @@ Task → run → plot: J1 through cells 0, 3, 1, 2 of −60..60° in closed loop
 >>> type(plots.plot(result)).__name__
 'Figure'
 """
+
+from importlib.metadata import version as _version
+
+__version__ = _version("spikearm")
+"""The installed package's version (its metadata, from pyproject.toml)."""

@@ -14,14 +14,24 @@ def _umask() -> int:
     return mask
 
 
-@contextmanager
-def atomic_path(path):
-    """Yield a temporary path in `path`'s folder; on success it replaces `path` atomically."""
+def check_writable(path):
+    """`path`, if a file can be written there: not a folder, in a folder that exists (none is made);
+    else a one-line ValueError naming what is wrong."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"output path {str(path)!r} is a folder; give a file name")
+    if not path.parent.is_dir():
+        raise ValueError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist; "
+                         "create it first or choose another")
+    return path
+
+
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path in `path`'s folder (which must exist: `check_writable`); on success it
+    replaces `path` atomically."""
+    path = check_writable(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
     except OSError as err:
         raise ValueError(f"cannot write {str(path)!r}: {err.strerror} ({err.filename}); "

@@ -8,7 +8,7 @@ from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
-from .common import cli, emit, options, tasks
+from .common import cli, emit, options, tasks, writable
 
 board_options = options(
     click.option("--coarse", type=int, default=4, show_default=True),
@@ -33,7 +33,8 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor):
 @click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point.")
 @click.option("--file", type=click.Path(dir_okay=False), help="Export the network of this trajectory file's run "
                                                               "(TOML, as `spikearm run --file`).")
-@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Configuration file (JSON) to write.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
+              help="Configuration file (JSON) to write.")
 @click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
               help="spikearm: the readable file; samna: in samna's cereal JSON shape (Dynapse2Configuration). "
                    "Unverified: no public source gives samna's parameter addresses (written as 0) or its full "

@@ -9,7 +9,7 @@ from ..dynapse2.calibration import TABLES
 from ..experiments import recordings
 from ..experiments.calibrate import calibration_report
 from ..io import write_json
-from .common import cli, comma_list, options
+from .common import cli, comma_list, json_option, options
 
 RECORDING_OPTIONS = (
     click.option("--recording", "own", type=click.Path(dir_okay=False),
@@ -57,7 +57,7 @@ def _rasters(report, plot_dir):
 @click.option("--range-sweeps", is_flag=True,
               help="--ranges: score the paper's sweeps too, as the fit's last stage does: 1 per wrong case on the "
                    "nominal chip and MISMATCH_SEEDS (several minutes).")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the comparison (JSON) here.")
+@json_option("Write the comparison (JSON) here.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
               help="Write one raster per recording here: the chip's above the model's replay of it.")
 @options(*RECORDING_OPTIONS)

@@ -6,14 +6,15 @@ import warnings
 
 import click
 
-from .. import plots, trajectory_file
+from .. import __version__, plots, trajectory_file
 from ..dynapse2.mismatch import DEFAULT_CV
-from ..io import write_json
+from ..io import check_writable, write_json
 from ..loop.task import JointTask
 from ..robot.joints import joint as joint_named
 
 
 @click.group()
+@click.version_option(__version__, prog_name="spikearm", message="%(prog)s %(version)s")
 def cli():
     """spikearm: spiking trajectory interpolation for event-driven robot arms on a DYNAP-SE2 model."""
 
@@ -50,9 +51,19 @@ def _saved_as(kind):
     return lambda ctx, param, path: path and plots.check_path(path, kind)
 
 
+def writable(ctx, param, path):
+    """A click callback refusing, before anything runs, a file path that cannot be written (`io.check_writable`)."""
+    return path and str(check_writable(path))
+
+
+def json_option(help_text):
+    """The --json FILE option, refused before anything runs if it cannot be written."""
+    return click.option("--json", "json_path", type=click.Path(dir_okay=False), callback=writable, help=help_text)
+
+
 def outputs(json_help, plot_help):
-    """The --json FILE and --plot FILE (PNG, refused before anything runs if it cannot be one) options."""
-    return options(click.option("--json", "json_path", type=click.Path(dir_okay=False), help=json_help),
+    """The --json FILE and --plot FILE (PNG) options, each refused before anything runs if it cannot be written."""
+    return options(json_option(json_help),
                    click.option("--plot", type=click.Path(dir_okay=False), callback=_saved_as("figure"),
                                 help=plot_help))
 

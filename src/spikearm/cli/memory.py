@@ -15,6 +15,7 @@ from .common import (
     outputs,
     parse_points,
     tasks,
+    writable,
 )
 
 
@@ -46,7 +47,8 @@ def memory():
 @JOINT_OPTIONS["fine"]
 @JOINT_OPTIONS["range"]
 @click.option("--neurons", type=int, default=None, help="Neurons per point [8].")
-@click.option("--out", type=click.Path(dir_okay=False), required=True, help="Memory file (JSON) to write.")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
+              help="Memory file (JSON) to write.")
 def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, range_deg, neurons, out):
     """One-shot Hebbian learning of a demonstration into the memory's CAM entries."""
     template = tasks(joint, "0,1", coarse, fine, JointTask.offset, range_deg, None, None)[0]

@@ -108,6 +108,7 @@ def demo_cmd(out, seed, mismatch):
     out = Path(out)
     t = time.perf_counter()
     result = demo(seed, mismatch)
+    out.mkdir(parents=True, exist_ok=True)
     for name, content in result.json_files().items():
         write_json(out / name, content)
     for name, part in result.figures().items():

@@ -20,6 +20,7 @@ from .common import (
     cli,
     emit,
     joint_options,
+    json_option,
     outputs,
     parse_joints,
     parse_range,
@@ -70,7 +71,7 @@ def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
 
 @cli.command("tune")
 @joint_options
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the scan (JSON) here.")
+@json_option("Write the scan (JSON) here.")
 @click.option("--memory", "with_memory", is_flag=True,
               help="Tune for runs whose references come from a trajectory memory on the chip (run --memory).")
 def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path, with_memory):

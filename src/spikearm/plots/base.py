@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import atomic_path
+from ..io import atomic_path, check_writable
 
 _DRAWERS = {}
 """Result type → the function drawing its figure (`register`)."""
@@ -77,11 +77,12 @@ SAVED_AS = {"figure": ".png", "animation": ".gif"}
 
 
 def check_path(path, kind):
-    """`path`, if `save` writes a `kind` ("figure" or "animation") there; else a ValueError."""
+    """`path`, if `save` writes a `kind` ("figure" or "animation") there (`io.check_writable`); else a ValueError."""
     suffix = SAVED_AS[kind]
     if Path(path).suffix.lower() != suffix:
         raise ValueError(f"cannot save a {kind} as {str(path)!r}: a {kind} is written as {suffix}; "
                          f"name the file *{suffix}")
+    check_writable(path)
     return path
 
 
