@@ -15,7 +15,7 @@ import pytest
 from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
 from spikearm.scorbot import transports
-from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
+from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink, Unreachable
 from spikearm.scorbot.twin import BEHAVIOURS, HOME_ORDER, TICK_S, Twin
 
 from wire import Broker, free_port, wait_for
@@ -666,27 +666,30 @@ def test_an_interval_longer_than_the_resend_period_holds_changes_and_repeats_ali
     assert got[1] == 30.0 and got[0] >= 1.5 - 0.05
 
 
-def test_a_udp_robot_that_never_answers_ends_the_run_with_the_reason():
+def test_a_udp_robot_that_never_answers_is_unreachable_and_nothing_is_sent():
     from spikearm import loop
     from spikearm.scorbot import remote
 
     task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
-    result = remote.run_udp(task, "127.0.0.1", free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM),
-                            seed=0, mismatch_cv=0.0)
-    m = result.metrics[0]
-    assert result.status == ("no feedback",) and not m.completed and m.reached == []
-    assert "no feedback from 127.0.0.1" in m.reason
+    with socket.socket(socket.AF_INET, UDP) as robot:  # a robot port that hears, but never streams counters
+        robot.bind(("127.0.0.1", 0))
+        robot.setblocking(False)
+        feedback_port = free_port(UDP)
+        with pytest.raises(Unreachable, match=f"no counters from a robot at 127.0.0.1 on this host's UDP port "
+                                              f"{feedback_port} within 2 s; nothing sent"):
+            remote.run_udp(task, "127.0.0.1", robot.getsockname()[1], feedback_port, seed=0, mismatch_cv=0.0)
+        with pytest.raises(BlockingIOError):
+            robot.recv(64)  # not one packet came
 
 
-def test_an_mqtt_robot_that_never_answers_ends_the_run_with_the_reason():
+def test_an_mqtt_robot_with_no_broker_is_unreachable():
     from spikearm import loop
     from spikearm.scorbot import remote
 
     task = loop.JointTask(J1, (0, 3), range_deg=(-60.0, 60.0))
-    result = remote.run_mqtt(task, "127.0.0.1", free_port(), "EDScorbot", seed=0, mismatch_cv=0.0)
-    m = result.metrics[0]
-    assert result.status == ("no feedback",) and not m.completed and m.reached == []
-    assert "no MQTT broker at 127.0.0.1" in m.reason
+    port = free_port()
+    with pytest.raises(Unreachable, match=f"no MQTT broker at 127.0.0.1:{port} \\(refused or unreachable\\)"):
+        remote.run_mqtt(task, "127.0.0.1", port, "EDScorbot", seed=0, mismatch_cv=0.0)
 
 
 def test_robot_address():

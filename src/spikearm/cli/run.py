@@ -85,7 +85,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
                   coupling, seed, mismatch, joints)
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
-    click.echo(simulated(result.t_s[-1], elapsed, result.settings.ideal_chip))
+    click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip))
 
 
 @cli.command("compare")

@@ -28,6 +28,25 @@ class Refused(RuntimeError):
     """The controller answered a request with its error flag (twins with error replies)."""
 
 
+class Unreachable(NoAnswer):
+    """A link could not be opened (no broker there, no robot streaming): nothing was sent; the
+    message says what was tried at which address and how to fix it."""
+
+
+class PortTaken(RuntimeError):
+    """A local port this host must listen on is in use; the message names it and how to change it."""
+
+
+def bind(sock: socket.socket, address: tuple, option: str):
+    """Bind `sock` to `address` (host, port), or PortTaken naming the port and `option`, which changes it."""
+    try:
+        sock.bind(address)
+    except OSError as err:
+        sock.close()
+        raise PortTaken(f"UDP port {address[1]} on {address[0]} is not free ({err.strerror}): stop what uses it "
+                        f"(another twin, bridge or run?) or pick another port with {option}") from None
+
+
 def put_newest(q: queue.Queue, item):
     """Put `item` on bounded queue `q`, dropping the oldest entries to make room."""
     while True:
@@ -62,8 +81,10 @@ class ArmClient:
         self._position = None
         self._position_at = threading.Condition()
         self._connected, self._gone = threading.Event(), threading.Event()
+        self._failed, self._tried = threading.Event(), threading.Event()  # a connect failed; one connected or failed
         self._mqtt = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=self.id)
         self._mqtt.on_disconnect = lambda *a: self._gone.set()
+        self._mqtt.on_connect_fail = lambda *a: (self._failed.set(), self._tried.set())
         self._will = False
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
@@ -71,14 +92,20 @@ class ArmClient:
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
 
     def open(self):
+        """Connect to the broker; Unreachable at once if nothing accepts there (refused, no such
+        host), or after `timeout_s` if nothing answers."""
         if self._connected.is_set():
             return self
+        self._failed.clear()
+        self._tried.clear()
         self._mqtt.connect_async(*self.broker)
         self._mqtt.loop_start()
-        if not self._connected.wait(self.timeout_s):
+        if not (self._tried.wait(self.timeout_s) and self._connected.is_set()):
             self._mqtt.loop_stop()
-            raise NoAnswer(f"no MQTT broker at {self.broker[0]}:{self.broker[1]} within {self.timeout_s:g} s; "
-                           f"start one (e.g. mosquitto -p {self.broker[1]}) or pass --broker HOST:PORT")
+            host, port = self.broker
+            how = "refused or unreachable" if self._failed.is_set() else f"no answer within {self.timeout_s:g} s"
+            raise Unreachable(f"no MQTT broker at {host}:{port} ({how}): start one there (e.g. mosquitto -p {port}) "
+                              f"with the robot's controller or `spikearm twin` on it, or check the HOST:PORT")
         return self
 
     def close(self, abrupt=False):
@@ -100,6 +127,7 @@ class ArmClient:
     def _on_connect(self, client, userdata, flags, reason, properties):
         client.subscribe([(P.METAINFO_TOPIC, 1), (P.commands_topic(self.robot), 1), (P.moved_topic(self.robot), 1)])
         self._connected.set()
+        self._tried.set()
 
     def _on_message(self, client, userdata, message):
         try:
@@ -263,9 +291,10 @@ class UdpLink:
         self.robot = (host, ref_port)
         self.limits = limits
         self._robot_ip, self._source_port = P.host_ip(host, "robot host"), feedback_source_port
-        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        listen = (bind_host or facing(self._robot_ip), feedback_port)
         self._rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._rx.bind((bind_host or facing(self._robot_ip), feedback_port))
+        bind(self._rx, listen, "--feedback-port")
+        self._tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._rx.setblocking(False)
         self._counts, self._t = None, -float("inf")
         self.ignored = 0

@@ -121,8 +121,9 @@ def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", dialect=None, **kw
 def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),
                max_s=None, paced=True, faults=NO_FAULTS) -> LoopResult:
     """The `snn` closed loop over `transport` (positions in, DSR references out; or a function that
-    opens one), paced to the wall clock, with `faults` injected on this side of the link. A robot
-    that never answers, or falls silent, ends the run with status "no feedback" and the reason."""
+    opens one), paced to the wall clock, with `faults` injected on this side of the link. A link
+    that cannot be opened raises `client.Unreachable` (no run); a robot that stops answering ends
+    the run with status "no feedback" and the reason."""
     if coupling.stop_at_turns:
         raise ValueError("--stop-at-turns tells standing still by an unchanged encoder count; a robot link repeats "
                          "its last report until the next comes, which looks the same; drop it")
@@ -140,21 +141,19 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     if faults.any:
         C.seed_faults(faults.seed)
     pacer = Pacer(paced)
-    t, reason, name = 0, None, "?"
+    t, reason = 0, None
+    link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
     try:
-        link = transport() if callable(transport) else transport
-        name = link.name
-        try:
-            _go_to_start(link, task, coupling, pacer)
-            task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
-            t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
-        finally:
-            link.close()
+        _go_to_start(link, task, coupling, pacer)
+        task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
+        t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
     except NoAnswer as err:  # silent from the start
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
+    finally:
+        link.close()
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=name)
+    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..robot import joints as J
 from . import protocol as P
-from .client import ArmClient, NoAnswer, Refused, UdpLink, iter_queue
+from .client import ArmClient, NoAnswer, Refused, UdpLink, Unreachable, iter_queue
 
 UDP_MIN_INTERVAL_S = 0.07
 """The default shortest time between reference packets (s): just above the bridge's apply time."""
@@ -22,6 +22,8 @@ STILL_DEG = 0.02
 """Two read-backs this close (degrees) say the arm has stopped."""
 UDP_RESEND_S = 1.0
 """An unchanged reference goes out again this often (s)."""
+UDP_OPEN_S = 2.0
+"""The longest a UDP link waits for the robot's first counters before it is taken as not there (s)."""
 
 
 def parse_robot(url: str) -> tuple:
@@ -94,7 +96,13 @@ class UdpTransport:
         self.limits = [(jt.dsr_min, jt.dsr_max) for jt in joints]
         self.name = f"udp://{host}:{ref_port}"
         self.link = UdpLink(host, ref_port, feedback_port, self.limits)
-        counts = self.link.latest(2.0)
+        try:
+            counts = self.link.latest(UDP_OPEN_S)
+        except NoAnswer:
+            self.link.close()
+            raise Unreachable(f"no counters from a robot at {host} on this host's UDP port {feedback_port} within "
+                              f"{UDP_OPEN_S:g} s; nothing sent: start its bridge (or `spikearm twin`) streaming "
+                              f"here, or check the robot's HOST:PORT ({ref_port}) and --feedback-port") from None
         self.sent = [int(np.clip(round((c - J.ENCODER_CENTRE) / jt.counts_per_dsr), *lim))
                      for c, jt, lim in zip(counts, joints, self.limits)]
         self.link.send(self.sent)

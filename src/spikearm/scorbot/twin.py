@@ -38,6 +38,7 @@ from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 from ..robot import model as M
 from . import protocol as P
+from .client import bind
 from .protocol import Signal
 
 UDP_FORMAT = "<4f"
@@ -98,12 +99,14 @@ names the owner."""
 
 class Twin:
     """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link;
-    `home_s` (s) scales the home search (None: the dialect's time)."""
+    `home_s` (s) scales the home search (None: the dialect's time). With no broker there it serves
+    the UDP link alone and paho retries the broker; `say` is told when the broker fails, connects
+    and goes away."""
 
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, say=None):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
@@ -139,7 +142,11 @@ class Twin:
         self._mqtt.on_connect = self._on_connect
         self._mqtt.on_message = self._on_message
         self._mqtt.on_subscribe = lambda *a: self.ready.set()
-        self._mqtt.on_disconnect = lambda *a: self.ready.clear()
+        self._mqtt.on_disconnect = self._on_disconnect
+        self._mqtt.on_connect_fail = self._on_connect_fail
+        self.say = say
+        """Where the twin reports its broker coming and going (a function of one line; None: silent)."""
+        self._broker_down = False  # a lost or failed connection reported, and none since
         self._mqtt.reconnect_delay_set(0.1, 1.0)
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
         self.ready = threading.Event()
@@ -157,7 +164,7 @@ class Twin:
     # ----- life cycle
     def start(self):
         self._udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._udp.bind((self.udp_host, self.udp_ref_port))
+        bind(self._udp, (self.udp_host, self.udp_ref_port), "--udp-ref-port")
         self._udp.settimeout(0.1)
         self._out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._mqtt.connect_async(*self.broker)
@@ -243,6 +250,29 @@ class Twin:
     # ----- MQTT
     def _on_connect(self, client, userdata, flags, reason, properties):
         client.subscribe([(P.METAINFO_TOPIC, 1), (P.commands_topic(self.name), 1)])
+        if self._broker_down:
+            self._broker_down = False
+            self._say(f"the MQTT broker at {self._broker()} is connected: serving the controller protocol again")
+
+    def _on_connect_fail(self, client, userdata):
+        if not self._broker_down:
+            self._broker_down = True
+            self._say(f"warning: no MQTT broker answers at {self._broker()}: serving the UDP link only, retrying "
+                      f"(start one there, e.g. mosquitto -p {self.broker[1]}, or give --broker HOST:PORT)")
+
+    def _on_disconnect(self, client, userdata, flags, reason, properties):
+        self.ready.clear()
+        if not self._stop.is_set() and not self._broker_down:
+            self._broker_down = True
+            self._say(f"warning: the MQTT broker at {self._broker()} went away ({reason}): serving the UDP link only, "
+                      f"retrying")
+
+    def _broker(self):
+        return f"{self.broker[0]}:{self.broker[1]}"
+
+    def _say(self, line):
+        if self.say:
+            self.say(f"twin {self.name}: {line}")
 
     def _publish(self, topic, payload):
         self._mqtt.publish(topic, payload, qos=1)
