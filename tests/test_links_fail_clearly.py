@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import spikearm
+
 from wire import Broker, free_port
 
 UDP = socket.SOCK_DGRAM
