@@ -84,8 +84,9 @@ def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_ho
     extras = [e for e, on in zip(twin.EXTRAS, (position_stream, error_replies)) if on]
     served = twin.Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s,
                        feedback_host=feedback_host, dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
-                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected,
-                       say=lambda line: click.echo(f"spikearm: {line}", err=True)).start()
+                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected)
+    served.say = lambda line: click.echo(f"spikearm: {line}", err=True)
+    served.start()
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "
                f"UDP references on :{udp_ref_port}, counters to {feedback_host}:{udp_feedback_port}; Ctrl-C stops")
     served.serve_forever()  # a server, not a result: it runs until stopped

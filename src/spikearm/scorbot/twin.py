@@ -100,13 +100,12 @@ names the owner."""
 class Twin:
     """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link;
     `home_s` (s) scales the home search (None: the dialect's time). With no broker there it serves
-    the UDP link alone and paho retries the broker; `say` is told when the broker fails, connects
-    and goes away."""
+    the UDP link alone and paho retries the broker (`say` is told)."""
 
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, say=None):
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
@@ -144,8 +143,9 @@ class Twin:
         self._mqtt.on_subscribe = lambda *a: self.ready.set()
         self._mqtt.on_disconnect = self._on_disconnect
         self._mqtt.on_connect_fail = self._on_connect_fail
-        self.say = say
-        """Where the twin reports its broker coming and going (a function of one line; None: silent)."""
+        self.say = None
+        """Where the twin reports its broker failing, connecting and going away (a function taking one
+        line; None: silent). Set it before `start`."""
         self._broker_down = False  # a lost or failed connection reported, and none since
         self._mqtt.reconnect_delay_set(0.1, 1.0)
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
