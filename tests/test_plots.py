@@ -175,6 +175,10 @@ def test_arm_animation_refuses_what_it_cannot_draw(snn_run):
 
 def test_save_writes_the_png_and_closes_the_figure(two_joint_runs, tmp_path):
     fig = plots.plot(two_joint_runs[0])
+    with pytest.raises(ValueError, match=r"cannot write '.*sub/run.png': folder '.*sub' does not exist; create it"):
+        plots.save(fig, tmp_path / "sub" / "run.png")  # no folder made behind the user's back
+    assert list(tmp_path.iterdir()) == [] and plt.fignum_exists(fig.number)
+    (tmp_path / "sub").mkdir()
     out = plots.save(fig, tmp_path / "sub" / "run.png")
     with Image.open(out) as png:
         assert png.format == "PNG" and png.size == (1100, round((2.2 * 2 + 1.4 + 0.8) * 110))

@@ -20,6 +20,9 @@ def check_writable(path):
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"output path {str(path)!r} is a folder; give a file name")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise ValueError(f"cannot write {str(path)!r}: {str(path.parent)!r} is a file, not a folder; "
+                         "choose a folder one can write to")
     if not path.parent.is_dir():
         raise ValueError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist; "
                          "create it first or choose another")
