@@ -20,10 +20,10 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy  # scipy.optimize loads on first use (≈1 s): the `spikearm` command starts without it
-from tqdm import tqdm
 
 from ..chip.settings import RunSettings
 from ..dynapse2.calibration import CALIBRATION, NOMINAL, TABLES, Calibration
+from ..progress import bar, write
 from ..words import count
 from . import recordings
 
@@ -219,7 +219,7 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
     Returns (fitted Calibration, total cost, per-stage costs).
     """
     cal, stage_costs = start, []
-    for stage in tqdm(stages, desc="calibrate", disable=not progress, leave=False):
+    for stage in bar(stages, desc="calibrate", show=progress, leave=False):
         if stage == NEURON_MISMATCH:
             cal = put(cal, NEURON_MISMATCH, fit_neuron_mismatch(cal))
             if bounds is not None:
@@ -243,7 +243,7 @@ def fit(start: Calibration = CALIBRATION, generations=12, population=12, seed=0,
             cal = _with(cal, stage.factors, res.x)
         stage_costs.append(min(res.fun, before))
         if progress:
-            tqdm.write(f"stage {len(stage_costs)}: cost {stage_costs[-1]:.4f} "
+            write(f"stage {len(stage_costs)}: cost {stage_costs[-1]:.4f} "
                        + ", ".join(f"{factor_name(f)}={get(cal, f):.4g}" for f in stage.factors))
     return cal, cost(cal), stage_costs
 
@@ -402,7 +402,7 @@ def factor_ranges(cal: Calibration, margin=None, names=recordings.NAMES, sweeps=
     objective = lambda table: profile_objective(table, names, sweeps)  # noqa: E731
     base = objective(cal)
     out = {}
-    for f in tqdm(factors or table_factors(cal), desc="factor ranges", disable=not progress, leave=False):
+    for f in bar(factors or table_factors(cal), desc="factor ranges", show=progress, leave=False):
         if f == NEURON_MISMATCH:
             out[factor_name(f)] = {"range": neuron_mismatch_range(cal), "profile": None, "minimum": None}
         else:

@@ -2,7 +2,7 @@
 any running scheduler by its address. Results come back in the order asked, whatever the number
 of workers; a worker that dies has its runs rerun elsewhere."""
 
-from tqdm import tqdm
+from ..progress import bar
 
 RETRIES = 2
 """Times a run is retried after its worker died."""
@@ -29,7 +29,7 @@ def run_all(fn, calls, scheduler="local", workers=None, desc="runs", progress=Fa
     client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {client.submit(fn, *args, pure=False, retries=RETRIES): k for k, args in enumerate(calls)}
-        for future in tqdm(as_completed(futures), total=len(futures), desc=desc, unit="run", disable=not progress,
+        for future in bar(as_completed(futures), total=len(futures), desc=desc, unit="run", show=progress,
                            leave=False):
             k = futures[future]
             results[k] = future.result()

@@ -4,7 +4,6 @@ on several chip instances: completion rate and the mean and 95 % interval of eac
 from dataclasses import dataclass, replace
 
 import numpy as np
-from tqdm import tqdm
 
 from .. import loop
 from ..dynapse2 import mismatch
@@ -12,6 +11,7 @@ from ..loop.controllers import SIGNALLED
 from ..loop.faults import NO_FAULTS
 from ..loop.metrics import METRICS
 from ..loop.run import check_stop_at_turns
+from ..progress import bar
 from ..robot import joints as J
 from .intervals import bootstrap_ci95
 from .trajectories import random_trajectory
@@ -88,8 +88,8 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
 
     names = tuple(J.joint(n).name for n in joints)
     runs = {c: [] for c in loop.CONTROLLERS}
-    bar = tqdm(total=len(names) * trajectories * (seeds + len(loop.CONTROLLERS) - 1), desc="evaluate", unit="run",
-               disable=not progress)
+    runs_bar = bar(total=len(names) * trajectories * (seeds + len(loop.CONTROLLERS) - 1), desc="evaluate", unit="run",
+                    show=progress)
     for name in names:
         base = loop.JointTask(J.JOINTS[name], (0,), coarse, fine, offset, RANGE_DEG)
         chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv, progress=progress)[0] if tuned else None)
@@ -101,13 +101,13 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
                     drawn = replace(faults, seed=k * 1000)
                     own = coupling if controller in SIGNALLED else replace(coupling, stop_at_turns=False)
                     runs[controller].append(loop.run([task], controller, coupling=own, faults=drawn).metrics[0])
-                    bar.update()
+                    runs_bar.update()
                     continue
                 for seed, tuning in chips:
                     t = task if tuning is None else tuning.tuned(task)
                     drawn = replace(faults, seed=k * 1000 + seed)
                     runs["snn"].append(loop.run([t], "snn", seed, mismatch_cv, coupling, faults=drawn).metrics[0])
-                    bar.update()
-    bar.close()
+                    runs_bar.update()
+    runs_bar.close()
     injected = {k: v for k, v in faults.to_dict().items() if k != "seed"} if faults.any else None
     return Evaluation(names, trajectories, seeds, runs, injected, coupling.stop_at_turns)

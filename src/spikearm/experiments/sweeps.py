@@ -3,11 +3,11 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
 from ..chip.settings import RunSettings
 from ..engine import InputSpikes, SpikeRecord
 from ..network import parameters, topologies
+from ..progress import bar
 from .cases import last_spike_ms, population_counts, run_case
 
 
@@ -46,7 +46,7 @@ class SweepResult:
 
 
 def _progress(items, label, show):
-    return tqdm(items, desc=label, unit="case", disable=not show, leave=False)
+    return bar(items, desc=label, unit="case", show=show, leave=False)
 
 
 def _join_inputs(inputs):

@@ -9,11 +9,10 @@ the middle of the longest run of values at which every tuning trajectory complet
 
 from dataclasses import dataclass, replace
 
-from tqdm import tqdm
-
 from .. import loop
 from ..dynapse2 import mismatch
 from ..loop.task import learn_memory
+from ..progress import bar
 
 FINE_VALUES = tuple(range(10, 41))
 """`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting, also deployed, is (0, 20))."""
@@ -61,7 +60,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
     tasks = list(tasks)
     plans = [tuning_trajectories(t.coarse) for t in tasks]
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
-    for f in tqdm(fine_values, desc="tune", unit="value", disable=not progress, leave=False):
+    for f in bar(fine_values, desc="tune", unit="value", show=progress, leave=False):
         done = [[] for _ in tasks]
         for k in range(len(plans[0])):
             runs = [replace(t, points=p[k], start_deg=None, comparator_shunt_gain=(0, f)) for t, p in zip(tasks, plans)]
