@@ -35,8 +35,6 @@ class LoopSettings(RunSettings):
         return out
 
 
-
-
 def metrics_table(results) -> str:
     """One row per (controller, joint) of `results` (LoopResults) with the closed-loop metrics."""
     head = f"{'controller':10s} {'joint':5s} " + " ".join(f"{label:>13s}" for _, label in METRICS) + "  reached"
