@@ -111,5 +111,5 @@ def test_the_paper_sweep_with_long_sleeps_matches_the_reference():
     read-out and gap, their decays taken in closed form, and wake at the next burst."""
     sweep = sweep_interpolator(4, 4, 1, None, RunSettings(seed=5))
     first = sweep.inputs.times_s < 1.8
-    sim = Simulator(sweep.chip)
+    sim = Simulator(sweep.layout)
     assert_same_as_reference(sim, 1.8, InputSpikes(sweep.inputs.times_s[first], sweep.inputs.channels[first]))

@@ -71,13 +71,13 @@ def test_wta_and_comparator_survive_device_mismatch():
 
 
 def population_totals(result):
-    counts = result.record.counts(result.chip.n_neurons)
-    return {name: int(counts[sl].sum()) for name, sl in result.chip.neuron_slices.items()}
+    counts = result.record.counts(result.layout.n_neurons)
+    return {name: int(counts[sl].sum()) for name, sl in result.layout.neuron_slices.items()}
 
 
 def responses(result, population):
     """Cases in which `population` fired."""
-    ids = set(result.chip.ids(population).tolist())
+    ids = set(result.layout.ids(population).tolist())
     return sum(bool(ids & fired) for fired in responders(result))
 
 

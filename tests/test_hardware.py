@@ -9,12 +9,14 @@ import pytest
 
 from spikearm import trajectory_file
 from spikearm.chip.instance import from_configuration, from_spec
+from spikearm.chip.interface import ModelChip
 from spikearm.chip.settings import HARDWARE, RunSettings
 from spikearm.cli import main
 from spikearm.dynapse2 import limits
 from spikearm.dynapse2.table import ChipLimitError, table
 from spikearm.engine import Simulator, SpikeRecord
-from spikearm.experiments.cases import run_case
+from spikearm.engine.simulator import DEFAULT_DT_S
+from spikearm.experiments.cases import Cases
 from spikearm.experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from spikearm.hardware import capacity, configuration
 from spikearm.hardware.placement import Board, PlacementError, place
@@ -325,12 +327,12 @@ ahead upwards at f*, ahead downwards at F−1−f*, stop anywhere in the cell, a
 
 def spikes(chip, joints):
     """Every joint driven alike through LOOP_CASES, with the hardware protocol."""
-    sim, records = Simulator(chip), []
+    cases, records = Cases(ModelChip(sim=Simulator(chip)), HARDWARE, DEFAULT_DT_S), []
     for ref, cell, fine in LOOP_CASES:
         active = {}
         for j in range(joints):
             active.update({f"j{j}.{ref}": cell, f"j{j}.robot_coarse": cell, f"j{j}.robot_fine": fine})
-        records.append(run_case(sim, active, HARDWARE)[0])
+        records.append(cases.run(active)[0])
     return SpikeRecord.join(records)
 
 

@@ -80,6 +80,12 @@ STOP_AT_TURNS = click.option(
          "and slower (docs/robot.md); by default it reverses at speed. snn and lookahead, simulated joints.")
 IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
                           help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
+CHIP = options(
+    click.option("--chip", default="model", show_default=True,
+                 help="Run on: model (the chip model), virtual (a stand-in board: the model behind samna's calls, "
+                      "in real time) or dynapse2[:INDEX] (a board through samna; `spikearm board list`)."),
+    click.option("--bitfile", type=click.Path(dir_okay=False),
+                 help="The FPGA bitfile of a DYNAP-SE2 board (Dynapse2Stack.bit, shipped with samna)."))
 TUNED = click.option("--tuned", is_flag=True,
                      help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
 SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."

@@ -1,16 +1,18 @@
-"""`spikearm sweep wta|comparator|interpolator`: the paper's experiments on the chip model."""
+"""`spikearm sweep wta|comparator|interpolator`: the paper's experiments on a chip (--chip)."""
 
 import time
 
 import click
 
+from ..chip.interface import Target
 from ..chip.settings import RunSettings
 from ..engine.simulator import DEFAULT_DT_S
 from ..experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from ..network import topologies
-from .common import IDEAL_CHIP, MISMATCH, SEED, cli, emit, options, outputs, simulated
+from .common import CHIP, IDEAL_CHIP, MISMATCH, SEED, cli, emit, options, outputs, simulated
 
 sweep_options = options(
+    CHIP,
     IDEAL_CHIP,
     outputs("Write the results (JSON) here.", "Write the raster plot (PNG) here."),
     click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="Time step (s)."),
@@ -21,7 +23,10 @@ sweep_options = options(
 
 def _emit(result, plot, json_path, elapsed_s):
     emit(result, json_path, plot)
-    click.echo(simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip))
+    if result.chip == "model":
+        click.echo(simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip))
+    else:
+        click.echo(f"ran {result.record.stop_s:.2f} s on {result.chip} in {elapsed_s:.2f} s wall time")
 
 
 def _settings(seed, mismatch, dt, ideal_chip):
@@ -30,7 +35,7 @@ def _settings(seed, mismatch, dt, ideal_chip):
 
 @cli.group()
 def sweep():
-    """The paper's experiments, on the chip model, with the hardware stimulus protocol."""
+    """The paper's experiments with the hardware stimulus protocol, on the chip model or a board (--chip)."""
 
 
 @sweep.command("wta")
@@ -38,21 +43,23 @@ def sweep():
 @click.option("--offset", type=int, default=1, show_default=True)
 @click.option("--boundary", type=click.Choice(topologies.BOUNDARIES), default="wrap", show_default=True)
 @sweep_options
-def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path, ideal_chip):
+def sweep_wta_cmd(positions, offset, boundary, seed, mismatch, dt, plot, json_path, ideal_chip, chip, bitfile):
     """Shifted WTA: one burst per input position."""
     t = time.perf_counter()
-    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt, ideal_chip), progress=True)
+    result = sweep_wta(positions, offset, boundary, _settings(seed, mismatch, dt, ideal_chip), progress=True,
+                       target=Target.parse(chip, bitfile))
     _emit(result, plot, json_path, time.perf_counter() - t)
 
 
 @sweep.command("comparator")
 @click.option("--positions", type=int, default=4, show_default=True)
 @sweep_options
-def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_chip):
+def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_chip, chip, bitfile):
     """Coarse comparator: every robot/reference combination, with the biases of the authors'
     comparator experiment (core 2 with DENM_EGAIN_P (4,80), DEGA_IGAIN_P (2,40))."""
     t = time.perf_counter()
-    result = sweep_comparator(positions, _settings(seed, mismatch, dt, ideal_chip), progress=True)
+    result = sweep_comparator(positions, _settings(seed, mismatch, dt, ideal_chip), progress=True,
+                              target=Target.parse(chip, bitfile))
     _emit(result, plot, json_path, time.perf_counter() - t)
 
 
@@ -63,9 +70,10 @@ def sweep_comparator_cmd(positions, seed, mismatch, dt, plot, json_path, ideal_c
 @click.option("--fine-threshold", type=int, default=None,
               help="Fine position that requests the next point [ceil(F/2)-1].")
 @sweep_options
-def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path, ideal_chip):
+def sweep_interpolator_cmd(coarse, fine, offset, fine_threshold, seed, mismatch, dt, plot, json_path, ideal_chip,
+                           chip, bitfile):
     """Full network: robot sweeps coarse × fine; the reference advances on `signal`."""
     t = time.perf_counter()
     result = sweep_interpolator(coarse, fine, offset, fine_threshold, _settings(seed, mismatch, dt, ideal_chip),
-                                progress=True)
+                                progress=True, target=Target.parse(chip, bitfile))
     _emit(result, plot, json_path, time.perf_counter() - t)

@@ -18,13 +18,33 @@ N_DENDRITES = len(limits.DENDRITES)
 
 
 @dataclass(frozen=True, eq=False)
-class ChipArrays:
-    """Per-neuron circuit values (SI units) and the synapse table, sorted by presynaptic id."""
+class Layout:
+    """Which neuron ids and input channels each population has."""
 
     n_neurons: int
     n_inputs: int
     neuron_slices: MappingProxyType  # population name → slice of neuron ids
     input_slices: MappingProxyType  # virtual population name → slice of input channels
+
+    def ids(self, population: str) -> np.ndarray:
+        """Global neuron ids of a (non-virtual) population."""
+        if population not in self.neuron_slices:
+            raise KeyError(f"no neuron population {population!r}; have: {', '.join(self.neuron_slices)}")
+        s = self.neuron_slices[population]
+        return np.arange(s.start, s.stop)
+
+    def channels(self, population: str) -> np.ndarray:
+        """Input channel numbers of a virtual population."""
+        if population not in self.input_slices:
+            raise KeyError(f"no input population {population!r}; have: {', '.join(self.input_slices)}")
+        s = self.input_slices[population]
+        return np.arange(s.start, s.stop)
+
+
+@dataclass(frozen=True, eq=False)
+class ChipArrays(Layout):
+    """Per-neuron circuit values (SI units) and the synapse table, sorted by presynaptic id."""
+
     leak_A: np.ndarray
     gain_A: np.ndarray
     threshold_A: np.ndarray
@@ -45,20 +65,6 @@ class ChipArrays:
     @property
     def n_synapses(self) -> int:
         return len(self.syn_post)
-
-    def ids(self, population: str) -> np.ndarray:
-        """Global neuron ids of a (non-virtual) population."""
-        if population not in self.neuron_slices:
-            raise KeyError(f"no neuron population {population!r}; have: {', '.join(self.neuron_slices)}")
-        s = self.neuron_slices[population]
-        return np.arange(s.start, s.stop)
-
-    def channels(self, population: str) -> np.ndarray:
-        """Input channel numbers of a virtual population."""
-        if population not in self.input_slices:
-            raise KeyError(f"no input population {population!r}; have: {', '.join(self.input_slices)}")
-        s = self.input_slices[population]
-        return np.arange(s.start, s.stop)
 
 
 def _tau_s(capacitance_F, kappa, current_A):

@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import words
+from ..chip.interface import ModelChip
 from ..chip.settings import HARDWARE, RunSettings
 from ..dynapse2 import limits
 from ..dynapse2.table import table
 from ..io import atomic_path
 from ..network import parameters, topologies
 from ..network.spec import compose
-from .cases import run_case
+from .cases import Cases
 
 EARLY_MS = 2.0
 """The onset window in which an AND unit decides (before its delayed GABA arrives): the spikes a
@@ -245,10 +246,9 @@ def replay(name, settings: RunSettings = RunSettings()) -> list:
     for pop, sl in chip.neuron_slices.items():
         names[sl] = pop
         index[sl] = np.arange(sl.stop - sl.start)
-    cases = []
+    cases, runner = [], Cases(ModelChip(sim=sim), HARDWARE, sim.dt_s)
     for stimulus, _ in read(name):
-        start = sim.time_s
-        record, _ = run_case(sim, stimulus, HARDWARE)
+        record, _, start = runner.run(stimulus)
         cases.append((stimulus, [(names[i], int(index[i]), (t - start) * 1e3)
                                  for i, t in zip(record.ids, record.times_s)]))
     return cases

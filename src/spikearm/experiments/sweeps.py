@@ -1,19 +1,22 @@
-"""The paper's three sweeps on the chip model: WTA, coarse comparator, full interpolator."""
+"""The paper's three sweeps on a chip (the model, the virtual board, a board): WTA, coarse
+comparator, full interpolator."""
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..chip.interface import Target, program
 from ..chip.settings import RunSettings
 from ..engine import InputSpikes, SpikeRecord
 from ..network import parameters, topologies
 from ..progress import bar
-from .cases import last_spike_ms, population_counts, run_case
+from .cases import Cases, last_spike_ms, population_counts
 
 
 @dataclass(frozen=True, eq=False)
 class SweepResult:
-    """A sweep's cases (JSON-ready dicts), its whole spike record and what it ran on."""
+    """A sweep's cases (JSON-ready dicts), its whole spike record, what it ran (`layout`: the
+    network's ids and channels) and on which chip (`chip`: a `--chip` name)."""
 
     kind: str
     header: dict
@@ -21,13 +24,14 @@ class SweepResult:
     record: SpikeRecord
     inputs: InputSpikes
     network: object
-    chip: object
+    layout: object
     case_starts_s: list
     settings: RunSettings = field(repr=False)
+    chip: str = "model"
 
     def to_dict(self) -> dict:
         ideal = {"ideal_chip": True} if self.settings.ideal_chip else {}
-        return {**self.header, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
+        return {**self.header, "chip": self.chip, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
                 "dt_s": self.settings.dt_s, **ideal, "cases": self.cases}
 
     def summary(self) -> str:
@@ -45,30 +49,38 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def _progress(items, label, show):
-    return bar(items, desc=label, unit="case", show=show, leave=False)
+def _sweep(kind, header, net, cases, settings, target, progress) -> SweepResult:
+    """Run `cases` on `net` programmed on `target`: `cases(run, layout)` yields each case's dict,
+    calling `run(active)` → (record, start s) for its bursts."""
+    chip = program(net, settings, target)
+    runner, records, inputs, starts = Cases(chip, settings.protocol, settings.dt_s), [], [], []
 
-
-def _join_inputs(inputs):
-    return sum(inputs, InputSpikes.empty())
-
-
-def sweep_wta(positions=4, offset=1, boundary="wrap", settings=RunSettings(), progress=False) -> SweepResult:
-    """One case per input position: a burst on `reference[i]`."""
-    net = topologies.shifted_wta(positions, offset, boundary)
-    sim = settings.simulator(net)
-    records, inputs, cases, starts = [], [], [], []
-    for i in _progress(range(positions), "sweep wta", progress):
-        starts.append(sim.time_s)
-        rec, sent = run_case(sim, {"reference": i}, settings.protocol)
+    def run(active):
+        rec, sent, start_s = runner.run(active)
         records.append(rec)
         inputs.append(sent)
-        cases.append({"input": i,
-                      "outer_counts": population_counts(rec, sim.chip, "outR"),
-                      "inner_counts": population_counts(rec, sim.chip, "inR"),
-                      "duration_ms": last_spike_ms(rec, np.arange(sim.chip.n_neurons), rec.start_s)})
-    return SweepResult("wta", {"positions": positions, "offset": offset, "boundary": boundary},
-                       cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip, starts, settings)
+        starts.append(start_s)
+        return rec, start_s
+
+    try:
+        done = list(bar(cases(run, chip.layout), desc=f"sweep {kind}", unit="case", show=progress, leave=False))
+    finally:
+        chip.close()
+    return SweepResult(kind, header, done, SpikeRecord.join(records), sum(inputs, InputSpikes.empty()), net,
+                       chip.layout, starts, settings, chip.name)
+
+
+def sweep_wta(positions=4, offset=1, boundary="wrap", settings=RunSettings(), progress=False,
+              target=Target()) -> SweepResult:
+    """One case per input position: a burst on `reference[i]`."""
+    def cases(run, layout):
+        for i in range(positions):
+            rec, start_s = run({"reference": i})
+            yield {"input": i, "outer_counts": population_counts(rec, layout, "outR"),
+                   "inner_counts": population_counts(rec, layout, "inR"),
+                   "duration_ms": last_spike_ms(rec, np.arange(layout.n_neurons), start_s)}
+    return _sweep("wta", {"positions": positions, "offset": offset, "boundary": boundary},
+                  topologies.shifted_wta(positions, offset, boundary), cases, settings, target, progress)
 
 
 def comparator_cases(positions):
@@ -79,21 +91,15 @@ def comparator_cases(positions):
     return cases
 
 
-def sweep_comparator(positions=4, settings=RunSettings(), progress=False) -> SweepResult:
+def sweep_comparator(positions=4, settings=RunSettings(), progress=False, target=Target()) -> SweepResult:
     """Every robot/reference combination, with the biases of the paper's comparator experiment
     (its Fig. of the comparator sweep is the shared comparator recording)."""
+    def cases(run, layout):
+        for robot, reference in comparator_cases(positions):
+            rec, _ = run({"robot": robot, "reference": reference})
+            yield {"robot": robot, "reference": reference, "output_counts": population_counts(rec, layout, "cmpout")}
     net = topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
-    sim = settings.simulator(net)
-    records, inputs, cases, starts = [], [], [], []
-    for robot, reference in _progress(comparator_cases(positions), "sweep comparator", progress):
-        starts.append(sim.time_s)
-        rec, sent = run_case(sim, {"robot": robot, "reference": reference}, settings.protocol)
-        records.append(rec)
-        inputs.append(sent)
-        cases.append({"robot": robot, "reference": reference,
-                      "output_counts": population_counts(rec, sim.chip, "cmpout")})
-    return SweepResult("comparator", {"positions": positions}, cases, SpikeRecord.join(records), _join_inputs(inputs),
-                       net, sim.chip, starts, settings)
+    return _sweep("comparator", {"positions": positions}, net, cases, settings, target, progress)
 
 
 def ascending_references(coarse, offset):
@@ -102,24 +108,21 @@ def ascending_references(coarse, offset):
 
 
 def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings=RunSettings(),
-                       progress=False) -> SweepResult:
+                       progress=False, target=Target()) -> SweepResult:
     """Robot coarse 0..C-1, inside it fine 0..F-1; the reference advances when `signal` fires."""
     fine_threshold = topologies.check_fine_threshold(fine, fine_threshold)
-    net = topologies.interpolator(coarse, fine, offset, fine_threshold)
-    sim = settings.simulator(net)
     refs = ascending_references(coarse, offset)
-    k, records, inputs, cases, starts = 0, [], [], [], []
-    grid = [(c, f) for c in range(coarse) for f in range(fine)]
-    for rc, rf in _progress(grid, "sweep interpolator", progress):
-        starts.append(sim.time_s)
-        rec, sent = run_case(sim, {"reference": refs[k], "robot_coarse": rc, "robot_fine": rf}, settings.protocol)
-        records.append(rec)
-        inputs.append(sent)
-        signal = population_counts(rec, sim.chip, "signal")[0]
-        cases.append({"robot_coarse": rc, "robot_fine": rf, "reference": refs[k], "signal_count": signal,
-                      "inner_counts": population_counts(rec, sim.chip, "inR")})
-        if signal and k + 1 < len(refs):
-            k += 1
+
+    def cases(run, layout):
+        k = 0
+        for rc in range(coarse):
+            for rf in range(fine):
+                rec, _ = run({"reference": refs[k], "robot_coarse": rc, "robot_fine": rf})
+                signal = population_counts(rec, layout, "signal")[0]
+                yield {"robot_coarse": rc, "robot_fine": rf, "reference": refs[k], "signal_count": signal,
+                       "inner_counts": population_counts(rec, layout, "inR")}
+                if signal and k + 1 < len(refs):
+                    k += 1
     header = {"coarse": coarse, "fine": fine, "offset": offset, "fine_threshold": fine_threshold}
-    return SweepResult("interpolator", header, cases, SpikeRecord.join(records), _join_inputs(inputs), net, sim.chip,
-                       starts, settings)
+    return _sweep("interpolator", header, topologies.interpolator(coarse, fine, offset, fine_threshold), cases,
+                  settings, target, progress)

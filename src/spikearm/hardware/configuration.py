@@ -18,6 +18,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..dynapse2 import biases, limits
+from ..dynapse2.build import Layout
 from ..dynapse2.table import COLUMNS, MODELLED_LATCHES, ChipTable
 from ..io import atomic_path
 from ..network.spec import ParameterSet
@@ -394,6 +395,14 @@ def _sources(meta: dict, chips: list, loc: np.ndarray) -> dict:
     return source_at
 
 
+def layout(config: dict) -> Layout:
+    """The neuron ids and input channels of each population of a configuration (its maps' keys)."""
+    meta = config["spikearm"]
+    slices = lambda d: MappingProxyType({k: slice(*v) for k, v in d.items()})  # noqa: E731
+    return Layout(len(meta["outputs"]), len(meta["inputs"]), slices(meta["populations"]["neurons"]),
+                  slices(meta["populations"]["inputs"]))
+
+
 def table(config: dict) -> ChipTable:
     """The chip table a configuration programs (biases, CAM, SRAM), for building the simulator from it.
 
@@ -432,7 +441,7 @@ def table(config: dict) -> ChipTable:
                 cols[name].append(value)
             cols["post"].append(i)
             cols["repeat"].append(1)
-    slices = lambda d: MappingProxyType({k: slice(*v) for k, v in d.items()})  # noqa: E731
-    return ChipTable(slices(meta["populations"]["neurons"]), slices(meta["populations"]["inputs"]),
-                     loc[:, 0] * limits.CORES_PER_CHIP + loc[:, 1], MappingProxyType(core_params), latches=latch,
+    names = layout(config)
+    return ChipTable(names.neuron_slices, names.input_slices, loc[:, 0] * limits.CORES_PER_CHIP + loc[:, 1],
+                     MappingProxyType(core_params), latches=latch,
                      **{k: np.array(v, dtype=COLUMNS[k]) for k, v in cols.items()})

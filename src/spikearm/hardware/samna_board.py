@@ -35,7 +35,10 @@ LEAD_US = 100_000
 """Stimuli start this long after the FPGA's current time (µs)."""
 
 
-def _samna():
+def runtime(samna=None):
+    """samna's module: `samna` when given (a virtual board's, chip.virtual), else the installed runtime."""
+    if samna is not None:
+        return samna
     try:
         import samna  # noqa: PLC0415
         samna.dynapse2  # the stub has no device API
@@ -44,19 +47,19 @@ def _samna():
     return samna
 
 
-def find_boards() -> list:
+def find_boards(samna=None) -> list:
     """The DYNAP-SE2 boards samna sees (device infos)."""
-    return [d for d in _samna().device.get_all_devices() if BOARD_NAME in d.device_type_name.upper()]
+    return [d for d in runtime(samna).device.get_all_devices() if BOARD_NAME in d.device_type_name.upper()]
 
 
-def open_board(bitfile, index: int = 0):
+def open_board(bitfile, index: int = 0, samna=None):
     """Open board `index` of `find_boards()` and load the FPGA `bitfile` (SynSense's Dynapse2Stack.bit)."""
     if not Path(bitfile).is_file():
         raise ValueError(f"FPGA bitfile {bitfile}: no such file (SynSense ships Dynapse2Stack.bit with samna)")
-    boards = find_boards()
+    boards = find_boards(samna)
     if not 0 <= index < len(boards):
         raise RuntimeError(f"no DYNAP-SE2 board #{index}: samna sees {len(boards)} (plugged in? udev rules?)")
-    board = _samna().device.open_device(boards[index])
+    board = runtime(samna).device.open_device(boards[index])
     if not board.configure_opal_kelly(str(bitfile)):
         raise RuntimeError(f"the board did not accept the FPGA bitfile {bitfile}")
     board.reset_fpga()
@@ -88,14 +91,14 @@ def _destination(dynapse2, d: dict):
     return dst
 
 
-def apply(config: dict, board, settle_s: float = SETTLE_S) -> None:
+def apply(config: dict, board, settle_s: float = SETTLE_S, samna=None) -> None:
     """Program an open board with `config`: every chip of the board is reset and written, the
     configuration's chips with their parameters and every neuron's latches, 64 CAM and 4 SRAM
     slots, the board's other chips cleared (`empty_chip`: no entry, no latch), no core monitoring.
     Parameters are set on the board's own objects (samna's map keeps the ones spikearm does not
     set). Everything is checked and built before the board is touched."""
     check(config)
-    dynapse2 = _samna().dynapse2
+    dynapse2 = runtime(samna).dynapse2
     n_board = board.get_number_of_chips()
     if n_board < len(config["chips"]):
         raise ValueError(f"configuration has {len(config['chips'])} chips but the board has {n_board}; "
@@ -130,10 +133,10 @@ def _event(dynapse2, destination: dict, timestamp_us: int):
     return ev
 
 
-def input_events(config: dict, channels, times_us) -> list:
+def input_events(config: dict, channels, times_us, samna=None) -> list:
     """NormalGridEvents of input spikes (channel k at times_us[k], µs), each to every chip and
     core its channel reaches."""
-    dynapse2 = _samna().dynapse2
+    dynapse2 = runtime(samna).dynapse2
     return [_event(dynapse2, d, t) for ch, t in zip(channels, times_us)
             for d in config["spikearm"]["inputs"][str(int(ch))]["destinations"]]
 
@@ -155,13 +158,26 @@ def _read_until(board, destination, timeout_s) -> list:
                        f"is it configured (open_board) and its FPGA running?")
 
 
-def fpga_time_us(board, timeout_s: float = 20.0) -> int:
-    """The FPGA's current time (µs), read by bouncing a probe event off it."""
-    dynapse2 = _samna().dynapse2
-    board.input_interface_write_events(INPUT_INTERFACE, [_event(dynapse2, PROBE, 0)])
+def send_probe(board, samna=None) -> None:
+    """Ask the FPGA for its time: the probe event comes back stamped with it (`is_probe`)."""
+    board.input_interface_write_events(INPUT_INTERFACE, [_event(runtime(samna).dynapse2, PROBE, 0)])
+
+
+def is_probe(ev) -> bool:
+    """Whether a read event is a time probe's echo (its timestamp: the FPGA's time, µs)."""
+    return _is(ev, PROBE)
+
+
+def fpga_time_us(board, timeout_s: float = 20.0, samna=None, keep=None) -> int:
+    """The FPGA's current time (µs), read by bouncing a probe event off it; the other events read
+    meanwhile are appended to `keep` (a list) or dropped."""
+    send_probe(board, samna)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        probes = [ev for ev in board.read_events() if _is(ev, PROBE)]
+        events = board.read_events()
+        probes = [ev for ev in events if is_probe(ev)]
+        if keep is not None:
+            keep += [ev for ev in events if not is_probe(ev)]
         if probes:
             return int(probes[-1].timestamp)
     raise TimeoutError(f"the board did not answer the time probe within {timeout_s} s")
@@ -171,7 +187,7 @@ def run(board, config: dict, channels, times_us, listen_us: int, timeout_s: floa
     """Send input spikes (times µs from now) to an applied board, end them with the marker
     `listen_us` after the last one, and return the stimulus and what was monitored until the
     marker came back: [(time µs from the start, population, index)] in time order."""
-    dynapse2 = _samna().dynapse2
+    dynapse2 = runtime().dynapse2
     start = fpga_time_us(board) + LEAD_US
     stamps = [start + int(t) for t in times_us]
     marker = _event(dynapse2, END_MARKER, max(stamps, default=start) + int(listen_us))
@@ -187,10 +203,23 @@ def _input_key(config, channel) -> tuple:
     return inp["population"], inp["index"]
 
 
+def monitored(config: dict, events) -> tuple:
+    """Monitored events (y_hop 0) → (times µs, the configuration's neuron ids), in time order;
+    other events are skipped."""
+    by_tag = {o["monitor_tag"]: int(key) for key, o in config["spikearm"]["outputs"].items()
+              if o["monitor_tag"] is not None}
+    spikes = sorted((int(ev.timestamp), by_tag[ev.event.tag]) for ev in events
+                    if ev.event.y_hop == MONITOR_HOP[1] and ev.event.tag in by_tag)
+    return [t for t, _ in spikes], [i for _, i in spikes]
+
+
+def close_board(board, samna=None) -> None:
+    """Give an opened board back to samna."""
+    runtime(samna).device.close_device(board)
+
+
 def output_spikes(config: dict, events) -> list:
-    """Monitored events (y_hop 0) → [(time µs, population, index)] by the configuration's output
-    map; other events are skipped."""
-    by_tag = {o["monitor_tag"]: (o["population"], o["index"])
-              for o in config["spikearm"]["outputs"].values() if o["monitor_tag"] is not None}
-    return [(int(ev.timestamp), *by_tag[ev.event.tag]) for ev in events
-            if ev.event.y_hop == MONITOR_HOP[1] and ev.event.tag in by_tag]
+    """Monitored events (y_hop 0) → [(time µs, population, index)] in time order by the
+    configuration's output map; other events are skipped."""
+    outputs = config["spikearm"]["outputs"]
+    return [(t, outputs[str(i)]["population"], outputs[str(i)]["index"]) for t, i in zip(*monitored(config, events))]

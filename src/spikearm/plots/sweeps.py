@@ -71,7 +71,7 @@ def sweep_raster(result, ax=None, window_ms=None):
     its burst (the silent rest of the read-out is cut); titled "ideal chip" when simulated beyond
     the chip's limits. Drawn on `ax` (one axes), or a new figure; returns the figure."""
     rec, inputs = result.record, result.inputs
-    groups, sizes, row_of = _rows(result.chip)
+    groups, sizes, row_of = _rows(result.layout)
     _, ticks, row = stack(sizes)
     window_ms = _window_ms(result) if window_ms is None else window_ms
     n_cases = len(result.cases)
@@ -96,7 +96,8 @@ def sweep_raster(result, ax=None, window_ms=None):
     ax.set_ylim(-0.8, row + 1.6)
     case_axis(ax, n_cases, window_ms, "its burst")
     s = result.settings
-    ax.set_title(f"{TITLES[result.kind]} — {header(result.header)}  (seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
+    on = "" if result.chip == "model" else f"on {result.chip}, "  # a board's own mismatch is not the seed's
+    ax.set_title(f"{TITLES[result.kind]} — {header(result.header)}  ({on}seed {s.seed}, mismatch CV {s.mismatch_cv:g})",
                  fontsize=9, pad=22)
     if s.ideal_chip:
         fig.suptitle("ideal chip: beyond the DYNAP-SE2's limits", color="tab:red")
