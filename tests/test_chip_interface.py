@@ -22,6 +22,7 @@ def test_a_board_programmed_with_the_export_is_the_chip_instance_of_its_spec():
     net = topologies.interpolator(4, 4, 1)
     board, config = VirtualBoard(seed=7, mismatch_cv=0.2), configuration.export_network(net)
     samna_board.apply(config, board, 0.0, samna=module([board]))
+    board.close()
     made, spec = board._sim.chip, from_spec(net, 7, 0.2)
     assert (made.n_neurons, made.n_synapses) == (spec.n_neurons, spec.n_synapses)
     for name in ("leak_A", "gain_A", "threshold_A", "dc_A", "tau_mem_s", "refractory_s", "synapse_tau_s",
@@ -69,7 +70,7 @@ def test_sweep_on_the_virtual_board_gives_the_same_cases_as_on_the_model(tmp_pat
                   "--chip", kind, "--json", str(tmp_path / f"{kind}.json")])
     model, virtual = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("model", "virtual"))
     assert (model["chip"], virtual["chip"]) == ("model", "virtual")
-    assert virtual["cases"] == model["cases"]
+    assert virtual["cases"] == model["cases"], [(m, v) for m, v in zip(model["cases"], virtual["cases"]) if m != v]
     assert sum(c["signal_count"] > 0 for c in model["cases"]) >= 2  # the reference advanced: a case that matters
 
 
@@ -84,6 +85,7 @@ def test_a_board_that_stops_answering_is_noticed():
         for _ in range(int(4 * SILENT_S / 0.05)):
             chip.receive()
             chip.wait_until(chip.now_us() + 50_000)
+    chip.close()
 
 
 @pytest.mark.parametrize("args,message", [

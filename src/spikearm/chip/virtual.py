@@ -8,6 +8,8 @@ chip instance they program. Input events are `NormalGridEvent`s routed by their 
 and tag; a neuron's spike reaches the host when one of its SRAM destinations is the monitor
 (hardware.samna_model.MONITOR_HOP), with that destination's tag.
 
+The chip runs on its own, as a board's does: a thread steps the model up to the FPGA's clock every
+`transfer_us` (the compiled model releases the GIL), so the host's calls cost what a board's do.
 Transport: every event takes `latency_us` each way; the host reads events in transfers, one every
 `transfer_us`; timestamps are FPGA µs. An input event is held until its timestamp; one stamped in
 the past (earlier than it reaches the board) is played when it arrives — the FPGA cannot play it
@@ -22,6 +24,7 @@ of that network with the same seed, CV and calibration.
 import heapq
 import itertools
 import math
+import threading
 import time
 from types import MappingProxyType, SimpleNamespace
 
@@ -143,8 +146,19 @@ class VirtualBoard:
         self._t0, self._model = time.monotonic(), S.Dynapse2Model(self)
         self._programmed, self._sim, self._origin_us = None, None, 0
         self._inputs, self._outputs, self._order = [], [], itertools.count()  # heaps of (µs, n, event)
+        self._lock, self._closed, self._thread, self._monitors = threading.Lock(), threading.Event(), None, {}
         self.stopped = False
         """True: the board answers nothing more (a board unplugged; tests of the safe stop)."""
+
+    def close(self) -> None:
+        """Stop the board's chip (samna's `close_device`)."""
+        self._closed.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    def _run(self) -> None:
+        while not self._closed.wait(self.transfer_us * 1e-6):
+            self._advance(self.time_us())
 
     # --- samna's device API ------------------------------------------------------------------------
 
@@ -161,7 +175,8 @@ class VirtualBoard:
         return True
 
     def reset_fpga(self) -> None:
-        self._inputs, self._outputs = [], []
+        with self._lock:
+            self._inputs, self._outputs = [], []
 
     def input_interface_write_events(self, interface, events) -> None:
         S._int(interface, 0, 0)
@@ -170,30 +185,37 @@ class VirtualBoard:
         if self.stopped:
             return
         arrival = self.time_us() + self.latency_us
-        for e in events:
-            heapq.heappush(self._inputs, (max(e.timestamp, arrival), next(self._order), e.event))
+        with self._lock:
+            for e in events:
+                heapq.heappush(self._inputs, (max(e.timestamp, arrival), next(self._order), e.event))
 
     def read_events(self) -> list:
         if self.stopped:
             return []
         now = self.time_us()
-        self._advance(now)
         readable = now - now % self.transfer_us  # the last transfer's time
         out = []
-        while self._outputs and self._outputs[0][0] <= readable:
-            out.append(heapq.heappop(self._outputs)[2])
+        with self._lock:
+            while self._outputs and self._outputs[0][0] <= readable:
+                out.append(heapq.heappop(self._outputs)[2])
         return out
 
     # --- samna_objects.Dynapse2Model's hooks ---------------------------------------------------------
 
     def configuration_applied(self, cfg) -> None:
-        self._programmed = Programmed(cfg)
-        chip = from_table(self._programmed.table, self.seed, self.mismatch_cv, self.calibration)
+        programmed = Programmed(cfg)
+        sim = Simulator(from_table(programmed.table, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
         step_us = self.dt_s * 1e6  # steps on the FPGA clock's dt grid (from its next multiple)
-        self._sim, self._origin_us = Simulator(chip, self.dt_s), int(math.ceil(self.time_us() / step_us) * step_us)
+        with self._lock:
+            self._programmed, self._sim = programmed, sim
+            self._origin_us = int(math.ceil(self.time_us() / step_us) * step_us)
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="virtual DYNAP-SE2", daemon=True)
+            self._thread.start()
 
     def chips_reset(self, reset_type, chip_mask) -> None:
-        self._programmed = self._sim = None
+        with self._lock:
+            self._programmed = self._sim = None
 
     # --- the board's clock and what it plays ------------------------------------------------------
 
@@ -202,41 +224,46 @@ class VirtualBoard:
         return int((time.monotonic() - self._t0) * 1e6)
 
     def _out(self, t_us: int, event) -> None:
-        """An event leaving the chips at `t_us`: readable with the first transfer after its latency."""
+        """An event leaving the chips at `t_us`: readable with the first transfer after its latency (lock held)."""
         due = t_us + self.latency_us
         heapq.heappush(self._outputs, (-(-due // self.transfer_us) * self.transfer_us, next(self._order), event))
 
     def _echo(self, t_us: int, destination) -> None:
-        ev = S.NormalGridEvent()
-        ev.event, ev.timestamp = destination, t_us
-        self._out(t_us, ev)
+        self._out(t_us, S.NormalGridEvent.made(destination, t_us))
+
+    def _monitor(self, tag: int):
+        """The destination a monitored neuron's spike carries (one object per tag: events share it)."""
+        if tag not in self._monitors:
+            d = S.Dynapse2Destination()
+            d.core, d.x_hop, d.y_hop, d.tag = [True] * limits.CORES_PER_CHIP, *MONITOR_HOP, tag
+            self._monitors[tag] = d
+        return self._monitors[tag]
 
     def _advance(self, now_us: int) -> None:
         """Step the chip model up to `now_us`, playing every input due before then; control events echoed."""
-        steps, end_us = 0, now_us
-        if self._sim is not None:
-            done = round(self._sim.time_s / self.dt_s)
-            steps = math.floor((now_us - self._origin_us) * 1e-6 / self.dt_s + 1e-9) - done
-            end_us = self._origin_us + (done + max(steps, 0)) * self.dt_s * 1e6
-        played = []
-        while self._inputs and self._inputs[0][0] < end_us:
-            t_us, _, destination = heapq.heappop(self._inputs)
-            if destination.y_hop != 0 or not 0 <= HOST_CHIP + destination.x_hop < self.n_chips:
-                self._echo(t_us, destination)  # off the chip line: a control event, back to the host
-            elif self._programmed is not None and t_us >= self._origin_us:
-                channels = self._programmed.channel_of
-                played += [(t_us, channels[k]) for k in self._programmed.route(HOST_CHIP, destination)
-                           if k in channels]
+        with self._lock:
+            sim, programmed, origin_us = self._sim, self._programmed, self._origin_us
+            steps, end_us = 0, now_us
+            if sim is not None:
+                done = round(sim.time_s / self.dt_s)
+                steps = math.floor((now_us - origin_us) * 1e-6 / self.dt_s + 1e-9) - done
+                end_us = origin_us + (done + max(steps, 0)) * self.dt_s * 1e6
+            played = []
+            while self._inputs and self._inputs[0][0] < end_us:
+                t_us, _, destination = heapq.heappop(self._inputs)
+                if destination.y_hop != 0 or not 0 <= HOST_CHIP + destination.x_hop < self.n_chips:
+                    self._echo(t_us, destination)  # off the chip line: a control event, back to the host
+                elif programmed is not None and t_us >= origin_us:
+                    played += [(t_us, programmed.channel_of[k]) for k in programmed.route(HOST_CHIP, destination)
+                               if k in programmed.channel_of]
         if steps <= 0:
             return
-        times = np.array([(t - self._origin_us) * 1e-6 for t, _ in played])
-        rec = self._sim.run(steps * self.dt_s, InputSpikes(times, np.array([c for _, c in played], np.int64)))
-        tags = self._programmed.monitor_tag[rec.ids]
-        for step, tag in zip(rec.steps[tags >= 0], tags[tags >= 0]):
-            destination = S.Dynapse2Destination()
-            destination.core, destination.x_hop, destination.y_hop = [True] * limits.CORES_PER_CHIP, *MONITOR_HOP
-            destination.tag = int(tag)
-            self._echo(self._origin_us + int(round(step * self.dt_s * 1e6)), destination)
+        times = np.array([(t - origin_us) * 1e-6 for t, _ in played])
+        rec = sim.run(steps * self.dt_s, InputSpikes(times, np.array([c for _, c in played], np.int64)))
+        tags = programmed.monitor_tag[rec.ids]
+        with self._lock:
+            for step, tag in zip(rec.steps[tags >= 0].tolist(), tags[tags >= 0].tolist()):
+                self._echo(origin_us + int(round(step * self.dt_s * 1e6)), self._monitor(tag))
 
 
 def module(boards) -> SimpleNamespace:
@@ -244,5 +271,5 @@ def module(boards) -> SimpleNamespace:
     infos = [SimpleNamespace(device_type_name="DYNAP-SE2 virtual", serial_number=f"virtual-{k}", board=b)
              for k, b in enumerate(boards)]
     device = SimpleNamespace(get_all_devices=lambda: list(infos), open_device=lambda info: info.board,
-                             close_device=lambda board: None)
+                             close_device=lambda board: board.close())
     return S.module(device)

@@ -6,6 +6,7 @@ from pathlib import Path
 import click
 
 from .. import plots
+from ..chip.interface import Target
 from ..experiments.demo import compare_controllers, demo
 from ..io import write_json
 from ..loop.controllers import CONTROLLERS
@@ -16,6 +17,7 @@ from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import remote, transports
 from .common import (
+    CHIP,
     GIF,
     IDEAL_CHIP,
     MISMATCH,
@@ -47,7 +49,7 @@ ROBOT_OPTIONS = options(
 
 
 def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths, coupling,
-         seed, mismatch, joints):
+         seed, mismatch, joints, target=Target()):
     """The run the options ask for: the memories' own points unless --trajectory/--file are given."""
     memories = [Memory.load(p) for p in memory_paths] or None
     own = memories and not (joints["trajectory"] or joints["file"])
@@ -56,7 +58,8 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
     faults = Faults.parse(faults or "", seed=seed)
-    return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip)
+    return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip,
+                              target)
 
 
 @cli.command("run")
@@ -76,16 +79,22 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
               help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
 @STOP_AT_TURNS
+@CHIP
 def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
-            memory_paths, settle_s, stop_at_turns, seed, mismatch, **joints):
-    """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller."""
+            memory_paths, settle_s, stop_at_turns, chip, bitfile, seed, mismatch, **joints):
+    """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller;
+    with --chip virtual|dynapse2 and --robot, the network on a board in the loop with the arm."""
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
     t = time.perf_counter()
     result = _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths,
-                  coupling, seed, mismatch, joints)
+                  coupling, seed, mismatch, joints, Target.parse(chip, bitfile))
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
-    click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip))
+    ran_s = result.t_s[-1] if len(result.t_s) else 0.0
+    if result.settings.chip == "model":
+        click.echo(simulated(ran_s, elapsed, result.settings.ideal_chip))
+    else:
+        click.echo(f"ran {ran_s:.2f} s on {result.settings.chip} in {elapsed:.2f} s wall time")
 
 
 @cli.command("compare")

@@ -21,9 +21,10 @@ def case_inputs(chip: Layout, active: dict, start_s: float, protocol: Protocol) 
 
 
 class Cases:
-    """Cases on `chip`, each from the end of the one before or, on a board, as soon after it as the
-    chip's lead allows (decided from the previous case's answer); cases start on the `dt_s` grid of
-    the chip's clock, times count from the first case's start (s)."""
+    """Cases on `chip`, each from the end of the one before or, on a board, a fixed pause after it
+    (its answer received, the next case's inputs sent a lead ahead: `margin_us` + 2 `lead_us`, later
+    only if the host is late); cases start on the `dt_s` grid of the chip's clock, times count from
+    the first case's start (s)."""
 
     def __init__(self, chip: Chip, protocol: Protocol, dt_s: float):
         self.chip, self.protocol, self.dt_s = chip, protocol, dt_s
@@ -37,7 +38,8 @@ class Cases:
         start_us = -(-(chip.now_us() + chip.lead_us) // grid_us) * grid_us
         if self._origin_us is None:
             self._origin_us = start_us
-        start_us = max(start_us, self._end_us or start_us)
+        if self._end_us is not None:  # a fixed pause after the previous case (none on the model): the same in every run
+            start_us = max(start_us, self._end_us + -(-(chip.margin_us + 2 * chip.lead_us) // grid_us) * grid_us)
         self._end_us = start_us + int(round(self.protocol.case_s * 1e6))
         start_s, stop_s = (start_us - self._origin_us) * 1e-6, (self._end_us - self._origin_us) * 1e-6
         inputs = case_inputs(chip.layout, active, start_s, self.protocol)

@@ -208,8 +208,12 @@ def monitored(config: dict, events) -> tuple:
     other events are skipped."""
     by_tag = {o["monitor_tag"]: int(key) for key, o in config["spikearm"]["outputs"].items()
               if o["monitor_tag"] is not None}
-    spikes = sorted((int(ev.timestamp), by_tag[ev.event.tag]) for ev in events
-                    if ev.event.y_hop == MONITOR_HOP[1] and ev.event.tag in by_tag)
+    spikes = []
+    for ev in events:
+        d = ev.event  # a copy in samna: read once
+        if d.y_hop == MONITOR_HOP[1] and d.tag in by_tag:
+            spikes.append((int(ev.timestamp), by_tag[d.tag]))
+    spikes.sort()
     return [t for t, _ in spikes], [i for _, i in spikes]
 
 

@@ -223,6 +223,14 @@ class NormalGridEvent(_Strict):
         object.__setattr__(self, "_event", Dynapse2Destination())
         object.__setattr__(self, "timestamp", 0)
 
+    @classmethod
+    def made(cls, destination, timestamp: int) -> "NormalGridEvent":
+        """An event as a board makes it (unchecked; `destination` may be shared: `event` reads copy it)."""
+        ev = object.__new__(cls)
+        object.__setattr__(ev, "_event", destination)
+        object.__setattr__(ev, "timestamp", timestamp)
+        return ev
+
     @property
     def event(self):  # a copy: set it whole
         return _copied(self._event)

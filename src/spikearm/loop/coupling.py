@@ -29,11 +29,13 @@ class Status(IntEnum):
     STALLED = 2
     NO_FEEDBACK = 3
     ENCODER_STUCK = 4
+    BOARD_SILENT = 5
+    INTERRUPTED = 6
 
     @property
     def label(self) -> str:
         """The status as results report it (a run still RUNNING at its end timed out)."""
-        return ("timeout", "completed", "stalled", "no feedback", "encoder stuck")[self]
+        return ("timeout", "completed", "stalled", "no feedback", "encoder stuck", "board silent", "interrupted")[self]
 
 
 class Role(IntEnum):
@@ -374,7 +376,7 @@ def _read(i, t, wiring, traj, cs, flow):
     if role == Role.OTHER or lost(cs.faults.loss):
         return
     j = wiring.joint_of[i]
-    if t - flow.burst_at[j] >= cs.answer:
+    if not 0 <= t - flow.burst_at[j] < cs.answer:  # < 0: a board's answer read after the next burst was planned
         return
     if role == Role.WINNER and not _voted(j, wiring.index_of[i], flow):
         return
@@ -506,6 +508,26 @@ def coupled_steps(t0, n_steps, dt_s, net, state, wiring, traj, cs, flow, spikes,
         if over:
             return k + 1, finished_at, True
     return n_steps, finished_at, False
+
+
+@jit
+def host_steps(t0, n_steps, ev_step, ev_id, traj, wiring, cs, flow, finished_at):
+    """The coupling reading a chip's monitored events (steps `ev_step`, sorted, neurons `ev_id`)
+    for steps t0 … t0 + n_steps − 1: per step the late arrivals, each event of that step read (one
+    stamped before t0, received late, is read at t0), then `end_of_step` — what `coupled_step`
+    does with the model's own spikes. Returns (steps done, events read, finished_at, over)."""
+    k = 0
+    for s in range(n_steps):
+        t = t0 + s
+        for j in range(flow.k_point.shape[0]):
+            _arrivals(j, t, traj, cs, flow)
+        while k < ev_step.shape[0] and ev_step[k] <= t:
+            _read(ev_id[k], t, wiring, traj, cs, flow)
+            k += 1
+        finished_at, over = end_of_step(t, cs, flow, finished_at)
+        if over:
+            return s + 1, k, finished_at, True
+    return n_steps, k, finished_at, False
 
 
 def wiring(chip, tasks) -> Wiring:

@@ -18,12 +18,15 @@ class LoopSettings(RunSettings):
     memories: tuple = ()
     faults: Faults = NO_FAULTS
     transport: str = None
+    chip: str = "model"
 
     def to_dict(self) -> dict:
         """JSON-ready: seed, mismatch CV, time step (s), and only what is not the default."""
         out = {"seed": self.seed, "mismatch_cv": self.mismatch_cv, "dt_s": self.dt_s}
         if self.transport is not None:
             out["transport"] = self.transport
+        if self.chip != "model":
+            out["chip"] = self.chip
         if self.ideal_chip:
             out["ideal_chip"] = True
         if self.memories:
@@ -33,6 +36,42 @@ class LoopSettings(RunSettings):
         if self.biases:
             out["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(self.biases).items()}
         return out
+
+
+LATENCY_PARTS = ("position_in_ms", "events_out_ms", "chip_answer_ms", "reference_out_ms", "work_ms")
+"""A tick's latency budget on a chip that answers on its own clock: reading the robot's position,
+deciding and sending the chip's input events, receiving and reading the chip's answer, sending
+the reference; `work_ms` is all of it (the tick's busy time)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Latency:
+    """Per tick of `tick_ms`, each part of LATENCY_PARTS (ms, shape (parts, ticks)); `answer_age_ms`
+    per tick the age of the newest chip event read (its stamp to its reading, ms; NaN: none);
+    `overruns` the ticks whose work ended after the next tick was due."""
+
+    tick_ms: float
+    parts_ms: np.ndarray
+    answer_age_ms: np.ndarray
+    overruns: int
+
+    def to_dict(self) -> dict:
+        """Median, 99th percentile and maximum of each part (ms), the ticks, the overruns."""
+        def stats(v):
+            v = v[np.isfinite(v)]
+            return {"p50": float(np.median(v)), "p99": float(np.percentile(v, 99)), "max": float(v.max())} if v.size \
+                else None
+        out = {name: stats(self.parts_ms[k]) for k, name in enumerate(LATENCY_PARTS)}
+        return {"tick_ms": self.tick_ms, "ticks": int(self.parts_ms.shape[1]), "overruns": self.overruns, **out,
+                "answer_age_ms": stats(self.answer_age_ms)}
+
+    def summary(self) -> str:
+        work = self.to_dict()["work_ms"]
+        if work is None:
+            return "no ticks"
+        margin = self.tick_ms / work["p99"] if work["p99"] > 0 else float("inf")
+        return (f"ticks of {self.tick_ms:g} ms: work p99 {work['p99']:.2f} ms (max {work['max']:.2f}), "
+                f"{margin:.0f}x margin, {self.overruns} overrun(s)")
 
 
 def metrics_table(results) -> str:
@@ -68,15 +107,18 @@ class LoopResult:
     spikes: object = None  # engine.SpikeRecord for snn
     chip: object = None
     settings: LoopSettings = field(default_factory=LoopSettings)
+    latency: Latency | None = None  # on a chip with its own clock (a board)
 
     def to_dict(self) -> dict:
-        """JSON-ready: the controller, the run's settings and one metrics row per joint, whatever their number."""
-        return {"controller": self.controller, "settings": self.settings.to_dict(),
-                "joints": [m.to_dict() for m in self.metrics]}
+        """JSON-ready: the controller, the run's settings and one metrics row per joint, whatever their
+        number; on a board the latency budget."""
+        out = {"controller": self.controller, "settings": self.settings.to_dict(),
+               "joints": [m.to_dict() for m in self.metrics]}
+        return out | ({"latency": self.latency.to_dict()} if self.latency is not None else {})
 
     def summary(self) -> str:
-        """The run's metrics table, a row per joint."""
-        return metrics_table([self])
+        """The run's metrics table, a row per joint (and the latency budget on a board)."""
+        return metrics_table([self]) + (f"\n{self.latency.summary()}" if self.latency is not None else "")
 
 
 @dataclass(frozen=True, eq=False)

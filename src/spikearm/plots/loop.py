@@ -4,7 +4,7 @@ and runs of one trajectory under several controllers side by side."""
 import numpy as np
 
 from ..experiments.demo import DemoResult
-from ..loop.results import Comparison, LoopResult
+from ..loop.results import LATENCY_PARTS, Comparison, LoopResult
 from ..words import count
 from .base import CONTROLLER_COLOURS, colours, figure, raster, register
 
@@ -67,21 +67,38 @@ def _drive_panel(ax, result):
         ax.legend(fontsize=7, ncol=len(result.tasks), loc="upper right")
 
 
+def _latency_panel(ax, result):
+    """On a board: each tick's latency budget (ms) over the run, against the tick and a 5× margin."""
+    lat = result.latency
+    t_s = np.arange(lat.parts_ms.shape[1]) * lat.tick_ms * 1e-3
+    for k, name in enumerate(LATENCY_PARTS):
+        ax.plot(t_s, lat.parts_ms[k], lw=0.6 if name != "work_ms" else 0.9, label=name.removesuffix("_ms"),
+                color="k" if name == "work_ms" else None)
+    ax.axhline(lat.tick_ms, color="tab:red", lw=0.8, ls="--", label=f"tick ({lat.tick_ms:g} ms)")
+    ax.axhline(lat.tick_ms / 5, color="tab:red", lw=0.6, ls=":", label="5x margin")
+    ax.set_ylim(0, 1.15 * max(lat.tick_ms, np.nanmax(lat.parts_ms, initial=0.0)))
+    ax.set_ylabel("tick latency\n(ms)")
+    ax.set_xlabel("time (s)")
+    ax.set_title(lat.summary(), fontsize=7, loc="right")
+    ax.legend(fontsize=6, ncol=4, loc="upper left")
+
+
 def loop_figure(result, ax=None):
     """A closed-loop run on one time axis: per joint the reference cell, the commanded
-    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V).
-    Drawn on `ax` (one axes per panel), or a new figure; returns the figure."""
+    (interpolated) cell and the joint angle (deg); the network's raster (snn); the motor drive (V),
+    or on a board each tick's latency budget (ms). Drawn on `ax` (one axes per panel), or a new
+    figure; returns the figure."""
     with_raster = result.spikes is not None
     heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + [1.4]
     fig, axes = figure(ax, (len(heights), 1), "the loop figure (a panel per joint, "
-                       f"{'the raster, ' if with_raster else ''}the drive)", (10, sum(heights) + 0.8), 110,
+                       f"{'the raster, ' if with_raster else ''}the drive or latency)", (10, sum(heights) + 0.8), 110,
                        sharex=True, gridspec_kw={"height_ratios": heights})
     for j in range(len(result.tasks)):
         _joint_panel(axes[j], result, j)
     axes[0].legend(fontsize=7, loc="upper left", ncol=4)
     if with_raster:
         _network_raster(axes[len(result.tasks)], result)
-    _drive_panel(axes[-1], result)
+    (_drive_panel if result.latency is None else _latency_panel)(axes[-1], result)
     return fig
 
 

@@ -3,7 +3,6 @@ positions, its interpolated references sent back — over the UDP link or the MQ
 protocol. Per 10 ms tick: read the position, run the same coupled network steps as the simulated
 loop (loop.coupling), send the commanded cell's centre as the reference."""
 
-import time
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -11,6 +10,8 @@ import numpy as np
 
 from .. import loop
 from ..chip.instance import from_spec
+from ..chip.interface import Target, program
+from ..chip.settings import RunSettings
 from ..dynapse2 import mismatch
 from ..engine import Simulator, SpikeRecord
 from ..loop import coupling as C
@@ -21,8 +22,10 @@ from ..loop.results import LoopResult, LoopSettings
 from ..loop.run import result
 from ..loop.task import JointTask, geometry, network, trajectory
 from ..robot import joints as J
+from . import onboard
 from . import protocol as P
 from .client import NoAnswer
+from .pacing import TICK_S, Pacer, go_to_start
 from .transports import (
     UDP_MIN_INTERVAL_S,
     MqttTransport,
@@ -30,11 +33,6 @@ from .transports import (
     UdpTransport,
     check_udp_interval,
 )
-
-TICK_S = 0.01
-"""The loop's period: read the position, step the network 10 ms, send the reference."""
-START_TIMEOUT_S = 30.0
-"""The longest the joint may take to reach the trajectory's first point (s)."""
 
 
 class _State(NamedTuple):
@@ -49,46 +47,15 @@ class _State(NamedTuple):
     traces: Traces
 
 
-class Pacer:
-    """Keeps a loop to the wall clock (or not, `paced=False`, for a robot stepped in lock step)."""
-
-    def __init__(self, paced: bool):
-        self.paced, self._start = paced, time.monotonic()
-
-    def start(self):
-        self._start = time.monotonic()
-
-    def wait(self, t_s: float):
-        """Return once `t_s` has passed since `start()`."""
-        delay = self._start + t_s - time.monotonic()
-        if self.paced and delay > 0:
-            time.sleep(delay)
-
-
-def _go_to_start(transport, task, coupling, pacer):
-    """Bring the joint to its first point's cell centre (as a simulated run starts), then return."""
-    centre = task.cell_centre_deg(task.points[0])
-    tol = task.fine_width_deg / 2
-    previous, calm = None, 0
-    pacer.start()
-    for tick in range(int(round(START_TIMEOUT_S / TICK_S))):
-        transport.command(round(centre * task.joint.dsr_per_deg))
-        angle = transport.angle_deg(coupling.feedback_gap_s)
-        still = previous is not None and abs(angle - previous) < 0.02
-        calm = calm + 1 if still and abs(angle - centre) < tol else 0
-        if calm >= 20:
-            return
-        previous = angle
-        pacer.wait((tick + 1) * TICK_S)
-    raise TimeoutError(f"{task.joint.name} did not reach its first point ({centre:g}°) within {START_TIMEOUT_S:g} s; "
-                       f"check the robot and its limits")
-
-
 def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0, mismatch_cv=mismatch.DEFAULT_CV,
-                coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False) -> LoopResult:
+                coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False, chip=Target()) -> LoopResult:
     """`tasks` in closed loop under `controller`: on the simulated joints (`robot` None; loop.run,
-    which `memories` and `ideal_chip` are for), or, snn on one joint, on the robot `robot` links to."""
+    which `memories` and `ideal_chip` are for), or, snn on one joint, on the robot `robot` links to
+    — with the chip model, or on `chip` (a board, or the virtual one)."""
     mismatch.check_cv(mismatch_cv)
+    if chip.kind != "model":
+        return _on_board(tasks, controller, robot, RunSettings(seed, mismatch_cv, ideal_chip=ideal_chip), coupling,
+                         faults, memories, chip)
     if robot is None:
         return loop.run(tasks, controller, seed, mismatch_cv, coupling, faults=faults, memories=memories,
                         ideal_chip=ideal_chip)
@@ -102,6 +69,27 @@ def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0,
     if robot.kind == "udp":
         return run_udp(tasks[0], robot.host, robot.port, robot.feedback_port, robot.udp_interval_s, **kw)
     return run_mqtt(tasks[0], robot.host, robot.port, robot.name, robot.dialect, **kw)
+
+
+def _on_board(tasks, controller, robot, settings, coupling, faults, memories, target) -> LoopResult:
+    """The snn loop of one joint on a board (`target`) and the robot `robot` links to."""
+    if robot is None:
+        raise ValueError(f"--chip {target.kind} answers in real time: run it against a robot link, --robot "
+                         f"udp://127.0.0.1 (start `spikearm twin` first for the simulated arm)")
+    for bad, what in ((memories, "--memory"), (faults.any, "--faults (the board has its own)"),
+                      (coupling.stop_at_turns, "--stop-at-turns (a robot link repeats its last report)"),
+                      (controller != "snn" or len(tasks) != 1, "--controller/--file: one joint under snn")):
+        if bad:
+            raise ValueError(f"--chip {target.kind} runs the snn loop of one joint; drop {what}")
+    task = tasks[0]
+    if robot.kind == "udp":
+        check_udp_interval(robot.udp_interval_s)
+        link = lambda: UdpTransport(task, robot.host, robot.port, robot.feedback_port, robot.udp_interval_s)  # noqa: E731
+    else:
+        link = lambda: MqttTransport(task, robot.host, robot.port, robot.name, robot.dialect)  # noqa: E731
+    board = program(network(tasks), settings, target)
+    return onboard.run_on_chip(task, link, board, LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv),
+                               coupling)
 
 
 def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
@@ -144,7 +132,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     t, reason = 0, None
     link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
     try:
-        _go_to_start(link, task, coupling, pacer)
+        go_to_start(link, task, coupling, pacer)
         task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
         t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
     except NoAnswer as err:  # silent from the start
