@@ -99,3 +99,31 @@ def test_a_chip_that_cannot_be_had_is_one_line_and_exit_2(args, message, capsys,
         cli.main(["sweep", "wta", *args])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and message in err and err.count("\n") == 1
+
+
+def test_board_check_counts_each_populations_answer_on_the_virtual_board(capsys):
+    cli.main(["board", "check", "--chip", "virtual"])
+    out = capsys.readouterr().out
+    assert "virtual: every input's burst answered" in out
+    fine = next(line for line in out.splitlines() if line.startswith("robot_fine:"))
+    assert "signal 2" in fine and "cmpout 2" in fine  # the whole chain: the AND output and its relays
+
+
+def test_board_record_writes_the_papers_sweep_as_a_recording_calibrate_reads(tmp_path):
+    from spikearm.experiments import recordings
+
+    cli.main(["board", "record", "--chip", "virtual", "--out", str(tmp_path / "board.txt")])
+    cases = recordings.read(recordings.of_network(tmp_path / "board.txt", "interpolator"))
+    assert [(s["robot_coarse"], s["robot_fine"]) for s, _ in cases] == [(c, f) for c in range(4) for f in range(4)]
+    assert all(any(pop == "inR" for pop, _, _ in spikes) for _, spikes in cases)  # every case has its winner
+    assert sum(any(pop == "signal" for pop, _, _ in spikes) for _, spikes in cases) >= 2
+
+
+@pytest.mark.parametrize("argv", [["board", "list"], ["board", "check", "--chip", "dynapse2"]])
+def test_board_commands_without_samna_are_one_line_and_exit_2(argv, capsys, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "samna", None)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "samna, SynSense's DYNAP-SE2 runtime, is not importable" in err
+    assert err.count("\n") == 1

@@ -25,11 +25,13 @@ from .settings import RunSettings
 KINDS = ("model", "virtual", "dynapse2")
 """What `--chip` names: the chip model, the virtual board, a real board (dynapse2[:INDEX])."""
 RECEIVE_MARGIN_US = 5_000
-"""A board's events stamped before t have all reached the host this long after t (µs)."""
+"""A board's marker round trip, about (µs): the latency both ways and a transfer."""
 LEAD_US = 20_000
 """Input events to a board are stamped at least this far ahead of its clock (µs)."""
 PROBE_EVERY_S = 0.5
 """How often a board's clock is probed while it runs (s)."""
+MARKER_POLL_S = 2e-4
+"""How often the host reads a board while it waits for a marker (s)."""
 SILENT_S = 2.0
 """A board whose time probe has not come back for this long has stopped answering (s)."""
 
@@ -41,7 +43,7 @@ class BoardSilent(RuntimeError):
 class Chip(Protocol):
     name: str
     lead_us: int  # input events are stamped at least this far ahead of now_us()
-    margin_us: int  # wait_until(t) returns this long after t: the chip's events stamped before t are in
+    margin_us: int  # wait_until(t) returns about this long after t: the chip's events stamped before t are in
     layout: Layout  # the programmed network's neuron ids and input channels per population
 
     def apply(self, config: dict) -> None: ...
@@ -146,7 +148,21 @@ class SamnaChip:
             self.board.input_interface_write_events(samna_board.INPUT_INTERFACE, events)
 
     def wait_until(self, t_us: int) -> None:
-        time.sleep(max(0.0, (t_us + self.margin_us - self.now_us()) * 1e-6))
+        """Once the board's clock has passed `t_us`, an end marker stamped `t_us` sent and read back:
+        every event the board made before `t_us` is then in (kept for `receive`)."""
+        time.sleep(max(0.0, (t_us - self.now_us()) * 1e-6))
+        samna_board.send_marker(self.board, t_us, self.samna)
+        deadline = time.monotonic() + SILENT_S
+        while time.monotonic() < deadline:
+            events = self.board.read_events()
+            back = [k for k, ev in enumerate(events) if samna_board.is_marker(ev) and ev.timestamp >= t_us]
+            self._kept += events[:back[0]] if back else events
+            if back:
+                self._kept += events[back[0] + 1:]
+                return
+            time.sleep(MARKER_POLL_S)
+        raise BoardSilent(f"the board stopped answering: an end marker did not come back within {SILENT_S:g} s "
+                          f"(unplugged, or its FPGA stopped?)")
 
     def receive(self) -> tuple:
         """The monitored events read since the last call; the clock probed every PROBE_EVERY_S

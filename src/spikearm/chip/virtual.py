@@ -240,7 +240,8 @@ class VirtualBoard:
         return self._monitors[tag]
 
     def _advance(self, now_us: int) -> None:
-        """Step the chip model up to `now_us`, playing every input due before then; control events echoed."""
+        """Step the chip model up to `now_us`, playing every input due before then; control events
+        echoed with the spikes stepped (one push: none reaches the host before the spikes it follows)."""
         with self._lock:
             sim, programmed, origin_us = self._sim, self._programmed, self._origin_us
             steps, end_us = 0, now_us
@@ -248,22 +249,24 @@ class VirtualBoard:
                 done = round(sim.time_s / self.dt_s)
                 steps = math.floor((now_us - origin_us) * 1e-6 / self.dt_s + 1e-9) - done
                 end_us = origin_us + (done + max(steps, 0)) * self.dt_s * 1e6
-            played = []
+            played, control = [], []
             while self._inputs and self._inputs[0][0] < end_us:
                 t_us, _, destination = heapq.heappop(self._inputs)
                 if destination.y_hop != 0 or not 0 <= HOST_CHIP + destination.x_hop < self.n_chips:
-                    self._echo(t_us, destination)  # off the chip line: a control event, back to the host
+                    control.append((t_us, destination))  # off the chip line: a control event, back to the host
                 elif programmed is not None and t_us >= origin_us:
                     played += [(t_us, programmed.channel_of[k]) for k in programmed.route(HOST_CHIP, destination)
                                if k in programmed.channel_of]
-        if steps <= 0:
-            return
-        times = np.array([(t - origin_us) * 1e-6 for t, _ in played])
-        rec = sim.run(steps * self.dt_s, InputSpikes(times, np.array([c for _, c in played], np.int64)))
-        tags = programmed.monitor_tag[rec.ids]
+        spikes = []
+        if steps > 0:
+            times = np.array([(t - origin_us) * 1e-6 for t, _ in played])
+            rec = sim.run(steps * self.dt_s, InputSpikes(times, np.array([c for _, c in played], np.int64)))
+            tags = programmed.monitor_tag[rec.ids]
+            spikes = [(origin_us + int(round(step * self.dt_s * 1e6)), self._monitor(tag))
+                      for step, tag in zip(rec.steps[tags >= 0].tolist(), tags[tags >= 0].tolist())]
         with self._lock:
-            for step, tag in zip(rec.steps[tags >= 0].tolist(), tags[tags >= 0].tolist()):
-                self._echo(origin_us + int(round(step * self.dt_s * 1e6)), self._monitor(tag))
+            for t_us, destination in spikes + control:
+                self._echo(t_us, destination)
 
 
 def module(boards) -> SimpleNamespace:

@@ -1,14 +1,18 @@
-"""The board commands: `spikearm capacity`, `export` (the loop's network on a DYNAP-SE2 board) and `twin`."""
+"""The board commands: `spikearm capacity`, `export` (the loop's network on a DYNAP-SE2 board),
+`board list | apply | check | record` (a board itself) and `twin`."""
 
 import click
 
-from ..experiments.board import capacity_report, export
+from ..chip.interface import Target, open_chip
+from ..chip.settings import RunSettings
+from ..experiments.board import capacity_report, check_board, export, record_board
+from ..hardware import configuration, samna_board
 from ..hardware.placement import Board
 from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
-from .common import cli, emit, options, tasks, writable
+from .common import CHIP, MISMATCH, SEED, cli, emit, options, tasks, writable
 
 board_options = options(
     click.option("--coarse", type=int, default=4, show_default=True),
@@ -50,6 +54,69 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, 
     run_tasks = tasks(None, None, coarse, fine, offset, None, fine_threshold, file) if file and not memories else None
     emit(export(out, fmt, Board(chips, not no_monitor), coarse, fine, joints, offset, fine_threshold, run_tasks,
                 memories))
+
+
+@cli.group("board")
+def board_group():
+    """A DYNAP-SE2 board (or --chip virtual): list, program, self-test, record the paper's sweep."""
+
+
+@board_group.command("list")
+def board_list_cmd():
+    """The DYNAP-SE2 boards samna sees."""
+    boards = samna_board.find_boards()
+    if not boards:
+        raise RuntimeError("samna sees no DYNAP-SE2 board: plugged in, powered, udev rules installed?")
+    for k, info in enumerate(boards):
+        click.echo(f"dynapse2:{k}  {info.device_type_name}  {getattr(info, 'serial_number', '')}")
+
+
+def _board_chip(chip, bitfile):
+    target = Target.parse(chip, bitfile)
+    if target.kind == "model":
+        raise ValueError("spikearm board needs a board: --chip virtual or --chip dynapse2[:INDEX] --bitfile PATH")
+    return target
+
+
+@board_group.command("apply")
+@click.argument("config_path", type=click.Path(exists=True, dir_okay=False))
+@CHIP
+@SEED
+@MISMATCH
+def board_apply_cmd(config_path, chip, bitfile, seed, mismatch):
+    """Program a board with a configuration file (`spikearm export`, either format)."""
+    config = configuration.read(config_path)
+    board = open_chip(_board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch),
+                      len(config["chips"]))
+    try:
+        board.apply(config)
+    finally:
+        board.close()
+    click.echo(f"applied {config_path} to {board.name}: {len(config['spikearm']['outputs'])} neurons on "
+               f"{len(config['chips'])} chip(s)")
+
+
+@board_group.command("check")
+@CHIP
+@SEED
+@MISMATCH
+def board_check_cmd(chip, bitfile, seed, mismatch):
+    """Self-test: the paper's network programmed, a burst to each input population, its answers counted."""
+    result = check_board(_board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch))
+    emit(result)
+    if result.silent:
+        raise SystemExit(1)
+
+
+@board_group.command("record")
+@CHIP
+@SEED
+@MISMATCH
+@click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
+              help="Recording to write, in the authors' format (for spikearm calibrate --recording).")
+def board_record_cmd(chip, bitfile, seed, mismatch, out):
+    """The paper's full-network sweep (4 × 4, offset 1, the authors' biases) on a board, written as a recording."""
+    emit(record_board(out, _board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch)))
 
 
 @cli.command("twin")

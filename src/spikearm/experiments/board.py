@@ -1,13 +1,22 @@
 """The closed loop's network on a DYNAP-SE2 board: what it uses of the chips and how large a
-network fits (`spikearm capacity`), and its configuration written (`spikearm export`)."""
+network fits (`spikearm capacity`), its configuration written (`spikearm export`), and a board
+checked and recorded (`spikearm board check | record`)."""
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from ..chip.interface import Target, program
+from ..chip.settings import RunSettings
 from ..hardware import capacity, configuration
 from ..hardware.placement import Board, place
 from ..loop.task import memory_task, network
+from ..network import topologies
 from ..network.memory import with_memories
 from ..words import count
+from . import recordings
+from .cases import Cases
+from .sweeps import sweep_interpolator
 
 
 def _usage_table(usage) -> list:
@@ -92,3 +101,85 @@ def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offse
     configuration.write(out, configuration.export(placement), fmt)
     return ExportResult(str(out), fmt, placement.table.n_neurons, int(placement.table.repeat.sum()),
                         int(placement.cam_used.max()), tuple(placement.usage()))
+
+
+CHECK_CASES = (("reference", {"reference": 0}), ("robot_coarse", {"robot_coarse": 0}),
+               ("robot_fine", {"robot_coarse": 0, "robot_fine": 1, "reference": 0}))
+"""`board check`'s cases on the paper's network: per input population the bursts that make it
+answer — the fine cell only with the robot in the reference's coarse cell (then `signal` fires)."""
+
+
+@dataclass(frozen=True, eq=False)
+class BoardCheck:
+    """Per input population (CHECK_CASES), the spikes per neuron population answering its case."""
+
+    chip: str
+    answers: dict  # input population → {neuron population: spikes}
+
+    @property
+    def silent(self) -> list:
+        return [name for name, got in self.answers.items() if not any(got.values())]
+
+    def to_dict(self) -> dict:
+        return {"chip": self.chip, "answers": self.answers, "silent": self.silent}
+
+    def summary(self) -> str:
+        lines = [f"{name}: " + " + ".join(f"{p}[{i}]" for p, i in dict(CHECK_CASES)[name].items()) + " → "
+                 + (", ".join(f"{p} {n}" for p, n in got.items() if n) or "nothing")
+                 for name, got in self.answers.items()]
+        verdict = (f"{self.chip}: every input's burst answered" if not self.silent else
+                   f"{self.chip}: no answer to {', '.join(self.silent)}: check the board's biases and its "
+                   f"configuration (spikearm board apply), then its monitor")
+        return "\n".join([*lines, verdict])
+
+
+def check_board(target: Target, settings: RunSettings = RunSettings()) -> BoardCheck:
+    """The paper's network (4 × 4, offset 1) on `target`, each of CHECK_CASES played: what each
+    population answers with."""
+    chip = program(topologies.interpolator(), settings, target)
+    try:
+        cases, answers = Cases(chip, settings.protocol, settings.dt_s), {}
+        for name, active in CHECK_CASES:
+            record, _, _ = cases.run(active)
+            counts = record.counts(chip.layout.n_neurons)
+            answers[name] = {p: int(counts[sl].sum()) for p, sl in chip.layout.neuron_slices.items()}
+    finally:
+        chip.close()
+    return BoardCheck(chip.name, answers)
+
+
+@dataclass(frozen=True, eq=False)
+class BoardRecording:
+    """The paper's full-network sweep played on a board and written in the authors' format."""
+
+    path: str
+    chip: str
+    cases: int
+    events: int  # input and monitored spikes
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "chip": self.chip, "cases": self.cases, "events": self.events}
+
+    def summary(self) -> str:
+        return (f"wrote {self.path}: {self.cases} cases, {self.events} events from {self.chip} (read it back with "
+                f"spikearm calibrate --recording {self.path})")
+
+
+def record_board(path, target: Target, settings: RunSettings = RunSettings()) -> BoardRecording:
+    """The paper's sweep of its full network (4 × 4, offset 1, the authors' biases) on `target`,
+    written to `path` as the authors' recordings are (`experiments.recordings`)."""
+    rec = recordings.of_network(path, "interpolator")
+    sweep = sweep_interpolator(4, 4, 1, 1, settings, target=target, network=rec.network)
+    lay, case_s = sweep.layout, settings.protocol.case_s
+    name_of = {i: (p, i - sl.start) for p, sl in lay.neuron_slices.items() for i in range(sl.start, sl.stop)}
+    input_of = {c: (p, c - sl.start) for p, sl in lay.input_slices.items() for c in range(sl.start, sl.stop)}
+    cases = []
+    for start in sweep.case_starts_s:
+        w = sweep.record.window(start, start + case_s)
+        sent = (sweep.inputs.times_s >= start) & (sweep.inputs.times_s < start + case_s)
+        spikes = [(int(round(t * 1e6)), *input_of[int(c)]) for t, c in zip(sweep.inputs.times_s[sent],
+                                                                           sweep.inputs.channels[sent])]
+        spikes += [(int(round(t * 1e6)), *name_of[int(i)]) for t, i in zip(w.times_s, w.ids)]
+        cases.append(sorted(spikes, key=lambda s: s[0]))
+    recordings.write(rec, cases)
+    return BoardRecording(str(path), sweep.chip, len(cases), int(np.sum([len(c) for c in cases])))

@@ -108,8 +108,9 @@ def ascending_references(coarse, offset):
 
 
 def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings=RunSettings(),
-                       progress=False, target=Target()) -> SweepResult:
-    """Robot coarse 0..C-1, inside it fine 0..F-1; the reference advances when `signal` fires."""
+                       progress=False, target=Target(), network=None) -> SweepResult:
+    """Robot coarse 0..C-1, inside it fine 0..F-1; the reference advances when `signal` fires; on
+    `network` (one of that shape, e.g. with the authors' biases) or spikearm's interpolator."""
     fine_threshold = topologies.check_fine_threshold(fine, fine_threshold)
     refs = ascending_references(coarse, offset)
 
@@ -124,5 +125,5 @@ def sweep_interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, settings
                 if signal and k + 1 < len(refs):
                     k += 1
     header = {"coarse": coarse, "fine": fine, "offset": offset, "fine_threshold": fine_threshold}
-    return _sweep("interpolator", header, topologies.interpolator(coarse, fine, offset, fine_threshold), cases,
-                  settings, target, progress)
+    net = network or topologies.interpolator(coarse, fine, offset, fine_threshold)
+    return _sweep("interpolator", header, net, cases, settings, target, progress)

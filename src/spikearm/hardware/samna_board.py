@@ -163,6 +163,16 @@ def send_probe(board, samna=None) -> None:
     board.input_interface_write_events(INPUT_INTERFACE, [_event(runtime(samna).dynapse2, PROBE, 0)])
 
 
+def send_marker(board, timestamp_us: int, samna=None) -> None:
+    """An end marker stamped `timestamp_us`: it comes back once the FPGA has played everything before it."""
+    board.input_interface_write_events(INPUT_INTERFACE, [_event(runtime(samna).dynapse2, END_MARKER, timestamp_us)])
+
+
+def is_marker(ev) -> bool:
+    """Whether a read event is an end marker's echo."""
+    return _is(ev, END_MARKER)
+
+
 def is_probe(ev) -> bool:
     """Whether a read event is a time probe's echo (its timestamp: the FPGA's time, µs)."""
     return _is(ev, PROBE)
