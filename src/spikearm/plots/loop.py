@@ -90,8 +90,9 @@ def loop_figure(result, ax=None):
     figure; returns the figure."""
     with_raster = result.spikes is not None
     heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + [1.4]
+    last = "the drive" if result.latency is None else "the latency"
     fig, axes = figure(ax, (len(heights), 1), "the loop figure (a panel per joint, "
-                       f"{'the raster, ' if with_raster else ''}the drive or latency)", (10, sum(heights) + 0.8), 110,
+                       f"{'the raster, ' if with_raster else ''}{last})", (10, sum(heights) + 0.8), 110,
                        sharex=True, gridspec_kw={"height_ratios": heights})
     for j in range(len(result.tasks)):
         _joint_panel(axes[j], result, j)
