@@ -33,7 +33,7 @@ import numpy as np
 from ..dynapse2 import biases, limits, mismatch
 from ..dynapse2.build import from_table
 from ..dynapse2.calibration import CALIBRATION
-from ..dynapse2.table import COLUMNS, MODELLED_LATCHES, ChipTable
+from ..dynapse2.table import MODELLED_LATCHES, ChipTable, cam_columns
 from ..engine import InputSpikes, Simulator
 from ..engine.simulator import DEFAULT_DT_S
 from ..hardware import samna_objects as S
@@ -100,31 +100,19 @@ class Programmed:
         return [(chip, k, destination.tag) for k, on in enumerate(destination.core) if on]
 
     def _table(self, found, senders) -> ChipTable:
-        n, cols = len(found), {k: [] for k in COLUMNS}
+        n, entries = len(found), []
         for i, (_, c, k, _, synapses, _, _) in enumerate(found):
-            previous = None
             for s in synapses:
                 key = (c, k, s.tag)
                 if key not in senders:
                     self.channel_of.setdefault(key, len(self.channel_of))
                 pres = senders.get(key) or [n + self.channel_of[key]]
-                for pre in pres:
-                    row = (pre, limits.DENDRITES.index(s.dendrite.name.upper()), _weight_mask(s.weight),
-                           s.precise_delay, s.mismatched_delay)
-                    if row == previous and len(pres) == 1:  # identical consecutive entries: one row, repeated
-                        cols["repeat"][-1] += 1
-                        continue
-                    previous = row
-                    for name, value in zip(("pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"),
-                                           row):
-                        cols[name].append(value)
-                    cols["post"].append(i)
-                    cols["repeat"].append(1)
+                entries += [(i, pre, limits.DENDRITES.index(s.dendrite.name.upper()), _weight_mask(s.weight),
+                             s.precise_delay, s.mismatched_delay) for pre in pres]
         latch = np.array([f[6] for f in found], bool).reshape(n, len(MODELLED_LATCHES))
         return ChipTable(MappingProxyType({"neurons": slice(0, n)}),
                          MappingProxyType({"events": slice(0, len(self.channel_of))}), self.core_of,
-                         MappingProxyType(self.core_parameters), latches=latch,
-                         **{k: np.array(v, dtype=COLUMNS[k]) for k, v in cols.items()})
+                         MappingProxyType(self.core_parameters), latches=latch, **cam_columns(entries))
 
 
 class VirtualBoard:

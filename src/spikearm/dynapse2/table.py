@@ -144,6 +144,22 @@ def table(network) -> ChipTable:
                      MappingProxyType(dict(network.core_parameters)), latches=latch, **cols)
 
 
+def cam_columns(entries) -> dict:
+    """CAM entries read off a chip, (post, pre, dendrite index, weight mask, precise delay,
+    mismatched delay) in each neuron's CAM order → the ChipTable's arrays: consecutive identical
+    entries of a neuron become one row with their `repeat`."""
+    cols, previous = {k: [] for k in COLUMNS}, None
+    for entry in entries:
+        if entry == previous:
+            cols["repeat"][-1] += 1
+            continue
+        previous = entry
+        for name, value in zip(("post", "pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"), entry):
+            cols[name].append(value)
+        cols["repeat"].append(1)
+    return {k: np.array(v, dtype=COLUMNS[k]) for k, v in cols.items()}
+
+
 def columns(cols: dict) -> dict:
     """Lists of column pieces → the ChipTable's arrays."""
     return {k: np.concatenate(v).astype(COLUMNS[k]) if len(v) else np.zeros(0, COLUMNS[k]) for k, v in cols.items()}

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..dynapse2 import biases, limits
 from ..dynapse2.build import Layout
-from ..dynapse2.table import COLUMNS, MODELLED_LATCHES, ChipTable
+from ..dynapse2.table import MODELLED_LATCHES, ChipTable, cam_columns
 from ..io import atomic_path
 from ..network.spec import ParameterSet
 from . import samna_json
@@ -415,9 +415,9 @@ def table(config: dict) -> ChipTable:
     for key, o in meta["outputs"].items():
         loc[int(key)] = (o["chip"], o["core"], o["neuron"])
     source_at = _sources(meta, chips, loc)
-    cols = {k: [] for k in COLUMNS}
     core_params = {}
     latch = np.zeros((n, len(MODELLED_LATCHES)), bool)
+    entries = []
     for i in range(n):
         chip, core, slot = (int(v) for v in loc[i])
         c = chips[chip]["cores"][core]
@@ -426,22 +426,12 @@ def table(config: dict) -> ChipTable:
         if gcore not in core_params:
             core_params[gcore] = ParameterSet({k: (v["coarse_value"], v["fine_value"])
                                                for k, v in c["parameters"].items()})
-        previous = None
         for k, s in enumerate(c["neurons"][slot]["synapses"]):
             if (chip, core, s["tag"]) not in source_at:
                 _fail(f"chips[{chip}].cores[{core}].neurons[{slot}].synapses[{k}].tag",
                       f"{s['tag']} is sent by no neuron or input")
-            row = (source_at[(chip, core, s["tag"])], DENDRITE_NAMES.index(s["dendrite"]), _mask(s["weight"]),
-                   bool(s["precise_delay"]), bool(s["mismatched_delay"]))
-            if row == previous:  # identical consecutive entries: one row, repeated
-                cols["repeat"][-1] += 1
-                continue
-            previous = row
-            for name, value in zip(("pre", "dendrite", "weight_mask", "precise_delay", "mismatched_delay"), row):
-                cols[name].append(value)
-            cols["post"].append(i)
-            cols["repeat"].append(1)
+            entries.append((i, source_at[(chip, core, s["tag"])], DENDRITE_NAMES.index(s["dendrite"]),
+                            _mask(s["weight"]), bool(s["precise_delay"]), bool(s["mismatched_delay"])))
     names = layout(config)
     return ChipTable(names.neuron_slices, names.input_slices, loc[:, 0] * limits.CORES_PER_CHIP + loc[:, 1],
-                     MappingProxyType(core_params), latches=latch,
-                     **{k: np.array(v, dtype=COLUMNS[k]) for k, v in cols.items()})
+                     MappingProxyType(core_params), latches=latch, **cam_columns(entries))
