@@ -28,10 +28,7 @@ from .client import NoAnswer
 from .pacing import TICK_S, Pacer, go_to_start
 from .transports import (
     UDP_MIN_INTERVAL_S,
-    MqttTransport,
     RobotLink,
-    UdpTransport,
-    check_udp_interval,
 )
 
 
@@ -65,10 +62,8 @@ def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0,
         raise ValueError("--robot runs the snn controller on one joint; drop --controller/--file")
     if ideal_chip:
         raise ValueError("--robot runs the network a real chip holds; drop --ideal-chip")
-    kw = dict(seed=seed, mismatch_cv=mismatch_cv, faults=faults, coupling=coupling)
-    if robot.kind == "udp":
-        return run_udp(tasks[0], robot.host, robot.port, robot.feedback_port, robot.udp_interval_s, **kw)
-    return run_mqtt(tasks[0], robot.host, robot.port, robot.name, robot.dialect, **kw)
+    return run_remote(tasks[0], robot.opener(tasks[0]), seed=seed, mismatch_cv=mismatch_cv, faults=faults,
+                      coupling=coupling)
 
 
 def _on_board(tasks, controller, robot, settings, coupling, faults, memories, target) -> LoopResult:
@@ -81,29 +76,23 @@ def _on_board(tasks, controller, robot, settings, coupling, faults, memories, ta
                       (controller != "snn" or len(tasks) != 1, "--controller/--file: one joint under snn")):
         if bad:
             raise ValueError(f"--chip {target.kind} runs the snn loop of one joint; drop {what}")
-    task = tasks[0]
-    if robot.kind == "udp":
-        check_udp_interval(robot.udp_interval_s)
-        link = lambda: UdpTransport(task, robot.host, robot.port, robot.feedback_port, robot.udp_interval_s)  # noqa: E731
-    else:
-        link = lambda: MqttTransport(task, robot.host, robot.port, robot.name, robot.dialect)  # noqa: E731
+    link = robot.opener(tasks[0])  # checked before the board is programmed
     board = program(network(tasks), settings, target)
-    return onboard.run_on_chip(task, link, board, LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv),
-                               coupling)
+    return onboard.run_on_chip(tasks[0], link, board,
+                               LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling)
 
 
 def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
             min_interval_s=UDP_MIN_INTERVAL_S, **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint of a robot at `host` over the UDP link, a reference
     packet at most every `min_interval_s` (s; no faster than the bridge applies them)."""
-    check_udp_interval(min_interval_s)
-    return run_remote(task, lambda: UdpTransport(task, host, ref_port, feedback_port, min_interval_s), **kw)
+    return run_remote(task, RobotLink("udp", host, ref_port, None, feedback_port, min_interval_s).opener(task), **kw)
 
 
 def run_mqtt(task, host, port=P.MQTT_PORT, robot="EDScorbot", dialect=None, **kw) -> LoopResult:
     """The `snn` controller driving `task`'s joint through the controller protocol on a broker;
     the controller's `dialect` detected from its metainfo unless named."""
-    return run_remote(task, lambda: MqttTransport(task, host, port, robot, dialect), **kw)
+    return run_remote(task, RobotLink("mqtt", host, port, robot, dialect=dialect).opener(task), **kw)
 
 
 def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(),

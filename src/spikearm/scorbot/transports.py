@@ -79,6 +79,13 @@ class RobotLink:
         interval_s = UDP_MIN_INTERVAL_S if udp_interval_s is None else udp_interval_s
         return RobotLink(kind, host, port, name[0] if name else None, feedback_port, interval_s, dialect)
 
+    def opener(self, task):
+        """A function that opens this link for `task`'s joint (the UDP interval checked now)."""
+        if self.kind == "udp":
+            check_udp_interval(self.udp_interval_s)
+            return lambda: UdpTransport(task, self.host, self.port, self.feedback_port, self.udp_interval_s)
+        return lambda: MqttTransport(task, self.host, self.port, self.name, self.dialect)
+
 
 class UdpTransport:
     """The UDP bridge: counters in at whatever rate they come; whole references out when they
