@@ -31,8 +31,11 @@ def emit(result, json_path=None, plot=None, gif=None):
     click.echo(result.summary())
 
 
-def simulated(stop_s, elapsed_s, ideal_chip):
-    """The closing line of a simulation: simulated and wall time (s), and an ideal chip if it was one."""
+def simulated(stop_s, elapsed_s, ideal_chip, chip="model"):
+    """The closing line of a run: its time and the wall time (s), and an ideal chip if it was one
+    (`chip`: a `--chip` name; on a board the run's time is wall-clock time too)."""
+    if chip != "model":
+        return f"ran {stop_s:.2f} s on {chip} in {elapsed_s:.2f} s wall time"
     ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if ideal_chip else ""
     return f"simulated {stop_s:.2f} s{ideal} in {elapsed_s:.2f} s wall time"
 

@@ -90,11 +90,8 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
                   coupling, seed, mismatch, joints, Target.parse(chip, bitfile))
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
-    ran_s = result.t_s[-1] if len(result.t_s) else 0.0
-    if result.settings.chip == "model":
-        click.echo(simulated(ran_s, elapsed, result.settings.ideal_chip))
-    else:
-        click.echo(f"ran {ran_s:.2f} s on {result.settings.chip} in {elapsed:.2f} s wall time")
+    click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,
+                         result.settings.chip))
 
 
 @cli.command("compare")

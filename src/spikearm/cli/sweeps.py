@@ -23,10 +23,7 @@ sweep_options = options(
 
 def _emit(result, plot, json_path, elapsed_s):
     emit(result, json_path, plot)
-    if result.chip == "model":
-        click.echo(simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip))
-    else:
-        click.echo(f"ran {result.record.stop_s:.2f} s on {result.chip} in {elapsed_s:.2f} s wall time")
+    click.echo(simulated(result.record.stop_s, elapsed_s, result.settings.ideal_chip, result.chip))
 
 
 def _settings(seed, mismatch, dt, ideal_chip):

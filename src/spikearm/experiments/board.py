@@ -4,8 +4,6 @@ checked and recorded (`spikearm board check | record`)."""
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..chip.interface import Target, program
 from ..chip.settings import RunSettings
 from ..hardware import capacity, configuration
@@ -182,4 +180,4 @@ def record_board(path, target: Target, settings: RunSettings = RunSettings()) ->
         spikes += [(int(round(t * 1e6)), *name_of[int(i)]) for t, i in zip(w.times_s, w.ids)]
         cases.append(sorted(spikes, key=lambda s: s[0]))
     recordings.write(rec, cases)
-    return BoardRecording(str(path), sweep.chip, len(cases), int(np.sum([len(c) for c in cases])))
+    return BoardRecording(str(path), sweep.chip, len(cases), sum(len(c) for c in cases))
