@@ -127,3 +127,10 @@ def test_board_commands_without_samna_are_one_line_and_exit_2(argv, capsys, monk
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "samna, SynSense's DYNAP-SE2 runtime, is not importable" in err
     assert err.count("\n") == 1
+
+
+def test_a_bitfile_without_a_real_board_is_refused(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["sweep", "wta", "--chip", "virtual", "--bitfile", "Dynapse2Stack.bit"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "--bitfile Dynapse2Stack.bit loads a real board's FPGA" in err

@@ -18,9 +18,9 @@ from ..dynapse2.build import Layout
 from ..engine import InputSpikes, Simulator
 from ..hardware import configuration, samna_board
 from ..hardware.placement import Board
-from ..network.spec import with_biases
 from .instance import from_configuration
 from .settings import RunSettings
+from .virtual import VirtualBoard, module
 
 KINDS = ("model", "virtual", "dynapse2")
 """What `--chip` names: the chip model, the virtual board, a real board (dynapse2[:INDEX])."""
@@ -33,11 +33,11 @@ PROBE_EVERY_S = 0.5
 MARKER_POLL_S = 2e-4
 """How often the host reads a board while it waits for a marker (s)."""
 SILENT_S = 2.0
-"""A board whose time probe has not come back for this long has stopped answering (s)."""
+"""A board whose end marker has not come back for this long has stopped answering (s)."""
 
 
 class BoardSilent(RuntimeError):
-    """The board stopped answering (its time probe did not come back)."""
+    """The board stopped answering (an end marker did not come back)."""
 
 
 class Chip(Protocol):
@@ -55,20 +55,19 @@ class Chip(Protocol):
 
 
 class ModelChip:
-    """The chip model behind the interface: stepped as fast as it goes (`paced=False`: time passes
-    only in `wait_until`) or paced to the wall clock. An input stamped before the model's time is
-    played at once."""
+    """The chip model behind the interface, stepped as fast as it goes: time passes only in
+    `wait_until`. An input stamped before the model's time is played at once."""
 
     name, lead_us, margin_us = "model", 0, 0
 
-    def __init__(self, settings: RunSettings = RunSettings(), paced: bool = False, sim: Simulator | None = None):
-        self.settings, self.paced, self.sim = settings, paced, sim
-        self._queued, self._got, self._t0 = [], [], time.monotonic()
+    def __init__(self, settings: RunSettings = RunSettings(), sim: Simulator | None = None):
+        self.settings, self.sim = settings, sim
+        self._queued, self._got = [], []
 
     @classmethod
-    def of(cls, network, settings: RunSettings = RunSettings(), paced: bool = False) -> "ModelChip":
+    def of(cls, network, settings: RunSettings = RunSettings()) -> "ModelChip":
         """The model of `network` itself (from its spec: `settings.simulator`)."""
-        return cls(settings, paced, settings.simulator(network))
+        return cls(settings, settings.simulator(network))
 
     @property
     def layout(self) -> Layout:
@@ -77,14 +76,12 @@ class ModelChip:
     def apply(self, config: dict) -> None:
         s = self.settings
         self.sim = Simulator(from_configuration(config, s.seed, s.mismatch_cv, s.calibration), s.dt_s)
-        self._queued, self._got, self._t0 = [], [], time.monotonic()
+        self._queued, self._got = [], []
 
     def send(self, channels, times_us) -> None:
         self._queued += zip(np.asarray(times_us, np.int64).tolist(), np.asarray(channels, np.int64).tolist())
 
     def now_us(self) -> int:
-        if self.paced:
-            return int((time.monotonic() - self._t0) * 1e6)
         return int(round(self.sim.time_s * 1e6))
 
     def _step_to(self, t_us: int) -> None:
@@ -99,13 +96,9 @@ class ModelChip:
         self._got.append((np.rint(rec.steps * self.sim.dt_s * 1e6).astype(np.int64), rec.ids.astype(np.int64)))
 
     def wait_until(self, t_us: int) -> None:
-        if self.paced:
-            time.sleep(max(0.0, self._t0 + t_us * 1e-6 - time.monotonic()))
         self._step_to(t_us)
 
     def receive(self) -> tuple:
-        if self.paced:
-            self._step_to(self.now_us())
         got, self._got = self._got, []
         if not got:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -154,19 +147,20 @@ class SamnaChip:
         samna_board.send_marker(self.board, t_us, self.samna)
         deadline = time.monotonic() + SILENT_S
         while time.monotonic() < deadline:
-            events = self.board.read_events()
-            back = [k for k, ev in enumerate(events) if samna_board.is_marker(ev) and ev.timestamp >= t_us]
-            self._kept += events[:back[0]] if back else events
+            back = False
+            for ev in self.board.read_events():
+                if samna_board.is_marker(ev) and ev.timestamp >= t_us:
+                    back = True
+                else:
+                    self._kept.append(ev)
             if back:
-                self._kept += events[back[0] + 1:]
                 return
             time.sleep(MARKER_POLL_S)
         raise BoardSilent(f"the board stopped answering: an end marker did not come back within {SILENT_S:g} s "
                           f"(unplugged, or its FPGA stopped?)")
 
     def receive(self) -> tuple:
-        """The monitored events read since the last call; the clock probed every PROBE_EVERY_S
-        (BoardSilent when a probe has not come back for SILENT_S)."""
+        """The monitored events read since the last call; the clock probed every PROBE_EVERY_S."""
         events, self._kept = self._kept + self.board.read_events(), []
         for ev in events:
             if samna_board.is_probe(ev) and self._probe_sent is not None:
@@ -175,9 +169,6 @@ class SamnaChip:
         if self._probe_sent is None and now - self._probe_back >= PROBE_EVERY_S:
             samna_board.send_probe(self.board, self.samna)
             self._probe_sent = now
-        if self._probe_sent is not None and now - self._probe_sent > SILENT_S:
-            raise BoardSilent(f"the board stopped answering: its time probe has not come back for "
-                              f"{now - self._probe_sent:.1f} s (unplugged, or its FPGA stopped?)")
         times_us, ids = samna_board.monitored(self.config, events)
         return np.array(times_us, np.int64), np.array(ids, np.int64)
 
@@ -200,6 +191,9 @@ class Target:
         if kind not in KINDS or (index and (kind != "dynapse2" or not index.isdigit())):
             raise ValueError(f"--chip {text!r}: use model, virtual, dynapse2 or dynapse2:INDEX (a board's number "
                              f"in `spikearm board list`)")
+        if bitfile is not None and kind != "dynapse2":
+            raise ValueError(f"--bitfile {bitfile} loads a real board's FPGA: it goes with --chip dynapse2, not "
+                             f"--chip {kind}; drop it")
         return cls(kind, int(index or 0), bitfile)
 
 
@@ -208,7 +202,6 @@ def open_chip(target: Target, settings: RunSettings = RunSettings(), n_chips: in
     if target.kind == "model":
         return ModelChip(settings)
     if target.kind == "virtual":
-        from .virtual import VirtualBoard, module  # noqa: PLC0415 (the model inside a board only when asked)
         board = VirtualBoard(settings.seed, settings.mismatch_cv, settings.calibration, settings.dt_s, n_chips)
         return SamnaChip(board, module([board]), "virtual", settle_s=0.0)
     samna_board.runtime()  # without samna, say so first
@@ -226,6 +219,5 @@ def program(network, settings: RunSettings = RunSettings(), target: Target = Tar
     if settings.ideal_chip:
         raise ValueError("--ideal-chip simulates beyond the chip: it runs on --chip model only")
     chip = open_chip(target, settings, n_chips)
-    chip.apply(configuration.export_network(with_biases(network, settings.biases) if settings.biases else network,
-                              Board(n_chips)))
+    chip.apply(configuration.export_network(settings.biased(network), Board(n_chips)))
     return chip

@@ -32,6 +32,11 @@ network's own spikes are spread over 15–45 ms in the same files). The model th
 a burst at one instant."""
 
 
+def on_grid(t_us: int, step_us: int) -> int:
+    """`t_us` rounded up to a multiple of `step_us` (µs): where the model's time steps fall on a chip's clock."""
+    return -(-int(t_us) // step_us) * step_us
+
+
 @dataclass(frozen=True)
 class RunSettings:
     """What every experiment takes: mismatch seed and CV, time step, calibration table, per-core
@@ -46,6 +51,10 @@ class RunSettings:
     biases: tuple = ()
     ideal_chip: bool = False
 
+    def biased(self, network):
+        """`network` with these settings' biases in place of its own."""
+        return with_biases(network, self.biases) if self.biases else network
+
     def simulator(self, network) -> Simulator:
-        network = with_biases(network, self.biases) if self.biases else network
+        network = self.biased(network)
         return Simulator(from_spec(network, self.seed, self.mismatch_cv, self.calibration, self.ideal_chip), self.dt_s)

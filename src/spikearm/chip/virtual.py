@@ -40,6 +40,7 @@ from ..hardware import samna_objects as S
 from ..hardware.placement import HOST_CHIP
 from ..hardware.samna_model import MONITOR_HOP
 from ..network.spec import ParameterSet
+from .settings import on_grid
 
 LATENCY_US = 1000
 """Transport latency each way (µs): host → chip and chip → host."""
@@ -193,10 +194,9 @@ class VirtualBoard:
     def configuration_applied(self, cfg) -> None:
         programmed = Programmed(cfg)
         sim = Simulator(from_table(programmed.table, self.seed, self.mismatch_cv, self.calibration), self.dt_s)
-        step_us = self.dt_s * 1e6  # steps on the FPGA clock's dt grid (from its next multiple)
-        with self._lock:
+        with self._lock:  # steps on the FPGA clock's dt grid, from its next multiple
             self._programmed, self._sim = programmed, sim
-            self._origin_us = int(math.ceil(self.time_us() / step_us) * step_us)
+            self._origin_us = on_grid(self.time_us(), int(round(self.dt_s * 1e6)))
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="virtual DYNAP-SE2", daemon=True)
             self._thread.start()

@@ -4,7 +4,7 @@ read-out and gap, one case after another."""
 import numpy as np
 
 from ..chip.interface import Chip
-from ..chip.settings import Protocol
+from ..chip.settings import Protocol, on_grid
 from ..dynapse2.build import Layout
 from ..engine import InputSpikes, SpikeRecord
 from ..engine.inputs import burst
@@ -35,11 +35,11 @@ class Cases:
         """One case of bursts on `{virtual population: index}` → (record, inputs, start s)."""
         chip = self.chip
         grid_us = int(round(self.dt_s * 1e6))
-        start_us = -(-(chip.now_us() + chip.lead_us) // grid_us) * grid_us
+        start_us = on_grid(chip.now_us() + chip.lead_us, grid_us)
         if self._origin_us is None:
             self._origin_us = start_us
         if self._end_us is not None:  # a fixed pause after the previous case (none on the model): the same in every run
-            start_us = max(start_us, self._end_us + -(-(chip.margin_us + 2 * chip.lead_us) // grid_us) * grid_us)
+            start_us = max(start_us, self._end_us + on_grid(chip.margin_us + 2 * chip.lead_us, grid_us))
         self._end_us = start_us + int(round(self.protocol.case_s * 1e6))
         start_s, stop_s = (start_us - self._origin_us) * 1e-6, (self._end_us - self._origin_us) * 1e-6
         inputs = case_inputs(chip.layout, active, start_s, self.protocol)

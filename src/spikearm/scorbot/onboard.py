@@ -17,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..chip.interface import BoardSilent, Chip
+from ..chip.settings import on_grid
 from ..engine import SpikeRecord
 from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces
@@ -42,7 +43,7 @@ class _Run:
     """One run's state: the coupling's arrays, the chip's step grid (`origin_us`, `step_us`), the
     events received but not yet read, and the traces and latency kept per tick."""
 
-    def __init__(self, task, chip, coupling, max_s, dt_s, settings):
+    def __init__(self, task, chip, coupling, max_s, dt_s):
         self.task, self.chip, self.coupling, self.dt_s = task, chip, coupling, dt_s
         self.step_us = int(round(dt_s * 1e6))
         self.per_tick = int(round(TICK_S / dt_s))
@@ -55,11 +56,15 @@ class _Run:
         n_ticks = self.clock.n_steps // self.per_tick + 1
         self.traces = Traces.empty(n_ticks, 1)
         self.parts_ms, self.age_ms = np.full((len(LATENCY_PARTS), n_ticks), np.nan), np.full(n_ticks, np.nan)
-        self.sent, self.got = [], []  # (steps, channels) sent; (steps, ids) read
+        self.got = []  # (steps, ids) read
         self.pending = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self.t, self.tick, self.finished_at, self.overruns = 0, 0, -1, 0
-        self.origin_us = -(-chip.now_us() // self.step_us) * self.step_us
+        self.origin_us = 0  # the chip's µs of step 0: set when the loop starts (`start`)
         self._compile()
+
+    def start(self) -> None:
+        """Step 0 is now, on the chip's clock."""
+        self.origin_us = on_grid(self.chip.now_us(), self.step_us)
 
     def _compile(self) -> None:
         """Compile (or load) the coupling's steps on scratch state, before the real-time loop."""
@@ -85,7 +90,6 @@ class _Run:
         if flow.burst_at[0] == t_play:
             channels, steps = burst(0, t_play, self.wiring, cs, flow)
             chip.send(channels, self.origin_us + steps * self.step_us)
-            self.sent.append((steps, channels))
         w2 = time.perf_counter()
         end_us = self.origin_us + (self.t + self.per_tick) * self.step_us
         late = chip.now_us() > end_us + chip.margin_us  # the tick's work ran past the next tick's start
@@ -135,7 +139,7 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     `settings` say which chip instance it is. The result holds the latency budget; a stop
     (Ctrl-C, BoardSilent, NoAnswer) keeps the reason. The chip is closed at the end. `paced=False`
     (an unpaced model chip and a robot stepped in lock step) runs without the wall clock."""
-    run = _Run(task, chip, coupling, max_s or coupling.max_s(len(task.points), task.coarse), settings.dt_s, settings)
+    run = _Run(task, chip, coupling, max_s or coupling.max_s(len(task.points), task.coarse), settings.dt_s)
     reason = None
     try:
         link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
@@ -144,7 +148,7 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
         raise
     try:
         go_to_start(link, task, coupling, Pacer(paced))
-        run.origin_us = -(-chip.now_us() // run.step_us) * run.step_us
+        run.start()
         while not run.once(link):
             pass
     except NoAnswer as err:
