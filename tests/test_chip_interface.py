@@ -134,3 +134,28 @@ def test_a_bitfile_without_a_real_board_is_refused(capsys):
         cli.main(["sweep", "wta", "--chip", "virtual", "--bitfile", "Dynapse2Stack.bit"])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "--bitfile Dynapse2Stack.bit loads a real board's FPGA" in err
+
+
+def test_calibrate_record_makes_a_board_recording_and_compares_it(tmp_path, capsys):
+    from spikearm.experiments import recordings
+
+    own = tmp_path / "wta.txt"
+    cli.main(["calibrate", "--record", "--chip", "virtual", "--recording", str(own), "--network", "wta"])
+    out = capsys.readouterr().out
+    assert f"wrote {own}: 4 cases" in out and "--network wta" in out
+    cases = recordings.read(recordings.of_network(own, "wta"))
+    assert [s for s, _ in cases] == [{"reference": i} for i in range(4)]
+    assert all({pop for pop, _, _ in spikes} == {"outR", "inR"} for _, spikes in cases)  # each burst: its cells
+    assert "wta.txt (held out):" in out and "of 4 cases" in out  # then compared with the model
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["calibrate", "--record", "--chip", "virtual"], "--record writes the board's recording to --recording FILE"),
+    (["calibrate", "--record", "--recording", "x.txt"], "this needs a board: --chip virtual"),
+    (["calibrate", "--chip", "virtual"], "add --record and --recording FILE"),
+])
+def test_calibrate_on_a_board_without_what_it_needs_is_one_line(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and message in err and err.count("\n") == 1

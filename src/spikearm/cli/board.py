@@ -3,7 +3,7 @@
 
 import click
 
-from ..chip.interface import Target, open_chip
+from ..chip.interface import open_chip
 from ..chip.settings import RunSettings
 from ..experiments.board import capacity_report, check_board, export, record_board
 from ..hardware import configuration, samna_board
@@ -12,7 +12,7 @@ from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
-from .common import CHIP, MISMATCH, SEED, cli, emit, options, tasks, writable
+from .common import CHIP, MISMATCH, SEED, board_target, cli, emit, options, tasks, writable
 
 board_options = options(
     click.option("--coarse", type=int, default=4, show_default=True),
@@ -71,13 +71,6 @@ def board_list_cmd():
         click.echo(f"dynapse2:{k}  {info.device_type_name}  {getattr(info, 'serial_number', '')}")
 
 
-def _board_chip(chip, bitfile):
-    target = Target.parse(chip, bitfile)
-    if target.kind == "model":
-        raise ValueError("spikearm board needs a board: --chip virtual or --chip dynapse2[:INDEX] --bitfile PATH")
-    return target
-
-
 @board_group.command("apply")
 @click.argument("config_path", type=click.Path(exists=True, dir_okay=False))
 @CHIP
@@ -86,7 +79,7 @@ def _board_chip(chip, bitfile):
 def board_apply_cmd(config_path, chip, bitfile, seed, mismatch):
     """Program a board with a configuration file (`spikearm export`, either format)."""
     config = configuration.read(config_path)
-    board = open_chip(_board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch),
+    board = open_chip(board_target(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch),
                       len(config["chips"]))
     try:
         board.apply(config)
@@ -102,7 +95,7 @@ def board_apply_cmd(config_path, chip, bitfile, seed, mismatch):
 @MISMATCH
 def board_check_cmd(chip, bitfile, seed, mismatch):
     """Self-test: the paper's network programmed, a burst to each input population, its answers counted."""
-    result = check_board(_board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch))
+    result = check_board(board_target(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch))
     emit(result)
     if result.silent:
         raise SystemExit(1)
@@ -116,7 +109,7 @@ def board_check_cmd(chip, bitfile, seed, mismatch):
               help="Recording to write, in the authors' format (for spikearm calibrate --recording).")
 def board_record_cmd(chip, bitfile, seed, mismatch, out):
     """The paper's full-network sweep (4 × 4, offset 1, the authors' biases) on a board, written as a recording."""
-    emit(record_board(out, _board_chip(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch)))
+    emit(record_board(out, board_target(chip, bitfile), RunSettings(seed=seed, mismatch_cv=mismatch)))
 
 
 @cli.command("twin")

@@ -5,11 +5,13 @@ from pathlib import Path
 import click
 
 from .. import plots
+from ..chip.settings import RunSettings
 from ..dynapse2.calibration import TABLES
 from ..experiments import recordings
+from ..experiments.board import record_board
 from ..experiments.calibrate import calibration_report
 from ..io import write_json
-from .common import cli, comma_list, json_option, options
+from .common import CHIP, board_target, cli, comma_list, json_option, options
 
 RECORDING_OPTIONS = (
     click.option("--recording", "own", type=click.Path(dir_okay=False),
@@ -33,6 +35,16 @@ def _own(own, network, positions, offset, joints, coarse, fine, fine_threshold):
         return None
     offsets = comma_list(offset, int, f"offset {offset!r} must be integers separated by commas, e.g. 3 or 3,2,2,4")
     return recordings.of_network(own, network, positions, offsets, joints, coarse, fine, fine_threshold)
+
+
+def _record(own, target):
+    """The --recording options' sweep played on `target` and written to --recording."""
+    if not own["own"]:
+        raise ValueError("--record writes the board's recording to --recording FILE: give it")
+    if own["joints"] != 1 or "," in own["offset"]:
+        raise ValueError("--record plays one network: --joints 1 and one --offset")
+    return record_board(own["own"], target, RunSettings(), own["network"], own["positions"], int(own["offset"]),
+                        own["coarse"], own["fine"], own["fine_threshold"])
 
 
 def _rasters(report, plot_dir):
@@ -61,10 +73,19 @@ def _rasters(report, plot_dir):
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
               help="Write one raster per recording here: the chip's above the model's replay of it.")
 @options(*RECORDING_OPTIONS)
-def calibrate(fit, generations, table_name, ranges, range_sweeps, json_path, plot_dir, **own):
+@click.option("--record", is_flag=True,
+              help="Make the --recording first: play the paper's sweep of its --network on --chip (a board, or the "
+                   "virtual one: seed 0 at the default mismatch) and write it, then compare.")
+@CHIP
+def calibrate(fit, generations, table_name, ranges, range_sweeps, json_path, plot_dir, record, chip, bitfile, **own):
     """Compare the chip model with the real-chip recordings: the two the table is fitted to and
-    the held-out ones (or one's own); optionally refit the table first, and profile how far each
-    factor may move before the fit to the recordings worsens (its range)."""
+    the held-out ones (or one's own, made on a board with --record); optionally refit the table
+    first, and profile how far each factor may move before the fit to the recordings worsens."""
+    if record:
+        click.echo(_record(own, board_target(chip, bitfile)).summary())
+    elif chip != "model" or bitfile:
+        raise ValueError(f"--chip {chip} plays a sweep on a board only to make a recording: add --record and "
+                         f"--recording FILE")
     recording = _own(**own)
     ranges = bool(json_path) if ranges is None else ranges
     report = calibration_report(table_name, fit, generations, recording, ranges, range_sweeps)

@@ -7,6 +7,7 @@ import warnings
 import click
 
 from .. import __version__, plots, trajectory_file
+from ..chip.interface import Target
 from ..dynapse2.mismatch import DEFAULT_CV
 from ..io import check_writable, write_json
 from ..loop.task import JointTask
@@ -89,6 +90,16 @@ CHIP = options(
                       "in real time) or dynapse2[:INDEX] (a board through samna; `spikearm board list`)."),
     click.option("--bitfile", type=click.Path(dir_okay=False),
                  help="The FPGA bitfile of a DYNAP-SE2 board (Dynapse2Stack.bit, shipped with samna)."))
+
+
+def board_target(chip, bitfile) -> Target:
+    """The board --chip names (virtual or dynapse2[:INDEX]); the model is refused."""
+    target = Target.parse(chip, bitfile)
+    if target.kind == "model":
+        raise ValueError("this needs a board: --chip virtual or --chip dynapse2[:INDEX] --bitfile PATH")
+    return target
+
+
 TUNED = click.option("--tuned", is_flag=True,
                      help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
 SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."

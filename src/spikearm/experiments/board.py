@@ -14,7 +14,7 @@ from ..network.memory import with_memories
 from ..words import count
 from . import recordings
 from .cases import Cases
-from .sweeps import sweep_interpolator
+from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 
 
 def _usage_table(usage) -> list:
@@ -148,26 +148,39 @@ def check_board(target: Target, settings: RunSettings = RunSettings()) -> BoardC
 
 @dataclass(frozen=True, eq=False)
 class BoardRecording:
-    """The paper's full-network sweep played on a board and written in the authors' format."""
+    """A sweep played on a board and written in the authors' format: `recording` describes it."""
 
-    path: str
+    recording: recordings.Recording
+    network: str  # recordings.NETWORKS
     chip: str
     cases: int
     events: int  # input and monitored spikes
 
+    @property
+    def path(self) -> str:
+        return self.recording.file
+
     def to_dict(self) -> dict:
-        return {"path": self.path, "chip": self.chip, "cases": self.cases, "events": self.events}
+        return {"path": self.path, "network": self.network, "chip": self.chip, "cases": self.cases,
+                "events": self.events}
 
     def summary(self) -> str:
         return (f"wrote {self.path}: {self.cases} cases, {self.events} events from {self.chip} (read it back with "
-                f"spikearm calibrate --recording {self.path})")
+                f"spikearm calibrate --recording {self.path} --network {self.network})")
 
 
-def record_board(path, target: Target, settings: RunSettings = RunSettings()) -> BoardRecording:
-    """The paper's sweep of its full network (4 × 4, offset 1, the authors' biases) on `target`,
-    written to `path` as the authors' recordings are (`experiments.recordings`)."""
-    rec = recordings.of_network(path, "interpolator")
-    sweep = sweep_interpolator(4, 4, 1, 1, settings, target=target, network=rec.network)
+def record_board(path, target: Target, settings: RunSettings = RunSettings(), network="interpolator", positions=4,
+                 offset=1, coarse=4, fine=4, fine_threshold=None) -> BoardRecording:
+    """The paper's sweep of `network` (recordings.NETWORKS, the authors' biases: a WTA or comparator
+    of `positions`, or the full network C × F) on `target`, written to `path` as the authors'
+    recordings are (`experiments.recordings`)."""
+    rec = recordings.of_network(path, network, positions, (offset,), 1, coarse, fine, fine_threshold)
+    if network == "wta":
+        sweep = sweep_wta(positions, offset, "wrap", settings, target=target, network=rec.network)
+    elif network == "comparator":
+        sweep = sweep_comparator(positions, settings, target=target, network=rec.network)
+    else:
+        sweep = sweep_interpolator(coarse, fine, offset, fine_threshold, settings, target=target, network=rec.network)
     lay, case_s = sweep.layout, settings.protocol.case_s
     name_of = {i: (p, i - sl.start) for p, sl in lay.neuron_slices.items() for i in range(sl.start, sl.stop)}
     input_of = {c: (p, c - sl.start) for p, sl in lay.input_slices.items() for c in range(sl.start, sl.stop)}
@@ -180,4 +193,4 @@ def record_board(path, target: Target, settings: RunSettings = RunSettings()) ->
         spikes += [(int(round(t * 1e6)), *name_of[int(i)]) for t, i in zip(w.times_s, w.ids)]
         cases.append(sorted(spikes, key=lambda s: s[0]))
     recordings.write(rec, cases)
-    return BoardRecording(str(path), sweep.chip, len(cases), sum(len(c) for c in cases))
+    return BoardRecording(rec, network, sweep.chip, len(cases), sum(len(c) for c in cases))

@@ -71,8 +71,9 @@ def _sweep(kind, header, net, cases, settings, target, progress) -> SweepResult:
 
 
 def sweep_wta(positions=4, offset=1, boundary="wrap", settings=RunSettings(), progress=False,
-              target=Target()) -> SweepResult:
-    """One case per input position: a burst on `reference[i]`."""
+              target=Target(), network=None) -> SweepResult:
+    """One case per input position: a burst on `reference[i]`; on `network` (one of that shape, e.g.
+    with the authors' biases) or spikearm's shifted WTA."""
     def cases(run, layout):
         for i in range(positions):
             rec, start_s = run({"reference": i})
@@ -80,7 +81,7 @@ def sweep_wta(positions=4, offset=1, boundary="wrap", settings=RunSettings(), pr
                    "inner_counts": population_counts(rec, layout, "inR"),
                    "duration_ms": last_spike_ms(rec, np.arange(layout.n_neurons), start_s)}
     return _sweep("wta", {"positions": positions, "offset": offset, "boundary": boundary},
-                  topologies.shifted_wta(positions, offset, boundary), cases, settings, target, progress)
+                  network or topologies.shifted_wta(positions, offset, boundary), cases, settings, target, progress)
 
 
 def comparator_cases(positions):
@@ -91,14 +92,14 @@ def comparator_cases(positions):
     return cases
 
 
-def sweep_comparator(positions=4, settings=RunSettings(), progress=False, target=Target()) -> SweepResult:
+def sweep_comparator(positions=4, settings=RunSettings(), progress=False, target=Target(), network=None) -> SweepResult:
     """Every robot/reference combination, with the biases of the paper's comparator experiment
-    (its Fig. of the comparator sweep is the shared comparator recording)."""
+    (its Fig. of the comparator sweep is the shared comparator recording), or on `network`."""
     def cases(run, layout):
         for robot, reference in comparator_cases(positions):
             rec, _ = run({"robot": robot, "reference": reference})
             yield {"robot": robot, "reference": reference, "output_counts": population_counts(rec, layout, "cmpout")}
-    net = topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
+    net = network or topologies.comparator(positions, core_parameters=parameters.COMPARATOR_RECORDING_CORE)
     return _sweep("comparator", {"positions": positions}, net, cases, settings, target, progress)
 
 
