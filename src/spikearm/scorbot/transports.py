@@ -13,8 +13,10 @@ from urllib.parse import urlparse
 import numpy as np
 
 from ..robot import joints as J
+from ..robot import model as M
 from . import protocol as P
 from .client import ArmClient, NoAnswer, Refused, UdpLink, Unreachable, iter_queue
+from .pacing import TICK_S
 
 UDP_MIN_INTERVAL_S = 0.07
 """The default shortest time between reference packets (s): just above the bridge's apply time."""
@@ -85,6 +87,30 @@ class RobotLink:
             check_udp_interval(self.udp_interval_s)
             return lambda: UdpTransport(task, self.host, self.port, self.feedback_port, self.udp_interval_s)
         return lambda: MqttTransport(task, self.host, self.port, self.name, self.dialect)
+
+
+class SimulatedJoint:
+    """A link to a simulated joint (joint model + SPID) instead of a robot: each position read
+    advances it one loop tick (`tick_s`) under the last reference — in step with a loop that
+    reads once a tick, on the wall clock or not. For tuning a board as one tunes a chip against
+    the joint's twin."""
+
+    def __init__(self, joint, start_deg=0.0, tick_s=TICK_S):
+        self.joint, self.name = joint, f"simulated://{joint.name}"
+        self.p, self.s = M.parameters([joint]), M.initial_state(1, start_deg)
+        self.dsr = round(start_deg * joint.dsr_per_deg)
+        self._n = int(round(tick_s / M.PHYSICS_DT_S))
+        self._out = [np.zeros((self._n, 1)) for _ in range(3)]
+
+    def angle_deg(self, timeout_s):
+        M.advance(self.p, self.s, np.full((self._n, 1), float(self.dsr)), self._n, M.PHYSICS_DT_S, *self._out)
+        return (M.encoder_count(self.p, self.s, 0) - J.ENCODER_CENTRE) / self.joint.counts_per_deg
+
+    def command(self, dsr):
+        self.dsr = float(np.clip(dsr, self.joint.dsr_min, self.joint.dsr_max))
+
+    def close(self):
+        pass
 
 
 class UdpTransport:
