@@ -84,7 +84,10 @@ def board_run(twin, stop):
     trigger = threading.Thread(target=lambda: (wait_for(lambda: len(twin.udp_applied) >= 3, 60), stop(chip)))
     trigger.start()
     link = UdpTransport(task, "127.0.0.1", twin.udp_ref_port, twin.udp_feedback_port, 0.1)
-    result = onboard.run_on_chip(task, link, chip, settings)
+    try:
+        result = onboard.run_on_chip(task, link, chip, settings)
+    finally:
+        chip.close()
     trigger.join()
     return result, chip
 
@@ -107,3 +110,17 @@ def test_every_early_stop_holds_the_reference_closes_up_and_says_why(broker, how
     held = applied[-1][1][0]  # the twin's last applied J1 reference: the loop's last, not home
     assert held == pytest.approx(round(result.tasks[0].cell_centre_deg(int(last_command)) * J1.dsr_per_deg), abs=1)
     assert len(result.t_s) >= 1 and result.latency is not None
+
+
+def test_tuning_on_the_virtual_board_finds_the_setting_tuning_on_the_model_finds():
+    """The same instance (seed 1, CV 0.2) scanned at gains either side of its window and inside it:
+    every tuning trajectory completes, or not, alike — the board path reading only monitored spikes."""
+    from spikearm.experiments.tune import tune_comparator_shunt
+
+    task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    values = (18, 23, 27, 34)
+    model, board = (tune_comparator_shunt([task], seed=1, mismatch_cv=0.2, fine_values=values,
+                                          target=Target.parse(kind))[0] for kind in ("model", "virtual"))
+    assert {all(row) for row in model.completed} == {True, False}  # the scan has both outcomes: it can differ
+    assert board.completed == model.completed and board.chosen == model.chosen
+    assert (board.chip, model.chip) == ("virtual", "model")

@@ -5,12 +5,14 @@ from pathlib import Path
 
 import click
 
+from ..chip.interface import Target
 from ..experiments import arm_replay, montecarlo, robustness
 from ..experiments.evaluate import evaluate
 from ..experiments.tune import tune_scan, tuning_trajectories
 from ..loop.coupling import Coupling
 from ..loop.faults import Faults
 from .common import (
+    CHIP,
     JOINT_OPTIONS,
     MISMATCH,
     SCHEDULER_HELP,
@@ -74,15 +76,18 @@ def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
 @json_option("Write the scan (JSON) here.")
 @click.option("--memory", "with_memory", is_flag=True,
               help="Tune for runs whose references come from a trajectory memory on the chip (run --memory).")
-def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path, with_memory):
+@CHIP
+def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path, with_memory, chip, bitfile):
     """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s).
 
-    With --file its joints are tuned together, each on its own chip (their points are not used)."""
+    With --file its joints are tuned together, each on its own chip (their points are not used).
+    With --chip virtual|dynapse2 one joint is tuned on the board, in real time (about 10 min)."""
     # the tuner sets each joint's points itself: any valid trajectory builds the tasks
     scanned = tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
                     None, file)
     t = time.perf_counter()
-    emit(tune_scan(scanned, seed, mismatch, progress=True, with_memory=with_memory), json_path)
+    emit(tune_scan(scanned, seed, mismatch, progress=True, with_memory=with_memory, target=Target.parse(chip, bitfile)),
+         json_path)
     click.echo(f"({time.perf_counter() - t:.1f} s) run with --comparator-shunt-gain C,F, or in a trajectory file "
                "comparator_shunt_gain = [C, F] per joint")
 

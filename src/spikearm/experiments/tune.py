@@ -10,9 +10,14 @@ the middle of the longest run of values at which every tuning trajectory complet
 from dataclasses import dataclass, replace
 
 from .. import loop
+from ..chip.interface import Target, program
+from ..chip.settings import RunSettings
 from ..dynapse2 import mismatch
-from ..loop.task import learn_memory
+from ..loop.results import LoopSettings
+from ..loop.task import learn_memory, network
 from ..progress import bar
+from ..scorbot import onboard
+from ..scorbot.transports import SimulatedJoint
 
 FINE_VALUES = tuple(range(10, 41))
 """`DESC_IGAIN_P` fine values scanned at coarse 0 (the authors' setting, also deployed, is (0, 20))."""
@@ -37,6 +42,7 @@ class TuneResult:
     completed: tuple  # per fine value: tuple of bools, one per trajectory
     chosen: tuple | None  # (coarse, fine) of DESC_IGAIN_P
     references: str = "host"  # "host", or "memory": each tuning run's references from its memory on the chip
+    chip: str = "model"  # the --chip the scan ran on
 
     def tuned(self, task: loop.JointTask) -> loop.JointTask:
         """`task` with the chosen SHUNT gain (unchanged if the scan found none)."""
@@ -46,18 +52,25 @@ class TuneResult:
         return {"joint": self.task.joint.name, "seed": self.seed, "mismatch_cv": self.mismatch_cv,
                 "parameter": "DESC_IGAIN_P", "trajectories": [list(t) for t in self.trajectories],
                 "scan": [{"bias": [0, f], "completed": list(c)} for f, c in zip(self.fine_values, self.completed)],
-                "chosen": None if self.chosen is None else list(self.chosen), "references": self.references}
+                "chosen": None if self.chosen is None else list(self.chosen), "references": self.references,
+                "chip": self.chip}
 
 
 def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_values=FINE_VALUES, progress=False,
-                          with_memory=False) -> list:
+                          with_memory=False, target=Target()) -> list:
     """Scan the SHUNT gain of each task's comparator core on chip instance (`seed`, `mismatch_cv`).
 
     `tasks` run together, as `loop.run` runs them (several joints: one composed network, each joint
     on its own chip, so each gets its own result); per fine value every joint runs each of its
     tuning trajectories — with `with_memory`, recalled from a memory of it on the chip (the memory
-    path's window differs from the host's). Returns one TuneResult per task."""
+    path's window differs from the host's). On a board (`target`: virtual or dynapse2) one joint,
+    from the board's monitored spikes only (`_board_runs`). Returns one TuneResult per task."""
     tasks = list(tasks)
+    if target.kind != "model":
+        if len(tasks) != 1 or with_memory:
+            raise ValueError(f"tune --chip {target.kind} tunes one joint with the host's references: drop --file "
+                             f"and --memory")
+        return [_on_board(tasks[0], RunSettings(seed, mismatch_cv), fine_values, target, progress)]
     plans = [tuning_trajectories(t.coarse) for t in tasks]
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
     for f in bar(fine_values, desc="tune", unit="value", show=progress, leave=False):
@@ -71,6 +84,28 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
             rows[j].append(tuple(done[j]))
     return [TuneResult(t, seed, mismatch_cv, p, tuple(fine_values), tuple(r), _middle_of_longest_run(r, fine_values),
                        "memory" if with_memory else "host") for t, p, r in zip(tasks, plans, rows)]
+
+
+def _on_board(task, settings, fine_values, target, progress) -> TuneResult:
+    """The scan on a board, in real time: per fine value the board programmed once, then each tuning
+    trajectory run in closed loop with the simulated joint (the host loop reads only its monitored
+    spikes, as on hardware)."""
+    plan, rows = tuning_trajectories(task.coarse), []
+    for f in bar(fine_values, desc=f"tune on {target.kind}", unit="value", show=progress, leave=False):
+        tuned = replace(task, comparator_shunt_gain=(0, f))
+        chip = program(network((tuned,)), settings, target)
+        try:
+            row = []
+            for points in plan:
+                run = replace(tuned, points=points, start_deg=None)
+                link = SimulatedJoint(run.joint, run.cell_centre_deg(points[0]))
+                row.append(onboard.run_on_chip(run, link, chip, LoopSettings(settings.seed, settings.mismatch_cv))
+                           .metrics[0].completed)
+        finally:
+            chip.close()
+        rows.append(tuple(row))
+    return TuneResult(task, settings.seed, settings.mismatch_cv, plan, tuple(fine_values), tuple(rows),
+                      _middle_of_longest_run(rows, fine_values), "host", target.kind)
 
 
 def _middle_of_longest_run(rows, fine_values):
@@ -96,7 +131,8 @@ class TuneScan:
     def summary(self) -> str:
         """The scan as a table: per joint, + where every tuning trajectory completes; the chosen pair."""
         first = self.results[0]
-        lines = [f"DESC_IGAIN_P (0, fine), closed loop, seed {first.seed}, CV {first.mismatch_cv:g}: "
+        on = "" if first.chip == "model" else f"on {first.chip}, "
+        lines = [f"DESC_IGAIN_P (0, fine), closed loop {on}seed {first.seed}, CV {first.mismatch_cv:g}: "
                  "+ every tuning trajectory completes",
                  "      fine " + "".join(f"{f:>3d}" for f in first.fine_values)]
         for r in self.results:
@@ -106,7 +142,9 @@ class TuneScan:
         return "\n".join(lines)
 
 
-def tune_scan(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, progress=False, with_memory=False) -> TuneScan:
+def tune_scan(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, progress=False, with_memory=False,
+              target=Target()) -> TuneScan:
     """`tune_comparator_shunt` of `tasks` over FINE_VALUES, as one result."""
     mismatch.check_cv(mismatch_cv)
-    return TuneScan(tuple(tune_comparator_shunt(tasks, seed, mismatch_cv, progress=progress, with_memory=with_memory)))
+    return TuneScan(tuple(tune_comparator_shunt(tasks, seed, mismatch_cv, progress=progress, with_memory=with_memory,
+                                                target=target)))

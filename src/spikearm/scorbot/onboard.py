@@ -7,8 +7,8 @@ event the chip has answered with up to then (`coupling.host_steps`: the same dec
 window, winner, `signal`, confirmations, stall watch — the model's loop makes from its own spikes);
 send the commanded cell's centre as the reference. Each tick's latency budget is recorded; a
 tick that overruns is counted. Ctrl-C, a silent board and a silent robot end the run alike: the
-last reference held (nothing more is sent to the arm or the chip), the link closed, the result
-made with the reason.
+last reference held (nothing more is sent to the arm or the chip), the link closed (the chip by
+whoever opened it), the result made with the reason.
 """
 
 import time
@@ -137,15 +137,12 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     """The `snn` closed loop of `task` on `chip` (programmed with the loop's network, on its own
     clock) and the robot `transport` links to (or a function that opens one), on the wall clock;
     `settings` say which chip instance it is. The result holds the latency budget; a stop
-    (Ctrl-C, BoardSilent, NoAnswer) keeps the reason. The chip is closed at the end. `paced=False`
+    (Ctrl-C, BoardSilent, NoAnswer) keeps the reason; nothing more is sent to the chip, which stays
+    open for the caller (another run, or close). `paced=False`
     (an unpaced model chip and a robot stepped in lock step) runs without the wall clock."""
     run = _Run(task, chip, coupling, max_s or coupling.max_s(len(task.points), task.coarse), settings.dt_s)
     reason = None
-    try:
-        link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
-    except BaseException:
-        chip.close()
-        raise
+    link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
     try:
         go_to_start(link, task, coupling, Pacer(paced))
         run.start()
@@ -159,7 +156,6 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     except KeyboardInterrupt:
         run.flow.status[0], reason = Status.INTERRUPTED, "stopped by Ctrl-C; the last reference is held"
     finally:
-        chip.close()
         link.close()
     latency = Latency(TICK_S * 1e3, run.parts_ms[:, :run.tick], run.age_ms[:run.tick], run.overruns)
     settings = replace(settings, transport=link.name, chip=chip.name)

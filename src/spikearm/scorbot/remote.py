@@ -78,8 +78,11 @@ def _on_board(tasks, controller, robot, settings, coupling, faults, memories, ta
             raise ValueError(f"--chip {target.kind} runs the snn loop of one joint; drop {what}")
     link = robot.opener(tasks[0])  # checked before the board is programmed
     board = program(network(tasks), settings, target)
-    return onboard.run_on_chip(tasks[0], link, board,
-                               LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling)
+    try:
+        return onboard.run_on_chip(tasks[0], link, board,
+                                   LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling)
+    finally:
+        board.close()
 
 
 def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
