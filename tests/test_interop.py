@@ -25,12 +25,13 @@ import paho.mqtt.client as mqtt
 import pytest
 
 from spikearm import loop
+from spikearm.chip.interface import Target
 from spikearm.robot import joints as J
 from spikearm.robot.joints import JOINTS
 from spikearm.scorbot import protocol as P
 from spikearm.scorbot import remote
 from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink
-from spikearm.scorbot.transports import UDP_MIN_INTERVAL_S, UdpTransport
+from spikearm.scorbot.transports import UDP_MIN_INTERVAL_S, RobotLink, UdpTransport
 
 from wire import Broker, free_port, port_free, wait_for
 
@@ -109,10 +110,13 @@ def test_arm_client_connects_reads_metainfo_moves_in_degrees_and_disconnects(con
         assert c.disconnect()["signal"] == P.Signal.ARM_DISCONNECTED
 
 
-def test_spiking_loop_over_mqtt_completes_one_move_at_a_time(controller):
+@pytest.mark.parametrize("chip", ["model", "virtual"])
+def test_spiking_loop_over_mqtt_completes_one_move_at_a_time(controller, chip):
+    """The chip model, or the virtual board in the loop, driving the c-cpp controller."""
     task = loop.JointTask(JOINTS["J1"], (0, 1, 2, 3), range_deg=(-20.0, 20.0))
     first = len(controller.messages)
-    m = remote.run_mqtt(task, "127.0.0.1", PORT, ROBOT, seed=0, mismatch_cv=0.0).metrics[0]
+    m = remote.closed_loop([task], "snn", RobotLink("mqtt", "127.0.0.1", PORT, ROBOT), seed=0, mismatch_cv=0.0,
+                           chip=Target.parse(chip)).metrics[0]
     assert m.completed and m.reached == [0, 1, 2, 3]
     wire = [(t, msg) for t, msg in controller.messages[first:]
             if (t.endswith("/commands") and msg.get("signal") == 7) or t.endswith("/moved")]
