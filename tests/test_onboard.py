@@ -124,3 +124,19 @@ def test_tuning_on_the_virtual_board_finds_the_setting_tuning_on_the_model_finds
     assert {all(row) for row in model.completed} == {True, False}  # the scan has both outcomes: it can differ
     assert board.completed == model.completed and board.chosen == model.chosen
     assert (board.chip, model.chip) == ("virtual", "model")
+
+
+def test_tuning_stops_when_the_board_falls_silent(monkeypatch):
+    """A board unplugged mid-scan ends the scan with its reason, not with every later value failed."""
+    from spikearm.experiments import tune
+
+    def unplugged_soon(*args):
+        chip = program(*args)
+        threading.Timer(1.0, lambda: setattr(chip.board, "stopped", True)).start()
+        return chip
+
+    monkeypatch.setattr(tune, "program", unplugged_soon)
+    task = loop.JointTask(J1, (0, 1, 2, 3), range_deg=(-60.0, 60.0))
+    with pytest.raises(RuntimeError, match=r"tune on virtual stopped at DESC_IGAIN_P \(0, 25\): the board stopped"):
+        tune.tune_comparator_shunt([task], seed=1, mismatch_cv=0.2, fine_values=(25, 26),
+                                   target=Target.parse("virtual"))

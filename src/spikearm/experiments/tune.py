@@ -13,6 +13,7 @@ from .. import loop
 from ..chip.interface import Target, program
 from ..chip.settings import RunSettings
 from ..dynapse2 import mismatch
+from ..loop.coupling import Status
 from ..loop.results import LoopSettings
 from ..loop.task import learn_memory, network
 from ..progress import bar
@@ -64,7 +65,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
     on its own chip, so each gets its own result); per fine value every joint runs each of its
     tuning trajectories — with `with_memory`, recalled from a memory of it on the chip (the memory
     path's window differs from the host's). On a board (`target`: virtual or dynapse2) one joint,
-    from the board's monitored spikes only (`_board_runs`). Returns one TuneResult per task."""
+    from the board's monitored spikes only (`_on_board`). Returns one TuneResult per task."""
     tasks = list(tasks)
     if target.kind != "model":
         if len(tasks) != 1 or with_memory:
@@ -99,8 +100,10 @@ def _on_board(task, settings, fine_values, target, progress) -> TuneResult:
             for points in plan:
                 run = replace(tuned, points=points, start_deg=None)
                 link = SimulatedJoint(run.joint, run.cell_centre_deg(points[0]))
-                row.append(onboard.run_on_chip(run, link, chip, LoopSettings(settings.seed, settings.mismatch_cv))
-                           .metrics[0].completed)
+                m = onboard.run_on_chip(run, link, chip, LoopSettings(settings.seed, settings.mismatch_cv)).metrics[0]
+                if m.status in (Status.INTERRUPTED.label, Status.BOARD_SILENT.label):
+                    raise RuntimeError(f"tune on {chip.name} stopped at DESC_IGAIN_P (0, {f}): {m.reason}")
+                row.append(m.completed)
         finally:
             chip.close()
         rows.append(tuple(row))
