@@ -39,29 +39,35 @@ def run_cli(tmp_path, robot, *extra):
     return json.loads(out.read_text())
 
 
-def test_the_board_in_the_loop_completes_over_udp_and_reports_its_latency(broker, tmp_path):
+@pytest.fixture(scope="module")
+def tuned_gain():
+    """Seed 1 at CV 0.2 tuned on the model (`spikearm tune --seed 1`)."""
+    from spikearm.experiments.tune import tune_comparator_shunt
+
+    return tune_comparator_shunt([loop.JointTask(J1, tuple(POINTS), range_deg=(-60.0, 60.0))], seed=1,
+                                 mismatch_cv=0.2)[0].chosen
+
+
+INSTANCES = {"nominal": lambda gain: ["--mismatch", "0"],
+             "tuned CV 0.2": lambda gain: ["--seed", "1", "--mismatch", "0.2", "--comparator-shunt-gain",
+                                           f"{gain[0]},{gain[1]}"]}
+
+
+@pytest.mark.parametrize("instance", list(INSTANCES))
+@pytest.mark.parametrize("link", ["udp", "mqtt"])
+def test_the_board_in_the_loop_completes_and_reports_its_latency(broker, tmp_path, tuned_gain, link, instance):
     with running_twin(broker) as twin:
-        got = run_cli(tmp_path, f"udp://127.0.0.1:{twin.udp_ref_port}", "--feedback-port",
-                      str(twin.udp_feedback_port), "--mismatch", "0")
+        robot = (f"udp://127.0.0.1:{twin.udp_ref_port}" if link == "udp"
+                 else f"mqtt://127.0.0.1:{broker.address[1]}/EDScorbotSim")
+        got = run_cli(tmp_path, robot, "--feedback-port", str(twin.udp_feedback_port), *INSTANCES[instance](tuned_gain))
     joint, latency = got["joints"][0], got["latency"]
     assert joint["completed"] and joint["reached"] == POINTS
-    assert got["settings"]["chip"] == "virtual" and got["settings"]["transport"].startswith("udp://")
+    assert got["settings"]["chip"] == "virtual" and got["settings"]["transport"].startswith(f"{link}://")
     # a tick every 10 ms over the run; each part of the budget measured; overruns counted, not absorbed
     assert latency["ticks"] >= joint["completion_s"] / 0.01 and isinstance(latency["overruns"], int)
     assert all(latency[k]["max"] >= latency[k]["p99"] >= latency[k]["p50"] > 0 for k in
                ("position_in_ms", "events_out_ms", "chip_answer_ms", "reference_out_ms", "work_ms"))
     assert latency["answer_age_ms"]["p50"] >= 1.0  # the board's transport: answers are read a latency late
-
-
-def test_the_board_in_the_loop_completes_over_mqtt_on_a_tuned_mismatched_chip(broker, tmp_path):
-    from spikearm.experiments.tune import tune_comparator_shunt
-
-    gain = tune_comparator_shunt([loop.JointTask(J1, tuple(POINTS), range_deg=(-60.0, 60.0))], seed=1,
-                                 mismatch_cv=0.2)[0].chosen
-    with running_twin(broker):
-        got = run_cli(tmp_path, f"mqtt://127.0.0.1:{broker.address[1]}/EDScorbotSim", "--seed", "1", "--mismatch",
-                      "0.2", "--comparator-shunt-gain", f"{gain[0]},{gain[1]}")
-    assert got["joints"][0]["completed"] and got["joints"][0]["reached"] == POINTS
 
 
 def test_the_host_loop_on_the_model_decides_as_the_compiled_loop():
