@@ -28,6 +28,8 @@ def _joint_panel(ax, result, j):
     done = f"done in {m.completion_s:.2f} s" if m.completed else f"not completed: {m.reason or m.status}"
     ax.set_ylabel(f"{task.joint.name} (deg)")
     ideal = " on an ideal chip (beyond the DYNAP-SE2)" if result.settings.ideal_chip else ""
+    if result.settings.chip != "model":
+        ideal = f" on {result.settings.chip} with {result.settings.transport}"
     ax.set_title(f"{task.joint.name} {result.controller}{ideal}: points {list(task.points)}, C={task.coarse} "
                  f"F={task.fine} offset {task.offset} — {done}, {count(m.stops, 'stop')}, "
                  f"final error {m.final_error_deg:.2f}°",
