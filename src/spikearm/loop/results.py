@@ -13,12 +13,14 @@ from .metrics import METRICS
 @dataclass(frozen=True)
 class LoopSettings(RunSettings):
     """RunSettings and what else a loop ran with: per memory on the chip its row (joint, source,
-    points started), the faults injected, the robot link (`transport`, None: simulated joints)."""
+    points started), the faults injected, the robot link (`transport`, None: simulated joints),
+    per joint the copies per AND unit (loop.JointTask.redundancy)."""
 
     memories: tuple = ()
     faults: Faults = NO_FAULTS
     transport: str = None
     chip: str = "model"
+    redundancy: tuple = ()
 
     def to_dict(self) -> dict:
         """JSON-ready: seed, mismatch CV, time step (s), and only what is not the default."""
@@ -35,6 +37,8 @@ class LoopSettings(RunSettings):
             out["faults"] = self.faults.to_dict()
         if self.biases:
             out["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(self.biases).items()}
+        if any(k != 1 for k in self.redundancy):
+            out["redundancy"] = list(self.redundancy)
         return out
 
 

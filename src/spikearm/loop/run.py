@@ -236,7 +236,8 @@ def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, 
     rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
                                              "points_started": order} for t, m, order in zip(tasks, memories, recalled))
     return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=tuple(dict(biases).items()),
-                        ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults)
+                        ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
+                        redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else ())
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

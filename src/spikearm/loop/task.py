@@ -8,6 +8,7 @@ import numpy as np
 
 from ..dynapse2.biases import BiasPair
 from ..network import memory, topologies
+from ..network.redundancy import check_redundancy
 from ..network.topologies import joint_network
 from ..robot import joints as J
 
@@ -31,6 +32,9 @@ class JointTask:
     comparator_shunt_gain: tuple = None
     """The comparator core's SHUNT gain `DESC_IGAIN_P` as (coarse, fine); None: the authors'
     (network.parameters.COMPARATOR_CORE). `experiments.tune` finds one for a chip instance."""
+    redundancy: int = 1
+    """Copies per AND unit of the comparators (network.topologies.COMPARATORS), `signal` their vote;
+    with k > 1 and no SHUNT gain given, the comparator core runs at parameters.REDUNDANT_SHUNT_GAIN[k]."""
 
     def __post_init__(self):
         topologies.check_positions(self.coarse, "coarse positions")
@@ -65,6 +69,7 @@ class JointTask:
         if not lo <= start <= hi:
             raise ValueError(f"{self.joint.name}: start angle {start:g}° is outside the range [{lo:g}, {hi:g}]°")
         object.__setattr__(self, "start_deg", start)
+        check_redundancy(self.redundancy)
         if self.comparator_shunt_gain is not None:
             gain = self.comparator_shunt_gain
             if isinstance(gain, (str, bytes)) or not hasattr(gain, "__len__") or len(gain) != 2:
@@ -107,7 +112,8 @@ class JointTask:
         return tuple(out)
 
     def network(self):
-        return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain)
+        return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain,
+                             self.redundancy)
 
 
 def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
@@ -118,10 +124,10 @@ def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> mem
                          task.joint.name, task.range_deg)
 
 
-def memory_task(learned, offset=1, fine_threshold=None, comparator_shunt_gain=None) -> JointTask:
+def memory_task(learned, offset=1, fine_threshold=None, comparator_shunt_gain=None, redundancy=1) -> JointTask:
     """The JointTask the memory `learned` recalls: its joint, cells, range and points."""
     return JointTask(J.joint(learned.joint), learned.points, learned.coarse, learned.fine, offset, learned.range_deg,
-                     fine_threshold, comparator_shunt_gain=comparator_shunt_gain)
+                     fine_threshold, comparator_shunt_gain=comparator_shunt_gain, redundancy=redundancy)
 
 
 class Geometry(NamedTuple):

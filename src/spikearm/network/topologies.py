@@ -8,6 +8,7 @@ import numpy as np
 from ..dynapse2 import limits
 from ..dynapse2.table import table
 from . import parameters
+from .redundancy import check_redundancy, voted
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
 
 REPEAT = parameters.ENTRIES
@@ -176,6 +177,16 @@ def check_fine_threshold(fine, fine_threshold=None):
     return fine_threshold
 
 
+COMPARATORS = ("cmprobp", "cmprefp", "linh", "cmpout", "out_inA", "out_inB", "out_cmpA", "out_cmpB", "out_linh",
+               "signal")
+"""The coarse comparator's and the output's AND units: where mismatch breaks the loop, an AND firing
+on one input (the output's on the fine comparator alone, a coarse one on the robot alone), so
+`signal` requests a point before the joint is there."""
+VOTED = ("cmpout", "signal")
+"""The redundant AND units read out by a vote: the coarse comparator's outputs and `signal`."""
+VOTE_REPEAT = 8
+"""CAM entries of each copy's synapse onto its unit's vote."""
+
 DIRECTION_INPUTS = {"up": "reference", "down": "reference_down", "stop": "reference_stop"}
 """Bidirectional interpolator: the input population the trajectory source drives per segment."""
 
@@ -206,7 +217,7 @@ def _fine_parts(coarse, fine, fine_threshold, bidirectional, cores, relay, repea
 def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap", *,
                  bidirectional=False, cores=(WTA_CORE, FINE_CORE, COMPARATOR_CORE), repeat=None,
                  core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE,
-                                  parameters.COMPARATOR_CORE), relay=None):
+                                  parameters.COMPARATOR_CORE), relay=None, redundancy=1):
     """The full network of one joint: shifted WTA + coarse, fine and output comparators.
 
     Inputs: `reference[C]`, `robot_coarse[C]`, `robot_fine[F]`. Outputs: `inR[C]` (the
@@ -223,6 +234,9 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
     inputs and the comparator, relays `fineR` between the fine thresholds and the fine comparator
     and `stop`, on a core of their own (parameters.RELAY_CORE: a relay needs a burst, so stray
     input events reach neither the WTA nor the comparators).
+
+    `redundancy` k > 1 (with `relay`): the AND units (COMPARATORS) made of k copies wired
+    all-to-all, `signal` then the relay core's vote over the copies (network.redundancy.voted).
     """
     check_positions(coarse, "coarse positions")
     check_positions(fine, "fine positions")
@@ -246,29 +260,44 @@ def interpolator(coarse=4, fine=4, offset=1, fine_threshold=None, boundary="wrap
         cmp_conns += [Connection(r, "refR", "AMPA", one_to_one(coarse), repeat=repeat) for r in refs]
     fine_pops, fine_conns = _fine_parts(coarse, fine, fine_threshold, bidirectional, (wta_core, fine_core), relay,
                                         repeat)
-    gate_pops = [Population("out_inA", 1, cmp_core), Population("out_inB", 1, cmp_core)]
+    out_pops, out_conns = _output_parts(coarse, cmp_core, repeat)
+    params = dict(zip(cores, core_parameters))
+    if relay is not None:
+        params[relay[0]] = relay[1]
+    net = Network(inputs + wta_pops + cmp_pops + fine_pops + out_pops, wta_conns + cmp_conns + fine_conns + out_conns,
+                  params)
+    if check_redundancy(redundancy) > 1:
+        if relay is None:
+            raise ValueError(f"redundancy {redundancy} needs the relay core, where `signal` votes over the copies")
+        net = voted(net, redundancy, COMPARATORS, VOTED, relay[0], VOTE_REPEAT)
+    return _entries(net, given)
+
+
+def _output_parts(coarse, core, repeat):
+    """The output comparator: gate relays of the coarse match (any `cmpout`) and of `fine`, and the
+    AND unit of the two, `signal`."""
+    gate_pops = [Population("out_inA", 1, core), Population("out_inB", 1, core)]
     gate_conns = [Connection("cmpout", "out_inA", "NMDA", all_to_all(coarse, 1), repeat=repeat),
                   Connection("fine", "out_inB", "NMDA", [[0, 0]], repeat=repeat)]
     one = [[0, 0]]
     out_pops, out_conns = _and_unit(("out_cmpA", "out_cmpB", "out_linh", "signal"), "out_inA",
-                                    "out_inB", "AMPA", "AMPA", one, one, 1, cmp_core, repeat)
-    params = dict(zip(cores, core_parameters))
-    if relay is not None:
-        params[relay[0]] = relay[1]
-    return _entries(Network(inputs + wta_pops + cmp_pops + fine_pops + gate_pops + out_pops,
-                            wta_conns + cmp_conns + fine_conns + gate_conns + out_conns, params), given)
+                                    "out_inB", "AMPA", "AMPA", one, one, 1, core, repeat)
+    return gate_pops + out_pops, gate_conns + out_conns
 
 
-def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None):
+def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None, redundancy=1):
     """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
     input, its outer ring on the leaky relay core (a stray input event does not reach the WTA), on
-    the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given)."""
+    the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given; with
+    `redundancy` k > 1 copies per AND unit, parameters.REDUNDANT_SHUNT_GAIN[k] if not)."""
     comparator = parameters.COMPARATOR_CORE
+    if comparator_shunt_gain is None and check_redundancy(redundancy) > 1:
+        comparator_shunt_gain = parameters.REDUNDANT_SHUNT_GAIN[redundancy]
     if comparator_shunt_gain is not None:
         comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
     return interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
                         core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
-                        relay=(RELAY_CORE, parameters.RELAY_CORE))
+                        relay=(RELAY_CORE, parameters.RELAY_CORE), redundancy=redundancy)
 
 
 def joints(networks):

@@ -158,7 +158,7 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     finally:
         link.close()
     latency = Latency(TICK_S * 1e3, run.parts_ms[:, :run.tick], run.age_ms[:run.tick], run.overruns)
-    settings = replace(settings, transport=link.name, chip=chip.name)
+    settings = replace(settings, transport=link.name, chip=chip.name, redundancy=(task.redundancy,))
     out = result((task,), "snn", run.clock, max(run.t, 1), run.flow, run.traces, np.zeros(1), coupling,
                  settings, run.record(), chip.layout, reason)
     return LoopResult(**{**out.__dict__, "latency": latency})

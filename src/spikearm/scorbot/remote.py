@@ -133,7 +133,8 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         link.close()
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
-    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name)
+    settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name,
+                            redundancy=(task.redundancy,))
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 
