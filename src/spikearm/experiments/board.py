@@ -39,14 +39,17 @@ class CapacityReport:
     neurons: int
     usage: tuple
     largest: dict  # chips → {"coarse" | "fine" | "joints": largest}
+    redundancy: int = 1
 
     def to_dict(self) -> dict:
-        return {"coarse": self.coarse, "fine": self.fine, "joints": self.joints, "chips": self.board.chips,
+        return {"coarse": self.coarse, "fine": self.fine, "joints": self.joints, "redundancy": self.redundancy,
+                "chips": self.board.chips,
                 "monitor": self.board.monitor, "neurons": self.neurons, "cores": list(self.usage),
                 "largest": {str(n): sizes for n, sizes in self.largest.items()}}
 
     def summary(self) -> str:
-        lines = [f"C={self.coarse} F={self.fine} joints={self.joints} on {count(self.board.chips, 'chip')}: "
+        lines = [f"C={self.coarse} F={self.fine} joints={self.joints} redundancy={self.redundancy} on "
+                 f"{count(self.board.chips, 'chip')}: "
                  f"{count(self.neurons, 'neuron')}, {count(len(self.usage), 'core')}", *_usage_table(self.usage)]
         for n_chips, sizes in self.largest.items():
             parts = [f"{vary} {'none' if v is None else ('≥ ' + str(v) if v >= capacity.SEARCH_MAX else v)}"
@@ -55,13 +58,14 @@ class CapacityReport:
         return "\n".join(lines)
 
 
-def capacity_report(coarse=4, fine=4, joints=1, board=Board(), board_sizes=(1, 4)) -> CapacityReport:
-    """`joints` loop joints of C × F (offset 1, or 0 for C = 2) placed on `board`, and the largest
-    sizes that fit boards of `board_sizes` chips."""
-    placement = place(capacity.network(coarse, fine, joints, min(1, coarse - 2)), board)
-    largest = {n: {vary: capacity.largest(vary, coarse, fine, joints, n, board.monitor)
+def capacity_report(coarse=4, fine=4, joints=1, board=Board(), board_sizes=(1, 4), redundancy=1) -> CapacityReport:
+    """`joints` loop joints of C × F (offset 1, or 0 for C = 2; AND units of `redundancy` copies)
+    placed on `board`, and the largest sizes that fit boards of `board_sizes` chips."""
+    placement = place(capacity.network(coarse, fine, joints, min(1, coarse - 2), redundancy=redundancy), board)
+    largest = {n: {vary: capacity.largest(vary, coarse, fine, joints, n, board.monitor, redundancy)
                    for vary in ("coarse", "fine", "joints")} for n in board_sizes}
-    return CapacityReport(coarse, fine, joints, board, placement.table.n_neurons, tuple(placement.usage()), largest)
+    return CapacityReport(coarse, fine, joints, board, placement.table.n_neurons, tuple(placement.usage()), largest,
+                          redundancy)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,15 +90,15 @@ class ExportResult:
 
 
 def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offset=1, fine_threshold=None, tasks=None,
-           memories=()) -> ExportResult:
+           memories=(), redundancy=1) -> ExportResult:
     """Place the loop's network on `board` and write its configuration to `out` (`fmt`: spikearm
     or samna): the network `loop.run` simulates for `memories` (one per joint, with their
-    memories) or `tasks` (JointTasks), else `joints` joints of C × F."""
+    memories) or `tasks` (JointTasks), else `joints` joints of C × F (AND units of `redundancy` copies)."""
     if memories:
-        net = with_memories([memory_task(m, offset, fine_threshold).network() for m in memories],
+        net = with_memories([memory_task(m, offset, fine_threshold, redundancy=redundancy).network() for m in memories],
                             [m.network() for m in memories])
     else:
-        net = network(tasks) if tasks else capacity.network(coarse, fine, joints, offset, fine_threshold)
+        net = network(tasks) if tasks else capacity.network(coarse, fine, joints, offset, fine_threshold, redundancy)
     placement = place(net, board)
     configuration.write(out, configuration.export(placement), fmt)
     return ExportResult(str(out), fmt, placement.table.n_neurons, int(placement.table.repeat.sum()),
