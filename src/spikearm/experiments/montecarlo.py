@@ -13,21 +13,32 @@ import numpy as np
 from .. import loop
 from ..chip.settings import RunSettings
 from ..dynapse2 import biases, limits, mismatch
+from ..network.redundancy import check_redundancy
 from ..robot.joints import joint
 from ..words import count
 from . import cluster
 from .intervals import wilson_ci95
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
+from .trajectories import random_trajectory
 from .tune import tuning_trajectories
 
 MIN_WINNER_SPIKES = 10
 """A WTA's winner must fire at least this often in its case."""
-NETWORKS = ("wta", "comparator", "interpolator", "loop")
+NETWORKS = ("wta", "comparator", "interpolator", "loop", "suite")
 """The networks a yield is measured on: the paper's (C = F = 4, offset 1); `loop` is the closed
-loop's network driving J1, whose cases are the trajectories of LOOP_SUITE."""
+loop's network driving J1, whose cases are the trajectories of LOOP_SUITE; `suite` drives each of
+SUITE_JOINTS through SUITE_KINDS."""
 LOOP_SUITE = tuning_trajectories(4)
 """The closed loop's cases: J1 (C = F = 4, offset 1, −60° … 60°) up through every cell, down, and
 0-3-1-2; each must complete every point in order (loop metrics' `completed`)."""
+LOOPS = ("loop", "suite")
+"""The networks whose cases are closed-loop runs."""
+SUITE_JOINTS = ("J1", "J2", "J3", "J4")
+SUITE_KINDS = ("ascending", "descending", "turning", "random")
+"""The closed-loop suite of a chip instance: each joint (C = F = 4, offset 1, −60° … 60°) up, down,
+0-3-1-2 and a random SUITE_RANDOM_POINTS-point path drawn from the instance's seed, one run each."""
+SUITE_RANDOM_POINTS = 6
+REDUNDANT_ONLY = "redundancy {}: only the closed loop's network (loop, suite) has redundant units; use --redundancy 1"
 
 
 def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
@@ -67,17 +78,32 @@ def sweep_of(network: str, settings: RunSettings):
     raise ValueError(f"network {network!r}: use one of {', '.join(NETWORKS)}")
 
 
-def loop_suite_completed(settings: RunSettings) -> list:
-    """Per trajectory of LOOP_SUITE: did J1's closed loop on the instance `settings` makes complete it?"""
-    return [loop.run([loop.JointTask(joint("J1"), points, 4, 4, 1, (-60.0, 60.0))], "snn", settings.seed,
-                     settings.mismatch_cv, dt_s=settings.dt_s, biases=settings.biases).metrics[0].completed
-            for points in LOOP_SUITE]
-
-
-def wrong_cases(network: str, settings: RunSettings) -> int:
-    """How many cases of `network`'s sweep (for `loop`: trajectories of LOOP_SUITE) the instance gets wrong."""
+def suite_runs(network: str, seed: int) -> list:
+    """(joint name, points) of each run of `network`'s closed-loop cases (`loop` or `suite`) on instance `seed`."""
     if network == "loop":
-        return len(LOOP_SUITE) - sum(loop_suite_completed(settings))
+        return [("J1", points) for points in LOOP_SUITE]
+    up, down, turning = tuning_trajectories(4)
+    kinds = {"ascending": up, "descending": down, "turning": turning}
+    return [(name, kinds.get(kind) or random_trajectory(seed * len(SUITE_JOINTS) + k, 4, SUITE_RANDOM_POINTS))
+            for k, name in enumerate(SUITE_JOINTS) for kind in SUITE_KINDS]
+
+
+def loop_suite_completed(settings: RunSettings, network: str = "loop", redundancy: int = 1) -> list:
+    """Per run of `network`'s closed-loop cases (suite_runs): did it complete on the instance `settings`
+    makes, its AND units of `redundancy` copies?"""
+    return [loop.run([loop.JointTask(joint(name), points, 4, 4, 1, (-60.0, 60.0), redundancy=redundancy)], "snn",
+                     settings.seed, settings.mismatch_cv, dt_s=settings.dt_s,
+                     biases=settings.biases).metrics[0].completed
+            for name, points in suite_runs(network, settings.seed)]
+
+
+def wrong_cases(network: str, settings: RunSettings, redundancy: int = 1) -> int:
+    """How many cases of `network`'s sweep (for `loop` and `suite`: closed-loop runs, suite_runs) the
+    instance gets wrong; `redundancy` (closed loop only): copies per AND unit."""
+    if network in LOOPS:
+        return sum(not ok for ok in loop_suite_completed(settings, network, redundancy))
+    if redundancy != 1:
+        raise ValueError(REDUNDANT_ONLY.format(redundancy))
     result = sweep_of(network, settings)
     if network == "wta":
         ok = [wta_case_correct(c, 4, 1) for c in result.cases]
@@ -134,9 +160,10 @@ def bias_points(axes) -> list:
             for fines in itertools.product(*(a.fines for a in axes))]
 
 
-def instance_ok(network: str, point: tuple, seed: int, cv: float) -> bool:
-    """Does chip instance `seed` (mismatch `cv`) get every case of `network` right at bias `point`?"""
-    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point)) == 0
+def instance_ok(network: str, point: tuple, seed: int, cv: float, redundancy: int = 1) -> bool:
+    """Does chip instance `seed` (mismatch `cv`) get every case of `network` (its AND units of
+    `redundancy` copies) right at bias `point`?"""
+    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point), redundancy) == 0
 
 
 @dataclass(frozen=True)
@@ -149,6 +176,7 @@ class YieldResult:
     mismatch_cv: float
     ok: np.ndarray  # (points, instances) bool
     points: list
+    redundancy: int = 1
 
     def to_dict(self) -> dict:
         rows = []
@@ -157,22 +185,25 @@ class YieldResult:
             rows.append({"biases": {f"{core}:{name}": list(pair) for (core, name), pair in point},
                          "yield": float(ok.mean()), "ci95": [lo, hi], "instances": len(ok)})
         best = max(rows, key=lambda r: (r["yield"], r["ci95"][0])) if rows else None
-        return {"network": self.network, "mismatch_cv": self.mismatch_cv, "points": rows, "best": best}
+        return {"network": self.network, "redundancy": self.redundancy, "mismatch_cv": self.mismatch_cv,
+                "points": rows, "best": best}
 
     def summary(self) -> str:
         """A line per bias point: its yield and 95 % interval."""
         lines = []
         for row in self.to_dict()["points"]:
             where = ", ".join(f"{k}={tuple(v)}" for k, v in row["biases"].items()) or "the network's own biases"
-            lines.append(f"{where}: yield {row['yield']:.2f} (95 % {row['ci95'][0]:.2f}–{row['ci95'][1]:.2f}) "
-                         f"over {count(row['instances'], 'instance')}")
+            copies = f" with {count(self.redundancy, 'copy', 'copies')} per AND unit" if self.redundancy > 1 else ""
+            lines.append(f"{self.network}{copies}, {where}: yield {row['yield']:.3f} (95 % {row['ci95'][0]:.3f}–"
+                         f"{row['ci95'][1]:.3f}) over {count(row['instances'], 'instance')}")
         return "\n".join(lines)
 
 
 def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, scheduler="local", workers=None,
-              progress=False) -> YieldResult:
-    """The yield of `network` over the grid of `axes` (BiasAxis; none: its own biases), on
-    `instances` chip instances (seeds 0 …) at `mismatch_cv`, on Dask (experiments.cluster):
+              progress=False, redundancy=1) -> YieldResult:
+    """The yield of `network` (closed loop: its AND units of `redundancy` copies) over the grid of
+    `axes` (BiasAxis; none: its own biases), on `instances` chip instances (seeds 0 …) at
+    `mismatch_cv`, on Dask (experiments.cluster):
     `scheduler` "local" starts a local cluster of `workers` processes (default: one per core), or
     give a running scheduler's address."""
     if network not in NETWORKS:
@@ -181,10 +212,50 @@ def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, 
         raise ValueError(f"instances {instances!r} must be an integer ≥ 1")
     mismatch.check_cv(mismatch_cv)
     cluster.check_scheduler(scheduler)
+    check_redundancy(redundancy)
+    if redundancy != 1 and network not in LOOPS:
+        raise ValueError(REDUNDANT_ONLY.format(redundancy))
     if len(axes) > 2:
         raise ValueError(f"{len(axes)} biases swept: a yield map sweeps one or two; fix the others in the network")
     points = bias_points(axes)
-    calls = [(network, point, seed, mismatch_cv) for point in points for seed in range(instances)]
+    calls = [(network, point, seed, mismatch_cv, redundancy) for point in points for seed in range(instances)]
     ok = cluster.run_all(instance_ok, calls, scheduler, workers, f"yield {network}", progress)
     return YieldResult(network, tuple(axes), instances, mismatch_cv, np.array(ok, bool).reshape(len(points), instances),
-                       points)
+                       points, redundancy)
+
+
+@dataclass(frozen=True)
+class YieldCurves:
+    """The yield of one network at its own biases against mismatch CV, one curve per redundancy:
+    `yields[k][i]` is the YieldResult of redundancy `redundancies[k]` at `mismatch_cvs[i]`."""
+
+    network: str
+    redundancies: tuple
+    mismatch_cvs: tuple
+    yields: tuple
+
+    def to_dict(self) -> dict:
+        rows = [{"redundancy": k, "mismatch_cv": cv, **y.to_dict()["points"][0]}
+                for k, curve in zip(self.redundancies, self.yields) for cv, y in zip(self.mismatch_cvs, curve)]
+        return {"network": self.network, "curves": rows}
+
+    def summary(self) -> str:
+        """A line per (redundancy, CV): its yield and 95 % interval."""
+        return "\n".join(f"redundancy {r['redundancy']}, CV {r['mismatch_cv']:g}: yield {r['yield']:.3f} "
+                         f"(95 % {r['ci95'][0]:.3f}–{r['ci95'][1]:.3f}) over {count(r['instances'], 'instance')}"
+                         for r in self.to_dict()["curves"])
+
+
+def yield_curves(network, redundancies, mismatch_cvs, instances=100, scheduler="local", workers=None,
+                 progress=False) -> YieldCurves:
+    """`run_yield` of `network` at its own biases for each redundancy and each mismatch CV."""
+    if not redundancies or not mismatch_cvs:
+        raise ValueError("a yield curve needs at least one redundancy and one mismatch CV")
+    for cv in mismatch_cvs:
+        mismatch.check_cv(cv)
+    for k in redundancies:
+        if check_redundancy(k) != 1 and network not in LOOPS:
+            raise ValueError(REDUNDANT_ONLY.format(k))
+    yields = tuple(tuple(run_yield(network, (), instances, cv, scheduler, workers, progress, k) for cv in mismatch_cvs)
+                   for k in redundancies)
+    return YieldCurves(network, tuple(redundancies), tuple(mismatch_cvs), yields)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..experiments.evaluate import SUMMARISED, Evaluation
-from ..experiments.montecarlo import YieldResult
+from ..experiments.montecarlo import YieldCurves, YieldResult
 from ..experiments.robustness import CampaignReport
 from ..experiments.tune import TuneScan
 from ..words import count
@@ -46,6 +46,27 @@ def yield_figure(result, ax=None):
         a.set_ylabel("yield (every case right)")
         a.legend(fontsize=8, loc="best")
     a.set_title(title, fontsize=9, loc="left")
+    return fig
+
+
+@register(YieldCurves)
+def yield_curves_figure(result, ax=None):
+    """The yield with its 95 % interval against mismatch CV, one curve per redundancy."""
+    fig, (a,) = figure(ax, (1, 1), "the yield curves", (6.4, 4.2), 110)
+    rows = result.to_dict()["curves"]
+    for k, colour in zip(result.redundancies, ("tab:red", "tab:blue", "tab:green", "tab:purple")):
+        mine = [r for r in rows if r["redundancy"] == k]
+        cvs = [r["mismatch_cv"] for r in mine]
+        a.fill_between(cvs, [r["ci95"][0] for r in mine], [r["ci95"][1] for r in mine], color=colour, alpha=0.2)
+        a.plot(cvs, [r["yield"] for r in mine], "o-", color=colour,
+               label=f"{count(k, 'copy', 'copies')} per AND unit" + (" (the paper's)" if k == 1 else ""))
+    a.set_ylim(-0.02, 1.02)
+    a.set_xlabel("device mismatch (coefficient of variation)")
+    a.set_ylabel("yield (every case right)")
+    a.legend(fontsize=8, loc="lower left", title="shaded: 95 % interval", title_fontsize=7)
+    n = rows[0]["instances"] if rows else 0
+    a.set_title(f"{result.network}: yield of untuned chips over {count(n, 'instance')} per point", fontsize=9,
+                loc="left")
     return fig
 
 
