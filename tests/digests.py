@@ -1,7 +1,8 @@
 """Digests of the spike trains and metrics of reference runs: the paper's three sweeps (nominal
-and seed 3 at CV 0.2) and four closed-loop runs. `python tests/digests.py --write` records them
-(tests/data/behaviour_digests.json); test_digests.py checks that the code still reproduces them
-bit for bit — a guard for changes that must not change behaviour (restructuring, speed-ups)."""
+and seed 3 at CV 0.2), four closed-loop runs of the paper's network and four of the robust
+preset's. `python tests/digests.py --write` records them (tests/data/behaviour_digests.json);
+test_digests.py checks that the code still reproduces them bit for bit — a guard for changes that
+must not change behaviour (restructuring, speed-ups)."""
 
 import hashlib
 import json
@@ -50,7 +51,10 @@ def loop_metrics(result) -> list:
 
 
 def loops():
+    from dataclasses import replace
+
     from spikearm import loop, trajectory_file
+    from spikearm.network.parameters import PRESETS
     from spikearm.robot.joints import JOINTS
 
     out = {}
@@ -62,6 +66,12 @@ def loops():
             if r.spikes is not None:
                 d["spikes"] = spikes_digest(r.spikes)
             out[f"loop_J1_{''.join(map(str, pts))}_{controller}"] = d
+        robust = replace(task, redundancy=PRESETS["robust"])  # the commands' default network
+        for seed, cv in ((0, 0.0), (3, 0.2)):
+            r = loop.run([robust], "snn", seed=seed, mismatch_cv=cv)
+            out[f"loop_J1_{''.join(map(str, pts))}_snn_robust_seed{seed}_cv{cv:g}"] = {
+                "metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
+                "spikes": spikes_digest(r.spikes)}
     r = loop.run(trajectory_file.load(HERE.parent / "docs" / "arm.toml"), "snn", seed=0, mismatch_cv=0.0)
     out["loop_arm_toml_snn"] = {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
                                 "spikes": spikes_digest(r.spikes)}

@@ -14,6 +14,7 @@
     name = "J2"
     points_deg = [-20.0, 25.0]     # ... or angles, snapped to the nearest cell centre (with a warning)
     comparator_shunt_gain = [0, 18]  # optional: its chip's tuned DESC_IGAIN_P (`spikearm tune`)
+    redundancy = 2                 # optional (also in [defaults]): copies per AND unit
 """
 
 import tomllib
@@ -23,8 +24,8 @@ from .loop import JointTask
 from .robot import joints as J
 
 KEYS = {"name", "range_deg", "points", "points_deg", "coarse", "fine", "offset", "fine_threshold", "start_deg",
-        "comparator_shunt_gain"}
-DEFAULT_KEYS = {"coarse", "fine", "offset", "fine_threshold"}
+        "comparator_shunt_gain", "redundancy"}
+DEFAULT_KEYS = {"coarse", "fine", "offset", "fine_threshold", "redundancy"}
 
 
 def snap_deg(task_kwargs: dict, joint: J.Joint, points_deg, where: str) -> list:
@@ -46,8 +47,9 @@ def snap_deg(task_kwargs: dict, joint: J.Joint, points_deg, where: str) -> list:
     return cells
 
 
-def load(path) -> list:
-    """The JointTasks of a trajectory file, validated (clear errors name the joint and key)."""
+def load(path, redundancy=1) -> list:
+    """The JointTasks of a trajectory file, validated (clear errors name the joint and key); a joint
+    without its own `redundancy` (nor one in [defaults]) gets `redundancy` copies per AND unit."""
     try:
         with open(path, "rb") as f:
             doc = tomllib.load(f)
@@ -72,7 +74,8 @@ def load(path) -> list:
             raise ValueError(f"{where}: missing name (J1..J6)")
         joint = J.joint(entry["name"])
         where = f"{path}: {joint.name}"
-        kwargs = {**defaults, **{key: entry[key] for key in entry if key not in ("name", "points", "points_deg")}}
+        kwargs = {"redundancy": redundancy, **defaults,
+                  **{key: entry[key] for key in entry if key not in ("name", "points", "points_deg")}}
         if "range_deg" in kwargs:
             kwargs["range_deg"] = tuple(kwargs["range_deg"])
         if ("points" in entry) == ("points_deg" in entry):

@@ -12,7 +12,7 @@ from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
-from .common import CHIP, MISMATCH, SEED, board_target, cli, emit, options, tasks, writable
+from .common import CHIP, MISMATCH, PRESET, REDUNDANCY, SEED, board_target, cli, copies, emit, options, tasks, writable
 
 board_options = options(
     click.option("--coarse", type=int, default=4, show_default=True),
@@ -20,15 +20,17 @@ board_options = options(
     click.option("--joints", type=click.IntRange(min=1), default=1, show_default=True),
     click.option("--chips", type=click.IntRange(1, 4), default=1, show_default=True),
     click.option("--no-monitor", is_flag=True, help="Use all 4 SRAM destinations (no monitoring)."),
+    PRESET,
+    REDUNDANCY,
 )
 
 
 @cli.command("capacity")
 @board_options
-def capacity_cmd(coarse, fine, joints, chips, no_monitor):
+def capacity_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy):
     """Chip resources the closed loop's network uses (as `spikearm run` builds it, offset 1), and
     the largest C, F, joints that fit."""
-    emit(capacity_report(coarse, fine, joints, Board(chips, not no_monitor)))
+    emit(capacity_report(coarse, fine, joints, Board(chips, not no_monitor), redundancy=copies(preset, redundancy)))
 
 
 @cli.command("export")
@@ -47,13 +49,16 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor):
 @click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
               help="Memory files (`spikearm memory learn`), one per joint: export each joint with its memory, "
                    "as `spikearm run --memory` simulates it.")
-def export_cmd(coarse, fine, joints, chips, no_monitor, offset, fine_threshold, file, out, fmt, memory_paths):
+def export_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy, offset, fine_threshold, file, out, fmt,
+               memory_paths):
     """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
     network `spikearm run` simulates with the same --file (or --memory), or --joints joints of --coarse × --fine."""
     memories = [Memory.load(p) for p in memory_paths]
-    run_tasks = tasks(None, None, coarse, fine, offset, None, fine_threshold, file) if file and not memories else None
+    k = copies(preset, redundancy)
+    run_tasks = (tasks(None, None, coarse, fine, offset, None, fine_threshold, file, preset=preset, redundancy=k)
+                 if file and not memories else None)
     emit(export(out, fmt, Board(chips, not no_monitor), coarse, fine, joints, offset, fine_threshold, run_tasks,
-                memories))
+                memories, k))
 
 
 @cli.group("board")

@@ -11,6 +11,8 @@ from ..chip.interface import Target
 from ..dynapse2.mismatch import DEFAULT_CV
 from ..io import check_writable, write_json
 from ..loop.task import JointTask
+from ..network.parameters import DEFAULT_PRESET, PRESETS
+from ..network.redundancy import REDUNDANCIES
 from ..robot.joints import joint as joint_named
 
 
@@ -103,6 +105,13 @@ def board_target(chip, bitfile) -> Target:
 TUNED = click.option("--tuned", is_flag=True,
                      help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
 SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."
+PRESET = click.option("--preset", type=click.Choice(list(PRESETS)), default=DEFAULT_PRESET, show_default=True,
+                      help="The closed loop's network: robust (4 copies per AND unit, `signal` their vote; completes "
+                           "on ≥ 99 % of chips at CV 0.2) or paper (the authors' network and biases).")
+REDUNDANCY = click.option("--redundancy", type=click.Choice([str(k) for k in REDUNDANCIES]),
+                          callback=lambda ctx, param, value: None if value is None else int(value),
+                          help="Copies per AND unit of the closed loop's comparators, `signal` their vote "
+                               "[the preset's] (docs/model.md).")
 WORKERS = click.option("--workers", type=click.IntRange(min=1),
                        help="Worker processes of the local cluster [one per core].")
 
@@ -117,8 +126,11 @@ JOINT_OPTIONS = dict(
     file=click.option("--file", type=click.Path(dir_okay=False), help="Multi-joint trajectory file (TOML)."),
     seed=SEED,
     mismatch=MISMATCH,
+    preset=PRESET,
+    redundancy=REDUNDANCY,
 )
-"""What says which joints run, and on which chip instance: shared by the loop commands and `tune`."""
+"""What says which joints run, their network and on which chip instance: shared by the loop commands
+and `tune`."""
 
 joint_options = options(*JOINT_OPTIONS.values())
 loop_options = options(
@@ -130,6 +142,7 @@ loop_options = options(
     click.option("--comparator-shunt-gain", "shunt_gain",
                  help="Comparator core's DESC_IGAIN_P as COARSE,FINE [authors' 0,20]; `spikearm tune` "
                       "finds one for a chip instance."),
+    JOINT_OPTIONS["preset"], JOINT_OPTIONS["redundancy"],
 )
 """The options saying a closed loop's joints and trajectory (`tasks` makes the JointTasks of them)."""
 
@@ -167,19 +180,27 @@ def parse_gain(text):
                       count=2) if text else None
 
 
-def tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None):
-    """JointTasks from the command line or from a trajectory file (its warnings printed, not raised)."""
+def copies(preset=DEFAULT_PRESET, redundancy=None) -> int:
+    """Copies per AND unit: --redundancy if given, else the --preset's."""
+    return PRESETS[preset] if redundancy is None else redundancy
+
+
+def tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None,
+          preset=DEFAULT_PRESET, redundancy=None):
+    """JointTasks from the command line or from a trajectory file (its warnings printed, not raised);
+    `preset` or `redundancy` say the network (a file's own `redundancy` first)."""
     if file:
         if shunt_gain:
             raise ValueError("--comparator-shunt-gain is per joint in a trajectory file: set "
                              "comparator_shunt_gain = [COARSE, FINE] in its [[joint]] table")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            loaded = trajectory_file.load(file)
+            loaded = trajectory_file.load(file, copies(preset, redundancy))
         for w in caught:
             click.echo(f"spikearm: warning: {w.message}", err=True)
         return loaded
     if not trajectory:
         raise ValueError("no trajectory: give --trajectory 0,3,1,2 (coarse cells) or --file TRAJECTORY.toml")
     cells, rng, gain = parse_points(trajectory), parse_range(range_deg), parse_gain(shunt_gain)
-    return [JointTask(joint_named(joint), cells, coarse, fine, offset, rng, fine_threshold, comparator_shunt_gain=gain)]
+    return [JointTask(joint_named(joint), cells, coarse, fine, offset, rng, fine_threshold, comparator_shunt_gain=gain,
+                      redundancy=copies(preset, redundancy))]

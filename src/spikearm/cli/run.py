@@ -14,6 +14,7 @@ from ..loop.coupling import Coupling
 from ..loop.faults import Faults
 from ..loop.task import memory_task
 from ..network.memory import Memory
+from ..network.parameters import PRESETS
 from ..scorbot import protocol as P
 from ..scorbot import remote, transports
 from .common import (
@@ -24,6 +25,7 @@ from .common import (
     SEED,
     STOP_AT_TURNS,
     cli,
+    copies,
     emit,
     loop_options,
     options,
@@ -53,7 +55,8 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
     """The run the options ask for: the memories' own points unless --trajectory/--file are given."""
     memories = [Memory.load(p) for p in memory_paths] or None
     own = memories and not (joints["trajectory"] or joints["file"])
-    run_tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]))
+    k = copies(joints["preset"], joints["redundancy"])
+    run_tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]), k)
                  for m in memories] if own else tasks(**joints)
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
@@ -92,6 +95,26 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
     emit(result, json_path, plot, gif)
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,
                          result.settings.chip))
+    for line in fixes(result):
+        click.echo(line)
+
+
+def fixes(result) -> list:
+    """Per snn joint that did not complete: why, and the commands that fix it on this chip instance."""
+    out = []
+    for task, m in zip(result.tasks, result.metrics):
+        if m.completed or result.controller != "snn":
+            continue
+        s = result.settings
+        lo, hi = task.range_deg
+        where = (f"--joint {task.joint.name} --range {lo:g},{hi:g} --coarse {task.coarse} --fine {task.fine} "
+                 f"--seed {s.seed} --mismatch {s.mismatch_cv:g}")
+        robust = "" if task.redundancy >= PRESETS["robust"] else " or run with --preset robust (the default)"
+        memory = " --memory" if s.memories else ""
+        out.append(f"{task.joint.name} did not complete: {m.reason}. Tune this chip's comparator: spikearm tune "
+                   f"{where} --redundancy {task.redundancy}{memory}, then run with the --comparator-shunt-gain it "
+                   f"finds{robust}")
+    return out
 
 
 @cli.command("compare")

@@ -6,6 +6,7 @@ from pathlib import Path
 import click
 
 from ..chip.interface import Target
+from ..dynapse2.mismatch import DEFAULT_CV
 from ..experiments import arm_replay, montecarlo, robustness
 from ..experiments.evaluate import evaluate
 from ..experiments.tune import tune_scan, tuning_trajectories
@@ -15,11 +16,15 @@ from .common import (
     CHIP,
     JOINT_OPTIONS,
     MISMATCH,
+    PRESET,
+    REDUNDANCY,
     SCHEDULER_HELP,
     STOP_AT_TURNS,
     TUNED,
     WORKERS,
     cli,
+    comma_list,
+    copies,
     emit,
     joint_options,
     json_option,
@@ -77,14 +82,15 @@ def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
 @click.option("--memory", "with_memory", is_flag=True,
               help="Tune for runs whose references come from a trajectory memory on the chip (run --memory).")
 @CHIP
-def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_path, with_memory, chip, bitfile):
+def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, preset, redundancy, json_path, with_memory,
+             chip, bitfile):
     """Find a chip instance's comparator SHUNT gain in closed loop on the simulated joint(s).
 
     With --file its joints are tuned together, each on its own chip (their points are not used).
     With --chip virtual|dynapse2 one joint is tuned on the board, in real time (about 10 min)."""
     # the tuner sets each joint's points itself: any valid trajectory builds the tasks
     scanned = tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
-                    None, file)
+                    None, file, preset=preset, redundancy=redundancy)
     t = time.perf_counter()
     emit(tune_scan(scanned, seed, mismatch, progress=True, with_memory=with_memory, target=Target.parse(chip, bitfile)),
          json_path)
@@ -95,20 +101,37 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, json_
 @cli.command("yield")
 @click.option("--network", type=click.Choice(montecarlo.NETWORKS), default="comparator", show_default=True,
               help="The paper's network whose sweep every instance must get right (C = F = 4, offset 1); loop: "
-                   "J1's closed loop, every trajectory of a fixed suite (up, down, 0-3-1-2) completed in order.")
+                   "J1's closed loop, every trajectory of a fixed suite (up, down, 0-3-1-2) completed in order; "
+                   "suite: J1-J4 each up, down, 0-3-1-2 and a random 6-point path.")
 @click.option("--instances", type=click.IntRange(min=1), default=100, show_default=True,
               help="Mismatched chip instances per bias point (seeds 0 …).")
 @click.option("--bias", "bias_axes", multiple=True, metavar="CORE:NAME=COARSE,LO:HI:STEP",
               help="A bias to sweep (fine values LO..HI inclusive), e.g. 2:DESC_IGAIN_P=0,10:40:5; once or twice.")
 @click.option("--scheduler", default="local", show_default=True, help=SCHEDULER_HELP)
 @WORKERS
-@MISMATCH
+@click.option("--mismatch", "mismatch_cvs", default=str(DEFAULT_CV), show_default=True,
+              help="Device mismatch CV in [0, 1), or several (0.1,0.2,0.3: the yield against CV, at the "
+                   "network's own biases).")
+@PRESET
+@click.option("--redundancy", "redundancies",
+              help="Copies per AND unit (1, 2, 4) [the preset's], or several (1,4: a curve each).")
 @outputs("Write the yields (JSON) here.", "Write the yield map (PNG) here.")
-def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch, json_path, plot):
-    """Monte Carlo yield on Dask: the share of chip instances with every case of the sweep right, per bias point."""
+def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, preset, redundancies, json_path, plot):
+    """Monte Carlo yield on Dask: the share of chip instances with every case of the sweep right, per
+    bias point, or against mismatch CV."""
     axes = [montecarlo.BiasAxis.parse(b) for b in bias_axes]
+    cvs = comma_list(mismatch_cvs, float, f"mismatch {mismatch_cvs!r} must be one CV or several, e.g. 0.1,0.2,0.3")
+    ks = comma_list(redundancies, int, f"redundancy {redundancies!r} must be copies per AND unit, e.g. 4 or 1,4") \
+        if redundancies else (copies(preset) if network in montecarlo.LOOPS else 1,)
     t = time.perf_counter()
-    emit(montecarlo.run_yield(network, axes, instances, mismatch, scheduler, workers, progress=True), json_path, plot)
+    if len(cvs) > 1 or len(ks) > 1:
+        if axes:
+            raise ValueError("a yield against CV or redundancy runs at the network's own biases: drop --bias")
+        result = montecarlo.yield_curves(network, ks, cvs, instances, scheduler, workers, progress=True)
+    else:
+        result = montecarlo.run_yield(network, axes, instances, cvs[0], scheduler, workers, progress=True,
+                                      redundancy=ks[0])
+    emit(result, json_path, plot)
     click.echo(f"({time.perf_counter() - t:.1f} s)")
 
 
@@ -127,18 +150,20 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch, json_
 @click.option("--offset", type=int, default=robustness.Campaign.offset, show_default=True)
 @click.option("--range", "range_deg", default="-60,60", show_default=True, help="LOW,HIGH in deg.")
 @MISMATCH
+@PRESET
+@REDUNDANCY
 @click.option("--scheduler", default="local", show_default=True, help="local or tcp://HOST:8786.")
 @WORKERS
 @outputs("Write the report (JSON) here; finished runs are kept beside it until it is written (resume).",
          "Write completion rate per fault level (PNG) here.")
 def robustness_cmd(levels, sweep, json_path, plot, scheduler, workers, trajectories, seeds, range_deg, mismatch,
-                   **cells):
+                   preset, redundancy, **cells):
     """A robustness campaign: random trajectories × chip instances per fault level, on Dask."""
     rng = parse_range(range_deg)
     faults = [Faults.parse(text) for text in levels] or [Faults()]
     if sweep:
         faults = robustness.swept(faults[0], sweep) + faults[1:]
-    campaign = robustness.Campaign(range_deg=rng, mismatch_cv=mismatch, **cells)
+    campaign = robustness.Campaign(range_deg=rng, mismatch_cv=mismatch, redundancy=copies(preset, redundancy), **cells)
     checkpoint = f"{json_path}.runs.jsonl" if json_path else None
     emit(robustness.run_campaign(faults, trajectories, seeds, campaign, scheduler, workers, True, checkpoint),
          json_path, plot)

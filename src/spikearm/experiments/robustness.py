@@ -30,10 +30,11 @@ class Campaign:
     range_deg: tuple = (-60.0, 60.0)
     mismatch_cv: float = mismatch.DEFAULT_CV
     tuned: bool = False
+    redundancy: int = 1  # copies per AND unit (loop.JointTask.redundancy)
 
     def task(self, points, shunt_gain=None) -> loop.JointTask:
         return loop.JointTask(joint_named(self.joint), points, self.coarse, self.fine, self.offset, self.range_deg,
-                              comparator_shunt_gain=shunt_gain)
+                              comparator_shunt_gain=shunt_gain, redundancy=self.redundancy)
 
 
 def tune_instance(campaign: Campaign, seed: int):
@@ -157,7 +158,7 @@ class CampaignReport:
         under `levels` when there are several), the first level's failures."""
         c = self.campaign
         out = {"trajectories": self.trajectories, "seeds": self.seeds, "joint": c.joint, "mismatch_cv": c.mismatch_cv,
-               "tuned": c.tuned, **self.levels[0]}
+               "tuned": c.tuned, "redundancy": c.redundancy, **self.levels[0]}
         if len(self.levels) > 1:
             out["levels"] = list(self.levels)
         out["failures"] = list(self.failures)

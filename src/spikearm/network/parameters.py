@@ -75,3 +75,12 @@ a burst (10 coincident events: 7–9 spikes at CV 0.2) and never on 1–3 stray 
 4 events: 0–2). Measured on the closed loop's outer ring, 12 instances at CV 0.2."""
 RELAY_CORE = WTA_CORE.with_values(SOIF_LEAK_N=RELAY_LEAK)
 """The closed loop's input relays (the outer ring): the WTA core's set with RELAY_LEAK."""
+
+REDUNDANT_SHUNT_GAIN = {2: (0, 26), 4: (0, 26)}
+"""The comparator core's `DESC_IGAIN_P` for AND units of k copies (network.redundancy): the middle
+of the window where the closed-loop suite completes on most instances at CV 0.2 (docs/model.md)."""
+PRESETS = {"robust": 4, "paper": 1}
+"""Copies per AND unit (network.redundancy) of each named setting of the closed loop's network:
+`robust`, the default of spikearm's commands (its comparator SHUNT gain REDUNDANT_SHUNT_GAIN[4]),
+and `paper`, the authors' network and biases (their comparator SHUNT gain (0, 20))."""
+DEFAULT_PRESET = "robust"
