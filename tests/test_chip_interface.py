@@ -162,9 +162,9 @@ def test_calibrate_on_a_board_without_what_it_needs_is_one_line(argv, message, c
 
 
 def test_board_apply_programs_a_board_with_an_exported_file_and_refuses_a_bad_one(tmp_path, capsys):
-    cli.main(["export", "--out", str(tmp_path / "cfg.json")])
+    cli.main(["export", "--out", str(tmp_path / "cfg.json")])  # the robust preset: 109 neurons
     cli.main(["board", "apply", str(tmp_path / "cfg.json"), "--chip", "virtual"])
-    assert f"applied {tmp_path / 'cfg.json'} to virtual: 38 neurons on 1 chip(s)" in capsys.readouterr().out
+    assert f"applied {tmp_path / 'cfg.json'} to virtual: 109 neurons on 1 chip(s)" in capsys.readouterr().out
     config = json.loads((tmp_path / "cfg.json").read_text())
     config["chips"][0]["cores"][0]["neurons"][1]["synapses"][0]["tag"] = 4096
     (tmp_path / "bad.json").write_text(json.dumps(config))

@@ -23,6 +23,7 @@ from spikearm.hardware.placement import Board, PlacementError, place
 from spikearm.hardware.samna_model import CLEARED_SYNAPSE
 from spikearm.loop.task import network as loop_network
 from spikearm.network import topologies
+from spikearm.network.parameters import DEFAULT_PRESET, PRESETS
 from spikearm.network.spec import Connection, Network, Population, all_to_all
 
 
@@ -359,12 +360,13 @@ ARM = Path(__file__).parents[1] / "docs" / "arm.toml"
 
 def test_export_writes_the_network_run_simulates(tmp_path, capsys):
     """`export --file arm.toml` holds the four joints' loop networks — direction inputs, clamp,
-    stop relay — entry for entry as `spikearm run --file` builds them; `--coarse 16 --fine 8
+    stop relay, the default preset's redundant AND units — entry for entry as `spikearm run --file`
+    builds them; `--coarse 16 --fine 8
     --joints 4 --chips 4` fits every chip limit."""
     main(["export", "--file", str(ARM), "--out", str(tmp_path / "arm.json")])
     config = configuration.read(tmp_path / "arm.json")
     assert_within_limits(config)
-    simulated = table(loop_network(trajectory_file.load(ARM)))
+    simulated = table(loop_network(trajectory_file.load(ARM, PRESETS[DEFAULT_PRESET])))  # the commands' network
     exported = configuration.table(config)
     assert {n for n in exported.input_slices} >= {f"j{j}.reference_{d}" for j in range(4) for d in ("down", "stop")}
     assert dict(exported.neuron_slices) == dict(simulated.neuron_slices)

@@ -148,3 +148,15 @@ def test_a_trajectory_file_sets_the_redundancy_per_joint_or_takes_the_commands(t
     path.write_text('[[joint]]\nname = "J1"\nredundancy = 3\npoints = [0, 1]\n')
     with pytest.raises(ValueError, match="redundancy 3: use one of 1, 2, 4"):
         trajectory_file.load(path)
+
+
+def test_a_run_from_a_memory_keeps_one_neuron_per_unit_unless_told(tmp_path):
+    """parameters.MEMORY_PRESETS: the votes miss the memory-driven comparators' sparse answers (on
+    the nominal chip 4 copies stall at the robust SHUNT gain), so memory runs keep the paper's units."""
+    main(["memory", "learn", "--trajectory", "0,3,1,2", "--out", str(tmp_path / "m.json")])
+    run = ["run", "--joint", "J1", "--memory", str(tmp_path / "m.json"), "--mismatch", "0", "--json"]
+    main([*run, str(tmp_path / "default.json")])
+    main([*run, str(tmp_path / "four.json"), "--redundancy", "4"])
+    default, four = (json.loads((tmp_path / f"{name}.json").read_text()) for name in ("default", "four"))
+    assert "redundancy" not in default["settings"] and default["joints"][0]["completed"]
+    assert four["settings"]["redundancy"] == [4] and not four["joints"][0]["completed"]

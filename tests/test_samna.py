@@ -12,6 +12,7 @@ from spikearm.experiments import recordings
 from spikearm.hardware import capacity, configuration, samna_board, samna_json
 from spikearm.hardware.placement import Board, place
 from spikearm.network import topologies
+from spikearm.network.parameters import DEFAULT_PRESET, PRESETS
 
 import strict_samna
 
@@ -120,7 +121,8 @@ def test_export_help_says_the_samna_file_is_unverified_and_points_to_apply(capsy
 
 def test_both_file_formats_read_back_into_the_same_configuration(tmp_path):
     """`spikearm export` (the closed loop's network, C = F = 4) in either format."""
-    loop_network = json.loads(json.dumps(configuration.export_network(capacity.network(4, 4, 1))))
+    loop_network = json.loads(json.dumps(configuration.export_network(  # the commands' network (its preset)
+        capacity.network(4, 4, 1, redundancy=PRESETS[DEFAULT_PRESET]))))
     for fmt in configuration.FORMATS:
         assert cli.main(["export", "--out", str(tmp_path / f"{fmt}.json"), "--format", fmt]) is None
         assert configuration.read(tmp_path / f"{fmt}.json") == loop_network

@@ -54,7 +54,7 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy, offs
     """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
     network `spikearm run` simulates with the same --file (or --memory), or --joints joints of --coarse × --fine."""
     memories = [Memory.load(p) for p in memory_paths]
-    k = copies(preset, redundancy)
+    k = copies(preset, redundancy, memory=bool(memories))
     run_tasks = (tasks(None, None, coarse, fine, offset, None, fine_threshold, file, preset=preset, redundancy=k)
                  if file and not memories else None)
     emit(export(out, fmt, Board(chips, not no_monitor), coarse, fine, joints, offset, fine_threshold, run_tasks,

@@ -11,7 +11,7 @@ from ..chip.interface import Target
 from ..dynapse2.mismatch import DEFAULT_CV
 from ..io import check_writable, write_json
 from ..loop.task import JointTask
-from ..network.parameters import DEFAULT_PRESET, PRESETS
+from ..network.parameters import DEFAULT_PRESET, MEMORY_PRESETS, PRESETS
 from ..network.redundancy import REDUNDANCIES
 from ..robot.joints import joint as joint_named
 
@@ -180,9 +180,12 @@ def parse_gain(text):
                       count=2) if text else None
 
 
-def copies(preset=DEFAULT_PRESET, redundancy=None) -> int:
-    """Copies per AND unit: --redundancy if given, else the --preset's."""
-    return PRESETS[preset] if redundancy is None else redundancy
+def copies(preset=DEFAULT_PRESET, redundancy=None, memory=False) -> int:
+    """Copies per AND unit: --redundancy if given, else the --preset's (`memory`: for a run whose
+    references come from a memory on the chip, parameters.MEMORY_PRESETS)."""
+    if redundancy is not None:
+        return redundancy
+    return (MEMORY_PRESETS if memory else PRESETS)[preset]
 
 
 def tasks(joint, trajectory, coarse, fine, offset, range_deg, fine_threshold, file, shunt_gain=None,

@@ -55,9 +55,9 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
     """The run the options ask for: the memories' own points unless --trajectory/--file are given."""
     memories = [Memory.load(p) for p in memory_paths] or None
     own = memories and not (joints["trajectory"] or joints["file"])
-    k = copies(joints["preset"], joints["redundancy"])
+    k = copies(joints["preset"], joints["redundancy"], memory=bool(memories))
     run_tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]), k)
-                 for m in memories] if own else tasks(**joints)
+                 for m in memories] if own else tasks(**{**joints, "redundancy": k})
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
     faults = Faults.parse(faults or "", seed=seed)

@@ -90,7 +90,7 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, prese
     With --chip virtual|dynapse2 one joint is tuned on the board, in real time (about 10 min)."""
     # the tuner sets each joint's points itself: any valid trajectory builds the tasks
     scanned = tasks(joint, ",".join(map(str, tuning_trajectories(coarse)[0])), coarse, fine, offset, range_deg,
-                    None, file, preset=preset, redundancy=redundancy)
+                    None, file, preset=preset, redundancy=copies(preset, redundancy, with_memory))
     t = time.perf_counter()
     emit(tune_scan(scanned, seed, mismatch, progress=True, with_memory=with_memory, target=Target.parse(chip, bitfile)),
          json_path)

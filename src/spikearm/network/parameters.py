@@ -84,3 +84,9 @@ PRESETS = {"robust": 4, "paper": 1}
 `robust`, the default of spikearm's commands (its comparator SHUNT gain REDUNDANT_SHUNT_GAIN[4]),
 and `paper`, the authors' network and biases (their comparator SHUNT gain (0, 20))."""
 DEFAULT_PRESET = "robust"
+MEMORY_PRESETS = {"robust": 1, "paper": 1}
+"""Copies per AND unit of each preset when a memory on the chip gives the references: one. Its
+relays drive the comparators with spike trains, not the host's bursts, and the votes miss the
+redundant units' sparse answers (J1 up, down, 0-3-1-2 from memory, CV 0.2, 20 instances: 4
+copies complete all three on at most 2, one neuron per unit on 9 at SHUNT (0, 22); nominal chip:
+4 copies stall at (0, 26)); the memory path's own robust design is still to come (docs/robust.md)."""
