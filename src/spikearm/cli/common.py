@@ -111,7 +111,7 @@ PRESET = click.option("--preset", type=click.Choice(list(PRESETS)), default=DEFA
 REDUNDANCY = click.option("--redundancy", type=click.Choice([str(k) for k in REDUNDANCIES]),
                           callback=lambda ctx, param, value: None if value is None else int(value),
                           help="Copies per AND unit of the closed loop's comparators, `signal` their vote "
-                               "[the preset's] (docs/model.md).")
+                               "[the preset's] (docs/robust.md).")
 WORKERS = click.option("--workers", type=click.IntRange(min=1),
                        help="Worker processes of the local cluster [one per core].")
 
