@@ -76,9 +76,9 @@ a burst (10 coincident events: 7–9 spikes at CV 0.2) and never on 1–3 stray 
 RELAY_CORE = WTA_CORE.with_values(SOIF_LEAK_N=RELAY_LEAK)
 """The closed loop's input relays (the outer ring): the WTA core's set with RELAY_LEAK."""
 
-REDUNDANT_SHUNT_GAIN = {2: (0, 26), 4: (0, 26)}
-"""The comparator core's `DESC_IGAIN_P` for AND units of k copies (network.redundancy): the middle
-of the window where the closed-loop suite completes on most instances at CV 0.2 (docs/model.md)."""
+REDUNDANT_SHUNT_GAIN = {2: (0, 22), 4: (0, 26)}
+"""The comparator core's `DESC_IGAIN_P` for AND units of k copies (network.redundancy): where the
+four-joint closed-loop suite completes on most untuned instances at CV 0.2 (100 each; docs/robust.md)."""
 PRESETS = {"robust": 4, "paper": 1}
 """Copies per AND unit (network.redundancy) of each named setting of the closed loop's network:
 `robust`, the default of spikearm's commands (its comparator SHUNT gain REDUNDANT_SHUNT_GAIN[4]),
