@@ -14,6 +14,7 @@ from spikearm.experiments.montecarlo import (
     instance_ok,
     loop_suite_completed,
     run_yield,
+    yield_curves,
 )
 
 # core 2's SHUNT gain: the authors' (0, 20) and a tenth of it, at which the AND answers one input alone
@@ -85,3 +86,14 @@ def test_cli_writes_the_documented_json(tmp_path):
     (point,) = data["points"]
     assert point["biases"] == {} and point["instances"] == 3 and 0 <= point["yield"] <= 1
     assert data["best"] == point and data["network"] == "wta" and data["mismatch_cv"] == 0.2
+
+
+def test_a_yield_curve_along_a_bias_holds_each_points_yield_as_run_alone():
+    curves = yield_curves("comparator", (1,), (0.2,), INSTANCES, workers=1, axis=SHUNT)
+    alone = run_yield("comparator", [SHUNT], INSTANCES, 0.2, "local", workers=1)
+    rows = curves.to_dict()["curves"]
+    assert [r["biases"] for r in rows] == [{"2:DESC_IGAIN_P": [0, 2]}, {"2:DESC_IGAIN_P": [0, 20]}]
+    assert [r["yield"] for r in rows] == [float(ok.mean()) for ok in alone.ok]
+    assert curves.to_dict()["axis"] == SHUNT.label
+    with pytest.raises(ValueError, match="one mismatch CV"):
+        yield_curves("comparator", (1,), (0.1, 0.2), INSTANCES, axis=SHUNT)

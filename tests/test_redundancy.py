@@ -74,7 +74,7 @@ def test_cli_refuses_a_redundancy_it_cannot_build(capsys):
                        (["--network", "loop", "--redundancy", "1,x"], "must be copies per AND unit, e.g. 4 or 1,4"),
                        (["--network", "loop", "--mismatch", "0.1,1.5"], "mismatch CV 1.5 is out of range"),
                        (["--network", "loop", "--mismatch", "0.1,0.2", "--bias", "2:DESC_IGAIN_P=0,20"],
-                        "drop --bias")):
+                        "drop a --bias or a CV")):
         with pytest.raises(SystemExit) as code:
             main(["yield", "--instances", "1", *argv])
         err = capsys.readouterr().err
@@ -160,3 +160,16 @@ def test_a_run_from_a_memory_keeps_one_neuron_per_unit_unless_told(tmp_path):
     default, four = (json.loads((tmp_path / f"{name}.json").read_text()) for name in ("default", "four"))
     assert "redundancy" not in default["settings"] and default["joints"][0]["completed"]
     assert four["settings"]["redundancy"] == [4] and not four["joints"][0]["completed"]
+
+
+def test_the_studies_run_the_preset_they_are_given(tmp_path):
+    """`evaluate` and `robustness` build their own runs: robust by default, the paper's on request."""
+    for preset, k in (("robust", 4), ("paper", 1)):
+        main(["evaluate", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--preset", preset,
+              "--json", str(tmp_path / f"e_{preset}.json")])
+        report = json.loads((tmp_path / f"e_{preset}.json").read_text())
+        assert report["redundancy"] == k and report["controllers"]["snn"]["completion_rate"] == 1.0
+    main(["robustness", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--workers", "1",
+          "--json", str(tmp_path / "r.json")])
+    campaign = json.loads((tmp_path / "r.json").read_text())
+    assert campaign["redundancy"] == 4 and campaign["completion_rate"] == 1.0

@@ -46,16 +46,19 @@ from .common import (
 @JOINT_OPTIONS["fine"]
 @JOINT_OPTIONS["offset"]
 @MISMATCH
+@PRESET
+@REDUNDANCY
 @TUNED
 @click.option("--faults", help="Inject faults into every run (seeded per run), as spikearm run --faults; the "
                                "controllers without a chip meet those off the AER link.")
 @outputs("Write the summary (JSON) here.", "Write the distributions (PNG) here.")
 @STOP_AT_TURNS
-def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, tuned, faults, json_path, plot,
-                 stop_at_turns):
+def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, preset, redundancy, tuned, faults,
+                 json_path, plot, stop_at_turns):
     """Every controller on many random trajectories; snn on several chip instances."""
-    result = evaluate(parse_joints(joints), trajectories, seeds, coarse, fine, offset, tuned, mismatch_cv=mismatch,
-                      progress=True, faults=Faults.parse(faults or ""), coupling=Coupling(stop_at_turns=stop_at_turns))
+    result = evaluate(parse_joints(joints), trajectories, seeds, (coarse, fine, offset), tuned, mismatch_cv=mismatch,
+                      progress=True, faults=Faults.parse(faults or ""), coupling=Coupling(stop_at_turns=stop_at_turns),
+                      redundancy=copies(preset, redundancy))
     emit(result, json_path, plot)
 
 
@@ -125,9 +128,11 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, p
         if redundancies else (copies(preset) if network in montecarlo.LOOPS else 1,)
     t = time.perf_counter()
     if len(cvs) > 1 or len(ks) > 1:
-        if axes:
-            raise ValueError("a yield against CV or redundancy runs at the network's own biases: drop --bias")
-        result = montecarlo.yield_curves(network, ks, cvs, instances, scheduler, workers, progress=True)
+        if len(axes) > 1 or (axes and len(cvs) > 1):
+            raise ValueError("curves of several CVs or redundancies run at the network's own biases or along one "
+                             "--bias at one --mismatch: drop a --bias or a CV")
+        result = montecarlo.yield_curves(network, ks, cvs, instances, scheduler, workers, progress=True,
+                                         axis=axes[0] if axes else None)
     else:
         result = montecarlo.run_yield(network, axes, instances, cvs[0], scheduler, workers, progress=True,
                                       redundancy=ks[0])

@@ -44,6 +44,8 @@ class Evaluation:
     """The faults injected (Faults.to_dict, without their seed), None for none."""
     stop_at_turns: bool = False
     """Coupling.stop_at_turns of the snn and lookahead runs (direct and stepped have no signal to hold)."""
+    redundancy: int = 1
+    """Copies per AND unit of the snn's network."""
 
     def controller_summary(self, controller) -> dict:
         runs = self.runs[controller]
@@ -55,7 +57,7 @@ class Evaluation:
     def to_dict(self) -> dict:
         out = {"controllers": {c: self.controller_summary(c) for c in self.runs},
                "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints),
-               "stop_at_turns": self.stop_at_turns}
+               "stop_at_turns": self.stop_at_turns, "redundancy": self.redundancy}
         if self.faults:
             out["faults"] = self.faults
         return out
@@ -73,13 +75,15 @@ def _interval(v) -> str:
     return "-" if v["mean"] is None else f"{v['mean']:.3g} [{v['ci95'][0]:.3g}, {v['ci95'][1]:.3g}]"
 
 
-def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=1, tuned=False, first_seed=1,
-             mismatch_cv=mismatch.DEFAULT_CV, progress=False, faults=NO_FAULTS, coupling=loop.Coupling()) -> Evaluation:
-    """`trajectories` random trajectories per joint (seeded by their index) under every controller;
+def evaluate(joints=("J1",), trajectories=20, seeds=4, cells=(4, 4, 1), tuned=False, first_seed=1,
+             mismatch_cv=mismatch.DEFAULT_CV, progress=False, faults=NO_FAULTS, coupling=loop.Coupling(),
+             redundancy=1) -> Evaluation:
+    """`trajectories` random trajectories per joint (seeded by their index), its range split into
+    `cells` = (C, F, offset), under every controller;
     snn on chip instances first_seed … first_seed + seeds − 1 (`tuned`: each instance's comparator
     SHUNT gain tuned first, experiments.tune); `faults` injected into every run, their draws seeded
     by the trajectory and the chip instance (0 for the controllers without a chip); every run on
-    `coupling` (the tuning on its own)."""
+    `coupling` (the tuning on its own); snn's AND units of `redundancy` copies."""
     mismatch.check_cv(mismatch_cv)
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
@@ -91,11 +95,11 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
     runs_bar = bar(total=len(names) * trajectories * (seeds + len(loop.CONTROLLERS) - 1), desc="evaluate", unit="run",
                     show=progress)
     for name in names:
-        base = loop.JointTask(J.JOINTS[name], (0,), coarse, fine, offset, RANGE_DEG)
+        base = loop.JointTask(J.JOINTS[name], (0,), *cells, RANGE_DEG, redundancy=redundancy)
         chips = [(seed, tune_comparator_shunt([base], seed, mismatch_cv, progress=progress)[0] if tuned else None)
                  for seed in range(first_seed, first_seed + seeds)]
         for k in range(trajectories):
-            task = replace(base, points=random_trajectory(k, coarse), start_deg=None)
+            task = replace(base, points=random_trajectory(k, base.coarse), start_deg=None)
             for controller in loop.CONTROLLERS:
                 if controller != "snn":
                     drawn = replace(faults, seed=k * 1000)
@@ -110,4 +114,4 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, coarse=4, fine=4, offset=
                     runs_bar.update()
     runs_bar.close()
     injected = {k: v for k, v in faults.to_dict().items() if k != "seed"} if faults.any else None
-    return Evaluation(names, trajectories, seeds, runs, injected, coupling.stop_at_turns)
+    return Evaluation(names, trajectories, seeds, runs, injected, coupling.stop_at_turns, redundancy)

@@ -226,36 +226,44 @@ def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, 
 
 @dataclass(frozen=True)
 class YieldCurves:
-    """The yield of one network at its own biases against mismatch CV, one curve per redundancy:
-    `yields[k][i]` is the YieldResult of redundancy `redundancies[k]` at `mismatch_cvs[i]`."""
+    """The yield of one network, one curve per redundancy, against mismatch CV (at its own biases)
+    or, at one CV, against one bias `axis`: `yields[k][i]` is the YieldResult of redundancy
+    `redundancies[k]` at `mismatch_cvs[i]` (over the axis's points if there is one)."""
 
     network: str
     redundancies: tuple
     mismatch_cvs: tuple
     yields: tuple
+    axis: BiasAxis | None = None
 
     def to_dict(self) -> dict:
-        rows = [{"redundancy": k, "mismatch_cv": cv, **y.to_dict()["points"][0]}
-                for k, curve in zip(self.redundancies, self.yields) for cv, y in zip(self.mismatch_cvs, curve)]
-        return {"network": self.network, "curves": rows}
+        rows = [{"redundancy": k, "mismatch_cv": cv, **point}
+                for k, curve in zip(self.redundancies, self.yields) for cv, y in zip(self.mismatch_cvs, curve)
+                for point in y.to_dict()["points"]]
+        return {"network": self.network, "axis": None if self.axis is None else self.axis.label, "curves": rows}
 
     def summary(self) -> str:
-        """A line per (redundancy, CV): its yield and 95 % interval."""
-        return "\n".join(f"redundancy {r['redundancy']}, CV {r['mismatch_cv']:g}: yield {r['yield']:.3f} "
-                         f"(95 % {r['ci95'][0]:.3f}–{r['ci95'][1]:.3f}) over {count(r['instances'], 'instance')}"
-                         for r in self.to_dict()["curves"])
+        """A line per (redundancy, CV, bias point): its yield and 95 % interval."""
+        return "\n".join(f"redundancy {r['redundancy']}, CV {r['mismatch_cv']:g}"
+                         + "".join(f", {name}={tuple(v)}" for name, v in r["biases"].items())
+                         + f": yield {r['yield']:.3f} (95 % {r['ci95'][0]:.3f}–{r['ci95'][1]:.3f}) over "
+                         f"{count(r['instances'], 'instance')}" for r in self.to_dict()["curves"])
 
 
 def yield_curves(network, redundancies, mismatch_cvs, instances=100, scheduler="local", workers=None,
-                 progress=False) -> YieldCurves:
-    """`run_yield` of `network` at its own biases for each redundancy and each mismatch CV."""
+                 progress=False, axis=None) -> YieldCurves:
+    """`run_yield` of `network` for each redundancy, at each mismatch CV (its own biases) or, with a
+    bias `axis` (BiasAxis), at the one CV over the axis."""
     if not redundancies or not mismatch_cvs:
         raise ValueError("a yield curve needs at least one redundancy and one mismatch CV")
+    if axis is not None and len(mismatch_cvs) != 1:
+        raise ValueError("a yield against a bias runs at one mismatch CV: give one --mismatch, or drop --bias")
     for cv in mismatch_cvs:
         mismatch.check_cv(cv)
     for k in redundancies:
         if check_redundancy(k) != 1 and network not in LOOPS:
             raise ValueError(REDUNDANT_ONLY.format(k))
-    yields = tuple(tuple(run_yield(network, (), instances, cv, scheduler, workers, progress, k) for cv in mismatch_cvs)
-                   for k in redundancies)
-    return YieldCurves(network, tuple(redundancies), tuple(mismatch_cvs), yields)
+    axes = () if axis is None else (axis,)
+    yields = tuple(tuple(run_yield(network, axes, instances, cv, scheduler, workers, progress, k)
+                         for cv in mismatch_cvs) for k in redundancies)
+    return YieldCurves(network, tuple(redundancies), tuple(mismatch_cvs), yields, axis)
