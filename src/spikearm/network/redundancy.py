@@ -63,8 +63,8 @@ def redundant(network: Network, k: int, names) -> Network:
 def voted(network: Network, k: int, names, outputs, core: int, repeat: int) -> Network:
     """`names` made of k copies (`redundant`), and each population of `outputs` (among `names`)
     read out by a vote: its copies are `NAME_and`, and `NAME`, one neuron per unit on `core`, gets
-    full-strength AMPA synapses of `repeat` entries from every copy of its unit, so it answers when
-    most copies fire and not when one does; what the output drove, its vote drives."""
+    full-strength AMPA synapses of `repeat` entries from every copy of its unit, so it answers to
+    several copies' spikes at once, not to one stray spike; what the output drove, its vote drives."""
     if k == 1:
         return network
     split = lambda n: f"{n}_and" if n in outputs else n  # noqa: E731
