@@ -130,7 +130,7 @@ def test_the_commands_run_the_robust_preset_and_a_failed_paper_run_says_how_to_f
     assert not paper["joints"][0]["completed"] and "redundancy" not in paper["settings"]
     fix = out.strip().splitlines()[-1]
     assert fix.startswith("J1 did not complete: 1 point(s) requested before the joint was there (cells 3)")
-    assert ("spikearm tune --joint J1 --range -60,60 --coarse 4 --fine 4 --seed 2 --mismatch 0.2 --redundancy 1"
+    assert ("spikearm calibrate-chip --joint J1 --range -60,60 --coarse 4 --fine 4 --offset 1 --seed 2 --mismatch 0.2"
             in fix and fix.endswith("or run with --preset robust (the default)"))
     main([*argv, "--json", str(tmp_path / "robust.json")])
     robust = json.loads((tmp_path / "robust.json").read_text())

@@ -6,13 +6,28 @@ import click
 from ..chip.interface import open_chip
 from ..chip.settings import RunSettings
 from ..experiments.board import capacity_report, check_board, export, record_board
+from ..experiments.calibrate_chip import load as load_calibration
 from ..hardware import configuration, samna_board
 from ..hardware.placement import Board
 from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
-from .common import CHIP, MISMATCH, PRESET, REDUNDANCY, SEED, board_target, cli, copies, emit, options, tasks, writable
+from .common import (
+    CALIBRATED,
+    CHIP,
+    MISMATCH,
+    PRESET,
+    REDUNDANCY,
+    SEED,
+    board_target,
+    cli,
+    copies,
+    emit,
+    options,
+    tasks,
+    writable,
+)
 
 board_options = options(
     click.option("--coarse", type=int, default=4, show_default=True),
@@ -49,14 +64,21 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy):
 @click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
               help="Memory files (`spikearm memory learn`), one per joint: export each joint with its memory, "
                    "as `spikearm run --memory` simulates it.")
+@CALIBRATED
 def export_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy, offset, fine_threshold, file, out, fmt,
-               memory_paths):
+               memory_paths, calibration):
     """Place the closed loop's network on a board and write its DYNAP-SE2 configuration: the
-    network `spikearm run` simulates with the same --file (or --memory), or --joints joints of --coarse × --fine."""
+    network `spikearm run` simulates with the same --file (or --memory, --calibrated), or --joints joints of
+    --coarse × --fine."""
     memories = [Memory.load(p) for p in memory_paths]
     k = copies(preset, redundancy, memory=bool(memories))
     run_tasks = (tasks(None, None, coarse, fine, offset, None, fine_threshold, file, preset=preset, redundancy=k)
                  if file and not memories else None)
+    if calibration is not None:
+        if memories or file:
+            raise ValueError("--calibrated exports the one joint it calibrated: drop --memory and --file")
+        cal = load_calibration(calibration)
+        run_tasks, k = [cal.calibrated(cal.task)], 1
     emit(export(out, fmt, Board(chips, not no_monitor), coarse, fine, joints, offset, fine_threshold, run_tasks,
                 memories, k))
 

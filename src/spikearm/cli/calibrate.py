@@ -1,17 +1,33 @@
-"""`spikearm calibrate`: the chip model against the real-chip recordings."""
+"""`spikearm calibrate`: the chip model against the real-chip recordings; `spikearm calibrate-chip`:
+one joint's chip from its answers to bursts."""
 
 from pathlib import Path
 
 import click
 
 from .. import plots
+from ..chip.interface import Target
 from ..chip.settings import RunSettings
 from ..dynapse2.calibration import TABLES
 from ..experiments import recordings
 from ..experiments.board import record_board
 from ..experiments.calibrate import calibration_report
+from ..experiments.calibrate_chip import calibrate_chip
 from ..io import write_json
-from .common import CHIP, board_target, cli, comma_list, json_option, options
+from ..loop.task import JointTask
+from ..robot.joints import joint as joint_named
+from .common import (
+    CHIP,
+    JOINT_OPTIONS,
+    board_target,
+    cli,
+    comma_list,
+    emit,
+    json_option,
+    options,
+    parse_range,
+    writable,
+)
 
 RECORDING_OPTIONS = (
     click.option("--recording", "own", type=click.Path(dir_okay=False),
@@ -92,3 +108,24 @@ def calibrate(fit, generations, table_name, ranges, range_sweeps, json_path, plo
     if json_path:
         write_json(json_path, report.to_dict())
     click.echo(report.summary(_rasters(report, plot_dir) if plot_dir else {}))
+
+
+@cli.command("calibrate-chip")
+@options(*(JOINT_OPTIONS[k] for k in ("joint", "coarse", "fine", "offset", "range", "seed", "mismatch")))
+@click.option("--fine-threshold", type=int, default=None, help="Fine cell that requests the next point.")
+@click.option("--out", type=click.Path(dir_okay=False), default="chip_calibration.json", show_default=True,
+              callback=writable, help="The calibration (JSON) to write: spikearm run and export take it with "
+                                      "--calibrated.")
+@CHIP
+def calibrate_chip_cmd(joint, coarse, fine, offset, range_deg, seed, mismatch, fine_threshold, out, chip, bitfile):
+    """Calibrate one joint's chip for the paper's network from monitored spikes only: bursts as the
+    loop sends them, the comparator core's SHUNT gain and each AND unit's kick set (about 50 s of
+    bursts for C = F = 4)."""
+    task = JointTask(joint_named(joint), (0,), coarse, fine, offset, parse_range(range_deg), fine_threshold)
+    result = calibrate_chip(task, RunSettings(seed, mismatch), Target.parse(chip, bitfile), progress=True)
+    emit(result, out)
+    if result.ok:
+        click.echo(f"run with --calibrated {out} (the paper's network as calibrated; --preset does not apply)")
+    else:
+        click.echo(f"{joint}'s chip could not be calibrated ({result.verdict}): run the robust network instead "
+                   "(--preset robust, the default), which needs no calibration")

@@ -102,6 +102,9 @@ def board_target(chip, bitfile) -> Target:
     return target
 
 
+CALIBRATED = click.option("--calibrated", "calibration", type=click.Path(dir_okay=False),
+                          help="A chip calibration (spikearm calibrate-chip): run or export the paper's network with "
+                               "the SHUNT gain and kicks it sets for that chip (one joint).")
 TUNED = click.option("--tuned", is_flag=True,
                      help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
 SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."

@@ -7,6 +7,7 @@ import click
 
 from .. import plots
 from ..chip.interface import Target
+from ..experiments.calibrate_chip import calibrated_tasks
 from ..experiments.demo import compare_controllers, demo
 from ..io import write_json
 from ..loop.controllers import CONTROLLERS
@@ -18,6 +19,7 @@ from ..network.parameters import PRESETS
 from ..scorbot import protocol as P
 from ..scorbot import remote, transports
 from .common import (
+    CALIBRATED,
     CHIP,
     GIF,
     IDEAL_CHIP,
@@ -51,13 +53,21 @@ ROBOT_OPTIONS = options(
 
 
 def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths, coupling,
-         seed, mismatch, joints, target=Target()):
-    """The run the options ask for: the memories' own points unless --trajectory/--file are given."""
+         seed, mismatch, joints, target=Target(), calibration=None):
+    """The run the options ask for: the memories' own points unless --trajectory/--file are given;
+    with `calibration` (a calibrate-chip file) the paper's network as it sets it."""
     memories = [Memory.load(p) for p in memory_paths] or None
     own = memories and not (joints["trajectory"] or joints["file"])
     k = copies(joints["preset"], joints["redundancy"], memory=bool(memories))
+    if calibration is not None:
+        if memories or joints["shunt_gain"] or joints["redundancy"] not in (None, 1):
+            raise ValueError("--calibrated sets the paper's network (redundancy 1, its SHUNT gain and kicks) for a "
+                             "trajectory the host sends: drop --memory, --comparator-shunt-gain and --redundancy")
+        k = 1
     run_tasks = [memory_task(m, joints["offset"], joints["fine_threshold"], parse_gain(joints["shunt_gain"]), k)
                  for m in memories] if own else tasks(**{**joints, "redundancy": k})
+    if calibration is not None:
+        run_tasks = calibrated_tasks(calibration, run_tasks, seed, mismatch, target.kind)
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect)
     faults = Faults.parse(faults or "", seed=seed)
@@ -83,14 +93,15 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
 @STOP_AT_TURNS
 @CHIP
+@CALIBRATED
 def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
-            memory_paths, settle_s, stop_at_turns, chip, bitfile, seed, mismatch, **joints):
+            memory_paths, settle_s, stop_at_turns, chip, bitfile, calibration, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller;
     with --chip virtual|dynapse2 and --robot, the network on a board in the loop with the arm."""
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
     t = time.perf_counter()
     result = _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths,
-                  coupling, seed, mismatch, joints, Target.parse(chip, bitfile))
+                  coupling, seed, mismatch, joints, Target.parse(chip, bitfile), calibration)
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,
@@ -100,7 +111,8 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
 
 
 def fixes(result) -> list:
-    """Per snn joint that did not complete: why, and the commands that fix it on this chip instance."""
+    """Per snn joint that did not complete: why, and the commands that fix it on this chip instance —
+    the paper's network calibrated (calibrate-chip), or, with a memory or redundant units, tuned."""
     out = []
     for task, m in zip(result.tasks, result.metrics):
         if m.completed or result.controller != "snn":
@@ -108,12 +120,16 @@ def fixes(result) -> list:
         s = result.settings
         lo, hi = task.range_deg
         where = (f"--joint {task.joint.name} --range {lo:g},{hi:g} --coarse {task.coarse} --fine {task.fine} "
-                 f"--seed {s.seed} --mismatch {s.mismatch_cv:g}")
+                 f"--offset {task.offset} --seed {s.seed} --mismatch {s.mismatch_cv:g}")
         robust = "" if task.redundancy >= PRESETS["robust"] else " or run with --preset robust (the default)"
-        memory = " --memory" if s.memories else ""
-        out.append(f"{task.joint.name} did not complete: {m.reason}. Tune this chip's comparator: spikearm tune "
-                   f"{where} --redundancy {task.redundancy}{memory}, then run with the --comparator-shunt-gain it "
-                   f"finds{robust}")
+        if task.redundancy == 1 and not s.memories and task.kick_bits is None:
+            fix = (f"Calibrate this chip: spikearm calibrate-chip {where} --out cal.json, then run with "
+                   f"--calibrated cal.json")
+        else:
+            memory = " --memory" if s.memories else ""
+            fix = (f"Tune this chip's comparator: spikearm tune {where} --redundancy {task.redundancy}{memory}, then "
+                   f"run with the --comparator-shunt-gain it finds")
+        out.append(f"{task.joint.name} did not complete: {m.reason}. {fix}{robust}")
     return out
 
 

@@ -118,8 +118,12 @@ def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, prese
 @PRESET
 @click.option("--redundancy", "redundancies",
               help="Copies per AND unit (1, 2, 4) [the preset's], or several (1,4: a curve each).")
+@click.option("--calibrated", is_flag=True,
+              help="Calibrate each chip instance of the paper's network first (spikearm calibrate-chip); with "
+                   "several redundancies or CVs, as a curve of its own beside theirs.")
 @outputs("Write the yields (JSON) here.", "Write the yield map (PNG) here.")
-def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, preset, redundancies, json_path, plot):
+def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, preset, redundancies, calibrated,
+              json_path, plot):
     """Monte Carlo yield on Dask: the share of chip instances with every case of the sweep right, per
     bias point, or against mismatch CV."""
     axes = [montecarlo.BiasAxis.parse(b) for b in bias_axes]
@@ -132,10 +136,11 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, p
             raise ValueError("curves of several CVs or redundancies run at the network's own biases or along one "
                              "--bias at one --mismatch: drop a --bias or a CV")
         result = montecarlo.yield_curves(network, ks, cvs, instances, scheduler, workers, progress=True,
-                                         axis=axes[0] if axes else None)
+                                         axis=axes[0] if axes else None, calibrated=calibrated)
     else:
         result = montecarlo.run_yield(network, axes, instances, cvs[0], scheduler, workers, progress=True,
-                                      redundancy=ks[0])
+                                      redundancy=1 if calibrated and not redundancies else ks[0],
+                                      calibrated=calibrated)
     emit(result, json_path, plot)
     click.echo(f"({time.perf_counter() - t:.1f} s)")
 

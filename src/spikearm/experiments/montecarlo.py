@@ -17,6 +17,7 @@ from ..network.redundancy import check_redundancy
 from ..robot.joints import joint
 from ..words import count
 from . import cluster
+from .calibrate_chip import calibrate_chip
 from .intervals import wilson_ci95
 from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from .trajectories import random_trajectory
@@ -39,6 +40,7 @@ SUITE_KINDS = ("ascending", "descending", "turning", "random")
 0-3-1-2 and a random SUITE_RANDOM_POINTS-point path drawn from the instance's seed, one run each."""
 SUITE_RANDOM_POINTS = 6
 REDUNDANT_ONLY = "redundancy {}: only the closed loop's network (loop, suite) has redundant units; use --redundancy 1"
+CALIBRATED_ONLY = "--calibrated calibrates the closed loop's chips: use --network loop or suite"
 
 
 def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
@@ -88,22 +90,36 @@ def suite_runs(network: str, seed: int) -> list:
             for k, name in enumerate(SUITE_JOINTS) for kind in SUITE_KINDS]
 
 
-def loop_suite_completed(settings: RunSettings, network: str = "loop", redundancy: int = 1) -> list:
+def loop_suite_completed(settings: RunSettings, network: str = "loop", redundancy: int = 1,
+                         calibrated: bool = False) -> list:
     """Per run of `network`'s closed-loop cases (suite_runs): did it complete on the instance `settings`
-    makes, its AND units of `redundancy` copies?"""
-    return [loop.run([loop.JointTask(joint(name), points, 4, 4, 1, (-60.0, 60.0), redundancy=redundancy)], "snn",
-                     settings.seed, settings.mismatch_cv, dt_s=settings.dt_s,
-                     biases=settings.biases).metrics[0].completed
-            for name, points in suite_runs(network, settings.seed)]
+    makes, its AND units of `redundancy` copies (`calibrated`: one, each joint's chip calibrated first
+    by calibrate_chip; a failed calibration fails the joint's runs)?"""
+    if calibrated and (redundancy != 1 or settings.biases):
+        raise ValueError("a calibrated chip is the paper's network (redundancy 1) at the biases its calibration "
+                         "sets: drop --redundancy and --bias")
+    done, calibrations = [], {}
+    for name, points in suite_runs(network, settings.seed):
+        task = loop.JointTask(joint(name), points, 4, 4, 1, (-60.0, 60.0), redundancy=redundancy)
+        if calibrated:
+            calibrations.setdefault(name, calibrate_chip(task, settings))
+            if not calibrations[name].ok:
+                done.append(False)
+                continue
+            task = calibrations[name].calibrated(task)
+        done.append(loop.run([task], "snn", settings.seed, settings.mismatch_cv, dt_s=settings.dt_s,
+                             biases=settings.biases).metrics[0].completed)
+    return done
 
 
-def wrong_cases(network: str, settings: RunSettings, redundancy: int = 1) -> int:
+def wrong_cases(network: str, settings: RunSettings, redundancy: int = 1, calibrated: bool = False) -> int:
     """How many cases of `network`'s sweep (for `loop` and `suite`: closed-loop runs, suite_runs) the
-    instance gets wrong; `redundancy` (closed loop only): copies per AND unit."""
+    instance gets wrong; `redundancy` (closed loop only): copies per AND unit; `calibrated` (closed
+    loop only): each joint's chip calibrated first."""
     if network in LOOPS:
-        return sum(not ok for ok in loop_suite_completed(settings, network, redundancy))
-    if redundancy != 1:
-        raise ValueError(REDUNDANT_ONLY.format(redundancy))
+        return sum(not ok for ok in loop_suite_completed(settings, network, redundancy, calibrated))
+    if redundancy != 1 or calibrated:
+        raise ValueError(REDUNDANT_ONLY.format(redundancy) if redundancy != 1 else CALIBRATED_ONLY)
     result = sweep_of(network, settings)
     if network == "wta":
         ok = [wta_case_correct(c, 4, 1) for c in result.cases]
@@ -160,10 +176,11 @@ def bias_points(axes) -> list:
             for fines in itertools.product(*(a.fines for a in axes))]
 
 
-def instance_ok(network: str, point: tuple, seed: int, cv: float, redundancy: int = 1) -> bool:
+def instance_ok(network: str, point: tuple, seed: int, cv: float, redundancy: int = 1,
+                calibrated: bool = False) -> bool:
     """Does chip instance `seed` (mismatch `cv`) get every case of `network` (its AND units of
-    `redundancy` copies) right at bias `point`?"""
-    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point), redundancy) == 0
+    `redundancy` copies; `calibrated` first) right at bias `point`?"""
+    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point), redundancy, calibrated) == 0
 
 
 @dataclass(frozen=True)
@@ -177,6 +194,7 @@ class YieldResult:
     ok: np.ndarray  # (points, instances) bool
     points: list
     redundancy: int = 1
+    calibrated: bool = False
 
     def to_dict(self) -> dict:
         rows = []
@@ -185,8 +203,8 @@ class YieldResult:
             rows.append({"biases": {f"{core}:{name}": list(pair) for (core, name), pair in point},
                          "yield": float(ok.mean()), "ci95": [lo, hi], "instances": len(ok)})
         best = max(rows, key=lambda r: (r["yield"], r["ci95"][0])) if rows else None
-        return {"network": self.network, "redundancy": self.redundancy, "mismatch_cv": self.mismatch_cv,
-                "points": rows, "best": best}
+        return {"network": self.network, "redundancy": self.redundancy, "calibrated": self.calibrated,
+                "mismatch_cv": self.mismatch_cv, "points": rows, "best": best}
 
     def summary(self) -> str:
         """A line per bias point: its yield and 95 % interval."""
@@ -194,14 +212,16 @@ class YieldResult:
         for row in self.to_dict()["points"]:
             where = ", ".join(f"{k}={tuple(v)}" for k, v in row["biases"].items()) or "the network's own biases"
             copies = f" with {count(self.redundancy, 'copy', 'copies')} per AND unit" if self.redundancy > 1 else ""
+            copies += ", each chip calibrated" if self.calibrated else ""
             lines.append(f"{self.network}{copies}, {where}: yield {row['yield']:.3f} (95 % {row['ci95'][0]:.3f}–"
                          f"{row['ci95'][1]:.3f}) over {count(row['instances'], 'instance')}")
         return "\n".join(lines)
 
 
 def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, scheduler="local", workers=None,
-              progress=False, redundancy=1) -> YieldResult:
-    """The yield of `network` (closed loop: its AND units of `redundancy` copies) over the grid of
+              progress=False, redundancy=1, calibrated=False) -> YieldResult:
+    """The yield of `network` (closed loop: its AND units of `redundancy` copies; `calibrated`: the
+    paper's network, each instance calibrated first, calibrate_chip) over the grid of
     `axes` (BiasAxis; none: its own biases), on `instances` chip instances (seeds 0 …) at
     `mismatch_cv`, on Dask (experiments.cluster):
     `scheduler` "local" starts a local cluster of `workers` processes (default: one per core), or
@@ -215,45 +235,55 @@ def run_yield(network, axes=(), instances=100, mismatch_cv=mismatch.DEFAULT_CV, 
     check_redundancy(redundancy)
     if redundancy != 1 and network not in LOOPS:
         raise ValueError(REDUNDANT_ONLY.format(redundancy))
+    if calibrated and (network not in LOOPS or redundancy != 1 or axes):
+        raise ValueError(CALIBRATED_ONLY if network not in LOOPS else
+                         "--calibrated calibrates the paper's network (redundancy 1) and sets its biases itself: "
+                         "drop --bias, or give --redundancy 1")
     if len(axes) > 2:
         raise ValueError(f"{len(axes)} biases swept: a yield map sweeps one or two; fix the others in the network")
     points = bias_points(axes)
-    calls = [(network, point, seed, mismatch_cv, redundancy) for point in points for seed in range(instances)]
+    calls = [(network, point, seed, mismatch_cv, redundancy, calibrated) for point in points
+             for seed in range(instances)]
     ok = cluster.run_all(instance_ok, calls, scheduler, workers, f"yield {network}", progress)
     return YieldResult(network, tuple(axes), instances, mismatch_cv, np.array(ok, bool).reshape(len(points), instances),
-                       points, redundancy)
+                       points, redundancy, calibrated)
 
 
 @dataclass(frozen=True)
 class YieldCurves:
-    """The yield of one network, one curve per redundancy, against mismatch CV (at its own biases)
-    or, at one CV, against one bias `axis`: `yields[k][i]` is the YieldResult of redundancy
-    `redundancies[k]` at `mismatch_cvs[i]` (over the axis's points if there is one)."""
+    """The yield of one network, one curve per redundancy (and one of calibrated chips), against
+    mismatch CV (at its own biases) or, at one CV, against one bias `axis`: `yields[k][i]` is the
+    YieldResult of redundancy `redundancies[k]` (calibrated: `calibrated[k]`) at `mismatch_cvs[i]`
+    (over the axis's points if there is one)."""
 
     network: str
     redundancies: tuple
     mismatch_cvs: tuple
     yields: tuple
     axis: BiasAxis | None = None
+    calibrated: tuple = ()
 
     def to_dict(self) -> dict:
-        rows = [{"redundancy": k, "mismatch_cv": cv, **point}
-                for k, curve in zip(self.redundancies, self.yields) for cv, y in zip(self.mismatch_cvs, curve)
-                for point in y.to_dict()["points"]]
+        calibrated = self.calibrated or (False,) * len(self.redundancies)
+        rows = [{"redundancy": k, "calibrated": c, "mismatch_cv": cv, **point}
+                for k, c, curve in zip(self.redundancies, calibrated, self.yields)
+                for cv, y in zip(self.mismatch_cvs, curve) for point in y.to_dict()["points"]]
         return {"network": self.network, "axis": None if self.axis is None else self.axis.label, "curves": rows}
 
     def summary(self) -> str:
         """A line per (redundancy, CV, bias point): its yield and 95 % interval."""
-        return "\n".join(f"redundancy {r['redundancy']}, CV {r['mismatch_cv']:g}"
+        return "\n".join(f"redundancy {r['redundancy']}{', calibrated' if r['calibrated'] else ''}, "
+                         f"CV {r['mismatch_cv']:g}"
                          + "".join(f", {name}={tuple(v)}" for name, v in r["biases"].items())
                          + f": yield {r['yield']:.3f} (95 % {r['ci95'][0]:.3f}–{r['ci95'][1]:.3f}) over "
                          f"{count(r['instances'], 'instance')}" for r in self.to_dict()["curves"])
 
 
 def yield_curves(network, redundancies, mismatch_cvs, instances=100, scheduler="local", workers=None,
-                 progress=False, axis=None) -> YieldCurves:
+                 progress=False, axis=None, calibrated=False) -> YieldCurves:
     """`run_yield` of `network` for each redundancy, at each mismatch CV (its own biases) or, with a
-    bias `axis` (BiasAxis), at the one CV over the axis."""
+    bias `axis` (BiasAxis), at the one CV over the axis; `calibrated`: and of the paper's network on
+    chips each calibrated first (at their own CVs; not along a bias)."""
     if not redundancies or not mismatch_cvs:
         raise ValueError("a yield curve needs at least one redundancy and one mismatch CV")
     if axis is not None and len(mismatch_cvs) != 1:
@@ -264,6 +294,8 @@ def yield_curves(network, redundancies, mismatch_cvs, instances=100, scheduler="
         if check_redundancy(k) != 1 and network not in LOOPS:
             raise ValueError(REDUNDANT_ONLY.format(k))
     axes = () if axis is None else (axis,)
-    yields = tuple(tuple(run_yield(network, axes, instances, cv, scheduler, workers, progress, k)
-                         for cv in mismatch_cvs) for k in redundancies)
-    return YieldCurves(network, tuple(redundancies), tuple(mismatch_cvs), yields, axis)
+    variants = [(k, False) for k in redundancies] + ([(1, True)] if calibrated else [])
+    yields = tuple(tuple(run_yield(network, axes, instances, cv, scheduler, workers, progress, k, c)
+                         for cv in mismatch_cvs) for k, c in variants)
+    return YieldCurves(network, tuple(k for k, _ in variants), tuple(mismatch_cvs), yields, axis,
+                       tuple(c for _, c in variants))

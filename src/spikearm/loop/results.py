@@ -14,13 +14,15 @@ from .metrics import METRICS
 class LoopSettings(RunSettings):
     """RunSettings and what else a loop ran with: per memory on the chip its row (joint, source,
     points started), the faults injected, the robot link (`transport`, None: simulated joints),
-    per joint the copies per AND unit (loop.JointTask.redundancy)."""
+    per joint the copies per AND unit (loop.JointTask.redundancy) and its comparator's SHUNT gain and
+    kicks (loop.task.comparators)."""
 
     memories: tuple = ()
     faults: Faults = NO_FAULTS
     transport: str = None
     chip: str = "model"
     redundancy: tuple = ()
+    comparators: tuple = ()
 
     def to_dict(self) -> dict:
         """JSON-ready: seed, mismatch CV, time step (s), and only what is not the default."""
@@ -39,6 +41,9 @@ class LoopSettings(RunSettings):
             out["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(self.biases).items()}
         if any(k != 1 for k in self.redundancy):
             out["redundancy"] = list(self.redundancy)
+        if any(g is not None or k is not None for g, k in self.comparators):
+            out["comparators"] = [{"comparator_shunt_gain": None if g is None else list(g),
+                                   "kick_bits": None if k is None else list(k)} for g, k in self.comparators]
         return out
 
 

@@ -41,7 +41,7 @@ from .coupling import (
 from .faults import NO_FAULTS
 from .metrics import RECORD_DT_S, STOP_MIN_S, measure
 from .results import LoopResult, LoopSettings
-from .task import Geometry, Trajectory, geometry, network, trajectory
+from .task import Geometry, Trajectory, comparators, geometry, network, trajectory
 
 
 class _Setup(NamedTuple):
@@ -237,7 +237,8 @@ def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, 
                                              "points_started": order} for t, m, order in zip(tasks, memories, recalled))
     return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=tuple(dict(biases).items()),
                         ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
-                        redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else ())
+                        redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else (),
+                        comparators=comparators(tasks) if controller == "snn" else ())
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -35,6 +35,9 @@ class JointTask:
     redundancy: int = 1
     """Copies per AND unit of the comparators (network.topologies.COMPARATORS), `signal` their vote;
     with k > 1 and no SHUNT gain given, the comparator core runs at parameters.REDUNDANT_SHUNT_GAIN[k]."""
+    kick_bits: tuple = None
+    """Each AND unit's SHUNT kick in weight bits (cmpout[0..C-1], then `signal`; network.topologies.with_kicks)
+    as `spikearm calibrate-chip` sets them for a chip; None: as built (redundancy 1 only)."""
 
     def __post_init__(self):
         topologies.check_positions(self.coarse, "coarse positions")
@@ -77,6 +80,12 @@ class JointTask:
                                  f"(coarse, fine), e.g. (0, 20)")
             pair = BiasPair(*gain)
             object.__setattr__(self, "comparator_shunt_gain", (pair.coarse, pair.fine))
+        if self.kick_bits is not None:
+            bits = self.kick_bits
+            if self.redundancy != 1 or isinstance(bits, (str, bytes)) or len(bits) != self.coarse + 1:
+                raise ValueError(f"{self.joint.name}: kick bits {bits!r} must be {self.coarse + 1} weight-bit counts "
+                                 f"(one per coarse AND unit, one for signal) of the paper's network (redundancy 1)")
+            object.__setattr__(self, "kick_bits", tuple(bits))
 
     @property
     def coarse_width_deg(self) -> float:
@@ -113,7 +122,7 @@ class JointTask:
 
     def network(self):
         return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain,
-                             self.redundancy)
+                             self.redundancy, self.kick_bits)
 
 
 def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
@@ -163,6 +172,11 @@ def trajectory(tasks) -> Trajectory:
         points[j, :len(t.points)] = t.points
         modes[j, :len(t.points)] = t.modes()
     return Trajectory(points, modes, np.array([len(t.points) for t in tasks], np.int64))
+
+
+def comparators(tasks) -> tuple:
+    """Per task, its comparator's SHUNT gain and kick bits as set (None: as built), for its results."""
+    return tuple((t.comparator_shunt_gain, t.kick_bits) for t in tasks)
 
 
 def network(tasks):

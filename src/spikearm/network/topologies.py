@@ -10,6 +10,7 @@ from ..dynapse2.table import table
 from . import parameters
 from .redundancy import check_redundancy, voted
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
+from .trims import bits_of, find, trimmed
 
 REPEAT = parameters.ENTRIES
 """CAM entries of a full-strength synapse at the fewest (every weight bit set); `fit_cam` spreads it
@@ -285,19 +286,48 @@ def _output_parts(coarse, core, repeat):
     return gate_pops + out_pops, gate_conns + out_conns
 
 
-def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None, redundancy=1):
+KICKS = (("linh", "cmpout"), ("out_linh", "signal"))
+"""The AND units' SHUNT onset kicks (inhibitor → output) a chip calibration trims: those of the
+coarse units cmpout[0..C-1], then `signal`'s."""
+
+
+def kick_bits(network) -> tuple:
+    """Each AND unit's kick in weight bits (network.trims), coarse units then `signal`."""
+    return tuple(bits_of(find(network, inh, out, "SHUNT")) for inh, out in KICKS
+                 for _ in range(network.population(out).size))
+
+
+def with_kicks(network, bits) -> Network:
+    """`network` with each AND unit's kick of `bits` weight bits (as kick_bits orders them)."""
+    bits = tuple(bits)
+    n = network.population("cmpout").size
+    if len(bits) != n + 1:
+        raise ValueError(f"kick bits {list(bits)!r}: give {n + 1} values, one per coarse AND unit and one for signal")
+    network = trimmed(network, *KICKS[0], "SHUNT", bits[:n])
+    return trimmed(network, *KICKS[1], "SHUNT", bits[n:])
+
+
+def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_gain=None, redundancy=1,
+                  kick_bits=None):
     """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
     input, its outer ring on the leaky relay core (a stray input event does not reach the WTA), on
     the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given; with
-    `redundancy` k > 1 copies per AND unit, parameters.REDUNDANT_SHUNT_GAIN[k] if not)."""
+    `redundancy` k > 1 copies per AND unit, parameters.REDUNDANT_SHUNT_GAIN[k] if not); `kick_bits`
+    (one neuron per unit): each AND unit's kick as a chip calibration sets it (with_kicks)."""
     comparator = parameters.COMPARATOR_CORE
     if comparator_shunt_gain is None and check_redundancy(redundancy) > 1:
         comparator_shunt_gain = parameters.REDUNDANT_SHUNT_GAIN[redundancy]
     if comparator_shunt_gain is not None:
         comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
-    return interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
-                        core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
-                        relay=(RELAY_CORE, parameters.RELAY_CORE), redundancy=redundancy)
+    net = interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
+                       core_parameters=(parameters.WTA_CORE, parameters.FINE_COMPARATOR_CORE, comparator),
+                       relay=(RELAY_CORE, parameters.RELAY_CORE), redundancy=redundancy)
+    if kick_bits is None:
+        return net
+    if redundancy != 1:
+        raise ValueError(f"kick bits are per AND neuron of the paper's network: redundancy {redundancy} has "
+                         f"{redundancy} copies per unit; use redundancy 1")
+    return with_kicks(net, kick_bits)
 
 
 def joints(networks):

@@ -54,20 +54,23 @@ def yield_curves_figure(result, ax=None):
     """The yield with its 95 % interval against mismatch CV or one bias, one curve per redundancy."""
     fig, (a,) = figure(ax, (1, 1), "the yield curves", (6.4, 4.2), 110)
     rows = result.to_dict()["curves"]
-    for k, colour in zip(result.redundancies, ("tab:red", "tab:blue", "tab:green", "tab:purple")):
-        mine = [r for r in rows if r["redundancy"] == k]
+    calibrated = result.calibrated or (False,) * len(result.redundancies)
+    for k, c, colour in zip(result.redundancies, calibrated, ("tab:red", "tab:blue", "tab:green", "tab:purple")):
+        mine = [r for r in rows if (r["redundancy"], r["calibrated"]) == (k, c)]
         xs = [r["mismatch_cv"] if result.axis is None else r["biases"][f"{result.axis.core}:{result.axis.name}"][1]
               for r in mine]
         a.fill_between(xs, [r["ci95"][0] for r in mine], [r["ci95"][1] for r in mine], color=colour, alpha=0.2)
         a.plot(xs, [r["yield"] for r in mine], "o-", color=colour,
-               label=f"{count(k, 'copy', 'copies')} per AND unit" + (" (the paper's network)" if k == 1 else ""))
+               label=f"{count(k, 'copy', 'copies')} per AND unit" + (" (the paper's network)" if k == 1 else "")
+               + (", each chip calibrated" if c else ""))
     a.set_ylim(-0.02, 1.02)
     a.set_xlabel("device mismatch (coefficient of variation)" if result.axis is None else result.axis.label)
     a.set_ylabel("yield (every case right)")
     a.legend(fontsize=8, loc="best", title="shaded: 95 % interval", title_fontsize=7)
     n = rows[0]["instances"] if rows else 0
     at = "" if result.axis is None else f" at CV {result.mismatch_cvs[0]:g}"
-    a.set_title(f"{result.network}: yield of untuned chips over {count(n, 'instance')} per point{at}", fontsize=9,
+    chips = "untuned or calibrated" if any(calibrated) else "untuned"
+    a.set_title(f"{result.network}: yield of {chips} chips over {count(n, 'instance')} per point{at}", fontsize=9,
                 loc="left")
     return fig
 

@@ -24,7 +24,7 @@ from ..loop.controllers import Clock, Traces
 from ..loop.coupling import Coupling, Status
 from ..loop.results import LATENCY_PARTS, Latency, LoopResult, LoopSettings
 from ..loop.run import result
-from ..loop.task import JointTask, geometry, trajectory
+from ..loop.task import JointTask, comparators, geometry, trajectory
 from ..robot import joints as J
 from .client import NoAnswer
 from .pacing import TICK_S, Pacer, go_to_start
@@ -158,7 +158,8 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     finally:
         link.close()
     latency = Latency(TICK_S * 1e3, run.parts_ms[:, :run.tick], run.age_ms[:run.tick], run.overruns)
-    settings = replace(settings, transport=link.name, chip=chip.name, redundancy=(task.redundancy,))
+    settings = replace(settings, transport=link.name, chip=chip.name, redundancy=(task.redundancy,),
+                       comparators=comparators((task,)))
     out = result((task,), "snn", run.clock, max(run.t, 1), run.flow, run.traces, np.zeros(1), coupling,
                  settings, run.record(), chip.layout, reason)
     return LoopResult(**{**out.__dict__, "latency": latency})

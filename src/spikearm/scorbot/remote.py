@@ -20,7 +20,7 @@ from ..loop.coupling import Coupling, Status
 from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult, LoopSettings
 from ..loop.run import result
-from ..loop.task import JointTask, geometry, network, trajectory
+from ..loop.task import JointTask, comparators, geometry, network, trajectory
 from ..robot import joints as J
 from . import onboard
 from . import protocol as P
@@ -134,7 +134,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
     settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name,
-                            redundancy=(task.redundancy,))
+                            redundancy=(task.redundancy,), comparators=comparators((task,)))
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 
