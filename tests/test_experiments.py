@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 
 from spikearm.chip.settings import RunSettings
-from spikearm.experiments.montecarlo import comparator_case_correct, wta_case_correct
 from spikearm.experiments.sweeps import (
+    comparator_case_correct,
     comparator_cases,
     sweep_comparator,
     sweep_interpolator,
     sweep_wta,
+    wta_case_correct,
 )
 
 
@@ -123,3 +124,18 @@ def test_a_16_ring_at_4_entries_per_synapse_survives_device_mismatch():
           for c in sweep_wta(16, 3, "wrap", RunSettings(seed=seed, mismatch_cv=0.2)).cases]
     print(f"\n16-ring, CV 0.2, {len(SEEDS)} seeds: {np.mean(ok):.1%} correct")
     assert np.mean(ok) >= 0.95
+
+
+def test_a_sweep_says_per_case_what_the_paper_network_answers_and_which_cases_differ():
+    """Nominal: every case as expected. CV 0.3, seed 1: the comparator's unit 1 stays silent on robot 1
+    with reference 1 (case 11), and the summary and JSON say so."""
+    nominal = sweep_comparator(4, RunSettings(0, 0.0)).to_dict()
+    want = [r if r is not None and r == q else None for r, q in comparator_cases(4)]
+    assert [c["expected"]["output"] for c in nominal["cases"]] == want and want.count(None) == 20
+    assert nominal["differ"] == [] and nominal["as_expected"] == 24
+    mismatched = sweep_comparator(4, RunSettings(1, 0.3))
+    d = mismatched.to_dict()
+    assert d["differ"] == [11] and not d["cases"][11]["as_expected"]
+    assert (d["cases"][11]["robot"], d["cases"][11]["reference"], sum(d["cases"][11]["output_counts"])) == (1, 1, 0)
+    assert "robot 1 reference 1: output [0, 0, 0, 0]   DIFFERS: expected output [1] alone" in mismatched.summary()
+    assert mismatched.summary().endswith("23 of 24 cases as the paper's network answers them; differ: case 11")

@@ -101,8 +101,7 @@ SPREAD_SEEDS = range(8)
 def sweep_errors(cal: Calibration, instances=None) -> int:
     """Wrong cases of the paper's comparator and full-network sweeps (C = F = 4) on the nominal
     chip and on MISMATCH_SEEDS at CV 0.2 (or on `instances`, a list of (seed, cv))."""
-    from .montecarlo import comparator_case_correct, interpolator_case_errors
-    from .sweeps import sweep_comparator, sweep_interpolator
+    from .sweeps import comparator_case_correct, interpolator_case_errors, sweep_comparator, sweep_interpolator
 
     wrong = 0
     for seed, cv in instances or [(0, 0.0)] + [(s, 0.2) for s in MISMATCH_SEEDS]:

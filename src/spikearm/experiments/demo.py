@@ -64,7 +64,7 @@ class DemoResult:
             for t in self.tunings)
         return "\n".join([
             f"full-network sweep: signal for references {reached} in {len(reached)} of "
-            f"{count(len(self.sweep.cases), 'case')}",
+            f"{count(len(self.sweep.cases), 'case')}; " + self.sweep.summary().splitlines()[-1],
             *j1,
             f"J1, ascending 0,1,2,3 (C = F = 4, offset 1; chip seed {self.seed}, mismatch CV {self.mismatch_cv:g}):",
             self.comparison.summary(), *arm,

@@ -23,8 +23,6 @@ from .sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from .trajectories import random_trajectory
 from .tune import tuning_trajectories
 
-MIN_WINNER_SPIKES = 10
-"""A WTA's winner must fire at least this often in its case."""
 NETWORKS = ("wta", "comparator", "interpolator", "loop", "suite")
 """The networks a yield is measured on: the paper's (C = F = 4, offset 1); `loop` is the closed
 loop's network driving J1, whose cases are the trajectories of LOOP_SUITE; `suite` drives each of
@@ -41,32 +39,6 @@ SUITE_KINDS = ("ascending", "descending", "turning", "random")
 SUITE_RANDOM_POINTS = 6
 REDUNDANT_ONLY = "redundancy {}: only the closed loop's network (loop, suite) has redundant units; use --redundancy 1"
 CALIBRATED_ONLY = "--calibrated calibrates the closed loop's chips: use --network loop or suite"
-
-
-def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
-    """The shifted WTA's case: only the target's inner neuron wins (≥ MIN_WINNER_SPIKES), only the
-    input's outer fires."""
-    i = case["input"]
-    target = (i + offset) % positions if boundary == "wrap" else min(max(i + offset, 0), positions - 1)
-    inner, outer = case["inner_counts"], case["outer_counts"]
-    return (inner[target] >= MIN_WINNER_SPIKES and sum(inner) == inner[target]
-            and outer[i] > 0 and sum(outer) == outer[i])
-
-
-def comparator_case_correct(case) -> bool:
-    """The coarse comparator's case: the matched position's output fires alone, nothing fires otherwise."""
-    r, q, out = case["robot"], case["reference"], case["output_counts"]
-    if r is not None and r == q:
-        return out[r] > 0 and sum(out) == out[r]
-    return sum(out) == 0
-
-
-def interpolator_case_errors(case, header) -> int:
-    """What the full network's case gets wrong (0, 1 or 2): `signal` must fire exactly when the
-    robot is at the reference's fine threshold, and only the shifted reference's inner neuron win."""
-    fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == header["fine_threshold"]
-    inner, target = case["inner_counts"], (case["reference"] + header["offset"]) % header["coarse"]
-    return int((case["signal_count"] > 0) != fire) + int(not (inner[target] > 0 and sum(inner) == inner[target]))
 
 
 def sweep_of(network: str, settings: RunSettings):
@@ -120,14 +92,7 @@ def wrong_cases(network: str, settings: RunSettings, redundancy: int = 1, calibr
         return sum(not ok for ok in loop_suite_completed(settings, network, redundancy, calibrated))
     if redundancy != 1 or calibrated:
         raise ValueError(REDUNDANT_ONLY.format(redundancy) if redundancy != 1 else CALIBRATED_ONLY)
-    result = sweep_of(network, settings)
-    if network == "wta":
-        ok = [wta_case_correct(c, 4, 1) for c in result.cases]
-    elif network == "comparator":
-        ok = [comparator_case_correct(c) for c in result.cases]
-    else:
-        ok = [interpolator_case_errors(c, result.header) == 0 for c in result.cases]
-    return len(ok) - int(sum(ok))
+    return sum(not case["as_expected"] for case in sweep_of(network, settings).cases)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,61 @@ from ..chip.settings import RunSettings
 from ..engine import InputSpikes, SpikeRecord
 from ..network import parameters, topologies
 from ..progress import bar
+from ..words import count
 from .cases import Cases, last_spike_ms, population_counts
+
+MIN_WINNER_SPIKES = 10
+"""A WTA's winner must fire at least this often in its case."""
+
+
+def wta_case_correct(case, positions, offset, boundary="wrap") -> bool:
+    """The shifted WTA's case: only the target's inner neuron wins (≥ MIN_WINNER_SPIKES), only the
+    input's outer fires."""
+    i = case["input"]
+    target = int(topologies.shift_targets(positions, offset, boundary)[i])
+    inner, outer = case["inner_counts"], case["outer_counts"]
+    return (inner[target] >= MIN_WINNER_SPIKES and sum(inner) == inner[target]
+            and outer[i] > 0 and sum(outer) == outer[i])
+
+
+def comparator_case_correct(case) -> bool:
+    """The coarse comparator's case: the matched position's output fires alone, nothing fires otherwise."""
+    r, q, out = case["robot"], case["reference"], case["output_counts"]
+    if r is not None and r == q:
+        return out[r] > 0 and sum(out) == out[r]
+    return sum(out) == 0
+
+
+def interpolator_case_errors(case, header) -> int:
+    """What the full network's case gets wrong (0, 1 or 2): `signal` must fire exactly when the
+    robot is at the reference's fine threshold, and only the shifted reference's inner neuron win."""
+    want = expected_answer("interpolator", header, case)
+    inner, target = case["inner_counts"], want["inner_winner"]
+    return int((case["signal_count"] > 0) != want["signal"]) + int(not (inner[target] > 0
+                                                                         and sum(inner) == inner[target]))
+
+
+def expected_answer(kind, header, case) -> dict:
+    """What the paper's network answers in `case` of a `kind` sweep run with `header`: the WTA's inner
+    winner (and the outer neuron of the input), the comparator's output position (None: silent),
+    the full network's `signal` (fires or not) and inner winner."""
+    if kind == "wta":
+        target = topologies.shift_targets(header["positions"], header["offset"], header["boundary"])[case["input"]]
+        return {"inner_winner": int(target), "outer": case["input"]}
+    if kind == "comparator":
+        r, q = case["robot"], case["reference"]
+        return {"output": r if r is not None and r == q else None}
+    fire = case["robot_coarse"] == case["reference"] and case["robot_fine"] == header["fine_threshold"]
+    return {"signal": bool(fire), "inner_winner": (case["reference"] + header["offset"]) % header["coarse"]}
+
+
+def as_expected(kind, header, case) -> bool:
+    """Did `case` answer as expected_answer says?"""
+    if kind == "wta":
+        return wta_case_correct(case, header["positions"], header["offset"], header["boundary"])
+    if kind == "comparator":
+        return comparator_case_correct(case)
+    return interpolator_case_errors(case, header) == 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,23 +83,38 @@ class SweepResult:
     settings: RunSettings = field(repr=False)
     chip: str = "model"
 
+    @property
+    def differ(self) -> list:
+        """The indices of the cases that did not answer as the paper's network should."""
+        return [k for k, case in enumerate(self.cases) if not case["as_expected"]]
+
     def to_dict(self) -> dict:
         ideal = {"ideal_chip": True} if self.settings.ideal_chip else {}
         return {**self.header, "chip": self.chip, "seed": self.settings.seed, "mismatch_cv": self.settings.mismatch_cv,
-                "dt_s": self.settings.dt_s, **ideal, "cases": self.cases}
+                "dt_s": self.settings.dt_s, **ideal, "cases": self.cases,
+                "as_expected": len(self.cases) - len(self.differ), "differ": self.differ}
 
     def summary(self) -> str:
-        """A line per case telling what it did."""
+        """A line per case telling what it did and, where it differs, what it should have; the verdict."""
         lines = []
         for case in self.cases:
+            want = case["expected"]
             if self.kind == "wta":
                 winner = [i for i, c in enumerate(case["inner_counts"]) if c]
-                lines.append(f"input {case['input']}: inner winners {winner} counts {case['inner_counts']}")
+                line = f"input {case['input']}: inner winners {winner} counts {case['inner_counts']}"
+                should = (f"inner winner [{want['inner_winner']}] (≥ {MIN_WINNER_SPIKES} spikes), "
+                          f"outer [{want['outer']}]")
             elif self.kind == "comparator":
-                lines.append(f"robot {case['robot']} reference {case['reference']}: output {case['output_counts']}")
+                line = f"robot {case['robot']} reference {case['reference']}: output {case['output_counts']}"
+                should = "no output" if want["output"] is None else f"output [{want['output']}] alone"
             else:
-                lines.append(f"robot c{case['robot_coarse']} f{case['robot_fine']} ref {case['reference']}: "
-                             f"signal {case['signal_count']} inner {case['inner_counts']}")
+                line = (f"robot c{case['robot_coarse']} f{case['robot_fine']} ref {case['reference']}: "
+                        f"signal {case['signal_count']} inner {case['inner_counts']}")
+                should = f"signal {'fires' if want['signal'] else 'silent'}, inner winner [{want['inner_winner']}]"
+            lines.append(line + ("" if case["as_expected"] else f"   DIFFERS: expected {should}"))
+        differ = self.differ
+        lines.append(f"{len(self.cases) - len(differ)} of {count(len(self.cases), 'case')} as the paper's network "
+                     "answers them" + (f"; differ: case {', '.join(map(str, differ))}" if differ else ""))
         return "\n".join(lines)
 
 
@@ -63,7 +132,9 @@ def _sweep(kind, header, net, cases, settings, target, progress) -> SweepResult:
         return rec, start_s
 
     try:
-        done = list(bar(cases(run, chip.layout), desc=f"sweep {kind}", unit="case", show=progress, leave=False))
+        done = [{**case, "expected": expected_answer(kind, header, case),
+                 "as_expected": as_expected(kind, header, case)}
+                for case in bar(cases(run, chip.layout), desc=f"sweep {kind}", unit="case", show=progress, leave=False)]
     finally:
         chip.close()
     return SweepResult(kind, header, done, SpikeRecord.join(records), sum(inputs, InputSpikes.empty()), net,
