@@ -72,15 +72,14 @@ def test_a_chip_no_single_gain_fits_is_calibrated_by_its_kicks():
     """CV 0.3, seed 3: the units' windows do not overlap (cell 3's lies below cell 0's), so the
     core's gain alone leaves a unit wrong; the kicks make every tuning trajectory complete."""
     cal = calibrate_chip(J1, RunSettings(3, 0.3))
-    (lo0, hi0), (lo3, hi3) = cal.windows[0], cal.windows[3]
-    assert hi3 < lo0 and cal.ok and cal.kick_bits[0] > 16 > cal.kick_bits[3]
+    assert cal.windows[3][1] < cal.windows[0][0] and cal.ok and cal.kick_bits[0] > 16 > cal.kick_bits[3]
     assert cal.bursts == 28 * 12 and cal.chip_time_s == pytest.approx(28 * 12 * GAP_S) and cal.chip_time_s < 60
     task = cal.calibrated(J1)
     for points in tuning_trajectories(4):
         run = replace(task, points=points, start_deg=None)
         assert loop.run([run], "snn", 3, 0.3).metrics[0].completed, points
-    assert not all(loop.run([replace(task, points=p, start_deg=None, kick_bits=None)], "snn", 3, 0.3).metrics[0].completed
-                   for p in tuning_trajectories(4))
+    gain_only = [replace(task, points=p, start_deg=None, kick_bits=None) for p in tuning_trajectories(4)]
+    assert not all(loop.run([run], "snn", 3, 0.3).metrics[0].completed for run in gain_only)
 
 
 def test_calibrate_chip_then_run_completes_on_20_chips_where_the_paper_network_fails(tmp_path, capsys):
