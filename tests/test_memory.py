@@ -163,6 +163,16 @@ def test_cli_memory_errors_are_one_line(one_line_error, tmp_path, monkeypatch, a
     assert names in one_line_error(argv)
 
 
+def test_tune_s_memory_flag_is_named_apart_from_the_memory_files_run_and_export_take(capsys):
+    """`--memory FILE` is a file everywhere it exists; tune's flag is --memory-driven, and click
+    points there."""
+    from spikearm.cli import main
+
+    with pytest.raises(SystemExit) as code:
+        main(["tune", "--memory", "m.json"])
+    assert code.value.code == 2 and "Did you mean '--memory-driven'?" in capsys.readouterr().err
+
+
 def test_cli_learn_from_a_run(tmp_path, capsys):
     from spikearm.cli import main
 

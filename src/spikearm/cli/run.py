@@ -126,7 +126,7 @@ def fixes(result) -> list:
             fix = (f"Calibrate this chip: spikearm calibrate-chip {where} --out cal.json, then run with "
                    f"--calibrated cal.json")
         else:
-            memory = " --memory" if s.memories else ""
+            memory = " --memory-driven" if s.memories else ""
             fix = (f"Tune this chip's comparator: spikearm tune {where} --redundancy {task.redundancy}{memory}, then "
                    f"run with the --comparator-shunt-gain it finds")
         out.append(f"{task.joint.name} did not complete: {m.reason}. {fix}{robust}")

@@ -82,8 +82,8 @@ def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
 @cli.command("tune")
 @joint_options
 @json_option("Write the scan (JSON) here.")
-@click.option("--memory", "with_memory", is_flag=True,
-              help="Tune for runs whose references come from a trajectory memory on the chip (run --memory).")
+@click.option("--memory-driven", "with_memory", is_flag=True,
+              help="Tune for runs whose references come from a trajectory memory on the chip (run --memory FILE).")
 @CHIP
 def tune_cmd(joint, coarse, fine, offset, range_deg, file, seed, mismatch, preset, redundancy, json_path, with_memory,
              chip, bitfile):

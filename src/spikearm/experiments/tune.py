@@ -70,7 +70,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
     if target.kind != "model":
         if len(tasks) != 1 or with_memory:
             raise ValueError(f"tune --chip {target.kind} tunes one joint with the host's references: drop --file "
-                             f"and --memory")
+                             f"and --memory-driven")
         return [_on_board(tasks[0], RunSettings(seed, mismatch_cv), fine_values, target, progress)]
     plans = [tuning_trajectories(t.coarse) for t in tasks]
     rows = [[] for _ in tasks]  # per task, per fine value: completion of each trajectory
