@@ -55,11 +55,14 @@ INSTANCES = {"nominal": lambda gain: ["--mismatch", "0"],
 
 @pytest.mark.parametrize("instance", list(INSTANCES))
 @pytest.mark.parametrize("link", ["udp", "mqtt"])
-def test_the_board_in_the_loop_completes_and_reports_its_latency(broker, tmp_path, tuned_gain, link, instance):
+def test_the_board_in_the_loop_completes_and_reports_its_latency(broker, tmp_path, tuned_gain, link, instance,
+                                                                  capsys):
     with running_twin(broker) as twin:
         robot = (f"udp://127.0.0.1:{twin.udp_ref_port}" if link == "udp"
                  else f"mqtt://127.0.0.1:{broker.address[1]}/EDScorbotSim")
         got = run_cli(tmp_path, robot, "--feedback-port", str(twin.udp_feedback_port), *INSTANCES[instance](tuned_gain))
+    out = capsys.readouterr().out
+    assert f"against the robot at {robot} (chip: virtual)" in out and "simulated" not in out  # a robot run ran
     joint, latency = got["joints"][0], got["latency"]
     assert joint["completed"] and joint["reached"] == POINTS
     assert got["settings"]["chip"] == "virtual" and got["settings"]["transport"].startswith(f"{link}://")

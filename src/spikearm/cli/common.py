@@ -34,9 +34,12 @@ def emit(result, json_path=None, plot=None, gif=None):
     click.echo(result.summary())
 
 
-def simulated(stop_s, elapsed_s, ideal_chip, chip="model"):
+def simulated(stop_s, elapsed_s, ideal_chip, chip="model", robot=None):
     """The closing line of a run: its time and the wall time (s), and an ideal chip if it was one
-    (`chip`: a `--chip` name; on a board the run's time is wall-clock time too)."""
+    (`chip`: a `--chip` name; on a board, or against a robot link `robot`, the run's time is
+    wall-clock time too)."""
+    if robot is not None:
+        return f"ran {stop_s:.2f} s against the robot at {robot} (chip: {chip}) in {elapsed_s:.2f} s wall time"
     if chip != "model":
         return f"ran {stop_s:.2f} s on {chip} in {elapsed_s:.2f} s wall time"
     ideal = " on an ideal chip (beyond the DYNAP-SE2's limits)" if ideal_chip else ""

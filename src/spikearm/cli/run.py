@@ -105,7 +105,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,
-                         result.settings.chip))
+                         result.settings.chip, robot))
     for line in fixes(result):
         click.echo(line)
 
