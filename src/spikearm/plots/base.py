@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import atomic_path, check_writable
+from ..progress import bar
 
 _DRAWERS = {}
 """Result type → the function drawing its figure (`register`)."""
@@ -102,7 +103,11 @@ def save(drawing, path):
     check_path(path, kind)
     with atomic_path(path) as tmp:
         if kind == "animation":
-            drawing.save(tmp, writer="pillow")
+            with bar(desc=f"render {Path(path).name}", unit="frame", leave=False) as frames:
+                def step(i, n):
+                    frames.total = n
+                    frames.update(1)
+                drawing.save(tmp, writer="pillow", progress_callback=step)
         else:
             fig.savefig(tmp, format="png")
     plt.close(fig)
