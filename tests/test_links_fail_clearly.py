@@ -133,3 +133,32 @@ def test_version(capsys):
     main(["--version"])
     assert spikearm.__version__ == version("spikearm")
     assert capsys.readouterr().out == f"spikearm {spikearm.__version__}\n"
+
+
+@pytest.mark.parametrize("link", ["udp", "mqtt"])
+def test_a_robot_run_says_each_phase_as_it_comes_and_where_the_joint_is(tmp_path, capsys, link):
+    """Against the twin: the controller found and the arm homed (MQTT), the loop's steps compiled
+    after the link is open (a link that is not there fails before), the joint brought to its first
+    point from where it stood, then the run — each a line on stderr, in that order."""
+    from spikearm.cli import main
+
+    from test_scorbot import running_twin
+
+    broker = Broker(tmp_path).start()
+    try:
+        with running_twin(broker) as twin:
+            robot = (f"udp://127.0.0.1:{twin.udp_ref_port}" if link == "udp"
+                     else f"mqtt://127.0.0.1:{broker.address[1]}/EDScorbotSim")
+            main([*RUN, "--mismatch", "0", "--robot", robot, "--feedback-port", str(twin.udp_feedback_port)])
+    finally:
+        broker.stop()
+    out, err = capsys.readouterr()
+    phases = [line for line in err.splitlines() if line.startswith("spikearm: ")]
+    expected = (["homed"] if link == "mqtt" else []) + ["compiling the loop's steps", "J1 to its first point, -45°",
+                                                         "running J1 through [0, 3, 1, 2]"]
+    assert len(phases) == len(expected) + (link == "mqtt"), phases
+    for line, want in zip(phases[link == "mqtt":], expected):
+        assert want in line, (line, want)
+    if link == "mqtt":
+        assert "controller of 6 joints; taking the arm" in phases[0]
+    assert f"against the robot at {robot}" in out

@@ -6,11 +6,13 @@ import sys
 
 import click
 
+from ..progress import show_phases
 from . import board, calibrate, memory, run, studies, sweeps  # noqa: F401 (each adds its commands to `cli`)
 from .common import cli
 
 
 def main(argv=None):
+    show_phases()
     try:
         cli.main(args=argv, prog_name="spikearm", standalone_mode=False)
     except click.exceptions.Abort:

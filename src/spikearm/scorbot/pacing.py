@@ -3,6 +3,8 @@ first point before the loop starts."""
 
 import time
 
+from ..progress import log
+
 TICK_S = 0.01
 """The loop's period: read the position, step the network 10 ms, send the reference."""
 START_TIMEOUT_S = 30.0
@@ -34,6 +36,8 @@ def go_to_start(transport, task, coupling, pacer):
     for tick in range(int(round(START_TIMEOUT_S / TICK_S))):
         transport.command(round(centre * task.joint.dsr_per_deg))
         angle = transport.angle_deg(coupling.feedback_gap_s)
+        if tick == 0:
+            log.info(f"{task.joint.name} to its first point, {centre:g}°, from {angle:.1f}°")
         still = previous is not None and abs(angle - previous) < 0.02
         calm = calm + 1 if still and abs(angle - centre) < tol else 0
         if calm >= 20:

@@ -21,6 +21,7 @@ from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult, LoopSettings
 from ..loop.run import result
 from ..loop.task import JointTask, comparators, geometry, network, trajectory
+from ..progress import bar, log
 from ..robot import joints as J
 from . import onboard
 from . import protocol as P
@@ -117,14 +118,16 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     st = _State(geometry(tasks), C.wiring(chip, tasks), trajectory(tasks), cs,
                 C.new_flow([task.start_cell], len(task.points), task.coarse, cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
-    _compile(task, sim, st)
-    if faults.any:
-        C.seed_faults(faults.seed)
-    pacer = Pacer(paced)
-    t, reason = 0, None
     link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
+    t, reason = 0, None
     try:
+        log.info("compiling the loop's steps (the first run on this machine only, about 20 s)")
+        _compile(task, sim, st)
+        if faults.any:
+            C.seed_faults(faults.seed)
+        pacer = Pacer(paced)
         go_to_start(link, task, coupling, pacer)
+        log.info(f"running {task.joint.name} through {list(task.points)} in closed loop on {link.name}")
         task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
         t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
     except NoAnswer as err:  # silent from the start
@@ -153,6 +156,7 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
     geo, wiring, traj, cs, flow, spikes, traces = st
     t, finished_at, over = 0, -1, False
     pacer.start()
+    shown = bar(total=round(clock.n_steps * sim.dt_s), unit="s", desc=f"{task.joint.name} on the robot", leave=False)
     while not over and t < clock.n_steps:
         try:
             angle = link.angle_deg(coupling.feedback_gap_s)
@@ -171,5 +175,10 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
         traces.theta_deg[r, 0], traces.command[r, 0] = angle, flow.command[0]
         traces.reference[r, 0] = traj.points[0, min(flow.k_point[0], traj.n_points[0] - 1)]
         t += done
+        if int(t * sim.dt_s) > shown.n:  # once a second: where the joint is, which point it heads for
+            shown.update(int(t * sim.dt_s) - shown.n)
+            shown.set_postfix_str(f"{angle:.1f}°, point {min(int(flow.k_point[0]), traj.n_points[0] - 1) + 1} of "
+                                  f"{traj.n_points[0]}")
         pacer.wait(t * sim.dt_s)
+    shown.close()
     return t, None

@@ -12,6 +12,7 @@ from urllib.parse import urlparse
 
 import numpy as np
 
+from ..progress import log
 from ..robot import joints as J
 from ..robot import model as M
 from . import protocol as P
@@ -184,7 +185,10 @@ class MqttTransport:
                 raise ValueError(f"{task.joint.name}: the {self.dialect.name} controllers drive J1–J4 only; pick one")
             lo, hi = limits[self.j]
             self.limits = (max(lo, self.joint.dsr_min), min(hi, self.joint.dsr_max))
+            log.info(f"{self.name}: a {self.dialect.name} controller of {len(limits)} joints; taking the arm, "
+                     f"which searches its home first (a real arm's takes 15 s or more; at most {home_timeout_s:g} s)")
             self.client.connect(wait_home_s=home_timeout_s)
+            log.info(f"{self.name}: homed")
         except BaseException:
             self.client.close()
             raise
