@@ -5,6 +5,7 @@ import os
 import stat
 import subprocess
 import sys
+from dataclasses import replace
 
 import matplotlib
 
@@ -112,10 +113,20 @@ def test_loop_figure_holds_the_run(snn_run):
     np.testing.assert_array_equal(lines["reference cell"].get_ydata(), centres)
     assert "commanded cell (interpolated)" in lines and "next point requested" in lines
     assert angle_ax.get_title(loc="left").startswith("J1 snn: points [0, 3, 1, 2], C=4 F=4 offset 1 — done in")
-    assert len(points_of(raster_ax)) == len(snn_run.spikes.times_s)
-    assert "inR" in tick_rows(raster_ax)
+    signal = snn_run.chip.ids("signal")
+    n_signal = int(np.isin(snn_run.spikes.ids, signal).sum())
+    assert n_signal >= 4  # one answer (or more) per point
+    assert len(points_of(raster_ax)) == len(snn_run.spikes.times_s) + n_signal  # each signal spike marked too
+    marked = [c for c in raster_ax.collections if len(c.get_offsets()) == n_signal and c.get_sizes()[0] > 10]
+    assert len(marked) == 1 and np.allclose(marked[0].get_offsets()[:, 1], marked[0].get_offsets()[0, 1])
+    rows = tick_rows(raster_ax)
+    assert "inR" in rows and "signal" in rows and rows["signal"] == marked[0].get_offsets()[0, 1]
+    gaps = np.diff(sorted(rows.values()))
+    assert gaps.min() > 0.05 * (raster_ax.get_ylim()[1] - raster_ax.get_ylim()[0])  # labels apart
     np.testing.assert_array_equal(drive_ax.get_lines()[0].get_ydata(), snn_run.drive_V[:, 0])
     assert drive_ax.get_xlabel() == "time (s)"
+    robot = replace(snn_run, settings=replace(snn_run.settings, transport="udp://127.0.0.1:25000"))
+    assert len(plots.plot(robot).axes) == 2  # a robot reports no drive: no panel for it
 
 
 def test_a_baseline_run_has_no_raster_and_takes_one_axes_per_panel(two_joint_runs):

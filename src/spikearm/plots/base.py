@@ -68,6 +68,30 @@ def raster(ax, times, rows, colour, dense=False):
     ax.scatter(times, rows, s=size, marker="|", color=colour, linewidths=width, rasterized=dense)
 
 
+def output_spikes(ax, times, rows):
+    """A network's output spikes (`signal`, a comparator's outputs), drawn over its raster so that
+    one or two of them stand out: red triangles."""
+    ax.scatter(times, rows, s=14, marker="v", color="tab:red", edgecolors="k", linewidths=0.3, zorder=3)
+
+
+def row_labels(ax, spans, fontsize):
+    """Label a raster's rows by population, `spans` = (name, first row, rows) in order: neighbours
+    too close to label apart at `fontsize` (pt) share one label ("first…last")."""
+    bbox = ax.get_window_extent().transformed(ax.figure.dpi_scale_trans.inverted())
+    lo, hi = ax.get_ylim()
+    rows_per_pt = (hi - lo) / max(bbox.height * 72, 1.0)
+    gap = 1.3 * fontsize * rows_per_pt
+    groups = []
+    for name, first, rows in spans:
+        if groups and groups[-1][2] - groups[-1][1] < gap:
+            groups[-1] = (groups[-1][0] + [name], groups[-1][1], first + rows)
+        else:
+            groups.append(([name], first, first + rows))
+    ticks = [(start + stop - 1) / 2 for _, start, stop in groups]
+    labels = [names[0] if len(names) == 1 else f"{names[0]}…{names[-1]}" for names, _, _ in groups]
+    ax.set_yticks(ticks, labels, fontsize=fontsize)
+
+
 def colours(name="tab20"):
     """The colour map populations are told apart by."""
     return pyplot().get_cmap(name)

@@ -6,7 +6,7 @@ import numpy as np
 from ..experiments.demo import DemoResult
 from ..loop.results import LATENCY_PARTS, Comparison, LoopResult
 from ..words import count
-from .base import CONTROLLER_COLOURS, colours, figure, raster, register
+from .base import CONTROLLER_COLOURS, colours, figure, output_spikes, raster, register, row_labels
 
 
 def _joint_panel(ax, result, j):
@@ -38,26 +38,28 @@ def _joint_panel(ax, result, j):
 
 
 def _network_raster(ax, result):
-    """The network's spikes, a row per neuron: labelled by population (one joint) or by joint's network."""
+    """The network's spikes, a row per neuron, `signal`'s marked: labelled by population (one joint;
+    neighbours too close share a label) or by joint's network."""
     chip, spikes, n_joints = result.chip, result.spikes, len(result.tasks)
-    row, ticks, labels = 0, [], []
+    row, spans = 0, []
     cmap = colours()
     for g, (name, sl) in enumerate(chip.neuron_slices.items()):
         m = (spikes.ids >= sl.start) & (spikes.ids < sl.stop)
         raster(ax, spikes.times_s[m], row + spikes.ids[m] - sl.start, cmap(g % 20), dense=True)
-        if n_joints == 1:
-            ticks.append(row + (sl.stop - sl.start - 1) / 2)
-            labels.append(name)
+        if name.rpartition(".")[2] == "signal":
+            output_spikes(ax, spikes.times_s[m], row + spikes.ids[m] - sl.start)
+        spans.append((name, row, sl.stop - sl.start))
         row += sl.stop - sl.start
-    if n_joints > 1:
+    ax.set_ylim(-1, row)
+    if n_joints == 1:
+        row_labels(ax, spans, 6)
+    else:
         per = row / n_joints
-        ticks = [per * (b + 0.5) for b in range(n_joints)]
-        labels = [f"{t.joint.name} network" for t in result.tasks]
+        ax.set_yticks([per * (b + 0.5) for b in range(n_joints)], [f"{t.joint.name} network" for t in result.tasks],
+                      fontsize=7)
         for b in range(1, n_joints):
             ax.axhline(per * b - 0.5, color="0.8", lw=0.6)
-    ax.set_yticks(ticks, labels, fontsize=5 if n_joints == 1 else 7)
-    ax.set_ylim(-1, row)
-    ax.set_ylabel("network")
+    ax.set_ylabel("network (▼ signal)")
 
 
 def _drive_panel(ax, result):
@@ -91,17 +93,23 @@ def loop_figure(result, ax=None):
     or on a board each tick's latency budget (ms). Drawn on `ax` (one axes per panel), or a new
     figure; returns the figure."""
     with_raster = result.spikes is not None
-    heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + [1.4]
-    last = "the drive" if result.latency is None else "the latency"
-    fig, axes = figure(ax, (len(heights), 1), "the loop figure (a panel per joint, "
-                       f"{'the raster, ' if with_raster else ''}{last})", (10, sum(heights) + 0.8), 110,
+    # a robot reports no drive: its panel is left out (a board's run shows its latency there)
+    bottom = _latency_panel if result.latency is not None else _drive_panel if result.settings.transport is None \
+        else None
+    heights = [2.2] * len(result.tasks) + ([2.6] if with_raster else []) + ([1.4] if bottom else [])
+    last = {_drive_panel: ", the drive", _latency_panel: ", the latency", None: ""}[bottom]
+    fig, axes = figure(ax, (len(heights), 1), "the loop figure (a panel per joint"
+                       f"{', the raster' if with_raster else ''}{last})", (10, sum(heights) + 0.8), 110,
                        sharex=True, gridspec_kw={"height_ratios": heights})
     for j in range(len(result.tasks)):
         _joint_panel(axes[j], result, j)
     axes[0].legend(fontsize=7, loc="upper left", ncol=4)
     if with_raster:
         _network_raster(axes[len(result.tasks)], result)
-    (_drive_panel if result.latency is None else _latency_panel)(axes[-1], result)
+    if bottom:
+        bottom(axes[-1], result)
+    else:
+        axes[-1].set_xlabel("time (s)")
     return fig
 
 
