@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from spikearm import loop
-from spikearm.chip.interface import Target, program
+from spikearm.chip.interface import ModelChip, Target, program
 from spikearm.chip.settings import RunSettings
 from spikearm.cli import main
 from spikearm.dynapse2.table import table
@@ -101,6 +101,21 @@ def test_calibrate_chip_then_run_completes_on_20_chips_where_the_paper_network_f
         out = json.loads((tmp_path / "c.json").read_text())
         assert out["joints"][0]["completed"], s
         assert out["settings"]["comparators"][0]["kick_bits"] == json.loads(cal.read_text())["kick_bits"]
+
+
+def test_the_exported_calibration_answers_the_battery_as_the_simulated_one(tmp_path):
+    """What is simulated is what is deployed: the calibrated network's configuration (its kicks in
+    the CAM entries' masks), programmed on the model chip, answers every burst as the spec's chip."""
+    cal = calibrate_chip(J1, RunSettings(3, 0.3))
+    task = cal.calibrated(J1)
+    main(["calibrate-chip", "--seed", "3", "--mismatch", "0.3", "--out", str(tmp_path / "cal.json")])
+    main(["export", "--calibrated", str(tmp_path / "cal.json"), "--out", str(tmp_path / "config.json")])
+    deployed = ModelChip(RunSettings(3, 0.3))
+    deployed.apply(json.loads((tmp_path / "config.json").read_text()))
+    probes = battery(task)
+    simulated = measure(program(task.network(), RunSettings(3, 0.3)), task, probes)
+    assert np.array_equal(measure(deployed, task, probes), simulated)
+    assert not wrong(task, probes, simulated)[0].any()
 
 
 def test_a_failed_paper_run_names_the_calibration_that_fixes_it(tmp_path, capsys):
