@@ -8,8 +8,8 @@ robot's paho-mqtt 1.x (the script's `mqtt.Client("subscriber_client")` is refuse
 reach their broker on port 1883 (compiled in; the script's `client.connect` takes the default), so
 each test runs its own Mosquitto on 127.0.0.1:1883 and is skipped when that port is taken. The
 bridge runs as written, with the settings of its CONFIG block pointed at this host and its
-`./sendRef` (the FPGA's SPID driver) a stand-in that logs what it is given. README ("A real
-ED-Scorbot") says how to run them."""
+`./sendRef` (the FPGA's SPID driver) a stand-in that logs what it is given. docs/scorbot.md says
+how to run them."""
 
 import json
 import os
@@ -80,7 +80,7 @@ def broker(tmp_path_factory):
 def controller(request):
     if not SIM:
         pytest.skip("edscorbot-c-cpp simulated_server not found: "
-                    "set SPIKEARM_EDSCORBOT_SIM (README, A real ED-Scorbot)")
+                    "set SPIKEARM_EDSCORBOT_SIM (docs/scorbot.md)")
     request.getfixturevalue("broker")
     spy = Spy()
     sim = subprocess.Popen(["nice", "-n", "19", SIM], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -169,7 +169,7 @@ class Counters(threading.Thread):
 def bridge(request, tmp_path):
     """(reference port, feedback port, work directory) of udp_sendRef.py running on the broker."""
     if not BRIDGE:
-        pytest.skip("udp_sendRef.py not given: set SPIKEARM_UDP_BRIDGE (README, A real ED-Scorbot)")
+        pytest.skip("udp_sendRef.py not given: set SPIKEARM_UDP_BRIDGE (docs/scorbot.md)")
     probe = subprocess.run([BRIDGE_PYTHON, "-c", "import paho.mqtt.client as m; m.Client('probe')"],
                            capture_output=True, text=True)
     if probe.returncode:

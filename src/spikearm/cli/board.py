@@ -143,7 +143,7 @@ def board_record_cmd(chip, bitfile, seed, mismatch, out):
 @click.option("--broker", default=f"127.0.0.1:{P.MQTT_PORT}", show_default=True, help="MQTT broker HOST:PORT.")
 @click.option("--name", default=twin.NAME, show_default=True, help="Robot name (topic prefix).")
 @click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=twin.DIALECT, show_default=True,
-              help="Which controllers' units and metainfo to serve (see README, A real ED-Scorbot).")
+              help="Which controllers' units and metainfo to serve (see docs/scorbot.md).")
 @click.option("--udp-ref-port", type=click.IntRange(1, 65535), default=P.UDP_REF_PORT, show_default=True)
 @click.option("--udp-feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True)
 @click.option("--feedback-host", default="127.0.0.1", show_default=True,
