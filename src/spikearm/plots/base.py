@@ -68,6 +68,17 @@ def raster(ax, times, rows, colour, dense=False):
     ax.scatter(times, rows, s=size, marker="|", color=colour, linewidths=width, rasterized=dense)
 
 
+MAX_WIDTH_PX = 2000
+"""The widest a figure is drawn (px): it stays readable on a screen at normal size."""
+OUTPUTS = ("cmpout", "signal")
+"""The populations whose one or two spikes answer a case: marked over a raster (output_spikes)."""
+
+
+def case_width_in(n_cases, dpi, per_case_in=0.9, base_in=4.0):
+    """A raster's width (in) for `n_cases` side by side at `dpi`, at most MAX_WIDTH_PX."""
+    return min(base_in + per_case_in * n_cases, MAX_WIDTH_PX / dpi)
+
+
 def output_spikes(ax, times, rows):
     """A network's output spikes (`signal`, a comparator's outputs), drawn over its raster so that
     one or two of them stand out: red triangles."""

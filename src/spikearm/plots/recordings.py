@@ -5,7 +5,7 @@ import numpy as np
 
 from ..experiments.calibrate import CalibrationReport
 from ..experiments.recordings import ReplayComparison
-from .base import colours, figure, raster, register
+from .base import OUTPUTS, case_width_in, colours, figure, output_spikes, raster, register
 from .sweeps import CASE_LEAD_MS, case_axis, grid, stack
 
 
@@ -32,7 +32,7 @@ def recording_raster(comparison, ax=None):
     last = max([0.0] + [t for cases in (chip_cases, model_cases) for _, spikes in cases for *_, t in spikes])
     window_ms = max(20.0, np.ceil(last / 10) * 10 + 5)
     n = len(chip_cases)
-    fig, axes = figure(ax, (2, 1), "a recording raster", (min(4 + 0.8 * n, 26), 2 * (1.6 + 0.16 * row)), 130,
+    fig, axes = figure(ax, (2, 1), "a recording raster", (case_width_in(n, 130, 0.8), 2 * (1.6 + 0.16 * row)), 130,
                        sharex=True)
     cmap = colours()
     colour = {name: cmap(g % 20) for g, (name, _) in enumerate(rows)}
@@ -43,6 +43,8 @@ def recording_raster(comparison, ax=None):
                 pops, idx, t = zip(*spikes)
                 raster(ax, x0 + CASE_LEAD_MS + np.array(t), [row_of[(p, i)] for p, i in zip(pops, idx)],
                        [colour[p] for p in pops])
+                out = [k for k, p in enumerate(pops) if p in OUTPUTS]
+                output_spikes(ax, x0 + CASE_LEAD_MS + np.array(t)[out], [row_of[(pops[k], idx[k])] for k in out])
             if who.startswith("chip"):
                 label = "\n".join(f"{_short(p)} {i}" for p, i in stimulus.items())
                 ax.text(x0 + window_ms / 2, row + 0.2, label, ha="center", va="bottom", fontsize=5)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..experiments.sweeps import SweepResult
-from .base import colours, figure, header, raster, register
+from .base import OUTPUTS, case_width_in, colours, figure, header, output_spikes, raster, register
 
 TITLES = {"wta": "Shifted WTA sweep", "comparator": "Coarse comparator sweep",
           "interpolator": "Full network (interpolator) sweep"}
@@ -75,7 +75,7 @@ def sweep_raster(result, ax=None, window_ms=None):
     _, ticks, row = stack(sizes)
     window_ms = _window_ms(result) if window_ms is None else window_ms
     n_cases = len(result.cases)
-    fig, (ax,) = figure(ax, (1, 1), "a sweep raster", (min(4 + 0.9 * n_cases, 26), 2.5 + 0.18 * row), 130)
+    fig, (ax,) = figure(ax, (1, 1), "a sweep raster", (case_width_in(n_cases, 130), 2.5 + 0.18 * row), 130)
     cmap = colours()
     for k, start in enumerate(result.case_starts_s):
         x0 = k * window_ms + CASE_LEAD_MS
@@ -90,6 +90,8 @@ def sweep_raster(result, ax=None, window_ms=None):
                 m = (w.ids >= sl.start) & (w.ids < sl.stop)
                 t, r = w.times_s[m], row_of["neuron"][w.ids[m]]
             raster(ax, x0 + (t - start) * 1e3, r, cmap(g % 20))
+            if kind == "neuron" and name in OUTPUTS:
+                output_spikes(ax, x0 + (t - start) * 1e3, r)
         ax.text(k * window_ms + window_ms / 2, row + 0.2, case_label(result.kind, result.cases[k]),
                 ha="center", va="bottom", fontsize=6)
     grid(ax, n_cases, window_ms, sizes, ticks, [name for name, _, _ in groups])
