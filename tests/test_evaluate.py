@@ -53,9 +53,11 @@ def test_on_a_nominal_chip_snn_is_its_exact_policy(evaluation):
         assert abs(s.completion_s - e.completion_s) < SNN_COST_S, (s, e)
 
 
-def test_cli_writes_the_issue_json_and_the_figure(tmp_path):
+def test_cli_writes_the_issue_json_and_the_figure(tmp_path, capsys):
     out, png = tmp_path / "e.json", tmp_path / "e.png"
     main(["evaluate", "--trajectories", "2", "--seeds", "1", "--mismatch", "0", "--json", str(out), "--plot", str(png)])
+    assert capsys.readouterr().out.rstrip().endswith("mean [95 % bootstrap interval of the mean, within the values' "
+                                                     "range]")  # the table says what its brackets are
     data = json.loads(out.read_text())
     assert data["trajectories"] == 2 and data["seeds"] == 1 and list(data["controllers"]) == list(loop.CONTROLLERS)
     for row in data["controllers"].values():

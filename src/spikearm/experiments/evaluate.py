@@ -63,11 +63,13 @@ class Evaluation:
         return out
 
     def summary(self) -> str:
-        """A row per controller: completion rate and the mean [95 % interval] of each metric."""
+        """A row per controller: completion rate and the mean [95 % interval] of each metric; what the
+        brackets are, last."""
         rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in SUMMARISED)]
         for c, row in self.to_dict()["controllers"].items():
             cells = " ".join(f"{_interval(row[k]):>26s}" for k in SUMMARISED)
             rows.append(f"{c:10s} {row['completion_rate']:5.0%} {cells}")
+        rows.append("mean [95 % bootstrap interval of the mean, within the values' range]")
         return "\n".join(rows)
 
 
