@@ -15,7 +15,7 @@ import pytest
 from spikearm.robot.joints import ENCODER_CENTRE, JOINTS
 from spikearm.scorbot import protocol as P
 from spikearm.scorbot import transports
-from spikearm.scorbot.client import ArmClient, NoAnswer, UdpLink, Unreachable
+from spikearm.scorbot.client import Access, ArmClient, NoAnswer, UdpLink, Unreachable
 from spikearm.scorbot.twin import BEHAVIOURS, HOME_ORDER, TICK_S, Twin
 
 from wire import Broker, free_port, wait_for
@@ -641,7 +641,7 @@ def test_the_udp_interval_is_set_on_the_command_line_and_checked(one_line_error)
     assert "UDP reference interval nan ms is not a time; give at least 68 ms" in err
     for extra in (["--udp-interval-ms", "100"], ["--dialect", "mocked"]):
         err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", *extra])
-        assert "--udp-interval-ms and --dialect are for a robot link; add --robot or drop them" in err
+        assert "--udp-interval-ms, --dialect and --mqtt-ca are for a robot link; add --robot or drop them" in err
     err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,1", "--robot", f"udp://127.0.0.1:{free_port(UDP)}",
                           "--dialect", "mocked"])
     assert "--dialect names an MQTT controller's family; drop it for udp://" in err
@@ -696,8 +696,10 @@ def test_robot_address():
     with pytest.raises(ValueError, match="use udp://HOST"):
         transports.parse_robot("tcp://robot")
     assert transports.parse_robot("udp://10.0.0.5") == ("udp", "10.0.0.5", 25000)
-    assert transports.parse_robot("mqtt://broker:1884/EDScorbot") == ("mqtt", "broker", 1884, "EDScorbot")
-    with pytest.raises(ValueError, match="mqtt://HOST"):
+    assert transports.parse_robot("mqtt://broker:1884/EDScorbot") == ("mqtt", "broker", 1884, "EDScorbot", Access())
+    assert transports.parse_robot("mqtts://lab@broker/EDScorbot") == ("mqtt", "broker", 8883, "EDScorbot",
+                                                                      Access("lab", True))
+    with pytest.raises(ValueError, match=r"mqtt\[s\]://\[USER@\]HOST"):
         transports.parse_robot("mqtt://broker")  # no robot name
 
 

@@ -13,6 +13,7 @@ from ..loop.faults import Faults
 from ..network.memory import Memory
 from ..scorbot import protocol as P
 from ..scorbot import twin
+from ..scorbot.transports import broker_address
 from .common import (
     CALIBRATED,
     CHIP,
@@ -140,7 +141,11 @@ def board_record_cmd(chip, bitfile, seed, mismatch, out):
 
 
 @cli.command("twin")
-@click.option("--broker", default=f"127.0.0.1:{P.MQTT_PORT}", show_default=True, help="MQTT broker HOST:PORT.")
+@click.option("--broker", default=f"127.0.0.1:{P.MQTT_PORT}", show_default=True,
+              help="MQTT broker HOST:PORT, or mqtt[s]://[USER@]HOST[:PORT] (the user's password in "
+                   "$SPIKEARM_MQTT_PASSWORD or the file $SPIKEARM_MQTT_PASSWORD_FILE names; mqtts: TLS).")
+@click.option("--mqtt-ca", type=click.Path(dir_okay=False),
+              help="With --broker mqtts://: the CA certificate (PEM) the broker's is checked against [the system's].")
 @click.option("--name", default=twin.NAME, show_default=True, help="Robot name (topic prefix).")
 @click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=twin.DIALECT, show_default=True,
               help="Which controllers' units and metainfo to serve (see docs/scorbot.md).")
@@ -161,17 +166,15 @@ def board_record_cmd(chip, bitfile, seed, mismatch, out):
 @click.option("--faults", help="Faults on the arm's side (seeded by --seed): encoder_noise_counts, encoder_stuck_s, "
                                "feedback_gap_s (DURATION@START from the twin's start), drop_ref, jitter_ms.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the faults' draws.")
-def twin_cmd(broker, name, dialect, udp_ref_port, udp_feedback_port, feedback_host, udp_feedback_ms, udp_apply_ms,
-             home_s, position_stream, error_replies, faults, seed):
+def twin_cmd(broker, mqtt_ca, name, dialect, udp_ref_port, udp_feedback_port, feedback_host, udp_feedback_ms,
+             udp_apply_ms, home_s, position_stream, error_replies, faults, seed):
     """Serve a simulated ED-Scorbot on the MQTT controller protocol and the UDP link, in real time."""
     injected = Faults.parse(faults or "", seed=seed).on_the_arm()
-    host, _, port = broker.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"broker {broker!r} must be HOST:PORT, e.g. 127.0.0.1:1883")
+    host, port, access = broker_address(broker, mqtt_ca)
     extras = [e for e, on in zip(twin.EXTRAS, (position_stream, error_replies)) if on]
-    served = twin.Twin((host, int(port)), name, udp_ref_port, udp_feedback_port, home_s=home_s,
+    served = twin.Twin((host, port), name, udp_ref_port, udp_feedback_port, home_s=home_s,
                        feedback_host=feedback_host, dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
-                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected)
+                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected, access=access)
     served.say = lambda line: click.echo(f"spikearm: {line}", err=True)
     served.start()
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "

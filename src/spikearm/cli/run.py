@@ -39,7 +39,9 @@ from .common import (
 
 ROBOT_OPTIONS = options(
     click.option("--robot", help="Drive a real robot (or the twin) in real time: udp://HOST[:PORT] or "
-                                 "mqtt://BROKER[:PORT]/NAME."),
+                                 "mqtt[s]://[USER@]BROKER[:PORT]/NAME (the user's password in "
+                                 "$SPIKEARM_MQTT_PASSWORD or the file $SPIKEARM_MQTT_PASSWORD_FILE names; "
+                                 "mqtts: TLS)."),
     click.option("--feedback-port", type=click.IntRange(1, 65535), default=P.UDP_FEEDBACK_PORT, show_default=True,
                  help="Local UDP port the robot streams its counters to (with --robot)."),
     click.option("--udp-interval-ms", type=float, default=None,
@@ -49,11 +51,14 @@ ROBOT_OPTIONS = options(
     click.option("--dialect", type=click.Choice(list(P.DIALECTS)), default=None,
                  help="The MQTT controller's family (with --robot mqtt://); default: told from its metainfo "
                       "(mocked_server must be named: its table is c-cpp's)."),
+    click.option("--mqtt-ca", type=click.Path(dir_okay=False),
+                 help="With --robot mqtts://: the CA certificate (PEM) the broker's is checked against "
+                      "[the system's]."),
 )
 
 
-def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths, coupling,
-         seed, mismatch, joints, target=Target(), calibration=None):
+def _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mismatch, joints, target=Target(),
+         calibration=None):
     """The run the options ask for: the memories' own points unless --trajectory/--file are given;
     with `calibration` (a calibrate-chip file) the paper's network as it sets it."""
     memories = [Memory.load(p) for p in memory_paths] or None
@@ -68,8 +73,6 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
                  for m in memories] if own else tasks(**{**joints, "redundancy": k})
     if calibration is not None:
         run_tasks = calibrated_tasks(calibration, run_tasks, seed, mismatch, target.kind)
-    link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
-                                      dialect)
     faults = Faults.parse(faults or "", seed=seed)
     return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip,
                               target)
@@ -94,14 +97,16 @@ def _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ide
 @STOP_AT_TURNS
 @CHIP
 @CALIBRATED
-def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip,
-            memory_paths, settle_s, stop_at_turns, chip, bitfile, calibration, seed, mismatch, **joints):
+def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, mqtt_ca, faults,
+            ideal_chip, memory_paths, settle_s, stop_at_turns, chip, bitfile, calibration, seed, mismatch, **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller;
     with --chip virtual|dynapse2 and --robot, the network on a board in the loop with the arm."""
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
     t = time.perf_counter()
-    result = _run(controller, robot, feedback_port, udp_interval_ms, dialect, faults, ideal_chip, memory_paths,
-                  coupling, seed, mismatch, joints, Target.parse(chip, bitfile), calibration)
+    link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
+                                      dialect, mqtt_ca)
+    result = _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mismatch, joints,
+                  Target.parse(chip, bitfile), calibration)
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,

@@ -1,11 +1,15 @@
 """Clients of the ED-Scorbot's host interfaces, for the real robot or the twin alike."""
 
+import os
 import queue
 import socket
+import ssl
 import struct
 import threading
 import time
 import uuid
+from dataclasses import dataclass
+from pathlib import Path
 
 import paho.mqtt.client as mqtt
 
@@ -22,6 +26,10 @@ COUNTER_MAX = 2 * J.ENCODER_CENTRE - 1
 
 class NoAnswer(TimeoutError):
     """Nothing answered in time: the message says who was asked, where, and what to check."""
+
+
+class Untrusted(ValueError):
+    """A TLS broker whose certificate this client does not trust: the message names the check that failed."""
 
 
 class Refused(RuntimeError):
@@ -59,6 +67,78 @@ def put_newest(q: queue.Queue, item):
                 pass
 
 
+PASSWORD_ENV, PASSWORD_FILE_ENV = "SPIKEARM_MQTT_PASSWORD", "SPIKEARM_MQTT_PASSWORD_FILE"
+"""Where a broker user's password comes from: the variable itself, or a file it names (never the
+command line, never printed or written to results)."""
+
+
+@dataclass(frozen=True)
+class Access:
+    """How a broker lets this client in: as `user` (its password read from PASSWORD_ENV or the file
+    PASSWORD_FILE_ENV names, when connecting: it is not kept here), over TLS (`tls`, mqtts://)
+    against the CA certificates of `ca_file` (None: the system's)."""
+
+    user: str | None = None
+    tls: bool = False
+    ca_file: str | None = None
+
+    def __post_init__(self):
+        if self.ca_file is not None and not self.tls:
+            raise ValueError(f"--mqtt-ca {self.ca_file} checks a TLS broker: use mqtts://HOST:PORT/NAME (or drop it)")
+        if self.ca_file is not None and not Path(self.ca_file).is_file():
+            raise ValueError(f"CA file {self.ca_file!r} does not exist: give the PEM file of the CA that signed the "
+                             "broker's certificate")
+
+    def password(self) -> str:
+        """The user's password, from the environment; a one-line error naming both ways if neither is set."""
+        if os.environ.get(PASSWORD_ENV) is not None:
+            return os.environ[PASSWORD_ENV]
+        path = os.environ.get(PASSWORD_FILE_ENV)
+        if path is None:
+            raise ValueError(f"MQTT user {self.user!r} needs a password: set {PASSWORD_ENV} to it, or "
+                             f"{PASSWORD_FILE_ENV} to a file holding it (never on the command line)")
+        try:
+            return Path(path).read_text().strip("\n")
+        except OSError as err:
+            raise ValueError(f"{PASSWORD_FILE_ENV}={path}: cannot read the password file ({err.strerror})") from None
+
+    def apply(self, client) -> None:
+        """Set `client` (paho) up to be let in: its user and password, its TLS context."""
+        if self.user is not None:
+            client.username_pw_set(self.user, self.password())
+        if self.tls:
+            client.tls_set_context(ssl.create_default_context(cafile=self.ca_file))
+
+    def check_tls(self, host, port, timeout_s) -> None:
+        """Shake hands with the broker once (TLS only): Unreachable naming the certificate's fault
+        if this client does not trust it."""
+        if not self.tls:
+            return
+        context = ssl.create_default_context(cafile=self.ca_file)
+        try:
+            with socket.create_connection((host, port), timeout_s) as raw, \
+                    context.wrap_socket(raw, server_hostname=host):
+                pass
+        except ssl.SSLCertVerificationError as err:
+            ca = f"the CA file {self.ca_file}" if self.ca_file else "the system's CAs"
+            raise Untrusted(f"the MQTT broker at {host}:{port} is not trusted ({err.verify_message}) by {ca}: "
+                              "give the CA that signed its certificate with --mqtt-ca FILE") from None
+        except (ssl.SSLError, OSError) as err:
+            raise Unreachable(f"no TLS broker at {host}:{port} ({err.__class__.__name__}: {err}): start one there, "
+                              "or use mqtt:// for a broker without TLS") from None
+
+    def scheme(self) -> str:
+        return "mqtts" if self.tls else "mqtt"
+
+    def who(self) -> str:
+        """The user as an address holds it (`USER@`), or nothing."""
+        return "" if self.user is None else f"{self.user}@"
+
+    def whom(self) -> str:
+        """Who asks to be let in, in words."""
+        return "anonymous clients" if self.user is None else f"user {self.user}"
+
+
 class ArmClient:
     """The controller protocol over MQTT: metainfo, connect, move, apply, cancel, watch `moved`.
 
@@ -71,8 +151,9 @@ class ArmClient:
     metainfo without numeric limits) is ignored; unread answers are bounded (QUEUE_LIMIT)."""
 
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), robot="EDScorbot", client_id=None, timeout_s=5.0,
-                 dialect=None):
-        self.robot, self.broker, self.timeout_s = robot, tuple(broker), float(timeout_s)
+                 dialect=None, access=Access()):
+        self.robot, self.broker, self.timeout_s, self.access = robot, tuple(broker), float(timeout_s), access
+        self._refusal = None  # the broker's reason for not letting this client in
         self.dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
         self.id = client_id or f"spikearm-{uuid.uuid4().hex[:8]}"
         self._answers = queue.Queue(QUEUE_LIMIT)
@@ -90,6 +171,7 @@ class ArmClient:
         self._mqtt.on_message = self._on_message
         self._mqtt.reconnect_delay_set(0.1, 1.0)
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
+        access.apply(self._mqtt)
 
     def open(self):
         """Connect to the broker; Unreachable at once if nothing accepts there (refused, no such
@@ -98,11 +180,16 @@ class ArmClient:
             return self
         self._failed.clear()
         self._tried.clear()
+        self.access.check_tls(*self.broker, self.timeout_s)
         self._mqtt.connect_async(*self.broker)
         self._mqtt.loop_start()
         if not (self._tried.wait(self.timeout_s) and self._connected.is_set()):
             self._mqtt.loop_stop()
             host, port = self.broker
+            if self._refusal is not None:
+                raise Unreachable(f"the MQTT broker at {host}:{port} does not let {self.access.whom()} in "
+                                  f"({self._refusal}): check the user in the address and its password "
+                                  f"({PASSWORD_ENV} or {PASSWORD_FILE_ENV})")
             how = "refused or unreachable" if self._failed.is_set() else f"no answer within {self.timeout_s:g} s"
             raise Unreachable(f"no MQTT broker at {host}:{port} ({how}): start one there (e.g. mosquitto -p {port}) "
                               f"with the robot's controller or `spikearm twin` on it, or check the HOST:PORT")
@@ -125,6 +212,11 @@ class ArmClient:
         self.close()
 
     def _on_connect(self, client, userdata, flags, reason, properties):
+        if reason.is_failure:  # not let in (user, password): paho would retry for ever
+            self._refusal = str(reason)
+            client.disconnect()
+            self._tried.set()
+            return
         client.subscribe([(P.METAINFO_TOPIC, 1), (P.commands_topic(self.robot), 1), (P.moved_topic(self.robot), 1)])
         self._connected.set()
         self._tried.set()

@@ -18,6 +18,8 @@ from ..robot import joints as J
 
 MQTT_PORT = 1883
 """The brokers' port."""
+MQTTS_PORT = 8883
+"""MQTT over TLS's port."""
 UDP_REF_PORT = 25000
 """The robot's port for the four joint references (UDP)."""
 UDP_FEEDBACK_PORT = 26000

@@ -7,7 +7,7 @@ the transport decides what goes on the wire and when) and `close()`."""
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from urllib.parse import urlparse
 
 import numpy as np
@@ -16,7 +16,17 @@ from ..progress import log
 from ..robot import joints as J
 from ..robot import model as M
 from . import protocol as P
-from .client import ArmClient, NoAnswer, Refused, UdpLink, Unreachable, iter_queue
+from .client import (
+    PASSWORD_ENV,
+    PASSWORD_FILE_ENV,
+    Access,
+    ArmClient,
+    NoAnswer,
+    Refused,
+    UdpLink,
+    Unreachable,
+    iter_queue,
+)
 from .pacing import TICK_S
 
 UDP_MIN_INTERVAL_S = 0.07
@@ -30,14 +40,36 @@ UDP_OPEN_S = 2.0
 
 
 def parse_robot(url: str) -> tuple:
-    """`udp://HOST[:PORT]` → ("udp", host, port); `mqtt://HOST[:PORT]/NAME` → ("mqtt", host, port, name)."""
+    """`udp://HOST[:PORT]` → ("udp", host, port); `mqtt[s]://[USER@]HOST[:PORT]/NAME` → ("mqtt", host,
+    port, name, its Access: the user, TLS for mqtts)."""
     u = urlparse(url)
-    if u.scheme == "udp" and u.hostname:
-        return "udp", u.hostname, u.port or P.UDP_REF_PORT
-    if u.scheme == "mqtt" and u.hostname and u.path.strip("/"):
-        return "mqtt", u.hostname, u.port or P.MQTT_PORT, u.path.strip("/")
+    if u.password is not None:
+        raise ValueError(f"robot address {url.replace(u.password, '***')!r} holds a password: give the user alone "
+                         f"(mqtt://USER@HOST/NAME) and the password in {PASSWORD_ENV} or a file {PASSWORD_FILE_ENV} "
+                         "names, never on the command line")
+    try:
+        port = u.port
+    except ValueError:
+        port = -1
+    if u.scheme == "udp" and u.hostname and port != -1 and not u.username:
+        return "udp", u.hostname, port or P.UDP_REF_PORT
+    if u.scheme in ("mqtt", "mqtts") and u.hostname and u.path.strip("/") and port != -1:
+        tls = u.scheme == "mqtts"
+        return "mqtt", u.hostname, port or (P.MQTTS_PORT if tls else P.MQTT_PORT), u.path.strip("/"), \
+            Access(u.username, tls)
     raise ValueError(f"robot address {url!r}: use udp://HOST[:PORT] (reference port, default {P.UDP_REF_PORT}) "
-                     f"or mqtt://HOST[:PORT]/NAME (broker, robot name)")
+                     f"or mqtt[s]://[USER@]HOST[:PORT]/NAME (broker, robot name; mqtts: TLS)")
+
+
+def broker_address(text, ca_file=None) -> tuple:
+    """A broker as `--broker` gives it, HOST:PORT or mqtt[s]://[USER@]HOST[:PORT]: (host, port, Access)."""
+    if "://" not in text:
+        host, _, port = text.rpartition(":")
+        if not host or not port.isdigit():
+            raise ValueError(f"broker {text!r} must be HOST:PORT (e.g. 127.0.0.1:1883) or mqtt[s]://[USER@]HOST[:PORT]")
+        text = f"mqtt://{host}:{port}"
+    _, host, port, _, access = parse_robot(text.rstrip("/") + "/broker")
+    return host, port, replace(access, ca_file=ca_file)
 
 
 def check_udp_interval(min_interval_s):
@@ -65,29 +97,35 @@ class RobotLink:
     feedback_port: int = P.UDP_FEEDBACK_PORT
     udp_interval_s: float = UDP_MIN_INTERVAL_S
     dialect: str | None = None
+    access: Access = Access()
 
     @staticmethod
-    def parse(address, feedback_port=P.UDP_FEEDBACK_PORT, udp_interval_s=None, dialect=None) -> "RobotLink | None":
+    def parse(address, feedback_port=P.UDP_FEEDBACK_PORT, udp_interval_s=None, dialect=None,
+              ca_file=None) -> "RobotLink | None":
         """The link to the robot at `address` (`parse_robot`), or None (no address: the simulated
         joints); a one-line error for an option the link does not take."""
         if address is None:
-            if udp_interval_s is not None or dialect:
-                raise ValueError("--udp-interval-ms and --dialect are for a robot link; add --robot or drop them")
+            if udp_interval_s is not None or dialect or ca_file:
+                raise ValueError("--udp-interval-ms, --dialect and --mqtt-ca are for a robot link; add --robot or "
+                                 "drop them")
             return None
         kind, host, port, *name = parse_robot(address)
+        access = replace(name.pop(), ca_file=ca_file) if kind == "mqtt" else Access()
+        if ca_file and kind != "mqtt":
+            raise ValueError("--mqtt-ca checks a TLS broker's certificate; drop it for udp://")
         if udp_interval_s is not None and kind != "udp":
             raise ValueError("--udp-interval-ms paces the UDP link; drop it for mqtt://")
         if dialect and kind != "mqtt":
             raise ValueError("--dialect names an MQTT controller's family; drop it for udp://")
         interval_s = UDP_MIN_INTERVAL_S if udp_interval_s is None else udp_interval_s
-        return RobotLink(kind, host, port, name[0] if name else None, feedback_port, interval_s, dialect)
+        return RobotLink(kind, host, port, name[0] if name else None, feedback_port, interval_s, dialect, access)
 
     def opener(self, task):
         """A function that opens this link for `task`'s joint (the UDP interval checked now)."""
         if self.kind == "udp":
             check_udp_interval(self.udp_interval_s)
             return lambda: UdpTransport(task, self.host, self.port, self.feedback_port, self.udp_interval_s)
-        return lambda: MqttTransport(task, self.host, self.port, self.name, self.dialect)
+        return lambda: MqttTransport(task, self.host, self.port, self.name, self.dialect, access=self.access)
 
 
 class SimulatedJoint:
@@ -170,9 +208,10 @@ class MqttTransport:
     stays unanswered `move_timeout_s`."""
 
     def __init__(self, task, host, port, robot, dialect=None, home_timeout_s=180.0, move_timeout_s=30.0,
-                 max_step_deg=None):
-        self.joint, self.name, self.move_timeout_s = task.joint, f"mqtt://{host}:{port}/{robot}", move_timeout_s
-        self.client = ArmClient((host, port), robot, dialect=dialect).open()
+                 max_step_deg=None, access=Access()):
+        self.joint, self.move_timeout_s = task.joint, move_timeout_s
+        self.name = f"{access.scheme()}://{access.who()}{host}:{port}/{robot}"
+        self.client = ArmClient((host, port), robot, dialect=dialect, access=access).open()
         try:
             info = self.client.metainfo()
             self.dialect = self.client.dialect

@@ -38,7 +38,7 @@ from ..loop.faults import NO_FAULTS
 from ..robot import joints as J
 from ..robot import model as M
 from . import protocol as P
-from .client import bind
+from .client import PASSWORD_ENV, PASSWORD_FILE_ENV, Access, Unreachable, bind
 from .protocol import Signal
 
 UDP_FORMAT = "<4f"
@@ -105,7 +105,7 @@ class Twin:
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, access=Access()):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
@@ -149,6 +149,8 @@ class Twin:
         self._broker_down = False  # a lost or failed connection reported, and none since
         self._mqtt.reconnect_delay_set(0.1, 1.0)
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
+        self.access = access
+        access.apply(self._mqtt)
         self.ready = threading.Event()
         """Set once the twin listens on its topics."""
         self._threads = []
@@ -163,6 +165,12 @@ class Twin:
 
     # ----- life cycle
     def start(self):
+        """Serve; a TLS broker whose certificate is not trusted raises client.Untrusted (one with
+        none there yet is retried, as a plain one)."""
+        try:
+            self.access.check_tls(*self.broker, 2.0)
+        except Unreachable:
+            pass  # no broker there yet: the UDP link alone, retried (_on_connect_fail)
         self._udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         bind(self._udp, (self.udp_host, self.udp_ref_port), "--udp-ref-port")
         self._udp.settimeout(0.1)
@@ -249,6 +257,12 @@ class Twin:
 
     # ----- MQTT
     def _on_connect(self, client, userdata, flags, reason, properties):
+        if reason.is_failure:  # not let in: retrying would not change it
+            self._say(f"error: the MQTT broker at {self._broker()} does not let {self.access.whom()} in "
+                      f"({reason}): serving the UDP link only; check the user and its password "
+                      f"({PASSWORD_ENV} or {PASSWORD_FILE_ENV})")
+            client.disconnect()
+            return
         client.subscribe([(P.METAINFO_TOPIC, 1), (P.commands_topic(self.name), 1)])
         if self._broker_down:
             self._broker_down = False
