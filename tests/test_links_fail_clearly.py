@@ -162,3 +162,36 @@ def test_a_robot_run_says_each_phase_as_it_comes_and_where_the_joint_is(tmp_path
     if link == "mqtt":
         assert "controller of 6 joints; taking the arm" in phases[0]
     assert f"against the robot at {robot}" in out
+
+
+def _edited(table, listed):
+    """A lab's edit of a controller's limit table: each driven joint's range narrowed by a tenth
+    (its order kept), the first `listed` joints listed."""
+    out = [(lo * 0.9, hi * 0.9) if k < 4 else (lo, hi) for k, (lo, hi) in enumerate(table)]
+    return [tuple(type(v)(round(x)) if isinstance(v, int) else x for x, v in zip(pair, table[k]))
+            for k, pair in enumerate(out)][:listed]
+
+
+@pytest.mark.parametrize("listed", [6, 4])
+@pytest.mark.parametrize("dialect", ["c-cpp", "servitization", "java"])
+def test_a_controller_whose_limit_table_a_lab_edited_is_recognised_and_driven(tmp_path, capsys, dialect, listed):
+    """Narrowed limits, or only J1–J4 listed: told from what the edit leaves (units, the order of
+    minima and maxima), with one warning naming --dialect; the run completes."""
+    from spikearm.cli import main
+    from spikearm.scorbot import protocol as P
+    from spikearm.scorbot.twin import Twin
+
+    broker = Broker(tmp_path).start()
+    try:
+        with Twin(broker.address, name="EDScorbotSim", udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP),
+                  home_s=0.2, dialect=dialect, limits=_edited(P.DIALECTS[dialect].limits, listed)) as twin:
+            twin.wait_ready()
+            main(["run", "--joint", "J1", "--trajectory", "0,1", "--range", "-40,40", "--mismatch", "0", "--robot",
+                  f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim", "--json", str(tmp_path / "r.json")])
+    finally:
+        broker.stop()
+    err = capsys.readouterr().err
+    warnings = [line for line in err.splitlines() if "no known controller's table" in line]
+    assert len(warnings) == 1 and f"read as {dialect} (" in warnings[0] and "--dialect" in warnings[0], err
+    joint = __import__("json").loads((tmp_path / "r.json").read_text())["joints"][0]
+    assert joint["completed"] and joint["reached"] == [0, 1], joint["reason"]

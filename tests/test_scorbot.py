@@ -111,13 +111,20 @@ def test_metainfo_limits_are_normalised_to_ordered_dsr_and_the_dialect_detected(
         [-465.0, 465.0, -1034.0, 564.0, -248.0, 449.5, -1585.04, 1585.04], abs=0.01)
     assert P.detect_dialect(JAVA_METAINFO).name == "java"
     assert P.limits_dsr(JAVA_METAINFO, P.DIALECTS["java"], joints)[0] == (-450.0, 500.0)
-    edited_java = {"joints": [{"minimum": -450, "maximum": 500}] + [{"minimum": 0, "maximum": 1}] * 5}
-    assert P.detect_dialect(edited_java).name == "java"  # J1's limits are its DSR limits
-    unknown = {"signal": 2, "name": "EDScorbot", "joints": [{"minimum": 100, "maximum": -100}] * 6}
-    with pytest.raises(P.ProtocolError, match=r"metainfo limits \(J1 100, -100, …\) are no known controller's, "
-                                              r"so its units are unknown: "
-                                              r"name its dialect \(c-cpp, servitization, mocked, java"):
-        P.detect_dialect(unknown)
+    # a table a lab edited: told by its units and the order of each driven joint's minimum and maximum
+    edited_java = {"joints": [{"minimum": -400, "maximum": 450}] + [{"minimum": 0, "maximum": 1}] * 5}
+    assert P.detect_dialect(edited_java).name == "java"  # whole numbers, each minimum first
+    edited_servitization = {"joints": [{"minimum": 150.0, "maximum": -150.0}]
+                            + [{"minimum": -50.0, "maximum": 90.0}] * 3}
+    assert P.detect_dialect(edited_servitization).name == "servitization"  # J1's alone swapped, 4 joints listed
+    swapped = {"signal": 2, "name": "EDScorbot", "joints": [{"minimum": 100, "maximum": -100}] * 6}
+    dia, why = P.recognise_dialect(swapped)
+    assert dia.name == "c-cpp" and why.startswith("metainfo limits are no known controller's table (edited?): "
+                                                  "read as c-cpp (degrees, every driven joint's") and "--dialect" in why
+    mixed = {"joints": [{"minimum": -1.5, "maximum": 2.5}, {"minimum": 3.0, "maximum": 1.0}] * 3}
+    dia, why = P.recognise_dialect(mixed)
+    assert dia.name == "c-cpp" and "degrees, the safest reading" in why  # never DSR unless it says so
+    assert P.recognise_dialect(C_CPP_METAINFO) == (P.DIALECTS["c-cpp"], None)  # an exact table: no warning
     with pytest.raises(P.ProtocolError, match="needs numeric minimum and maximum"):
         P.limits_dsr({"joints": [{"min": 1}]}, dia, joints)
     with pytest.raises(ValueError, match="unknown controller dialect 'ros'; known: c-cpp, servitization"):

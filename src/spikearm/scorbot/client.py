@@ -13,6 +13,7 @@ from pathlib import Path
 
 import paho.mqtt.client as mqtt
 
+from ..progress import log
 from ..robot import joints as J
 from . import protocol as P
 from .protocol import Signal
@@ -282,7 +283,10 @@ class ArmClient:
         """The robot's metainfo; fixes the dialect from it unless one was given."""
         self._send(Signal.ARM_GET_METAINFO)
         info = self._await(Signal.ARM_METAINFO, "ARM_GET_METAINFO")
-        self.dialect = self.dialect or P.detect_dialect(info)
+        if self.dialect is None:
+            self.dialect, edited = P.recognise_dialect(info)
+            if edited:
+                log.warning(f"{self.robot}: {edited}")
         return info
 
     def status(self) -> dict:

@@ -140,20 +140,35 @@ def dialect(name: str) -> Dialect:
 
 
 def detect_dialect(info: dict) -> Dialect:
-    """The dialect whose limit table a metainfo reply carries (c-cpp's where mocked_server's is the
-    same: name mocked explicitly), or Java's when J1's limits are its DSR limits; ProtocolError for
-    a table no controller sends (name the dialect then)."""
+    """The dialect a metainfo reply says (recognise_dialect)."""
+    return recognise_dialect(info)[0]
+
+
+def recognise_dialect(info: dict) -> tuple:
+    """(the dialect, None) whose limit table a metainfo reply carries exactly (c-cpp's where
+    mocked_server's is the same: name mocked explicitly); for a table a lab edited, (the dialect, why)
+    told from what editing the values leaves: units and the order of each driven joint's minimum and
+    maximum — Java's whole DSR numbers, each minimum first; Servitization's degrees with J1's alone
+    swapped; c-cpp's with J1–J4 swapped (`ref_to_angle`'s negative factors) — else c-cpp's degrees,
+    the safest reading (a DSR controller takes them as small references)."""
     limits = metainfo_limits(info)
     for dia in DIALECTS.values():
         if len(limits) == len(dia.limits) and all(
                 math.isclose(a, b, rel_tol=1e-6) for got, want in zip(limits, dia.limits) for a, b in zip(got, want)):
-            return dia
-    java = DIALECTS["java"]
-    if sorted(limits[0]) == sorted(java.limits[0]):
-        return java
-    raise ProtocolError(f"the metainfo limits (J1 {limits[0][0]:g}, {limits[0][1]:g}, …) are no known controller's, "
-                        f"so its units are unknown: name its dialect ({', '.join(DIALECTS)}; spikearm run --dialect, "
-                        f"ArmClient(dialect=...))")
+            return dia, None
+    driven = info["joints"][:len(DRIVEN_JOINTS)]
+    swapped = tuple(lo > hi for lo, hi in limits[:len(DRIVEN_JOINTS)])
+    whole = all(isinstance(j[k], int) and not isinstance(j[k], bool) for j in driven for k in ("minimum", "maximum"))
+    if whole and not any(swapped):
+        found = "java", "whole numbers (DSR), each minimum first"
+    elif swapped[0] and not any(swapped[1:]):
+        found = "servitization", "degrees, J1's minimum and maximum alone swapped"
+    elif all(swapped):
+        found = "c-cpp", "degrees, every driven joint's minimum and maximum swapped"
+    else:
+        found = "c-cpp", "no controller's order of minima and maxima: degrees, the safest reading"
+    return DIALECTS[found[0]], (f"metainfo limits are no known controller's table (edited?): read as {found[0]} "
+                                f"({found[1]}); name the controller's family with --dialect if it is another")
 
 
 def encode(signal: Signal, client_id=None, **fields) -> bytes:

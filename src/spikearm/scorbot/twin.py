@@ -105,7 +105,8 @@ class Twin:
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, access=Access()):
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, access=Access(),
+                 limits=None):
         unknown = set(extras) - set(EXTRAS)
         if unknown:
             raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
@@ -115,6 +116,12 @@ class Twin:
             raise ValueError(f"home_s {home_s!r}, udp_apply_s {udp_apply_s!r} must be ≥ 0 s and "
                              f"udp_feedback_period_s {udp_feedback_period_s!r} > 0 s")
         self.name, self.broker, self.dialect, self.extras = name, broker, P.dialect(dialect), frozenset(extras)
+        self.table = tuple(self.dialect.limits if limits is None else limits)
+        """The limits metainfo lists and points are checked against: the dialect's, or a lab's edited table
+        (at least J1–J4; a point then holds a value per joint listed)."""
+        if not len(P.DRIVEN_JOINTS) <= len(self.table) <= len(J.JOINTS):
+            raise ValueError(f"a twin's limit table lists {len(self.table)} joints: give "
+                             f"{len(P.DRIVEN_JOINTS)}..{len(J.JOINTS)}")
         self.joints = list(J.JOINTS.values())
         self.limits = [(j.dsr_min, j.dsr_max) for j in self.joints]
         self.home_s, self.udp_apply_s = float(home_s), float(udp_apply_s)
@@ -349,7 +356,7 @@ class Twin:
 
     def metainfo(self) -> dict:
         """What this twin answers ARM_GET_METAINFO with, exactly as its dialect's controllers send it."""
-        joints = [{"minimum": lo, "maximum": hi} for lo, hi in self.dialect.limits]
+        joints = [{"minimum": lo, "maximum": hi} for lo, hi in self.table]
         return {"signal": int(Signal.ARM_METAINFO), "name": self.name, "joints": joints}
 
     def _handle(self, topic, msg):
@@ -404,9 +411,9 @@ class Twin:
         a reference outside its DSR limits, a joint the controller passes through outside its
         metainfo limits, a wait outside [0, MAX_WAIT_S]."""
         values = P.coordinates(point)
-        if len(values) != len(self.joints) + 1:
-            raise P.ProtocolError(f"a point has {len(self.joints)} joint values and a wait, got {P.short(values)}")
-        for v, jt, lim in zip(values, self.joints, self.dialect.limits):
+        if len(values) != len(self.table) + 1:  # a value per joint metainfo lists, and the wait
+            raise P.ProtocolError(f"a point has {len(self.table)} joint values and a wait, got {P.short(values)}")
+        for v, jt, lim in zip(values, self.joints, self.table):
             if P.converts(jt, self.dialect):
                 ref = P.to_ref(v, jt, self.dialect)
                 if not jt.dsr_min <= ref <= jt.dsr_max:
@@ -494,7 +501,7 @@ class Twin:
         """`moved` for a point reached: the point echoed, or J1–J4 read from the counters (J5, J6 unset)."""
         if self.dialect.readback == "encoder":
             n = len(P.DRIVEN_JOINTS)
-            values = self.angles_deg()[:n] + [None] * (len(self.joints) - n)
+            values = self.angles_deg()[:n] + [None] * (len(self.table) - n)  # a value per joint metainfo lists
         self._executed.append((cid, values))
         self._moved(cid, values)
 
