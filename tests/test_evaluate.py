@@ -56,8 +56,14 @@ def test_on_a_nominal_chip_snn_is_its_exact_policy(evaluation):
 def test_cli_writes_the_issue_json_and_the_figure(tmp_path, capsys):
     out, png = tmp_path / "e.json", tmp_path / "e.png"
     main(["evaluate", "--trajectories", "2", "--seeds", "1", "--mismatch", "0", "--json", str(out), "--plot", str(png)])
-    assert capsys.readouterr().out.rstrip().endswith("mean [95 % bootstrap interval of the mean, within the values' "
-                                                     "range]")  # the table says what its brackets are
+    lines = capsys.readouterr().out.rstrip().splitlines()
+    assert lines[-2] == "mean [95 % bootstrap interval of the mean, within the values' range]"  # what brackets are
+    claim = json.loads(out.read_text())["claim"]
+    assert lines[-1].startswith("the paper's claim (snn stops only at turns and the end, ≤ 0.05 stops beyond them a "
+                                "run, smoother than direct and stepped): ")
+    assert claim["stops_beyond_turns_per_run"] == 0 and claim["limit"] == 0.05
+    assert claim["holds"] == (claim["rms_jerk_over"]["direct"] < 1 and claim["rms_jerk_over"]["stepped"] < 1)
+    assert ("holds —" if claim["holds"] else "does not hold —") in lines[-1]
     data = json.loads(out.read_text())
     assert data["trajectories"] == 2 and data["seeds"] == 1 and list(data["controllers"]) == list(loop.CONTROLLERS)
     for row in data["controllers"].values():
