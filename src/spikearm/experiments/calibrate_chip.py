@@ -76,9 +76,10 @@ def measure(chip, task: JointTask, probes, coupling: Coupling = Coupling()) -> n
     times, ids = chip.receive()
     counts = np.zeros((len(probes), len(units)), np.int64)
     k = np.searchsorted(starts, times, side="right") - 1
-    unit = np.searchsorted(units, ids)
-    hit = (k >= 0) & (times - starts[np.maximum(k, 0)] < answer_us) & (unit < len(units))
-    hit &= units[np.minimum(unit, len(units) - 1)] == ids
+    column = np.full(layout.n_neurons, -1)
+    column[units] = np.arange(len(units))  # a monitored neuron's id → its unit, −1 for the others
+    unit = column[ids]
+    hit = (k >= 0) & (times - starts[np.maximum(k, 0)] < answer_us) & (unit >= 0)
     np.add.at(counts, (k[hit], unit[hit]), 1)
     return counts
 
@@ -126,7 +127,7 @@ def calibrate_chip(task: JointTask, settings: RunSettings = RunSettings(), targe
     (the paper's network: one neuron per unit) on the chip `target` and `settings` name."""
     if task.redundancy != 1:
         raise ValueError(f"calibrate-chip calibrates the paper's network (one neuron per AND unit), not redundancy "
-                         f"{task.redundancy}: run it with --preset paper (the robust network needs no calibration)")
+                         f"{task.redundancy}: give redundancy 1 (the robust network needs no calibration)")
     mismatch.check_cv(settings.mismatch_cv)
     task = replace(task, comparator_shunt_gain=None, kick_bits=None)
     probes = battery(task)
