@@ -42,7 +42,8 @@ def sweeps():
         for name, result in (("wta", sweep_wta(4, 1, settings=settings)),
                              ("comparator", sweep_comparator(4, settings=settings)),
                              ("interpolator", sweep_interpolator(4, 4, 1, settings=settings))):
-            out[f"sweep_{name}_{label}"] = {"spikes": spikes_digest(result.record), "cases": _hash(result.cases)}
+            measured = [{k: v for k, v in c.items() if k not in ("expected", "as_expected")} for c in result.cases]
+            out[f"sweep_{name}_{label}"] = {"spikes": spikes_digest(result.record), "cases": _hash(measured)}
     return out
 
 

@@ -78,8 +78,10 @@ def secure(tmp_path):
 
 
 def _twin(address, access, **kw):
-    return Twin(address, name="EDScorbotSim", udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP), home_s=0.2,
-                access=access, **kw).start().wait_ready()
+    twin = Twin(address, name="EDScorbotSim", udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP), home_s=0.2,
+                **kw)
+    twin.access = access
+    return twin.start().wait_ready()
 
 
 @pytest.mark.parametrize("how", ["password", "password file, TLS"])
@@ -129,12 +131,13 @@ def test_a_wrong_password_and_an_untrusted_certificate_get_one_line_each(secure,
 def test_the_twin_refuses_an_untrusted_broker_and_says_a_refused_login(secure, monkeypatch):
     broker, tls_port, _, other = secure
     monkeypatch.setenv("SPIKEARM_MQTT_PASSWORD", "not-it")
+    untrusting = Twin(("127.0.0.1", tls_port), udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP))
+    untrusting.access = Access("lab", True, str(other))
     with pytest.raises(ValueError, match=f"127.0.0.1:{tls_port} is not trusted"):
-        Twin(("127.0.0.1", tls_port), udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP),
-             access=Access("lab", True, str(other))).start()
+        untrusting.start()
     lines = []
-    twin = Twin(broker.address, udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP), access=Access("lab"))
-    twin.say = lines.append
+    twin = Twin(broker.address, udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP))
+    twin.say, twin.access = lines.append, Access("lab")
     twin.start()
     try:
         with pytest.raises(TimeoutError):

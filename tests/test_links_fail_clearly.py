@@ -10,6 +10,7 @@ import struct
 import subprocess
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -184,7 +185,8 @@ def test_a_controller_whose_limit_table_a_lab_edited_is_recognised_and_driven(tm
     broker = Broker(tmp_path).start()
     try:
         with Twin(broker.address, name="EDScorbotSim", udp_ref_port=free_port(UDP), udp_feedback_port=free_port(UDP),
-                  home_s=0.2, dialect=dialect, limits=_edited(P.DIALECTS[dialect].limits, listed)) as twin:
+                  home_s=0.2, dialect=replace(P.dialect(dialect), limits=_edited(P.dialect(dialect).limits, listed))) \
+                as twin:
             twin.wait_ready()
             main(["run", "--joint", "J1", "--trajectory", "0,1", "--range", "-40,40", "--mismatch", "0", "--robot",
                   f"mqtt://127.0.0.1:{broker.port}/EDScorbotSim", "--json", str(tmp_path / "r.json")])

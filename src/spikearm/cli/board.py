@@ -174,7 +174,8 @@ def twin_cmd(broker, mqtt_ca, name, dialect, udp_ref_port, udp_feedback_port, fe
     extras = [e for e, on in zip(twin.EXTRAS, (position_stream, error_replies)) if on]
     served = twin.Twin((host, port), name, udp_ref_port, udp_feedback_port, home_s=home_s,
                        feedback_host=feedback_host, dialect=dialect, extras=extras, udp_apply_s=udp_apply_ms / 1e3,
-                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected, access=access)
+                       udp_feedback_period_s=udp_feedback_ms / 1e3, faults=injected)
+    served.access = access
     served.say = lambda line: click.echo(f"spikearm: {line}", err=True)
     served.start()
     click.echo(f"twin {name} ({dialect}): MQTT {broker} (topics metainfo, {name}/commands, {name}/moved), "

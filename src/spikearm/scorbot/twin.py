@@ -97,31 +97,36 @@ echo; 2 s per trajectory point; home `usleep(4000000)`. mocked_server: a thread 
 names the owner."""
 
 
+def _checked(dialect, extras, home_s, udp_apply_s, udp_feedback_period_s) -> tuple:
+    """A twin's dialect (a name, or a Dialect with an edited table) and home search time (s; None:
+    the dialect's), or a clear error for a setting out of range."""
+    unknown = set(extras) - set(EXTRAS)
+    if unknown:
+        raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
+    dialect = P.dialect(dialect) if isinstance(dialect, str) else dialect
+    home_s = BEHAVIOURS[dialect.name].home_s if home_s is None else home_s
+    if not (home_s >= 0 and udp_apply_s >= 0 and udp_feedback_period_s > 0):
+        raise ValueError(f"home_s {home_s!r}, udp_apply_s {udp_apply_s!r} must be ≥ 0 s and "
+                         f"udp_feedback_period_s {udp_feedback_period_s!r} > 0 s")
+    if not len(P.DRIVEN_JOINTS) <= len(dialect.limits) <= len(J.JOINTS):
+        raise ValueError(f"a twin's limit table lists {len(dialect.limits)} joints: give 4..6")
+    return dialect, home_s
+
+
 class Twin:
     """A simulated ED-Scorbot serving the MQTT controller protocol on `broker` and the UDP link;
     `home_s` (s) scales the home search (None: the dialect's time). With no broker there it serves
-    the UDP link alone and paho retries the broker (`say` is told)."""
+    the UDP link alone and paho retries the broker (`say` is told). `dialect`: a family's name, or
+    its Dialect with a lab's edited limit table (`dataclasses.replace(P.dialect(name), limits=…)`,
+    J1–J4 at least: a point then holds a value per joint listed)."""
 
     def __init__(self, broker=("127.0.0.1", P.MQTT_PORT), name=NAME, udp_ref_port=P.UDP_REF_PORT,
                  udp_feedback_port=P.UDP_FEEDBACK_PORT, udp_host="127.0.0.1", home_s=None, feedback_host="127.0.0.1",
                  dialect=DIALECT, extras=(),
-                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS, access=Access(),
-                 limits=None):
-        unknown = set(extras) - set(EXTRAS)
-        if unknown:
-            raise ValueError(f"unknown twin extras {sorted(unknown)}; known: {', '.join(EXTRAS)}")
-        self.behaviour = BEHAVIOURS[P.dialect(dialect).name]
-        home_s = self.behaviour.home_s if home_s is None else home_s  # s; None: the dialect's
-        if not (home_s >= 0 and udp_apply_s >= 0 and udp_feedback_period_s > 0):
-            raise ValueError(f"home_s {home_s!r}, udp_apply_s {udp_apply_s!r} must be ≥ 0 s and "
-                             f"udp_feedback_period_s {udp_feedback_period_s!r} > 0 s")
-        self.name, self.broker, self.dialect, self.extras = name, broker, P.dialect(dialect), frozenset(extras)
-        self.table = tuple(self.dialect.limits if limits is None else limits)
-        """The limits metainfo lists and points are checked against: the dialect's, or a lab's edited table
-        (at least J1–J4; a point then holds a value per joint listed)."""
-        if not len(P.DRIVEN_JOINTS) <= len(self.table) <= len(J.JOINTS):
-            raise ValueError(f"a twin's limit table lists {len(self.table)} joints: give "
-                             f"{len(P.DRIVEN_JOINTS)}..{len(J.JOINTS)}")
+                 udp_apply_s=P.UDP_APPLY_S, udp_feedback_period_s=TICK_S, faults=NO_FAULTS):
+        self.dialect, home_s = _checked(dialect, extras, home_s, udp_apply_s, udp_feedback_period_s)
+        self.behaviour = BEHAVIOURS[self.dialect.name]
+        self.name, self.broker, self.extras = name, broker, frozenset(extras)
         self.joints = list(J.JOINTS.values())
         self.limits = [(j.dsr_min, j.dsr_max) for j in self.joints]
         self.home_s, self.udp_apply_s = float(home_s), float(udp_apply_s)
@@ -156,8 +161,8 @@ class Twin:
         self._broker_down = False  # a lost or failed connection reported, and none since
         self._mqtt.reconnect_delay_set(0.1, 1.0)
         self._mqtt.suppress_exceptions = True  # a failing callback must not end the network loop
-        self.access = access
-        access.apply(self._mqtt)
+        self.access = Access()
+        """How the twin logs in to its broker (client.Access: a user, TLS); set it before `start`."""
         self.ready = threading.Event()
         """Set once the twin listens on its topics."""
         self._threads = []
@@ -174,6 +179,7 @@ class Twin:
     def start(self):
         """Serve; a TLS broker whose certificate is not trusted raises client.Untrusted (one with
         none there yet is retried, as a plain one)."""
+        self.access.apply(self._mqtt)
         try:
             self.access.check_tls(*self.broker, 2.0)
         except Unreachable:
@@ -356,7 +362,7 @@ class Twin:
 
     def metainfo(self) -> dict:
         """What this twin answers ARM_GET_METAINFO with, exactly as its dialect's controllers send it."""
-        joints = [{"minimum": lo, "maximum": hi} for lo, hi in self.table]
+        joints = [{"minimum": lo, "maximum": hi} for lo, hi in self.dialect.limits]
         return {"signal": int(Signal.ARM_METAINFO), "name": self.name, "joints": joints}
 
     def _handle(self, topic, msg):
@@ -411,9 +417,10 @@ class Twin:
         a reference outside its DSR limits, a joint the controller passes through outside its
         metainfo limits, a wait outside [0, MAX_WAIT_S]."""
         values = P.coordinates(point)
-        if len(values) != len(self.table) + 1:  # a value per joint metainfo lists, and the wait
-            raise P.ProtocolError(f"a point has {len(self.table)} joint values and a wait, got {P.short(values)}")
-        for v, jt, lim in zip(values, self.joints, self.table):
+        listed = len(self.dialect.limits)
+        if len(values) != listed + 1:  # a value per joint metainfo lists, and the wait
+            raise P.ProtocolError(f"a point has {listed} joint values and a wait, got {P.short(values)}")
+        for v, jt, lim in zip(values, self.joints, self.dialect.limits):
             if P.converts(jt, self.dialect):
                 ref = P.to_ref(v, jt, self.dialect)
                 if not jt.dsr_min <= ref <= jt.dsr_max:
@@ -501,7 +508,7 @@ class Twin:
         """`moved` for a point reached: the point echoed, or J1–J4 read from the counters (J5, J6 unset)."""
         if self.dialect.readback == "encoder":
             n = len(P.DRIVEN_JOINTS)
-            values = self.angles_deg()[:n] + [None] * (len(self.table) - n)  # a value per joint metainfo lists
+            values = self.angles_deg()[:n] + [None] * (len(self.dialect.limits) - n)  # a value per joint listed
         self._executed.append((cid, values))
         self._moved(cid, values)
 
