@@ -27,6 +27,7 @@ from ..loop.coupling import Coupling
 from ..network import topologies
 from ..progress import bar
 from ..robot.joints import joint as joint_named
+from .tune import longest_run
 
 SCAN_FINES = tuple(range(10, 41, 3))
 """`DESC_IGAIN_P` fine values (coarse 0) the scan measures (the authors' setting is (0, 20))."""
@@ -97,12 +98,7 @@ def wrong(task: JointTask, probes, counts) -> tuple:
 
 def window(fines, bad, tested) -> tuple | None:
     """(first, last) fine value of the longest run without a wrong answer (and with one tested), or None."""
-    best, start = None, None
-    for k, ok in enumerate((b == 0 and n > 0) for b, n in zip(bad, tested)):
-        start = (k if start is None else start) if ok else None
-        if ok and (best is None or k - start > best[1] - best[0]):
-            best = (start, k)
-    return None if best is None else (fines[best[0]], fines[best[1]])
+    return longest_run([b == 0 and n > 0 for b, n in zip(bad, tested)], fines)
 
 
 def _answers(task, probes, settings, target) -> np.ndarray:

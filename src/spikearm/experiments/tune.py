@@ -111,14 +111,20 @@ def _on_board(task, settings, fine_values, target, progress) -> TuneResult:
                       _middle_of_longest_run(rows, fine_values), "host", target.kind)
 
 
+def longest_run(oks, values) -> tuple | None:
+    """(first, last) of `values` in the longest run where `oks` is true (the first such run), or None."""
+    best, start = None, None
+    for k, ok in enumerate(oks):
+        start = (k if start is None else start) if ok else None
+        if ok and (best is None or k - start > best[1] - best[0]):
+            best = (start, k)
+    return None if best is None else (values[best[0]], values[best[1]])
+
+
 def _middle_of_longest_run(rows, fine_values):
     """(0, fine) at the middle of the longest run of values where every trajectory completed, or None."""
-    best_len, best_start, run_len = 0, 0, 0
-    for i, row in enumerate(rows):
-        run_len = run_len + 1 if all(row) else 0
-        if run_len > best_len:
-            best_len, best_start = run_len, i - run_len + 1
-    return (0, fine_values[best_start + (best_len - 1) // 2]) if best_len else None
+    run = longest_run([all(row) for row in rows], range(len(fine_values)))
+    return None if run is None else (0, fine_values[run[0] + (run[1] - run[0]) // 2])
 
 
 @dataclass(frozen=True)
