@@ -65,8 +65,9 @@ def suite_runs(network: str, seed: int) -> list:
 def loop_suite_completed(settings: RunSettings, network: str = "loop", redundancy: int = 1,
                          calibrated: bool = False) -> list:
     """Per run of `network`'s closed-loop cases (suite_runs): did it complete on the instance `settings`
-    makes, its AND units of `redundancy` copies (`calibrated`: one, each joint's chip calibrated first
-    by calibrate_chip; a failed calibration fails the joint's runs)?"""
+    makes, its AND units of `redundancy` copies (`calibrated`: one, the chip calibrated first by
+    calibrate_chip — once per network: every suite joint's is the same, whatever its range; a failed
+    calibration fails the runs)?"""
     if calibrated and (redundancy != 1 or settings.biases):
         raise ValueError("a calibrated chip is the paper's network (redundancy 1) at the biases its calibration "
                          "sets: drop --redundancy and --bias")
@@ -74,11 +75,13 @@ def loop_suite_completed(settings: RunSettings, network: str = "loop", redundanc
     for name, points in suite_runs(network, settings.seed):
         task = loop.JointTask(joint(name), points, 4, 4, 1, (-60.0, 60.0), redundancy=redundancy)
         if calibrated:
-            calibrations.setdefault(name, calibrate_chip(task, settings))
-            if not calibrations[name].ok:
+            network = (task.coarse, task.fine, task.offset, task.fine_threshold)
+            if network not in calibrations:
+                calibrations[network] = calibrate_chip(task, settings)
+            if not calibrations[network].ok:
                 done.append(False)
                 continue
-            task = calibrations[name].calibrated(task)
+            task = calibrations[network].calibrated(task)
         done.append(loop.run([task], "snn", settings.seed, settings.mismatch_cv, dt_s=settings.dt_s,
                              biases=settings.biases).metrics[0].completed)
     return done
