@@ -58,20 +58,9 @@ class Evaluation:
             out[key] = mean_and_ci95(getattr(m, key) for m in runs if m.completed or key != "completion_s")
         return out
 
-    def claim(self) -> dict:
-        """The paper's smoothness claim (CLAIM_STOPS_BEYOND_TURNS) on these runs: each part's value and
-        whether it holds."""
-        row = {c: self.controller_summary(c) for c in ("snn", "direct", "stepped")}
-        stops, jerk = row["snn"]["stops_beyond_turns"]["mean"], row["snn"]["rms_jerk_deg_s3"]["mean"]
-        than = {c: row[c]["rms_jerk_deg_s3"]["mean"] for c in ("direct", "stepped")}
-        holds = stops is not None and stops <= CLAIM_STOPS_BEYOND_TURNS and all(
-            jerk is not None and v is not None and jerk < v for v in than.values())
-        return {"stops_beyond_turns_per_run": stops, "limit": CLAIM_STOPS_BEYOND_TURNS,
-                "rms_jerk_over": {c: None if v is None or jerk is None else jerk / v for c, v in than.items()},
-                "holds": bool(holds)}
-
     def to_dict(self) -> dict:
-        out = {"controllers": {c: self.controller_summary(c) for c in self.runs}, "claim": self.claim(),
+        controllers = {c: self.controller_summary(c) for c in self.runs}
+        out = {"controllers": controllers, "claim": _claim(controllers),
                "trajectories": self.trajectories, "seeds": self.seeds, "joints": list(self.joints),
                "stop_at_turns": self.stop_at_turns, "redundancy": self.redundancy}
         if self.faults:
@@ -82,17 +71,31 @@ class Evaluation:
         """A row per controller: completion rate and the mean [95 % interval] of each metric; what the
         brackets are, last."""
         rows = [f"{'controller':10s} {'done':>5s} " + " ".join(f"{k:>26s}" for k in SUMMARISED)]
-        for c, row in self.to_dict()["controllers"].items():
+        summary = self.to_dict()
+        for c, row in summary["controllers"].items():
             cells = " ".join(f"{_interval(row[k]):>26s}" for k in SUMMARISED)
             rows.append(f"{c:10s} {row['completion_rate']:5.0%} {cells}")
         rows.append("mean [95 % bootstrap interval of the mean, within the values' range]")
-        c = self.claim()
+        c = summary["claim"]
         ratio = ", ".join(f"{v:.2f} x {k}'s" for k, v in c["rms_jerk_over"].items() if v is not None) or "-"
         stops = "-" if c["stops_beyond_turns_per_run"] is None else f"{c['stops_beyond_turns_per_run']:.3g}"
         rows.append(f"the paper's claim (snn stops only at turns and the end, ≤ {c['limit']:g} stops beyond them a "
                     f"run, smoother than direct and stepped): {'holds' if c['holds'] else 'does not hold'} — "
                     f"{stops} stops beyond turns a run, RMS jerk {ratio}")
         return "\n".join(rows)
+
+
+def _claim(controllers) -> dict:
+    """The paper's smoothness claim (CLAIM_STOPS_BEYOND_TURNS) on the controllers' summaries: each
+    part's value and whether it holds."""
+    snn = controllers["snn"]
+    stops, jerk = snn["stops_beyond_turns"]["mean"], snn["rms_jerk_deg_s3"]["mean"]
+    than = {c: controllers[c]["rms_jerk_deg_s3"]["mean"] for c in ("direct", "stepped")}
+    holds = stops is not None and stops <= CLAIM_STOPS_BEYOND_TURNS and all(
+        jerk is not None and v is not None and jerk < v for v in than.values())
+    return {"stops_beyond_turns_per_run": stops, "limit": CLAIM_STOPS_BEYOND_TURNS,
+            "rms_jerk_over": {c: None if v is None or jerk is None else jerk / v for c, v in than.items()},
+            "holds": bool(holds)}
 
 
 def _interval(v) -> str:
