@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..dynapse2 import limits
 from .spec import Connection, Network, Population
+from .trims import lowest_bits
 
 REDUNDANCIES = (1, 2, 4)
 """Copies per unit a network can take: a synapse's strength (CAM entries × weight bits, 16 or 4 in
@@ -25,12 +25,12 @@ def check_redundancy(k) -> int:
 def _weaker(c: Connection, k: int) -> Connection:
     """`c` at 1/k of its strength: fewer CAM entries where they divide (the CAM's room is the
     limit: fit_cam spreads them again where it has more), else fewer weight bits."""
-    bits = [b for b in range(limits.WEIGHT_BITS) if (c.weight_mask >> b) & 1]
+    bits = bin(c.weight_mask).count("1")
     if c.repeat % k == 0:
         return replace(c, repeat=c.repeat // k)
-    if len(bits) % k == 0:
-        return replace(c, weight_mask=sum(1 << b for b in bits[:len(bits) // k]))
-    raise ValueError(f"connection {c.source}→{c.target}: {c.repeat} entries × {len(bits)} weight bits do not "
+    if bits % k == 0:
+        return replace(c, weight_mask=lowest_bits(c.weight_mask, bits // k))
+    raise ValueError(f"connection {c.source}→{c.target}: {c.repeat} entries × {bits} weight bits do not "
                      f"divide among {k} copies; use a redundancy that divides both")
 
 

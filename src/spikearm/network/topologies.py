@@ -10,7 +10,7 @@ from ..dynapse2.table import table
 from . import parameters
 from .redundancy import check_redundancy, voted
 from .spec import Connection, Network, Population, all_to_all, compose, one_to_one
-from .trims import bits_of, find, trimmed
+from .trims import bits_of, find, lowest_bits, trimmed
 
 REPEAT = parameters.ENTRIES
 """CAM entries of a full-strength synapse at the fewest (every weight bit set); `fit_cam` spreads it
@@ -18,12 +18,6 @@ over more where the CAM has room. The authors used parameters.AUTHORS_REPEAT wit
 SPREAD = (4, 2, 1)
 """A synapse's entries × m and its weight mask's bits ÷ m, largest first: the core's four base
 weights are equal, so its strength stays and its mismatch averages over m times more entries."""
-
-
-def _lowest_bits(mask, k):
-    """The lowest `k` set bits of `mask`."""
-    bits = [b for b in range(limits.WEIGHT_BITS) if (mask >> b) & 1][:k]
-    return sum(1 << b for b in bits)
 
 
 def fit_cam(network):
@@ -39,7 +33,7 @@ def fit_cam(network):
         targets = c.pairs[:, 1] + chip.neuron_slices[c.target].start
         bits = bin(c.weight_mask).count("1")
         m = next(m for m in SPREAD if bits % m == 0 and (not len(targets) or room[targets].min() >= m))
-        conns.append(replace(c, repeat=c.repeat * m, weight_mask=_lowest_bits(c.weight_mask, bits // m)))
+        conns.append(replace(c, repeat=c.repeat * m, weight_mask=lowest_bits(c.weight_mask, bits // m)))
     return Network(network.populations, conns, network.core_parameters)
 
 BOUNDARIES = ("wrap", "clamp")

@@ -13,9 +13,14 @@ import numpy as np
 from ..dynapse2 import limits
 from .spec import Network
 
+ALL_WEIGHTS = 2**limits.WEIGHT_BITS - 1
+"""The weight mask selecting every one of a core's base weights."""
 
-def _mask(bits: int) -> int:
-    return (1 << bits) - 1
+
+def lowest_bits(mask: int, k: int) -> int:
+    """The lowest `k` set bits of the weight mask `mask`."""
+    bits = [b for b in range(limits.WEIGHT_BITS) if (mask >> b) & 1][:k]
+    return sum(1 << b for b in bits)
 
 
 def bits_of(connection) -> int:
@@ -55,7 +60,7 @@ def trimmed(network, source, target, dendrite, bits) -> Network:
             continue
         per_entry, extra = divmod(b, c.repeat)
         if extra:
-            parts.append(replace(c, pairs=pairs, weight_mask=_mask(per_entry + 1), repeat=extra))
-        parts.append(replace(c, pairs=pairs, weight_mask=_mask(per_entry), repeat=c.repeat - extra))
+            parts.append(replace(c, pairs=pairs, weight_mask=lowest_bits(ALL_WEIGHTS, per_entry + 1), repeat=extra))
+        parts.append(replace(c, pairs=pairs, weight_mask=lowest_bits(ALL_WEIGHTS, per_entry), repeat=c.repeat - extra))
     k = network.connections.index(c)
     return replace(network, connections=network.connections[:k] + tuple(parts) + network.connections[k + 1:])
