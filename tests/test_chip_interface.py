@@ -90,7 +90,7 @@ def test_a_board_that_stops_answering_is_noticed():
 
 @pytest.mark.parametrize("args,message", [
     (["--chip", "dynapse2"], "samna, SynSense's DYNAP-SE2 runtime, is not importable"),
-    (["--chip", "dynapse2:x"], "use model, virtual, dynapse2 or dynapse2:INDEX"),
+    (["--chip", "dynapse2:x"], "use model, virtual, dynapse2, dynapse2:INDEX"),
     (["--chip", "virtual", "--ideal-chip"], "runs on --chip model only"),
 ])
 def test_a_chip_that_cannot_be_had_is_one_line_and_exit_2(args, message, capsys, monkeypatch):

@@ -18,12 +18,14 @@ from ..dynapse2.build import Layout
 from ..engine import InputSpikes, Simulator
 from ..hardware import configuration, samna_board
 from ..hardware.placement import Board
+from ..platforms import pynn
 from .instance import from_configuration
 from .settings import RunSettings
 from .virtual import VirtualBoard, module
 
-KINDS = ("model", "virtual", "dynapse2")
-"""What `--chip` names: the chip model, the virtual board, a real board (dynapse2[:INDEX])."""
+KINDS = ("model", "virtual", "dynapse2", "pynn")
+"""What `--chip` names: the chip model, the virtual board, a real board (dynapse2[:INDEX]), the
+network's PyNN model on a PyNN backend (pynn:nest, pynn:spinnaker; platforms.pynn)."""
 RECEIVE_MARGIN_US = 5_000
 """A board's marker round trip, about (µs): the latency both ways and a transfer."""
 LEAD_US = 20_000
@@ -178,23 +180,36 @@ class SamnaChip:
 
 @dataclass(frozen=True)
 class Target:
-    """Which chip a command runs on: `kind` in KINDS, a board's `index`, its FPGA `bitfile`."""
+    """Which chip a command runs on: `kind` in KINDS, a board's `index`, its FPGA `bitfile`; for
+    `pynn`, the PyNN `backend` and the mapping `preset` (platforms.pynn.PRESETS)."""
 
     kind: str = "model"
     index: int = 0
     bitfile: str | None = None
+    backend: str | None = None
+    preset: str = "derived"
 
     @classmethod
     def parse(cls, text: str, bitfile=None) -> "Target":
-        """`model`, `virtual`, `dynapse2` or `dynapse2:INDEX`."""
+        """`model`, `virtual`, `dynapse2`, `dynapse2:INDEX` or `pynn:BACKEND`."""
         kind, _, index = str(text).partition(":")
-        if kind not in KINDS or (index and (kind != "dynapse2" or not index.isdigit())):
-            raise ValueError(f"--chip {text!r}: use model, virtual, dynapse2 or dynapse2:INDEX (a board's number "
-                             f"in `spikearm board list`)")
+        ok = index in pynn.BACKENDS if kind == "pynn" else kind in KINDS and (
+            not index or (kind == "dynapse2" and index.isdigit()))
+        if not ok:
+            raise ValueError(f"--chip {text!r}: use model, virtual, dynapse2, dynapse2:INDEX (a board's number "
+                             f"in `spikearm board list`) or pynn:{' or pynn:'.join(pynn.BACKENDS)}")
         if bitfile is not None and kind != "dynapse2":
             raise ValueError(f"--bitfile {bitfile} loads a real board's FPGA: it goes with --chip dynapse2, not "
                              f"--chip {kind}; drop it")
+        if kind == "pynn":
+            return cls(kind, backend=index)
         return cls(kind, int(index or 0), bitfile)
+
+    def check_dynapse2(self, what: str) -> None:
+        """Refuse a PyNN platform for `what`, which measures a DYNAP-SE2 (model, virtual or board)."""
+        if self.kind == "pynn":
+            raise ValueError(f"{what} measures a DYNAP-SE2's own mismatched units; --chip pynn:{self.backend} is a "
+                             f"digital platform without them: use --chip model, virtual or dynapse2")
 
 
 def open_chip(target: Target, settings: RunSettings = RunSettings(), n_chips: int = 1):
@@ -216,6 +231,8 @@ def program(network, settings: RunSettings = RunSettings(), target: Target = Tar
     model from the spec itself, a board with the network's export (placed on `n_chips` chips)."""
     if target.kind == "model":
         return ModelChip.of(network, settings)
+    if target.kind == "pynn":
+        return pynn.PyNNChip(settings.biased(network), target.backend, target.preset, settings)
     if settings.ideal_chip:
         raise ValueError("--ideal-chip simulates beyond the chip: it runs on --chip model only")
     chip = open_chip(target, settings, n_chips)

@@ -5,7 +5,7 @@ import click
 
 from ..chip.interface import open_chip
 from ..chip.settings import RunSettings
-from ..experiments.board import capacity_report, check_board, export, record_board
+from ..experiments.board import FORMATS, capacity_report, check_board, export, record_board
 from ..experiments.calibrate_chip import load as load_calibration
 from ..hardware import configuration, samna_board
 from ..hardware.placement import Board
@@ -57,11 +57,13 @@ def capacity_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy):
                                                               "(TOML, as `spikearm run --file`).")
 @click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
               help="Configuration file (JSON) to write.")
-@click.option("--format", "fmt", type=click.Choice(["spikearm", "samna"]), default="spikearm", show_default=True,
+@click.option("--format", "fmt", type=click.Choice(FORMATS), default="spikearm", show_default=True,
               help="spikearm: the readable file; samna: in samna's cereal JSON shape (Dynapse2Configuration). "
                    "Unverified: no public source gives samna's parameter addresses (written as 0) or its full "
                    "parameter maps (only spikearm's are written), so from_json may drop or misplace parameters; "
-                   "program a board with samna_board.apply instead (docs/configuration.md).")
+                   "program a board with samna_board.apply instead (docs/configuration.md). nir: a NIR graph "
+                   "(HDF5); pynn: a PyNN model (JSON) and its runner (.py) beside it, with --preset paper the "
+                   "authors' SpiNNaker parameters (docs/platforms.md).")
 @click.option("--memory", "memory_paths", multiple=True, type=click.Path(dir_okay=False),
               help="Memory files (`spikearm memory learn`), one per joint: export each joint with its memory, "
                    "as `spikearm run --memory` simulates it.")
@@ -81,7 +83,7 @@ def export_cmd(coarse, fine, joints, chips, no_monitor, preset, redundancy, offs
         cal = load_calibration(calibration)
         run_tasks, k = [cal.calibrated(cal.task)], 1
     emit(export(out, fmt, Board(chips, not no_monitor), coarse, fine, joints, offset, fine_threshold, run_tasks,
-                memories, k))
+                memories, k, "paper" if preset == "paper" else "derived"))
 
 
 @cli.group("board")

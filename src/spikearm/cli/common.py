@@ -92,7 +92,8 @@ IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
 CHIP = options(
     click.option("--chip", default="model", show_default=True,
                  help="Run on: model (the chip model), virtual (a stand-in board: the model behind samna's calls, "
-                      "in real time) or dynapse2[:INDEX] (a board through samna; `spikearm board list`)."),
+                      "in real time), dynapse2[:INDEX] (a board through samna; `spikearm board list`) or "
+                      "pynn:nest|pynn:spinnaker (the network's PyNN model; docs/platforms.md)."),
     click.option("--bitfile", type=click.Path(dir_okay=False),
                  help="The FPGA bitfile of a DYNAP-SE2 board (Dynapse2Stack.bit, shipped with samna)."))
 
@@ -100,6 +101,7 @@ CHIP = options(
 def board_target(chip, bitfile) -> Target:
     """The board --chip names (virtual or dynapse2[:INDEX]); the model is refused."""
     target = Target.parse(chip, bitfile)
+    target.check_dynapse2("a board command")
     if target.kind == "model":
         raise ValueError("this needs a board: --chip virtual or --chip dynapse2[:INDEX] --bitfile PATH")
     return target

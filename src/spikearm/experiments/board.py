@@ -3,6 +3,7 @@ network fits (`spikearm capacity`), its configuration written (`spikearm export`
 checked and recorded (`spikearm board check | record`)."""
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..chip.interface import Target, program
 from ..chip.settings import RunSettings
@@ -11,6 +12,7 @@ from ..hardware.placement import Board, place
 from ..loop.task import memory_task, network
 from ..network import topologies
 from ..network.memory import with_memories
+from ..platforms import nir_graph, pynn
 from ..words import count
 from . import recordings
 from .cases import Cases
@@ -68,6 +70,11 @@ def capacity_report(coarse=4, fine=4, joints=1, board=Board(), board_sizes=(1, 4
                           redundancy)
 
 
+FORMATS = ("spikearm", "samna", "nir", "pynn")
+"""What `export --format` writes: the DYNAP-SE2 configuration (spikearm's file or samna's JSON), a NIR
+graph (HDF5, platforms.nir_graph), a PyNN model (JSON and its runner, platforms.pynn)."""
+
+
 @dataclass(frozen=True, eq=False)
 class ExportResult:
     """A configuration written to `path` (`fmt`): the placed network's neurons, CAM entries (in
@@ -85,22 +92,29 @@ class ExportResult:
                 "cam_max_per_neuron": self.cam_max, "cores": list(self.usage)}
 
     def summary(self) -> str:
-        return (f"wrote {self.path} ({self.fmt}): {count(self.neurons, 'neuron')} on {count(len(self.usage), 'core')}, "
-                f"{self.cam_entries} CAM entries, at most {self.cam_max} per neuron")
+        runner = f" and its runner {Path(self.path).with_suffix('.py')}" if self.fmt == "pynn" else ""
+        return (f"wrote {self.path} ({self.fmt}){runner}: {count(self.neurons, 'neuron')} on "
+                f"{count(len(self.usage), 'core')}, {self.cam_entries} CAM entries, at most {self.cam_max} per neuron")
 
 
 def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offset=1, fine_threshold=None, tasks=None,
-           memories=(), redundancy=1) -> ExportResult:
-    """Place the loop's network on `board` and write its configuration to `out` (`fmt`: spikearm
-    or samna): the network `loop.run` simulates for `memories` (one per joint, with their
-    memories) or `tasks` (JointTasks), else `joints` joints of C × F (AND units of `redundancy` copies)."""
+           memories=(), redundancy=1, mapping="derived") -> ExportResult:
+    """Place the loop's network on `board` and write it to `out` in `fmt` (FORMATS): the network
+    `loop.run` simulates for `memories` (one per joint, with their memories) or `tasks` (JointTasks),
+    else `joints` joints of C × F (AND units of `redundancy` copies); a PyNN model by `mapping`
+    (platforms.pynn.PRESETS)."""
     if memories:
         net = with_memories([memory_task(m, offset, fine_threshold, redundancy=redundancy).network() for m in memories],
                             [m.network() for m in memories])
     else:
         net = network(tasks) if tasks else capacity.network(coarse, fine, joints, offset, fine_threshold, redundancy)
     placement = place(net, board)
-    configuration.write(out, configuration.export(placement), fmt)
+    if fmt == "nir":
+        nir_graph.write(out, net)
+    elif fmt == "pynn":
+        pynn.write(out, pynn.model(net, mapping))
+    else:
+        configuration.write(out, configuration.export(placement), fmt)
     return ExportResult(str(out), fmt, placement.table.n_neurons, int(placement.table.repeat.sum()),
                         int(placement.cam_used.max()), tuple(placement.usage()))
 

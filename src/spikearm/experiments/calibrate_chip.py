@@ -125,6 +125,7 @@ def calibrate_chip(task: JointTask, settings: RunSettings = RunSettings(), targe
         raise ValueError(f"calibrate-chip calibrates the paper's network (one neuron per AND unit), not redundancy "
                          f"{task.redundancy}: give redundancy 1 (the robust network needs no calibration)")
     mismatch.check_cv(settings.mismatch_cv)
+    target.check_dynapse2("calibrate-chip")
     task = replace(task, comparator_shunt_gain=None, kick_bits=None)
     probes = battery(task)
     rows = [wrong(task, probes, _answers(replace(task, comparator_shunt_gain=(0, f)), probes, settings, target))

@@ -67,6 +67,7 @@ def tune_comparator_shunt(tasks, seed=0, mismatch_cv=mismatch.DEFAULT_CV, fine_v
     path's window differs from the host's). On a board (`target`: virtual or dynapse2) one joint,
     from the board's monitored spikes only (`_on_board`). Returns one TuneResult per task."""
     tasks = list(tasks)
+    target.check_dynapse2("tune")
     if target.kind != "model":
         if len(tasks) != 1 or with_memory:
             raise ValueError(f"tune --chip {target.kind} tunes one joint with the host's references: drop --file "

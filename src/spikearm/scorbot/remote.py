@@ -30,6 +30,7 @@ from .pacing import TICK_S, Pacer, go_to_start
 from .transports import (
     UDP_MIN_INTERVAL_S,
     RobotLink,
+    SimulatedJoint,
 )
 
 
@@ -68,8 +69,10 @@ def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0,
 
 
 def _on_board(tasks, controller, robot, settings, coupling, faults, memories, target) -> LoopResult:
-    """The snn loop of one joint on a board (`target`) and the robot `robot` links to."""
-    if robot is None:
+    """The snn loop of one joint on a board (`target`) and the robot `robot` links to; on a PyNN
+    backend without a robot, the simulated joint in lock step (SimulatedJoint, no wall clock)."""
+    simulated = target.kind == "pynn" and robot is None
+    if robot is None and not simulated:
         raise ValueError(f"--chip {target.kind} answers in real time: run it against a robot link, --robot "
                          f"udp://127.0.0.1 (start `spikearm twin` first for the simulated arm)")
     for bad, what in ((memories, "--memory"), (faults.any, "--faults (the board has its own)"),
@@ -77,11 +80,12 @@ def _on_board(tasks, controller, robot, settings, coupling, faults, memories, ta
                       (controller != "snn" or len(tasks) != 1, "--controller/--file: one joint under snn")):
         if bad:
             raise ValueError(f"--chip {target.kind} runs the snn loop of one joint; drop {what}")
-    link = robot.opener(tasks[0])  # checked before the board is programmed
+    link = SimulatedJoint(tasks[0].joint) if simulated else robot.opener(tasks[0])  # checked before programming
     board = program(network(tasks), settings, target)
     try:
         return onboard.run_on_chip(tasks[0], link, board,
-                                   LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling)
+                                   LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling,
+                                   paced=not simulated)
     finally:
         board.close()
 
