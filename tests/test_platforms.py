@@ -134,3 +134,18 @@ def test_a_backend_that_is_not_installed_says_how_to_get_it():
     """sPyNNaker is not installed here: one line naming it and how to install it."""
     with pytest.raises(RuntimeError, match="pip install sPyNNaker"):
         pynn.runtime("spinnaker")
+
+
+def test_the_closed_loop_on_nest_reaches_every_point(tmp_path):
+    """`spikearm run --chip pynn:nest`: the paper's J1 loop, its network on NEST and the simulated
+    joint in lock step, reaches 0, 3, 1, 2 in order and completes (nominal: no mismatch on NEST)."""
+    import json
+
+    from spikearm.cli import main
+
+    main(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--range", "-60,60", "--preset", "paper",
+          "--chip", "pynn:nest", "--json", str(tmp_path / "r.json")])
+    run = json.loads((tmp_path / "r.json").read_text())
+    joint = run["joints"][0]
+    assert joint["completed"] and joint["reached"] == [0, 3, 1, 2], joint
+    assert run["settings"]["chip"] == "pynn:nest" and run["settings"]["mismatch_cv"] == 0.0

@@ -17,7 +17,7 @@ import numpy as np
 from ..dynapse2.build import Layout
 from ..engine import InputSpikes, Simulator
 from ..hardware import configuration, samna_board
-from ..hardware.placement import Board
+from ..hardware.placement import Board, place
 from ..platforms import pynn
 from .instance import from_configuration
 from .settings import RunSettings
@@ -232,7 +232,11 @@ def program(network, settings: RunSettings = RunSettings(), target: Target = Tar
     if target.kind == "model":
         return ModelChip.of(network, settings)
     if target.kind == "pynn":
-        return pynn.PyNNChip(settings.biased(network), target.backend, target.preset, settings)
+        if settings.ideal_chip:
+            raise ValueError("--ideal-chip simulates beyond the DYNAP-SE2's limits: it runs on --chip model only")
+        network = settings.biased(network)
+        place(network, Board(n_chips))  # what runs on PyNN is what a board would hold
+        return pynn.chip(network, target.backend, target.preset, settings.seed, settings.mismatch_cv, settings.dt_s)
     if settings.ideal_chip:
         raise ValueError("--ideal-chip simulates beyond the chip: it runs on --chip model only")
     chip = open_chip(target, settings, n_chips)

@@ -33,6 +33,7 @@ from .common import (
     options,
     outputs,
     parse_gain,
+    platform_cv,
     simulated,
     tasks,
 )
@@ -105,8 +106,9 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
     t = time.perf_counter()
     link = transports.RobotLink.parse(robot, feedback_port, None if udp_interval_ms is None else udp_interval_ms / 1e3,
                                       dialect, mqtt_ca)
-    result = _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mismatch, joints,
-                  Target.parse(chip, bitfile), calibration)
+    target = Target.parse(chip, bitfile)
+    result = _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, platform_cv(mismatch, target),
+                  joints, target, calibration)
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,

@@ -7,12 +7,11 @@ import click
 
 from ..chip.interface import Target
 from ..chip.settings import RunSettings
-from ..dynapse2.mismatch import DEFAULT_CV
 from ..engine.simulator import DEFAULT_DT_S
 from ..experiments.sweeps import sweep_comparator, sweep_interpolator, sweep_wta
 from ..network import topologies
 from ..platforms.pynn import PRESETS
-from .common import CHIP, IDEAL_CHIP, SEED, cli, emit, options, outputs, simulated
+from .common import CHIP, IDEAL_CHIP, MISMATCH, SEED, cli, emit, options, outputs, platform_cv, simulated
 
 sweep_options = options(
     CHIP,
@@ -22,9 +21,7 @@ sweep_options = options(
     IDEAL_CHIP,
     outputs("Write the results (JSON) here.", "Write the raster plot (PNG) here."),
     click.option("--dt", type=float, default=DEFAULT_DT_S, show_default=True, help="Time step (s)."),
-    click.option("--mismatch", type=float, default=None,
-                 help=f"Device mismatch coefficient of variation, in [0, 1) [{DEFAULT_CV}; 0 with --chip pynn:…, "
-                      f"digital platforms]."),
+    MISMATCH,
     SEED,
 )
 
@@ -35,16 +32,14 @@ def _emit(result, plot, json_path, elapsed_s):
 
 
 def _on(chip, bitfile, preset, seed, mismatch, dt, ideal_chip) -> tuple:
-    """(Target, RunSettings) of a sweep's options: --preset for PyNN only; no mismatch on PyNN by default."""
+    """(Target, RunSettings) of a sweep's options: --preset for PyNN only (platform_cv: its mismatch)."""
     target = Target.parse(chip, bitfile)
     if target.kind == "pynn":
         target = replace(target, preset=preset)
     elif preset != PRESETS[0]:
         raise ValueError(f"--preset {preset} maps the network onto PyNN: it goes with --chip pynn:nest or "
                          f"pynn:spinnaker (on --chip {target.kind} the sweep is the paper's network already)")
-    if mismatch is None:
-        mismatch = 0.0 if target.kind == "pynn" else DEFAULT_CV
-    return target, RunSettings(seed=seed, mismatch_cv=mismatch, dt_s=dt, ideal_chip=ideal_chip)
+    return target, RunSettings(seed=seed, mismatch_cv=platform_cv(mismatch, target), dt_s=dt, ideal_chip=ideal_chip)
 
 
 @cli.group()

@@ -1,6 +1,6 @@
 """A network as leaky integrate-and-fire neurons with exponential current synapses: the form the
 other platforms take (platforms.nir_graph, platforms.pynn), read off one instance of the chip
-model (nominal by default: CV 0).
+model (nominal by default: CV 0; placing the network on a board, its limits checked, is the caller's).
 
 The DYNAP-SE2 membrane is a DPI: τ (1 + I_g/I_mem) dI_mem/dt = −I_mem (1 + I_shunt/I_leak) +
 (I_g/I_leak)(I_in − I_leak), floored at I_0. Above I_g it is linear, and the LIF kept here is that
@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..chip.instance import from_spec
 from ..dynapse2 import limits
+from ..dynapse2.build import from_table
+from ..dynapse2.table import table
 
 SIGN = {"AMPA": 1.0, "NMDA": 1.0, "GABA": -1.0, "SHUNT": -1.0}
 """Each dendrite's current into the LIF: excitatory or inhibitory."""
@@ -84,7 +85,7 @@ def _owner(ids, slices):
 def lif_network(network, seed=0, mismatch_cv=0.0) -> LIFNetwork:
     """`network` (a spec) as a LIFNetwork, from its chip instance (`seed`, `mismatch_cv`: nominal by
     default). Synapses of one source, target and dendrite with different delays keep their mean."""
-    chip = from_spec(network, seed, mismatch_cv)
+    chip = from_table(table(network), seed, mismatch_cv)
     groups = []
     for name, s in chip.neuron_slices.items():
         gain, leak = chip.gain_A[s].astype(float), chip.leak_A[s].astype(float)

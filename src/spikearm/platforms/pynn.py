@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..chip.instance import from_spec
-from ..chip.settings import RunSettings
+from ..dynapse2.build import from_table
+from ..dynapse2.table import table
 from ..io import write_json
 from . import lif, pynn_build
 
@@ -110,39 +110,27 @@ def runtime(backend):
 class PyNNChip:
     """A network's PyNN model on a backend behind the host's chip interface: inputs are queued
     (`send`), played and simulated up to `wait_until`'s time, spikes read back (`receive`) with the
-    chip model's neuron ids (its `layout`)."""
+    chip model's neuron ids (its `layout`). Through PyNN's calls alone (NestChip: NEST's own)."""
 
     lead_us, margin_us = 0, 0
 
-    def __init__(self, network, backend="nest", preset="derived", settings=RunSettings(mismatch_cv=0.0)):
-        if settings.ideal_chip:
-            raise ValueError("--ideal-chip simulates beyond the DYNAP-SE2's limits: it runs on --chip model only")
-        if preset == "paper" and settings.mismatch_cv:
+    def __init__(self, network, backend="nest", preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6):
+        if preset == "paper" and mismatch_cv:
             raise ValueError(f"the authors' SpiNNaker model (--preset paper) has no device mismatch, not "
-                             f"{settings.mismatch_cv:g}: give --mismatch 0")
+                             f"{mismatch_cv:g}: give --mismatch 0")
         self.sim = runtime(backend)
         self.name = f"pynn:{backend}"
-        self.layout = from_spec(network, 0, 0.0)
-        self.model = model(network, preset, settings.seed, settings.mismatch_cv, settings.dt_s)
+        self.layout = from_table(table(network), 0, 0.0)
+        self.model = model(network, preset, seed, mismatch_cv, dt_s)
         self.step_ms = self.model["timestep_ms"]
         self.spacing_steps = BURST_SPACING_STEPS if preset == "paper" else 0
-        self.pops = pynn_build.build(self.sim, self.model, record=backend != "nest")
+        self.pops = pynn_build.build(self.sim, self.model, record=self.records)
         self._queued, self._set = [], {}  # events to send (µs, channel); per channel, the steps set to play
         self._inputs = [(name, s) for name, s in self.layout.input_slices.items()]
-        self._recorder = self._nest_recorder() if backend == "nest" else None
+        self._now_ms = 0.0
 
-    def _nest_recorder(self):
-        """On NEST, one spike recorder for every neuron (PyNN's get_data costs ≈ 17 ms a population
-        and read) and the chip model's id of each NEST node."""
-        nest = self.sim.nest
-        recorder = nest.Create("spike_recorder")
-        to_id = {}
-        for name, s in self.layout.neuron_slices.items():
-            nodes = self.pops[name].node_collection
-            nest.Connect(nodes, recorder)
-            to_id.update({int(node): s.start + k for k, node in enumerate(nodes.tolist())})
-        self._to_id = to_id
-        return recorder
+    records = True
+    """Do the populations record through PyNN (read by `_spikes`)?"""
 
     def apply(self, config: dict) -> None:
         raise ValueError("a PyNN model is built from the network itself, not from a DYNAP-SE2 configuration")
@@ -151,16 +139,15 @@ class PyNNChip:
         self._queued += zip(np.asarray(times_us, float).tolist(), np.asarray(channels, np.int64).tolist())
 
     def now_us(self) -> int:
-        return int(round(self.sim.get_current_time() * 1e3))
+        return int(round(self._now_ms * 1e3))
 
     def wait_until(self, t_us: int) -> None:
-        now_ms = self.sim.get_current_time()
         end_ms = np.floor(t_us * 1e-3 / self.step_ms + 1e-9) * self.step_ms
-        if end_ms <= now_ms:
+        if end_ms <= self._now_ms:
             return
         due = sorted(e for e in self._queued if e[0] * 1e-3 < end_ms)
         self._queued = [e for e in self._queued if e[0] * 1e-3 >= end_ms]
-        first = int(np.rint(now_ms / self.step_ms)) + LEAD_STEPS
+        first = int(np.rint(self._now_ms / self.step_ms)) + LEAD_STEPS
         for channel in sorted({c for _, c in due}):
             steps = [k for k in self._set.get(channel, []) if k >= first]  # set before, not yet played
             for t_us_, c in due:
@@ -169,19 +156,18 @@ class PyNNChip:
                     steps.append(max(k, steps[-1] + self.spacing_steps) if steps else k)
             self._set[channel] = steps
             name, s = next((n, s) for n, s in self._inputs if s.start <= channel < s.stop)
-            self.pops[name][channel - s.start].spike_times = self.sim.Sequence(
-                [round(k * self.step_ms, 6) for k in steps])
+            self._play(name, channel - s.start, [round(k * self.step_ms, 6) for k in steps])
+        self._advance(end_ms)
+        self._now_ms = end_ms
+
+    def _play(self, population, index, times_ms) -> None:
+        self.pops[population][index].spike_times = self.sim.Sequence(times_ms)
+
+    def _advance(self, end_ms) -> None:
         self.sim.run_until(end_ms)
 
     def receive(self) -> tuple:
         times, ids = [], []
-        if self._recorder is not None:
-            events = self._recorder.get("events")
-            self._recorder.set(n_events=0)
-            times = np.rint(np.asarray(events["times"], float) * 1e3).astype(np.int64)
-            ids = np.array([self._to_id[int(n)] for n in events["senders"]], np.int64)
-            order = np.argsort(times, kind="stable")
-            return times[order], ids[order]
         for name, s in self.layout.neuron_slices.items():
             for index, t_ms in pynn_build.spikes(self.pops[name]):
                 times.append(int(round(t_ms * 1e3)))
@@ -191,3 +177,47 @@ class PyNNChip:
 
     def close(self) -> None:
         self.sim.end()
+
+
+class NestChip(PyNNChip):
+    """PyNNChip on NEST, built through PyNN but played, stepped and read through NEST itself: PyNN's
+    per-call clock and delay reads (NEST's kernel status, ≈ 1–10 ms each, growing as a run goes) and
+    its get_data (≈ 17 ms a population) would cost seconds per simulated second."""
+
+    records = False
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        nest = self.nest = self.sim.nest
+        self._recorder, self._to_id = nest.Create("spike_recorder"), {}
+        for name, s in self.layout.neuron_slices.items():
+            nodes = self.pops[name].node_collection
+            nest.Connect(nodes, self._recorder)
+            self._to_id.update({int(node): s.start + k for k, node in enumerate(nodes.tolist())})
+        self._generators = {name: self.pops[name].node_collection_source for name in self.layout.input_slices}
+        self._delay_ms = nest.GetKernelStatus("min_delay")  # PyNN's sources reach their parrots this late
+        self._started = False
+
+    def _play(self, population, index, times_ms) -> None:
+        self._generators[population][index].set(spike_times=[t - self._delay_ms for t in times_ms])
+
+    def _advance(self, end_ms) -> None:
+        if not self._started:  # PyNN's first run connects the sources' parrots and runs a delay ahead
+            self.sim.run_until(end_ms)
+            self._started = True
+        else:
+            self.nest.Simulate(end_ms - self._now_ms)
+
+    def receive(self) -> tuple:
+        events = self._recorder.get("events")
+        self._recorder.set(n_events=0)
+        times = np.rint(np.asarray(events["times"], float) * 1e3).astype(np.int64)
+        ids = np.array([self._to_id[int(n)] for n in events["senders"]], np.int64)
+        order = np.argsort(times, kind="stable")
+        return times[order], ids[order]
+
+
+def chip(network, backend="nest", preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6) -> PyNNChip:
+    """`network`'s PyNN model (its chip instance `seed`, `mismatch_cv`; time step `dt_s`) on `backend`
+    behind the chip interface (NEST: NestChip)."""
+    return (NestChip if backend == "nest" else PyNNChip)(network, backend, preset, seed, mismatch_cv, dt_s)
