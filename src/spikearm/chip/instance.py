@@ -6,6 +6,8 @@ Above the chip model (`dynapse2.table`, `dynapse2.build`) and the hardware layer
 a configuration is read back into the chip table it programs.
 """
 
+import functools
+
 from ..dynapse2 import limits, mismatch
 from ..dynapse2.build import ChipArrays, from_table
 from ..dynapse2.calibration import CALIBRATION, Calibration
@@ -20,12 +22,19 @@ def from_spec(network, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,
 
     The network must fit a board of limits.MAX_CHIPS chips (the placement's checks, ChipLimitError
     otherwise); `ideal_chip=True` simulates it beyond the hardware's limits."""
+    return from_table(_checked_table(network, ideal_chip), seed, mismatch_cv, calibration)
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_table(network, ideal_chip):
+    """The chip table of `network` (a frozen spec, cached by identity: its instances differ only in
+    their mismatch), placed on a board first unless `ideal_chip`."""
     if not ideal_chip:
         try:
             place(network, Board(limits.MAX_CHIPS))
         except ChipLimitError as err:
             raise ChipLimitError(f"{err} (or simulate beyond the chip: ideal_chip=True, --ideal-chip)") from None
-    return from_table(table(network), seed, mismatch_cv, calibration)
+    return table(network)
 
 
 def from_configuration(config: dict, seed: int = 0, mismatch_cv: float = mismatch.DEFAULT_CV,

@@ -2,6 +2,7 @@
 run up (chip, joints, coupling, memories), runs the controller's loop (controllers.py) and returns
 the LoopResult."""
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -91,7 +92,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     if controller == "snn":
         spec = network(tasks) if memories is None else memory.with_memories(
             [t.network() for t in tasks], [m.network() for m in memories])
-        chip = from_spec(with_biases(spec, biases), seed, mismatch_cv, ideal_chip=ideal_chip)
+        chip = from_spec(_biased(spec, tuple(dict(biases).items())), seed, mismatch_cv, ideal_chip=ideal_chip)
         steps, spikes, recalled = _run_snn(setup, tasks, chip, dt_s, memories)
     elif controller == "lookahead":
         steps = lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow,
@@ -101,6 +102,12 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     settings = _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults, biases)
     return result(tasks, controller, clock, steps, flow, setup.traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
+
+
+@functools.lru_cache(maxsize=64)
+def _biased(spec, biases):
+    """with_biases, once per spec and biases: a yield's chip instances share both."""
+    return with_biases(spec, biases)
 
 
 def _checked(tasks, controller, coupling, faults) -> tuple:

@@ -1,6 +1,7 @@
 """One joint's part of a closed-loop run: its range split into C × F cells, its points, its network;
 the memory of its points and the task a memory recalls."""
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -121,8 +122,15 @@ class JointTask:
         return tuple(out)
 
     def network(self):
-        return joint_network(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain,
-                             self.redundancy, self.kick_bits)
+        return _joint_spec(self.coarse, self.fine, self.offset, self.fine_threshold, self.comparator_shunt_gain,
+                           self.redundancy, self.kick_bits)
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_spec(*args):
+    """joint_network(*args), built once: a spec is frozen, and a yield runs the same joints' network
+    on every chip instance."""
+    return joint_network(*args)
 
 
 def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
