@@ -10,6 +10,8 @@ population's spikes an `Output` (`POP.out`). FEATURES says what each DYNAP-SE2 f
 
 import numpy as np
 
+from ..dynapse2 import limits
+from ..io import atomic_path
 from . import lif
 
 FEATURES = {
@@ -49,7 +51,7 @@ def graph(network, seed=0, mismatch_cv=0.0):
         g = net.group(p.target)
         dendrite = f"{p.target}.{p.dendrite}"
         if dendrite not in nodes:
-            tau = g.tau_syn_s[lif.limits.DENDRITES.index(p.dendrite)]
+            tau = g.tau_syn_s[limits.DENDRITES.index(p.dendrite)]
             nodes[dendrite] = nir.LI(tau=tau, r=tau.copy(), v_leak=np.zeros(g.size))
             edges.append((dendrite, p.target))
         linear = f"{p.source}>{dendrite}"
@@ -68,5 +70,6 @@ def graph(network, seed=0, mismatch_cv=0.0):
 def write(path, network, seed=0, mismatch_cv=0.0):
     """Write `network`'s NIR graph to `path` (HDF5, nir.write); returns the graph."""
     g = graph(network, seed, mismatch_cv)
-    _runtime().write(str(path), g)
+    with atomic_path(path) as tmp:
+        _runtime().write(str(tmp), g)
     return g

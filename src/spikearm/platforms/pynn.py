@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..dynapse2 import limits
 from ..dynapse2.build import from_table
 from ..dynapse2.table import table
-from ..io import write_json
+from ..io import atomic_path, write_json
 from . import lif, pynn_build
 
 BACKENDS = {"nest": "nest", "spinnaker": "spiNNaker"}
@@ -36,7 +37,8 @@ V_REST_MV, V_THRESH_MV = -65.0, -50.0
 AUTHORS_CELL = {"cm": 0.27, "tau_m": 3.0, "tau_refrac": 1.0, "tau_syn_E": 0.3, "tau_syn_I": 0.3, "v_rest": -60.0,
                 "v_reset": -60.0, "v_thresh": -57.5}
 AUTHORS_WEIGHT_NA, AUTHORS_DELAY_MS, AUTHORS_STEP_MS = 6.0, 1.0, 1.0
-"""The authors' SpiNNaker interpolator (their public code's SpiNNaker/ folder)."""
+"""The authors' SpiNNaker interpolator, as reported from their public code's SpiNNaker/ folder (not in
+any source here; the threshold from the group's sPyMem)."""
 BURST_SPACING_STEPS = int(AUTHORS_CELL["tau_refrac"] / AUTHORS_STEP_MS) + 1
 """`paper`: a burst's spikes on one channel go this many steps apart — a SpiNNaker spike source sends
 one spike a step, and the authors' relays, refractory for 1 ms, answer one every other step."""
@@ -66,7 +68,7 @@ def model(network, preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6) -> dic
             pops.append({"name": g.name, "size": g.size, "cell": "IF_curr_exp", "parameters": AUTHORS_CELL})
             continue
         # PyNN's point neurons take one tau_syn per receptor and population: the mean (mismatch aside, the core's)
-        tau = {d: float(g.tau_syn_s[lif.limits.DENDRITES.index(d)].mean() * 1e3) for d in receptors[g.name]}
+        tau = {d: float(g.tau_syn_s[limits.DENDRITES.index(d)].mean() * 1e3) for d in receptors[g.name]}
         pops.append({"name": g.name, "size": g.size, "cell": "LIF", "receptors": tau,
                      "parameters": {k: np.maximum(v, step_ms).tolist() if k == "tau_refrac" else v.tolist()
                                     for k, v in _derived_population(g).items()}})
@@ -92,7 +94,8 @@ def write(path, description) -> Path:
     path = Path(path)
     write_json(path, description)
     runner = path.with_suffix(".py")
-    shutil.copyfile(pynn_build.__file__, runner)
+    with atomic_path(runner) as tmp:
+        shutil.copyfile(pynn_build.__file__, tmp)
     return runner
 
 
