@@ -52,16 +52,19 @@ PA = 1e12
 """Currents are carried in pA inside Brian2 (dimensionless), to keep float32-like ranges sane."""
 
 
-def run(chip, inputs, duration_s, dt_s, target, workdir=None):
-    """Simulate `chip` with `inputs` in Brian2 on `target` ('cpp_standalone' or 'cython').
+def run(chip, inputs, duration_s, dt_s, target, workdir=None, threads=0):
+    """Simulate `chip` with `inputs` in Brian2 on `target` ('cpp_standalone' with `threads` OpenMP
+    threads, 0 for none, or 'cython').
 
-    Returns dict(run_s, compile_s, spikes) — run_s is the simulation alone."""
+    Returns dict(run_s, compile_s, spikes) — run_s is the simulation loop alone, timed by Brian2's
+    binary: without OpenMP by CPU time (std::clock), with it by the wall clock (omp_get_wtime); the
+    cython run by the wall clock (time.perf_counter around net.run)."""
     import brian2 as b2
 
     b2.start_scope()
     if target == "cpp_standalone":
         b2.set_device("cpp_standalone", directory=workdir, build_on_run=False)
-        b2.prefs.devices.cpp_standalone.openmp_threads = 0
+        b2.prefs.devices.cpp_standalone.openmp_threads = threads
     else:
         b2.set_device("runtime")
         b2.prefs.codegen.target = target

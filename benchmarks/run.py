@@ -3,7 +3,9 @@
     python benchmarks/run.py [--quick] [--json PATH] [--cases paper,arm64,...] [--baseline SRC]
 
 Each case runs in its own child process per engine and repetition (so peak memory is the case's
-own), engines alternating: spikearm, Brian2 cpp_standalone, Brian2 cython, spikearm, ...
+own), engines alternating: spikearm, Brian2 cpp_standalone on one thread and with OpenMP on every
+core, Brian2 cython, spikearm, ... — each timed around its run alone: one thread by CPU time on both
+sides, every core by the wall clock on both sides (docs in benchmarks/README.md).
 Medians are reported; a ratio is printed only when both engines' total spike counts agree
 within 5 %. `--baseline SRC` also runs the spikearm found in the source directory SRC (e.g. an
 export of main's `src/`) in the same alternation, for a before/after ratio of one run.
@@ -23,8 +25,12 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-CASES = ("paper", "arm64", "large", "montecarlo", "loop1", "loop6")
-PEERED = {"paper", "arm64"}
+CASES = ("paper", "paper_busy", "arm64", "large", "montecarlo", "loop1", "loop6")
+PEERED = {"paper", "paper_busy", "arm64"}
+THREADS = os.cpu_count() or 1
+"""Brian2 cpp_standalone runs each peered case on one thread without OpenMP (timed by CPU time, as
+spikearm's `cpu_s`) and with OpenMP on every core (timed by the wall clock, as spikearm's `wall_s`);
+spikearm steps one network on one thread."""
 SPIKE_TOLERANCE = 0.05
 
 
@@ -38,7 +44,11 @@ def _network(name, quick):
 
     if name == "paper":  # the full-network sweep's stimuli, replayed open loop
         sweep = sweep_interpolator(4, 4, 1, None, RunSettings(seed=0))
-        return sweep.chip, sweep.inputs, sweep.record.stop_s, 25e-6
+        chip = from_spec(sweep.network, seed=0, mismatch_cv=sweep.settings.mismatch_cv)  # the instance it ran on
+        return chip, sweep.inputs, sweep.record.stop_s, 25e-6
+    if name == "paper_busy":  # the same network never quiet: Poisson 200 Hz on every input channel, 2 s
+        chip = from_spec(topologies.interpolator(), seed=0, mismatch_cv=0.2)
+        return chip, poisson(np.arange(chip.n_inputs), 200.0, 0.0, 2.0, np.random.default_rng(0)), 2.0, 25e-6
     positions, joints = {"arm64": (64, 6), "large": (256, 66)}[name]
     part = spec.compose({"wta": topologies.shifted_wta(positions, 1), "cmp": topologies.comparator(positions)})
     net = topologies.joints([part] * joints)
@@ -61,14 +71,14 @@ def child_spikearm(name, quick):
     sim.run(10 * dt)  # compiled kernels load from the cache; not timed
     sim.reset()
     build_s = time.perf_counter() - t_build
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     if name == "large" and hasattr(sim, "count_spikes"):  # 84 M spikes: counted, not kept
         spikes = int(sim.count_spikes(duration, inputs).sum())
     else:
         spikes = int(sim.run(duration, inputs).ids.size)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     return {"neurons": chip.n_neurons, "synapses": chip.n_synapses, "simulated_s": duration,
-            "wall_s": wall, "spikes": spikes, "build_s": build_s}
+            "wall_s": wall, "cpu_s": cpu, "spikes": spikes, "build_s": build_s}
 
 
 def _montecarlo(quick):
@@ -121,13 +131,14 @@ def _loop(n_joints, quick):
             "wall_s": wall, "spikes": int(result.spikes.ids.size)}
 
 
-def child_brian2(name, quick, target):
+def child_brian2(name, quick, engine):
     sys.path.insert(0, HERE)
     import peer_brian2
 
     chip, inputs, duration, dt = _network(name, quick)
+    target, threads = ("cpp_standalone", THREADS) if engine == "cpp_all" else (engine, 0)
     with tempfile.TemporaryDirectory() as work:
-        out = peer_brian2.run(chip, inputs, duration, dt, target, workdir=work)
+        out = peer_brian2.run(chip, inputs, duration, dt, target, workdir=work, threads=threads)
     return {"wall_s": out["run_s"], "compile_s": out["compile_s"], "spikes": out["spikes"]}
 
 
@@ -183,7 +194,7 @@ def main():
     results = []
     for case in cases:
         engines = (["spikearm"] + (["baseline"] if args.baseline else [])
-                   + (["cpp_standalone", "cython"] if peer and case in PEERED else []))
+                   + (["cpp_standalone", "cpp_all", "cython"] if peer and case in PEERED else []))
         runs = {e: [] for e in engines}
         for _ in range(reps if case != "large" else 1):
             for e in engines:
@@ -195,8 +206,10 @@ def main():
             continue
         row = {"name": case, "neurons": ok[0]["neurons"], "synapses": ok[0]["synapses"],
                "simulated_s": ok[0]["simulated_s"], "spikearm_s": median(ok, "wall_s"),
+               "spikearm_cpu_s": median(ok, "cpu_s"),
                "spikearm_spikes": ok[0]["spikes"], "brian2_cpp_s": None, "brian2_cpp_compile_s": None,
-               "brian2_cython_s": None, "ratio_vs_brian2_cpp": None, "ratio_vs_brian2_cython": None,
+               "brian2_cpp_all_s": None, "brian2_cython_s": None, "ratio_vs_brian2_cpp": None,
+               "ratio_vs_brian2_cpp_all": None, "ratio_vs_brian2_cython": None, "brian2_threads": THREADS,
                "peak_rss_mb": max(r["peak_rss_mb"] for r in ok), "notes": []}
         if case == "montecarlo":
             row["instance_s_per_wall_s"] = median(ok, "instance_s_per_wall_s")
@@ -206,7 +219,7 @@ def main():
             row["baseline_spikes"] = base[0]["spikes"]
             row["baseline_peak_rss_mb"] = max(r["peak_rss_mb"] for r in base)
             row["speedup_vs_baseline"] = row["baseline_s"] / row["spikearm_s"]
-        for e, key in (("cpp_standalone", "brian2_cpp"), ("cython", "brian2_cython")):
+        for e, key in (("cpp_standalone", "brian2_cpp"), ("cpp_all", "brian2_cpp_all"), ("cython", "brian2_cython")):
             good = [r for r in runs.get(e, []) if "error" not in r]
             if not good:
                 if e in runs:
@@ -216,8 +229,9 @@ def main():
             row[f"{key}_s"] = median(good, "wall_s")
             if e == "cpp_standalone":
                 row["brian2_cpp_compile_s"] = median(good, "compile_s")
-            if abs(spikes - row["spikearm_spikes"]) <= SPIKE_TOLERANCE * max(row["spikearm_spikes"], 1):
-                row[f"ratio_vs_{key}"] = row[f"{key}_s"] / row["spikearm_s"]
+            mine = median(ok, "cpu_s") if e == "cpp_standalone" else row["spikearm_s"]  # CPU vs CPU, wall vs wall
+            if abs(spikes - row["spikearm_spikes"]) <= SPIKE_TOLERANCE * max(row["spikearm_spikes"], 1) and mine:
+                row[f"ratio_vs_{key}"] = row[f"{key}_s"] / mine
             else:
                 row["notes"].append(f"{e}: {spikes} spikes vs spikearm {row['spikearm_spikes']} "
                                     "(> 5 % apart): no ratio")
@@ -234,16 +248,21 @@ def main():
 def print_table(results, machine):
     fmt = lambda v, spec=".3g": "-" if v is None else format(v, spec)  # noqa: E731
     print(f"machine: {machine['platform']}, {machine['cpus']} CPUs, Python {machine['python']}, {machine['date']}")
+    print(f"the run alone; spikearm on one thread; vs cpp: Brian2 cpp_standalone without OpenMP, both by CPU time; "
+          f"vs {THREADS}t: with OpenMP on {THREADS} threads, both by the wall clock; cython by the wall clock")
     print(f"{'case':11s} {'neurons':>8s} {'synapses':>9s} {'sim s':>6s} {'spikearm s':>10s} {'x real':>7s} "
-          f"{'b2 cpp s':>9s} {'(compile)':>9s} {'b2 cython s':>11s} {'vs cpp':>7s} {'vs cython':>9s} {'RSS MB':>7s}")
+          f"{'b2 cpp s':>9s} {f'cpp {THREADS}t s':>9s} {'(compile)':>9s} {'b2 cython s':>11s} {'vs cpp':>7s} "
+          f"{f'vs {THREADS}t':>7s} {'vs cython':>9s} {'RSS MB':>7s}")
     for r in results:
         if "error" in r:
             print(f"{r['name']:11s} error: {r['error']}")
             continue
         print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} "
               f"{fmt(r['spikearm_s']):>10s} {fmt(r['simulated_s'] / r['spikearm_s']):>7s} {fmt(r['brian2_cpp_s']):>9s} "
-              f"{fmt(r['brian2_cpp_compile_s']):>9s} {fmt(r['brian2_cython_s']):>11s} "
-              f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
+              f"{fmt(r.get('brian2_cpp_all_s')):>9s} {fmt(r['brian2_cpp_compile_s']):>9s} "
+              f"{fmt(r['brian2_cython_s']):>11s} "
+              f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r.get('ratio_vs_brian2_cpp_all')):>7s} "
+              f"{fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
         if r.get("instance_s_per_wall_s"):
             print(f"{'':11s} Monte Carlo: {r['instance_s_per_wall_s']:.0f} instance-seconds per wall second")
         if r.get("baseline_s"):
