@@ -82,14 +82,16 @@ GIF = click.option("--gif", type=click.Path(dir_okay=False), callback=_saved_as(
 SEED = click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
                     help="Mismatch seed (a frozen chip instance).")
 MISMATCH = click.option("--mismatch", type=float, default=DEFAULT_CV, show_default=True,
-                        help="Device mismatch coefficient of variation, in [0, 1) (0 unless given with --chip "
-                             "pynn:…, a digital platform).")
+                        help="Device mismatch coefficient of variation, in [0, 1); with --chip pynn:… (a digital "
+                             "platform) 0 unless given.")
 
 
 def platform_cv(mismatch: float, target: Target) -> float:
     """--mismatch as given, or, left at its default on a digital platform (--chip pynn:…), 0."""
     source = click.get_current_context().get_parameter_source("mismatch")
     return 0.0 if target.kind == "pynn" and source == click.core.ParameterSource.DEFAULT else mismatch
+
+
 STOP_AT_TURNS = click.option(
     "--stop-at-turns", is_flag=True,
     help="Reach a turning point only once the joint stands still there, so it reverses from rest: smoother "

@@ -67,8 +67,6 @@ class LIFNetwork:
     inputs: dict
     groups: tuple
     projections: tuple
-    seed: int
-    mismatch_cv: float
 
     def group(self, name) -> Group:
         return next(g for g in self.groups if g.name == name)
@@ -92,9 +90,9 @@ def lif_network(network, seed=0, mismatch_cv=0.0) -> LIFNetwork:
         groups.append(Group(name, s.stop - s.start, chip.tau_mem_s[s].astype(float), gain / leak, -gain,
                             chip.threshold_A[s].astype(float), chip.refractory_s[s].astype(float),
                             chip.synapse_tau_s[:, s].astype(float)))
-    shunt_scale = np.concatenate([chip.threshold_A[s] / chip.gain_A[s] for s in chip.neuron_slices.values()])
+    shunt_scale = chip.threshold_A.astype(float) / chip.gain_A  # by neuron id
     pre = np.repeat(np.arange(len(chip.syn_ptr) - 1), np.diff(chip.syn_ptr))
-    sources = {**{n: s for n, s in chip.neuron_slices.items()},
+    sources = {**dict(chip.neuron_slices),
                **{n: slice(s.start + chip.n_neurons, s.stop + chip.n_neurons) for n, s in chip.input_slices.items()}}
     src_name, src_index = _owner(pre, sources)
     dst_name, dst_index = _owner(chip.syn_post.astype(np.int64), dict(chip.neuron_slices))
@@ -110,4 +108,4 @@ def lif_network(network, seed=0, mismatch_cv=0.0) -> LIFNetwork:
         np.add.at(w, (dst_index[sel], src_index[sel]), jump)
         projections.append(Projection(src, dst, dendrite, w, float(chip.syn_delay_s[sel].mean())))
     inputs = {n: s.stop - s.start for n, s in chip.input_slices.items()}
-    return LIFNetwork(inputs, tuple(groups), tuple(projections), seed, mismatch_cv)
+    return LIFNetwork(inputs, tuple(groups), tuple(projections))
