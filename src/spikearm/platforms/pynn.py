@@ -133,7 +133,7 @@ class PyNNChip:
         self._now_ms = 0.0
 
     records = True
-    """Do the populations record through PyNN (read by `_spikes`)?"""
+    """Do the populations record their spikes through PyNN (what `receive` reads)?"""
 
     def apply(self, config: dict) -> None:
         raise ValueError("a PyNN model is built from the network itself, not from a DYNAP-SE2 configuration")
