@@ -103,19 +103,23 @@ class Access:
         except OSError as err:
             raise ValueError(f"{PASSWORD_FILE_ENV}={path}: cannot read the password file ({err.strerror})") from None
 
+    def context(self) -> ssl.SSLContext:
+        """The TLS context a broker's certificate is checked with: `ca_file`'s CAs, or the system's."""
+        return ssl.create_default_context(cafile=self.ca_file)
+
     def apply(self, client) -> None:
         """Set `client` (paho) up to be let in: its user and password, its TLS context."""
         if self.user is not None:
             client.username_pw_set(self.user, self.password())
         if self.tls:
-            client.tls_set_context(ssl.create_default_context(cafile=self.ca_file))
+            client.tls_set_context(self.context())
 
     def check_tls(self, host, port, timeout_s) -> None:
-        """Shake hands with the broker once (TLS only): Unreachable naming the certificate's fault
-        if this client does not trust it."""
+        """Shake hands with the broker once (TLS only): Untrusted naming the certificate's fault if
+        this client does not trust it, Unreachable if no TLS broker answers."""
         if not self.tls:
             return
-        context = ssl.create_default_context(cafile=self.ca_file)
+        context = self.context()
         try:
             with socket.create_connection((host, port), timeout_s) as raw, \
                     context.wrap_socket(raw, server_hostname=host):
