@@ -62,11 +62,13 @@ class Projection:
 
 @dataclass(frozen=True)
 class LIFNetwork:
-    """Inputs (virtual population → channels), neuron groups and projections, from one chip instance."""
+    """Inputs (virtual population → channels), neuron groups and projections, from one chip instance
+    (`layout`: its neuron ids and input channels per population)."""
 
     inputs: dict
     groups: tuple
     projections: tuple
+    layout: object
 
     def group(self, name) -> Group:
         return next(g for g in self.groups if g.name == name)
@@ -108,4 +110,4 @@ def lif_network(network, seed=0, mismatch_cv=0.0) -> LIFNetwork:
         np.add.at(w, (dst_index[sel], src_index[sel]), jump)
         projections.append(Projection(src, dst, dendrite, w, float(chip.syn_delay_s[sel].mean())))
     inputs = {n: s.stop - s.start for n, s in chip.input_slices.items()}
-    return LIFNetwork(inputs, tuple(groups), tuple(projections))
+    return LIFNetwork(inputs, tuple(groups), tuple(projections), chip)

@@ -19,8 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from ..dynapse2 import limits
-from ..dynapse2.build import from_table
-from ..dynapse2.table import table
 from ..io import atomic_path, write_json
 from . import lif, pynn_build
 
@@ -56,9 +54,13 @@ def _derived_population(g):
 def model(network, preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6) -> dict:
     """`network` (a spec) as a PyNN model description (platforms.pynn_build's JSON, PyNN's units),
     by `preset` (PRESETS), from its chip instance (`seed`, `mismatch_cv`: nominal by default)."""
+    return _model(lif.lif_network(network, seed, mismatch_cv), preset, seed, mismatch_cv, dt_s)
+
+
+def _model(net, preset, seed, mismatch_cv, dt_s) -> dict:
+    """`model` of the LIF form `net` (lif.LIFNetwork)."""
     if preset not in PRESETS:
         raise ValueError(f"PyNN mapping {preset!r}: use one of {', '.join(PRESETS)}")
-    net = lif.lif_network(network, seed, mismatch_cv)
     paper = preset == "paper"
     step_ms = AUTHORS_STEP_MS if paper else dt_s * 1e3
     receptors = {g.name: sorted({p.dendrite for p in net.projections if p.target == g.name}) for g in net.groups}
@@ -123,8 +125,8 @@ class PyNNChip:
                              f"{mismatch_cv:g}: give --mismatch 0")
         self.sim = runtime(backend)
         self.name = f"pynn:{backend}"
-        self.layout = from_table(table(network), 0, 0.0)
-        self.model = model(network, preset, seed, mismatch_cv, dt_s)
+        net = lif.lif_network(network, seed, mismatch_cv)
+        self.layout, self.model = net.layout, _model(net, preset, seed, mismatch_cv, dt_s)
         self.step_ms = self.model["timestep_ms"]
         self.spacing_steps = BURST_SPACING_STEPS if preset == "paper" else 0
         self.pops = pynn_build.build(self.sim, self.model, record=self.records)
@@ -151,12 +153,14 @@ class PyNNChip:
         due = sorted(e for e in self._queued if e[0] * 1e-3 < end_ms)
         self._queued = [e for e in self._queued if e[0] * 1e-3 >= end_ms]
         first = int(np.rint(self._now_ms / self.step_ms)) + LEAD_STEPS
-        for channel in sorted({c for _, c in due}):
+        by_channel = {}
+        for t_us_, channel in due:
+            by_channel.setdefault(channel, []).append(t_us_)
+        for channel, times_us in by_channel.items():
             steps = [k for k in self._set.get(channel, []) if k >= first]  # set before, not yet played
-            for t_us_, c in due:
-                if c == channel:
-                    k = max(int(np.ceil(t_us_ * 1e-3 / self.step_ms - 1e-9)), first)
-                    steps.append(max(k, steps[-1] + self.spacing_steps) if steps else k)
+            for t_us_ in times_us:
+                k = max(int(np.ceil(t_us_ * 1e-3 / self.step_ms - 1e-9)), first)
+                steps.append(max(k, steps[-1] + self.spacing_steps) if steps else k)
             self._set[channel] = steps
             name, s = next((n, s) for n, s in self._inputs if s.start <= channel < s.stop)
             self._play(name, channel - s.start, [round(k * self.step_ms, 6) for k in steps])
