@@ -68,6 +68,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     memory on the chip, the host sends its cue. `ideal_chip` (snn) simulates a network beyond the
     chip's limits; the run's settings then say `"ideal_chip": true`."""
     tasks = _checked(tasks, controller, coupling, faults)
+    biases = tuple((key, tuple(pair) if isinstance(pair, list) else pair) for key, pair in dict(biases).items())
     if memories is not None:
         memories = _matched(tasks, memories, controller, coupling)
     traj = trajectory(tasks)
@@ -92,7 +93,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     if controller == "snn":
         spec = network(tasks) if memories is None else memory.with_memories(
             [t.network() for t in tasks], [m.network() for m in memories])
-        chip = from_spec(_biased(spec, tuple(dict(biases).items())), seed, mismatch_cv, ideal_chip=ideal_chip)
+        chip = from_spec(_biased(spec, biases), seed, mismatch_cv, ideal_chip=ideal_chip)
         steps, spikes, recalled = _run_snn(setup, tasks, chip, dt_s, memories)
     elif controller == "lookahead":
         steps = lookahead_loop(clock, joints, geo, _references_only(tasks), traj, _policy(tasks), cs, flow,
@@ -242,7 +243,7 @@ def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, 
     """The run's settings as its result reports them."""
     rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
                                              "points_started": order} for t, m, order in zip(tasks, memories, recalled))
-    return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=tuple(dict(biases).items()),
+    return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=biases,
                         ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
                         redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else (),
                         comparators=comparators(tasks) if controller == "snn" else ())
