@@ -24,7 +24,7 @@ from spikearm.robot.joints import JOINTS
 from spikearm.scorbot import protocol, remote
 from spikearm.scorbot.twin import Twin
 
-SEED, MISMATCH_CV = 2, 0.2
+SEED, MISMATCH_CV = 8, 0.2
 """The chip instance: its frozen mismatch draw and the device mismatch (coefficient of variation)."""
 
 
@@ -40,7 +40,7 @@ def first_loop(out: Path, ref_port=protocol.UDP_REF_PORT, feedback_port=protocol
     paper = loop.run([task], "snn", SEED, MISMATCH_CV)
     robust = loop.run([replace(task, redundancy=PRESETS["robust"])], "snn", SEED, MISMATCH_CV)
     plots.save(plots.plot(paper), out / "paper_untuned.png")
-    # 3. the paper's network calibrated for this chip (spikearm calibrate-chip --seed 2 --out cal.json)
+    # 3. the paper's network calibrated for this chip (spikearm calibrate-chip --seed 8 --out cal.json)
     calibration = calibrate_chip(task, RunSettings(SEED, MISMATCH_CV))
     calibration.write(out / "cal.json")
     calibrated = calibration.calibrated(task)

@@ -1,8 +1,9 @@
 """Digests of the spike trains and metrics of reference runs: the paper's three sweeps (nominal
-and seed 3 at CV 0.2), four closed-loop runs of the paper's network and four of the robust
-preset's. `python tests/digests.py --write` records them (tests/data/behaviour_digests.json);
-test_digests.py checks that the code still reproduces them bit for bit — a guard for changes that
-must not change behaviour (restructuring, speed-ups)."""
+and seed 3 at CV 0.2), the closed-loop runs of the paper's network (at the default coupling, and
+0,3,1,2 reversing at speed) and four of the robust preset's. `python tests/digests.py --write`
+records them (tests/data/behaviour_digests.json); test_digests.py checks that the code still
+reproduces them bit for bit — a guard for changes that must not change behaviour (restructuring,
+speed-ups)."""
 
 import hashlib
 import json
@@ -73,6 +74,9 @@ def loops():
             out[f"loop_J1_{''.join(map(str, pts))}_snn_robust_seed{seed}_cv{cv:g}"] = {
                 "metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
                 "spikes": spikes_digest(r.spikes)}
+    r = loop.run([task], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stop_at_turns=False))
+    out["loop_J1_0312_snn_at_speed"] = {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
+                                        "spikes": spikes_digest(r.spikes)}
     r = loop.run(trajectory_file.load(HERE.parent / "docs" / "arm.toml"), "snn", seed=0, mismatch_cv=0.0)
     out["loop_arm_toml_snn"] = {"metrics": _hash(loop_metrics(r)), "angle": _hash(np.asarray(r.angle_deg)),
                                 "spikes": spikes_digest(r.spikes)}

@@ -87,7 +87,7 @@ def test_calibrate_chip_then_run_completes_on_20_chips_where_the_paper_network_f
     untuned, calibrated by the command line and run with its file, completes."""
     failing, seed = [], 0
     while len(failing) < 20:
-        assert seed < 80, f"only {len(failing)} failing seeds below 80"
+        assert seed < 200, f"only {len(failing)} failing seeds below 200"
         main([*RUN, "--seed", str(seed), "--preset", "paper", "--json", str(tmp_path / "u.json")])
         if not json.loads((tmp_path / "u.json").read_text())["joints"][0]["completed"]:
             failing.append(seed)
@@ -119,15 +119,15 @@ def test_the_exported_calibration_answers_the_battery_as_the_simulated_one(tmp_p
 
 
 def test_a_failed_paper_run_names_the_calibration_that_fixes_it(tmp_path, capsys):
-    main([*RUN, "--seed", "2", "--preset", "paper"])
+    main([*RUN, "--seed", "8", "--preset", "paper"])
     fix = capsys.readouterr().out.strip().splitlines()[-1]
-    assert fix.startswith("J1 did not complete: 1 point(s) requested before the joint was there (cells 3)")
+    assert fix.startswith("J1 did not complete: 1 point(s) requested before the joint was there (cells 2)")
     command = fix.split("Calibrate this chip: spikearm ")[1].split(", then")[0]
-    assert command == ("calibrate-chip --joint J1 --range -60,60 --coarse 4 --fine 4 --offset 1 --seed 2 "
+    assert command == ("calibrate-chip --joint J1 --range -60,60 --coarse 4 --fine 4 --offset 1 --seed 8 "
                        "--mismatch 0.2 --out cal.json") and fix.endswith("or run with --preset robust (the default)")
     out = tmp_path / "cal.json"
     main([*command.replace("cal.json", str(out)).split()])
-    main([*RUN, "--seed", "2", "--calibrated", str(out)])
+    main([*RUN, "--seed", "8", "--calibrated", str(out)])
     assert "did not complete" not in capsys.readouterr().out
 
 

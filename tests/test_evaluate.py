@@ -38,8 +38,10 @@ def test_every_controller_runs_every_trajectory_snn_on_each_chip(evaluation):
     assert [m.trajectory for m in evaluation.runs["snn"][::2]] == [m.trajectory for m in evaluation.runs["direct"]]
 
 
-SNN_COST_S = 0.1
-"""On a nominal chip snn completes within this of `lookahead` (measured on these 8: 0.003–0.013 s)."""
+SNN_COST_S = 0.75
+"""On a nominal chip snn completes within this of `lookahead` (measured on these 8, turning points
+taken from rest: 0.002–0.004 s on six, 0.13 and 0.49 s on two, where the joint stands at a turn
+before the output AND answers the same burst again)."""
 
 
 def test_on_a_nominal_chip_snn_is_its_exact_policy(evaluation):
@@ -72,27 +74,31 @@ def test_cli_writes_the_issue_json_and_the_figure(tmp_path, capsys):
             assert set(row[key]) == {"mean", "ci95"} and len(row[key]["ci95"]) == 2
             assert row[key]["ci95"][0] <= row[key]["mean"] <= row[key]["ci95"][1], (key, row[key])
     snn, exact = data["controllers"]["snn"], data["controllers"]["lookahead"]
-    # the same 2 trajectories: measured 6.695 s and 6.690 s
+    # the same 2 trajectories: measured 0.49 s and 0.003 s slower
     assert abs(snn["completion_s"]["mean"] - exact["completion_s"]["mean"]) < SNN_COST_S
     assert snn["stops"]["mean"] == exact["stops"]["mean"] and snn["stops_beyond_turns"]["mean"] == 0
     assert png.stat().st_size > 10_000
 
 
-def test_snn_is_about_as_smooth_as_direct(evaluation):
-    """RMS jerk, trajectory by trajectory, snn / direct on these 8 (J1, nominal chip): 1.04–1.13,
-    mean 1.08, since the stop relay lets a turning point count anywhere in its cell and the joint
-    reverses sooner (0.92–0.97 before it); both reverse at speed at the turns (docs/robot.md)."""
+def test_snn_is_far_smoother_than_direct(evaluation):
+    """RMS jerk, trajectory by trajectory, snn / direct on these 8 (J1, nominal chip): 0.17–0.21,
+    since snn reverses from rest at the turns by default and `direct` at speed (docs/robot.md)."""
     ratios = [s.rms_jerk_deg_s3 / d.rms_jerk_deg_s3
               for s, d in zip(evaluation.runs["snn"][::2], evaluation.runs["direct"])]
-    assert np.mean(ratios) < 1.2 and np.max(ratios) < 1.3, ratios
+    assert evaluation.stop_at_turns is True
+    assert np.mean(ratios) < 0.5 and np.max(ratios) < 0.6, ratios
 
 
-def test_cli_stop_at_turns_stops_at_each_turn_and_says_so(tmp_path):
-    out = tmp_path / "e.json"
-    main(["evaluate", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--stop-at-turns", "--json", str(out)])
-    data = json.loads(out.read_text())
+def test_cli_stops_at_each_turn_by_default_and_reverses_at_speed_when_asked(tmp_path):
+    argv = ["evaluate", "--trajectories", "1", "--seeds", "1", "--mismatch", "0", "--json"]
+    main([*argv, str(tmp_path / "e.json")])
+    main([*argv, str(tmp_path / "fast.json"), "--reverse-at-speed"])
+    data, fast = (json.loads((tmp_path / f).read_text()) for f in ("e.json", "fast.json"))
     snn, direct = data["controllers"]["snn"], data["controllers"]["direct"]
     turns = int(np.sum(np.diff(np.sign(np.diff(random_trajectory(0, 4)))) != 0))
     assert data["stop_at_turns"] is True and snn["completion_rate"] == 1.0
     assert snn["stops"]["mean"] == turns + 1 and snn["stops_beyond_turns"]["mean"] == 0  # at each turn and the end
     assert direct["stops"]["mean"] == 1 and snn["rms_jerk_deg_s3"]["mean"] < 0.6 * direct["rms_jerk_deg_s3"]["mean"]
+    at_speed = fast["controllers"]["snn"]
+    assert fast["stop_at_turns"] is False and at_speed["stops"]["mean"] == 1  # only at the end
+    assert at_speed["completion_s"]["mean"] < snn["completion_s"]["mean"]

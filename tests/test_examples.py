@@ -10,7 +10,7 @@ EXAMPLE = Path(__file__).parent.parent / "examples" / "first_loop.py"
 
 
 def test_the_first_loop_example_goes_from_a_failing_chip_to_the_arm(tmp_path):
-    """Seed 2, CV 0.2: the paper's network requests cell 3 early; the robust one and the calibrated
+    """Seed 8, CV 0.2: the paper's network requests cell 2 early; the robust one and the calibrated
     paper's network complete, in simulation and against the twin over UDP, and the configuration
     written holds the calibrated kicks."""
     spec = importlib.util.spec_from_file_location("first_loop", EXAMPLE)

@@ -157,7 +157,7 @@ def test_a_confirmation_that_could_never_count_is_refused():
         loop.Coupling(confirm_after_s=2.0)
     with pytest.raises(ValueError, match="confirm_stops = 1 must be True or False"):
         loop.Coupling(confirm_stops=1)
-    with pytest.raises(ValueError, match="stop_at_turns = 'yes' must be True or False"):
+    with pytest.raises(ValueError, match="stop_at_turns = 'yes' must be True, False or None"):
         loop.Coupling(stop_at_turns="yes")
     with pytest.raises(ValueError, match="turn_still_s = 0 must be a finite time > 0"):
         loop.Coupling(stop_at_turns=True, turn_still_s=0)

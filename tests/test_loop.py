@@ -93,8 +93,8 @@ def test_stop_at_turns_reverses_from_rest_at_a_fraction_of_the_jerk(name):
     RMS jerk 0.20× (J1) and 0.36× (J3) of reversing at speed (J2 0.23×, J4 0.64×), 1.47× and 1.54×
     as long."""
     t = task(name, (0, 3, 1, 2))
-    at_speed = loop.run([t], "snn", seed=0, mismatch_cv=0.0).metrics[0]
-    r = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stop_at_turns=True))
+    at_speed = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(stop_at_turns=False)).metrics[0]
+    r = loop.run([t], "snn", seed=0, mismatch_cv=0.0)
     m = r.metrics[0]
     assert m.completed and m.reached == [0, 3, 1, 2] and m.premature_advances == 0
     assert_reached_in_order(r)
@@ -411,12 +411,12 @@ def test_a_loop_beyond_the_chip_is_refused_unless_asked_and_then_says_so(one_lin
 def test_cli_stop_at_turns_on_a_robot_link_is_refused(one_line_error):
     err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--robot", "udp://127.0.0.1",
                           "--stop-at-turns"])
-    assert "--stop-at-turns" in err and "drop it" in err
+    assert "a robot link repeats its last report" in err and "drop --stop-at-turns" in err
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["--controller", "direct"], ["direct has none", "drop it"]),
-    (["--faults", "encoder_noise_counts=1"], ["encoder noise (1 counts)", "drop one of them"]),
+    (["--controller", "direct"], ["direct has no signal to hold", "drop --stop-at-turns"]),
+    (["--faults", "encoder_noise_counts=1"], ["encoder noise (1 counts)", "drop --stop-at-turns"]),
 ])
 def test_cli_stop_at_turns_where_it_cannot_hold_is_refused(one_line_error, argv, words):
     err = one_line_error(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--stop-at-turns", *argv])
@@ -427,7 +427,7 @@ def test_stop_at_turns_waits_at_turns_only():
     """Not at the start (the joint rests there: the first point counts at once, as without the
     rule) and not at the last point (settling decides there)."""
     t = task("J1", (0, 3, 1, 2))
-    plain = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False)).metrics[0]
-    held = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False, stop_at_turns=True)).metrics[0]
+    plain = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False, stop_at_turns=False)).metrics[0]
+    held = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False)).metrics[0]
     assert held.segment_s[0] == plain.segment_s[0] and held.completed
     assert held.stops == 3 and plain.stops == 1

@@ -253,6 +253,6 @@ def test_tuned_for_the_memory_an_instance_completes_other_trajectories_from_its_
 
 def test_stop_at_turns_with_a_memory_is_refused():
     task = JointTask(joint("J1"), (0, 3, 1, 2))
-    with pytest.raises(ValueError, match="drop one of --memory and --stop-at-turns"):
+    with pytest.raises(ValueError, match="a memory on the chip steps on the comparator's signal.*drop --stop-at-turns"):
         loop.run([task], "snn", mismatch_cv=0.0, memories=[learn_memory(task)],
                  coupling=loop.Coupling(stop_at_turns=True))

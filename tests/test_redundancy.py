@@ -121,16 +121,16 @@ def test_untuned_chips_complete_the_loop_with_redundant_and_units_where_the_pape
 
 
 def test_the_commands_run_the_robust_preset_and_a_failed_paper_run_says_how_to_fix_it(tmp_path, capsys):
-    """Seed 2, CV 0.2, J1 0-3-1-2: the paper's network requests cell 3 before the joint is there;
+    """Seed 8, CV 0.2, J1 0-3-1-2: the paper's network requests cell 2 before the joint is there;
     the default (robust) network completes on the same chip instance."""
-    argv = ["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--range", "-60,60", "--seed", "2"]
+    argv = ["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--range", "-60,60", "--seed", "8"]
     main([*argv, "--preset", "paper", "--json", str(tmp_path / "paper.json")])
     out = capsys.readouterr().out
     paper = json.loads((tmp_path / "paper.json").read_text())
     assert not paper["joints"][0]["completed"] and "redundancy" not in paper["settings"]
     fix = out.strip().splitlines()[-1]
-    assert fix.startswith("J1 did not complete: 1 point(s) requested before the joint was there (cells 3)")
-    assert ("spikearm calibrate-chip --joint J1 --range -60,60 --coarse 4 --fine 4 --offset 1 --seed 2 --mismatch 0.2"
+    assert fix.startswith("J1 did not complete: 1 point(s) requested before the joint was there (cells 2)")
+    assert ("spikearm calibrate-chip --joint J1 --range -60,60 --coarse 4 --fine 4 --offset 1 --seed 8 --mismatch 0.2"
             in fix and fix.endswith("or run with --preset robust (the default)"))
     main([*argv, "--json", str(tmp_path / "robust.json")])
     robust = json.loads((tmp_path / "robust.json").read_text())

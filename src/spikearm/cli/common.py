@@ -93,9 +93,10 @@ def platform_cv(mismatch: float, target: Target) -> float:
 
 
 STOP_AT_TURNS = click.option(
-    "--stop-at-turns", is_flag=True,
-    help="Reach a turning point only once the joint stands still there, so it reverses from rest: smoother "
-         "and slower (docs/robot.md); by default it reverses at speed. snn and lookahead, simulated joints.")
+    "--stop-at-turns/--reverse-at-speed", default=None,
+    help="At a turning point: wait until the joint stands still, so it reverses from rest, as the paper's robot "
+         "(smoother), or reverse at speed (faster; docs/robot.md). Default: from rest wherever the run can tell "
+         "the joint stands still (snn and lookahead on simulated joints with a noiseless encoder, no memory).")
 IDEAL_CHIP = click.option("--ideal-chip", is_flag=True,
                           help="Simulate beyond the chip's limits (CAM, cores, tags); the results say so.")
 CHIP = options(

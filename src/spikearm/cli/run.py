@@ -111,8 +111,9 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
                   joints, target, calibration)
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
+    turns = f"; turning points taken {result.settings.turns}" if result.settings.turns else ""
     click.echo(simulated(result.t_s[-1] if len(result.t_s) else 0.0, elapsed, result.settings.ideal_chip,
-                         result.settings.chip, robot))
+                         result.settings.chip, robot) + turns)
     for line in fixes(result):
         click.echo(line)
 

@@ -10,7 +10,7 @@ from ..dynapse2 import mismatch
 from ..loop.controllers import SIGNALLED
 from ..loop.faults import NO_FAULTS
 from ..loop.metrics import METRICS
-from ..loop.run import check_stop_at_turns
+from ..loop.run import turns_decided
 from ..progress import bar
 from ..robot import joints as J
 from .intervals import bootstrap_ci95
@@ -114,7 +114,7 @@ def evaluate(joints=("J1",), trajectories=20, seeds=4, cells=(4, 4, 1), tuned=Fa
     mismatch.check_cv(mismatch_cv)
     if trajectories < 1 or seeds < 1:
         raise ValueError(f"trajectories {trajectories} and seeds {seeds} must be ≥ 1")
-    check_stop_at_turns(coupling, "snn", faults)
+    coupling = turns_decided(coupling, "snn", faults)
     from .tune import tune_comparator_shunt
 
     names = tuple(J.joint(n).name for n in joints)

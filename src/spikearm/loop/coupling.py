@@ -7,7 +7,7 @@ at least every `refresh_s`); it reads the inner ring's winner as the commanded c
 that; the simulated loop interleaves it with the joint physics, the remote loop with the wire.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -86,12 +86,13 @@ class Coupling:
     confirm_within_s: float = 1.0
     """How long a stop point's first answer waits for its second (a burst or two may go
     unanswered under event loss); later, the next answer counts as a first again."""
-    stop_at_turns: bool = False
-    """A turning point (a point between two moves in opposite directions) is reached only once the
-    joint stands still there — its encoder count unchanged for `turn_still_s` — so that it reverses
-    from rest, as the paper's robot "stops only at a change of direction"; until then its answers
-    count as first ones (another burst follows). Off: it reverses at speed. Smoother and slower:
-    docs/robot.md, "Smoothness at turns". Simulated joints with a noiseless encoder only."""
+    stop_at_turns: bool = None
+    """True: a turning point (a point between two moves in opposite directions) is reached only once
+    the joint stands still there — its encoder count unchanged for `turn_still_s` — so that it
+    reverses from rest, as the paper's robot "stops only at a change of direction"; until then its
+    answers count as first ones (another burst follows). False: it reverses at speed, faster and
+    less smooth (docs/robot.md, "Smoothness at turns"). None (the default): True wherever the run
+    can tell the joint stands still (`decided`), else False."""
     turn_still_s: float = 0.01
     """Still, for `stop_at_turns`: the encoder count unchanged for this long (J1, 125.5 counts/°:
     slower than 0.8 °/s)."""
@@ -106,9 +107,11 @@ class Coupling:
         if self.confirm_after_s >= self.confirm_within_s:
             raise ValueError(f"confirm_after_s = {self.confirm_after_s:g} s must be shorter than confirm_within_s = "
                              f"{self.confirm_within_s:g} s, or no confirming answer ever counts; lengthen the window")
-        for name in ("confirm_stops", "stop_at_turns"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"coupling {name} = {getattr(self, name)!r} must be True or False")
+        if not isinstance(self.confirm_stops, bool):
+            raise ValueError(f"coupling confirm_stops = {self.confirm_stops!r} must be True or False")
+        if self.stop_at_turns not in (None, True, False):
+            raise ValueError(f"coupling stop_at_turns = {self.stop_at_turns!r} must be True, False or None "
+                             f"(wherever the run allows it)")
         if not isinstance(self.burst_spikes, int) or self.burst_spikes < 1:
             raise ValueError(f"coupling burst_spikes = {self.burst_spikes!r} must be an integer ≥ 1")
         if self.burst_spikes * self.burst_interval_s >= self.min_gap_s:
@@ -119,6 +122,22 @@ class Coupling:
                              f"a burst's answer ends before the next burst")
         if self.refresh_s < self.min_gap_s:
             raise ValueError(f"refresh_s = {self.refresh_s:g} s must be ≥ min_gap_s = {self.min_gap_s:g} s")
+
+    def decided(self, cannot: str = "") -> "Coupling":
+        """This coupling with `stop_at_turns` decided for a run that cannot tell a joint stands still
+        because of `cannot` (empty: it can): the default None becomes whether it can; True where it
+        cannot is a one-line error."""
+        if self.stop_at_turns is None:
+            return replace(self, stop_at_turns=not cannot)
+        if self.stop_at_turns and cannot:
+            raise ValueError(f"--stop-at-turns waits at a turn until the joint stands still, which this run cannot "
+                             f"tell: {cannot}; drop --stop-at-turns")
+        return self
+
+    @property
+    def turns(self) -> str:
+        """How a run on this coupling (decided) takes its turning points: "from rest" or "at speed"."""
+        return "from rest" if self.stop_at_turns else "at speed"
 
     def max_s(self, n_points: int, coarse: int) -> float:
         """The longest a run of `n_points` on `coarse` cells may take (s): per point, a stall's time

@@ -23,6 +23,8 @@ class LoopSettings(RunSettings):
     chip: str = "model"
     redundancy: tuple = ()
     comparators: tuple = ()
+    turns: str = ""
+    """How the joints took their turning points (Coupling.turns), "" without a signal to hold."""
 
     def to_dict(self) -> dict:
         """JSON-ready: seed, mismatch CV, time step (s), and only what is not the default."""
@@ -39,6 +41,8 @@ class LoopSettings(RunSettings):
             out["faults"] = self.faults.to_dict()
         if self.biases:
             out["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(self.biases).items()}
+        if self.turns:
+            out["turns"] = self.turns
         if any(k != 1 for k in self.redundancy):
             out["redundancy"] = list(self.redundancy)
         if any(g is not None or k is not None for g, k in self.comparators):

@@ -67,7 +67,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     network.memory.Memory per joint, matched by joint name): each joint's references come from its
     memory on the chip, the host sends its cue. `ideal_chip` (snn) simulates a network beyond the
     chip's limits; the run's settings then say `"ideal_chip": true`."""
-    tasks = _checked(tasks, controller, coupling, faults)
+    tasks = _checked(tasks, controller)
+    coupling = turns_decided(coupling, controller, faults, memories)
     biases = tuple((key, tuple(pair) if isinstance(pair, list) else pair) for key, pair in dict(biases).items())
     if memories is not None:
         memories = _matched(tasks, memories, controller, coupling)
@@ -100,7 +101,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
                                 setup.traces)
     else:
         steps = _run_baseline(setup, tasks, controller)
-    settings = _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults, biases)
+    settings = _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults, biases,
+                         coupling)
     return result(tasks, controller, clock, steps, flow, setup.traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
 
@@ -111,8 +113,8 @@ def _biased(spec, biases):
     return with_biases(spec, biases)
 
 
-def _checked(tasks, controller, coupling, faults) -> tuple:
-    """`tasks` as a tuple, checked for `controller`, `coupling` and `faults`, or a one-line error."""
+def _checked(tasks, controller) -> tuple:
+    """`tasks` as a tuple, checked for `controller`, or a one-line error."""
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; use one of {', '.join(CONTROLLERS)}")
     tasks = tuple(tasks)
@@ -121,29 +123,26 @@ def _checked(tasks, controller, coupling, faults) -> tuple:
     names = [t.joint.name for t in tasks]
     if len(set(names)) != len(names):
         raise ValueError(f"joint listed twice in one run: {names}; give each joint once")
-    check_stop_at_turns(coupling, controller, faults)
     return tasks
 
 
-def check_stop_at_turns(coupling, controller, faults):
-    """`coupling.stop_at_turns` for `controller` under `faults`, or a one-line error."""
-    if not coupling.stop_at_turns:
-        return
+def turns_decided(coupling, controller, faults, memories=None) -> Coupling:
+    """`coupling` with `stop_at_turns` decided (Coupling.decided) for `controller` under `faults`,
+    with or without `memories` on the chip."""
+    cannot = ""
     if controller not in SIGNALLED:
-        raise ValueError(f"--stop-at-turns holds a turning point's signal; {controller} has none "
-                         f"({' and '.join(SIGNALLED)} have); drop it")
-    if faults.encoder_noise_counts > 0:
-        raise ValueError(f"--stop-at-turns tells standing still by an unchanged encoder count, which encoder noise "
-                         f"({faults.encoder_noise_counts:g} counts) changes at every reading; drop one of them")
+        cannot = f"{controller} has no signal to hold at a turn ({' and '.join(SIGNALLED)} have)"
+    elif faults.encoder_noise_counts > 0:
+        cannot = f"encoder noise ({faults.encoder_noise_counts:g} counts) changes the count at every reading"
+    elif memories is not None:
+        cannot = "a memory on the chip steps on the comparator's signal itself, not on the host's"
+    return coupling.decided(cannot)
 
 
 def _matched(tasks, memories, controller, coupling) -> list:
     """`memories` in the order of `tasks` (one per joint, by joint name), checked, or a one-line error."""
     if controller != "snn":
         raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
-    if coupling.stop_at_turns:
-        raise ValueError("--stop-at-turns holds a turning point on the host, but a memory on the chip steps on the "
-                         "comparator's signal itself; drop one of --memory and --stop-at-turns")
     if coupling.min_gap_s < memory.CUE_LEAD_S + coupling.answer_s:
         needed_s = memory.CUE_LEAD_S + coupling.answer_s
         raise ValueError(f"a memory run sends the robot's first position {memory.CUE_LEAD_S * 1e3:g} ms after the cue "
@@ -239,14 +238,15 @@ def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
 
 
 def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults,
-              biases) -> LoopSettings:
+              biases, coupling) -> LoopSettings:
     """The run's settings as its result reports them."""
     rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
                                              "points_started": order} for t, m, order in zip(tasks, memories, recalled))
     return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=biases,
                         ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
                         redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else (),
-                        comparators=comparators(tasks) if controller == "snn" else ())
+                        comparators=comparators(tasks) if controller == "snn" else (),
+                        turns=coupling.turns if controller in SIGNALLED else "")
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,

@@ -33,6 +33,11 @@ from .transports import (
     SimulatedJoint,
 )
 
+LINK_REPEATS = "a robot link repeats its last report until the next comes, which looks the same as standing still"
+"""Why a loop over a robot link reverses at speed at turns (Coupling.decided)."""
+BOARD_LOOP = "a board's loop reads the joint only as a robot link reports it"
+"""Why a loop on a board reverses at speed at turns."""
+
 
 class _State(NamedTuple):
     """The remote loop's arrays, as the coupling steps take them."""
@@ -76,16 +81,15 @@ def _on_board(tasks, controller, robot, settings, coupling, faults, memories, ta
         raise ValueError(f"--chip {target.kind} answers in real time: run it against a robot link, --robot "
                          f"udp://127.0.0.1 (start `spikearm twin` first for the simulated arm)")
     for bad, what in ((memories, "--memory"), (faults.any, "--faults (the board has its own)"),
-                      (coupling.stop_at_turns, "--stop-at-turns (a robot link repeats its last report)"),
                       (controller != "snn" or len(tasks) != 1, "--controller/--file: one joint under snn")):
         if bad:
             raise ValueError(f"--chip {target.kind} runs the snn loop of one joint; drop {what}")
+    coupling = coupling.decided(BOARD_LOOP)
     link = SimulatedJoint(tasks[0].joint) if simulated else robot.opener(tasks[0])  # checked before programming
     board = program(network(tasks), settings, target)
     try:
-        return onboard.run_on_chip(tasks[0], link, board,
-                                   LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv), coupling,
-                                   paced=not simulated)
+        run_settings = LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv, turns=coupling.turns)
+        return onboard.run_on_chip(tasks[0], link, board, run_settings, coupling, paced=not simulated)
     finally:
         board.close()
 
@@ -109,9 +113,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     opens one), paced to the wall clock, with `faults` injected on this side of the link. A link
     that cannot be opened raises `client.Unreachable` (no run); a robot that stops answering ends
     the run with status "no feedback" and the reason."""
-    if coupling.stop_at_turns:
-        raise ValueError("--stop-at-turns tells standing still by an unchanged encoder count; a robot link repeats "
-                         "its last report until the next comes, which looks the same; drop it")
+    coupling = coupling.decided(LINK_REPEATS)
     tasks = (task,)
     chip = from_spec(network(tasks), seed, mismatch_cv)
     sim = Simulator(chip)
@@ -141,7 +143,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
     n = st.spikes.n[0]
     record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
     settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name,
-                            redundancy=(task.redundancy,), comparators=comparators((task,)))
+                            redundancy=(task.redundancy,), comparators=comparators((task,)), turns=coupling.turns)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
                   reason)
 
