@@ -34,30 +34,31 @@ def _source():
 
 
 @pytest.fixture(scope="module")
-def recordings(tmp_path_factory):
-    """{joint name: [(label, SR path, COUNT path)]} for joints J1–J4, every step size and rate."""
+def dataset(tmp_path_factory) -> Path:
+    """The lab's accuracy_and_precision_test_data folder: joint_1..4 (single-joint runs) and a
+    folder per multi-joint trajectory, each with SR_*.csv and COUNT_*.csv."""
     kind, root = _source()
     if kind == "checkout":
-        files = sorted(str(p.relative_to(root)) for p in (root / DATA).glob("joint_*/*.csv"))
-    else:
-        files = subprocess.run(["git", "--git-dir", str(root), "ls-tree", "-r", "--name-only", "HEAD", DATA],
-                               capture_output=True, text=True, check=True).stdout.split()
-    out, tmp = {}, tmp_path_factory.mktemp("arm")
+        return root / DATA
+    out = tmp_path_factory.mktemp("arm") / "data"
+    files = subprocess.run(["git", "--git-dir", str(root), "ls-tree", "-r", "--name-only", "HEAD", DATA],
+                           capture_output=True, text=True, check=True).stdout.split()
     for name in files:
-        parts = Path(name).parts
-        if not parts[-2].startswith("joint_") or not parts[-1].startswith("SR_"):
-            continue
-        paths = []
-        for f in (name, str(Path(name).with_name("COUNT_" + parts[-1][3:]))):
-            if kind == "checkout":
-                paths.append(root / f)
-            else:
-                dest = tmp / f.replace("/", "_")
-                dest.write_bytes(subprocess.run(["git", "--git-dir", str(root), "show", f"HEAD:{f}"],
-                                                capture_output=True, check=True).stdout)
-                paths.append(dest)
-        joint = "J" + parts[-2].split("_")[1]
-        out.setdefault(joint, []).append((parts[-1][3:-4], *paths))
+        if name.endswith(".csv"):
+            dest = out / Path(name).relative_to(DATA)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(subprocess.run(["git", "--git-dir", str(root), "show", f"HEAD:{name}"],
+                                            capture_output=True, check=True).stdout)
+    return out
+
+
+@pytest.fixture(scope="module")
+def recordings(dataset):
+    """{joint name: [(label, SR path, COUNT path)]} for joints J1–J4, every step size and rate."""
+    out = {}
+    for sr in sorted(dataset.glob("joint_*/SR_*.csv")):
+        joint = "J" + sr.parent.name.split("_")[1]
+        out.setdefault(joint, []).append((sr.stem[3:], sr, sr.with_name("COUNT_" + sr.name[3:])))
     return out
 
 
@@ -105,3 +106,41 @@ def test_bad_files_are_one_line(tmp_path, capsys):
         main(["arm-replay", "--references", str(bad), "--counters", str(bad)])
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "is not a references (SR) file" in err
+
+
+MULTI_JOINT_BOUND_DEG = {"J1": GOAL_MEAN_RMS_DEG, "J2": 1.5, "J3": 2.4, "J4": GOAL_MEAN_RMS_DEG}
+"""Mean RMS error over the multi-joint recordings (validation, never fitted) the model keeps within:
+the goal on J1 and J4 (measured 0.73°, 0.46°); J2 and J3 miss it (1.18°, 1.85°), bounded here."""
+
+
+@pytest.fixture(scope="module")
+def replayed(dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "d.json"
+    main(["arm-replay", "--dataset", str(dataset), "--json", str(out), "--plot", str(out.with_suffix(".png"))])
+    return json.loads(out.read_text()), out.with_suffix(".png")
+
+
+def test_the_dataset_replay_reports_fitted_held_out_and_multi_joint_apart(replayed):
+    """Every recording of the lab's dataset: 15 single-joint ones per joint (9 fitted, 6 held out),
+    22 multi-joint ones replayed on J1–J4 together (4 squares, 3 lemniscates, at 0.1–1 s a point)."""
+    data, png = replayed
+    groups = [r["group"] for r in data["recordings"]]
+    assert (groups.count("fitted"), groups.count("held out"), groups.count("multi-joint")) == (36, 24, 22)
+    for name, means in data["mean_rms_error_deg"].items():
+        assert means["fitted"] <= GOAL_MEAN_RMS_DEG and means["held out"] <= GOAL_MEAN_RMS_DEG, (name, means)
+        assert means["multi-joint"] <= MULTI_JOINT_BOUND_DEG[name], (name, means)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.xfail(strict=True, reason="the goal of ≤ 1° on multi-joint motion is not met on J2 and J3 (1.18°, "
+                                       "1.85°): the arm stops short of the model at large poses (docs/robot.md)")
+def test_every_joint_meets_the_goal_on_multi_joint_motion(replayed):
+    means = replayed[0]["mean_rms_error_deg"]
+    assert all(m["multi-joint"] <= GOAL_MEAN_RMS_DEG for m in means.values()), means
+
+
+def test_a_folder_without_recordings_is_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["arm-replay", "--dataset", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no SR_*.csv with its COUNT_*.csv" in err

@@ -10,9 +10,9 @@ from spikearm.robot import model as M
 DT_S = 1e-4
 
 
-def step_response(joint, target_deg, duration_s=1.5, start_deg=0.0):
+def step_response(joint, target_deg, duration_s=1.5, start_deg=0.0, pose_deg=(0.0,) * 4):
     p = M.parameters([joint])
-    s = M.initial_state(1, start_deg)
+    s = M.initial_state([joint], start_deg, pose_deg)
     n = int(duration_s / DT_S)
     refs = np.full((n, 1), np.round(target_deg * joint.dsr_per_deg))
     theta, volt, dsr = (np.zeros((n, 1)) for _ in range(3))
@@ -41,6 +41,32 @@ def test_gravity_slows_the_lift_and_speeds_the_fall(name):
     lift_first = np.sign(joint.gravity_Nm) > 0  # gravity torque along −angle: raising the angle lifts
     slow, fast = (up, -down) if lift_first else (-down, up)
     assert np.argmax(slow > 10.0) > 1.2 * np.argmax(fast > 10.0)
+
+
+def test_gravity_on_j3_follows_the_forearm_not_its_own_angle():
+    """The URDF's forearm (robot/arm.py): at home it leans forward and lifting it (J3 up) is the
+    slower way (10° steps to 5°: 0.44 s against 0.29 s); with J2 at −40° and J3 at 60° it leans
+    back past the vertical and lifting is the faster way (0.29 s against 0.47 s), where a gravity
+    following J3's own angle alone would still make it the slower."""
+    joint = J.JOINTS["J3"]
+
+    def times_s(start_deg, pose_deg):
+        up, _, _ = step_response(joint, start_deg + 10.0, 1.0, start_deg, pose_deg)
+        down, _, _ = step_response(joint, start_deg - 10.0, 1.0, start_deg, pose_deg)
+        return np.argmax(up - start_deg > 5.0) * DT_S, np.argmax(start_deg - down > 5.0) * DT_S
+
+    home_up, home_down = times_s(0.0, (0.0, 0.0, 0.0, 0.0))
+    back_up, back_down = times_s(60.0, (0.0, -40.0, 60.0, 0.0))
+    assert home_up > 1.3 * home_down and back_up < 0.8 * back_down
+
+
+def test_the_arm_raised_turns_faster_about_j1():
+    """J1's load inertia follows the arm's reach (robot/arm.py): with J2 at −40° and J3 at 40° the
+    arm is drawn in and a 20° step passes 10° sooner than at home (measured 0.398 s against 0.421 s)."""
+    joint = J.JOINTS["J1"]
+    home, _, _ = step_response(joint, 20.0, 1.0)
+    raised, _, _ = step_response(joint, 20.0, 1.0, 0.0, (0.0, -40.0, 40.0, 0.0))
+    assert np.argmax(raised > 10.0) < 0.97 * np.argmax(home > 10.0)
 
 
 def test_drive_saturates_at_the_supply_and_the_end_stop_holds():

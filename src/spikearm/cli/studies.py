@@ -63,16 +63,26 @@ def evaluate_cmd(trajectories, seeds, joints, coarse, fine, offset, mismatch, pr
 
 
 @cli.command("arm-replay")
-@click.option("--references", required=True, multiple=True, type=click.Path(dir_okay=False),
+@click.option("--references", multiple=True, type=click.Path(dir_okay=False),
               help="References the host sent (SR file: m1..m4, elapsed_1, elapsed_2, exec_time).")
-@click.option("--counters", required=True, multiple=True, type=click.Path(dir_okay=False),
+@click.option("--counters", multiple=True, type=click.Path(dir_okay=False),
               help="Encoder counters the arm reported (COUNT file: m1..m6, timestamp), one per --references.")
+@click.option("--dataset", type=click.Path(file_okay=False),
+              help="Instead: every recording of the lab's accuracy_and_precision_test_data folder (RTC-research-group/"
+                   "ED-Scorbot), single-joint ones fitted and held out, and multi-joint ones.")
 @click.option("--joints", default="J1,J2,J3,J4", show_default=True, help="Joints to replay, comma-separated.")
 @click.option("--fit", is_flag=True, help="Fit the joints' table entries to every recording given (minutes) and "
                                           "print them.")
 @outputs("Write the errors (JSON) here.", "Write recorded against simulated angles (PNG) here.")
-def arm_replay_cmd(references, counters, joints, fit, json_path, plot):
-    """The joint model against a recording of the real arm: RMS and maximum angle error per joint."""
+def arm_replay_cmd(references, counters, dataset, joints, fit, json_path, plot):
+    """The joint model against recordings of the real arm: RMS and maximum angle error per joint."""
+    if dataset is not None:
+        if references or counters or fit:
+            raise click.UsageError("--dataset replays the whole dataset: drop --references, --counters and --fit")
+        emit(arm_replay.replay_dataset(dataset), json_path, plot)
+        return
+    if not references:
+        raise click.UsageError("give --references SR.csv --counters COUNT.csv, or --dataset DIR")
     result = arm_replay.replay_files(references, counters, parse_joints(joints), fit)
     if fit:  # the fitted entries are printed, not written
         json_path = plot = None

@@ -6,6 +6,7 @@ The recording host logs a COUNT row (the counters it last received) when a refer
 (`elapsed_1`), then applies the reference and logs `elapsed_2` when all four SPIDs have it."""
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -45,6 +46,10 @@ class Recording:
     def angle_deg(self, joint: J.Joint, j: int) -> np.ndarray:
         """Joint j's recorded angle (deg) at each counter sample, in the model's sign."""
         return counts_to_deg(self.counts[:, j], joint)
+
+    def pose_deg(self, sample: int) -> np.ndarray:
+        """The arm's recorded pose (J1–J4, deg) at counter sample `sample`."""
+        return np.array([counts_to_deg(self.counts[sample, j], J.JOINTS[n]) for j, n in enumerate(REPLAY_JOINTS)])
 
 
 @dataclass(frozen=True)
@@ -97,7 +102,7 @@ def replay(recording: Recording, joints=REPLAY_JOINTS, table=None) -> Replay:
     refs = np.where(row[:, None] >= 0, recording.dsr[np.maximum(row, 0)][:, cols], 0.0)
     recorded = np.stack([recording.angle_deg(s, c) for s, c in zip(specs, cols)], axis=1)
     params = M.parameters(specs)
-    state = M.initial_state(len(specs), recorded[0])
+    state = M.initial_state(specs, recorded[0], recording.pose_deg(0))
     theta, volt, dsr = (np.zeros((n, len(specs))) for _ in range(3))
     M.advance(params, state, refs, n, dt, theta, volt, dsr)
     at = np.minimum(np.round(recording.counted_s / dt).astype(int), n - 1)
@@ -175,3 +180,58 @@ def replay_files(references, counters, joints=REPLAY_JOINTS, fit_joints=False):
         return replay(recordings[0], names)
     rows = [fit(recordings, name) for name in names]
     return JointFits(names, *(tuple(col) for col in zip(*rows)))
+
+
+FITTED_STEPS_DEG = (1, 5, 10)
+"""The single-joint recordings the joint table is fitted on (their step, deg); the others are held out."""
+GROUPS = ("fitted", "held out", "multi-joint")
+
+
+@dataclass(frozen=True)
+class DatasetReplay:
+    """The lab's dataset replayed: per recording its group (GROUPS), its name and per joint its RMS
+    error (deg); single-joint recordings on their joint alone, multi-joint ones on J1–J4 together."""
+
+    rows: tuple
+
+    def means_deg(self) -> dict:
+        """Per joint, per group: the mean RMS error over the group's recordings (deg)."""
+        out = {}
+        for name in REPLAY_JOINTS:
+            errors = {g: [e[name] for group, _, e in self.rows if group == g and name in e] for g in GROUPS}
+            out[name] = {g: float(np.mean(v)) for g, v in errors.items() if v}
+        return out
+
+    def to_dict(self) -> dict:
+        return {"mean_rms_error_deg": self.means_deg(),
+                "recordings": [{"group": g, "name": n, "rms_error_deg": e} for g, n, e in self.rows]}
+
+    def summary(self) -> str:
+        """A line per joint: its mean RMS error per group, and how many recordings each holds."""
+        count = {g: sum(1 for group, _, _ in self.rows if group == g) for g in GROUPS}
+        return "\n".join(f"{name}: " + ", ".join(f"{g} {v:.2f}°" for g, v in means.items())
+                         for name, means in self.means_deg().items()) + \
+            "\nmean RMS error over " + ", ".join(f"{n} {g}" for g, n in count.items()) + " recordings"
+
+
+def replay_dataset(root) -> DatasetReplay:
+    """Every recording under `root` (the lab's accuracy_and_precision_test_data: joint_N/ folders of
+    single-joint runs, SR_0-40-0_STEP_EVERY_4.csv, and a folder per multi-joint trajectory) replayed."""
+    root = Path(root)
+    pairs = sorted(p for p in root.glob("*/SR_*.csv") if p.with_name("COUNT_" + p.name[3:]).is_file())
+    if not pairs:
+        raise ValueError(f"{root}: no SR_*.csv with its COUNT_*.csv in any folder; give the dataset's "
+                         f"accuracy_and_precision_test_data folder")
+    rows = []
+    for sr in pairs:
+        rec = Recording.read(sr, sr.with_name("COUNT_" + sr.name[3:]))
+        folder = sr.parent.name
+        if folder.startswith("joint_"):
+            name = "J" + folder.split("_")[1]
+            step = int(sr.stem.split("_")[2])
+            group = GROUPS[0] if step in FITTED_STEPS_DEG else GROUPS[1]
+            errors = replay(rec, [name]).errors()
+        else:
+            group, errors = GROUPS[2], replay(rec).errors()
+        rows.append((group, f"{folder}/{sr.stem[3:]}", {n: e["rms_error_deg"] for n, e in errors.items()}))
+    return DatasetReplay(tuple(rows))

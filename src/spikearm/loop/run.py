@@ -77,7 +77,8 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
         max_s = coupling.max_s(int(traj.n_points.max()), max(t.coarse for t in tasks))
     if not (np.isfinite(max_s) and max_s > 0):
         raise ValueError(f"max_s {max_s!r} must be a finite duration > 0 (s)")
-    joints = Joints(M.parameters([t.joint for t in tasks]), M.initial_state(len(tasks), [t.start_deg for t in tasks]))
+    specs = [t.joint for t in tasks]
+    joints = Joints(M.parameters(specs), M.initial_state(specs, [t.start_deg for t in tasks]))
     geo = geometry(tasks)
     step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
     clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),

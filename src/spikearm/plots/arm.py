@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..experiments.arm_replay import JointFits, Replay
+from ..experiments.arm_replay import GROUPS, REPLAY_JOINTS, DatasetReplay, JointFits, Replay
 from ..robot import kinematics
 from .base import figure, register
 
@@ -36,6 +36,26 @@ def joint_fit_figure(fits, ax=None):
     a.set_xticks(x, list(fits.joints))
     a.set_ylabel("mean RMS error (deg)")
     a.legend(fontsize=8)
+    return fig
+
+
+@register(DatasetReplay)
+def dataset_replay_figure(dataset, ax=None, goal_deg=1.0):
+    """Per joint, the mean RMS error (bars, deg) of each group of recordings (fitted, held out,
+    multi-joint) and each recording's (dots), against the `goal_deg` line."""
+    fig, (a,) = figure(ax, (1, 1), "the dataset replay", (7.5, 3.6), 110)
+    means, width = dataset.means_deg(), 0.26
+    colours = {"fitted": "0.6", "held out": "tab:blue", "multi-joint": "tab:orange"}
+    for g, group in enumerate(GROUPS):
+        x = np.arange(len(REPLAY_JOINTS)) + (g - 1) * width
+        a.bar(x, [means[n].get(group, np.nan) for n in REPLAY_JOINTS], width, color=colours[group], label=group)
+        for k, name in enumerate(REPLAY_JOINTS):
+            errors = [e[name] for grp, _, e in dataset.rows if grp == group and name in e]
+            a.plot(np.full(len(errors), x[k]), errors, ".", color="k", ms=2.5)
+    a.axhline(goal_deg, color="tab:red", lw=0.8, ls="--", label=f"goal {goal_deg:g}°")
+    a.set_xticks(np.arange(len(REPLAY_JOINTS)), list(REPLAY_JOINTS))
+    a.set_ylabel("RMS error (deg)")
+    a.legend(fontsize=7, ncol=4, loc="upper left")
     return fig
 
 

@@ -55,7 +55,7 @@ class Joint:
     se: int
     counts_per_dsr: float  # measured steady state (encoder counts per DSR unit)
     torque_constant_Nm_per_A: float  # = back-EMF constant (V·s/rad)
-    gravity_Nm: float  # gravity torque at the motor shaft at 0°, times cos(angle)
+    gravity_Nm: float  # gravity torque at the motor shaft at home; at a pose, times the URDF's ratio (arm.py)
     viscous_Nm_s_per_rad: float  # at the motor shaft
     coulomb_Nm: float  # at the motor shaft
     load_inertia_kg_m2: float  # reflected to the motor shaft
@@ -91,8 +91,9 @@ MOTOR = Motor()
 # The gear ratio follows from the counts per degree (motor encoder). Counts per DSR unit, torque
 # constant, gravity, viscous and Coulomb friction and load inertia of J1–J3 are fitted by least
 # squares to the lab's single-joint recordings (1°, 5° and 10° steps every 0.25, 0.5 and 1 s; the
-# 2° and 8° ones held out): `spikearm arm-replay --fit` (docs/robot.md). J4's fit left its former
-# estimates as they were (mean RMS error 0.42°). Checked in tests/test_arm_replay.py.
+# 2° and 8° ones held out): `spikearm arm-replay --fit` (docs/robot.md); J3 refitted once gravity
+# followed the pose (arm.py; J2's refit moved nothing). J4's fit left its former estimates as they
+# were (mean RMS error 0.42°). Checked in tests/test_arm_replay.py, against the multi-joint runs too.
 JOINTS = {j.name: j for j in (
     Joint("J1", 125.5, 3.0506, -450, 500, -155.0, 155.0, 8, 1260, 2500, 41.1,
           0.0233, 0.0, 6.8e-6, 0.0518, 6.1e-6, -90.0, 0.3585, 0.05,
@@ -100,8 +101,8 @@ JOINTS = {j.name: j for j in (
     Joint("J2", 131.0, 9.5329, -950, 800, -85.0, 85.0, 2, 2674, 1000, 13.97,
           0.0164, -0.0072, 2.8e-5, 0.0374, 6.4e-6, 0.0, -0.098, 0.30,
           controller_dsr_per_deg=-9.4, controller_counts_per_deg=131.0),
-    Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 42.2,
-          0.0474, 0.0299, 4.7e-6, 0.0418, 4.6e-5, 0.0, 0.065, 0.25,
+    Joint("J3", 132.5, 3.2206, -350, 350, -112.5, 112.5, 8, 3565, 1000, 42.07,
+          0.0473, 0.0300, 4.7e-6, 0.0418, 4.6e-5, 0.0, 0.065, 0.25,
           controller_dsr_per_deg=-3.1, controller_counts_per_deg=127.7),
     Joint("J4", 80.7, 17.668, -1500, 1600, -90.0, 90.0, 0, 2122, 1000, 4.58,
           0.039, 0.0, 2.0e-5, 1.5e-3, 1.0e-5, 0.0, 0.0, 0.22,

@@ -3,9 +3,7 @@
 import numpy as np
 
 from . import joints as J
-
-ARM_JOINTS = ("J1", "J2", "J3", "J4")
-"""The joints with DH links (J5/J6 turn the gripper in place)."""
+from .arm import ARM_JOINTS
 
 
 def link_points_m(angles_deg) -> np.ndarray:

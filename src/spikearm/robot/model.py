@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import jit
+from . import arm
 from . import joints as J
 
 
@@ -17,10 +18,11 @@ class JointParams(NamedTuple):
     """Per joint (arrays, one entry a joint): motor, drive train, encoder, limits, SPID gains."""
 
     kt_Nm_per_A: np.ndarray  # also the back-EMF constant (V·s/rad)
-    gravity_Nm: np.ndarray  # at the motor shaft at 0°, times cos(angle)
+    gravity_Nm: np.ndarray  # at the motor shaft at home, times the URDF's ratio at the pose (arm.py)
     resistance_ohm: np.ndarray
     inductance_H: np.ndarray
-    inertia_kg_m2: np.ndarray  # rotor + load, at the motor shaft
+    rotor_inertia_kg_m2: np.ndarray
+    load_inertia_kg_m2: np.ndarray  # at the motor shaft at home; J1's times the URDF's ratio at the pose
     viscous_Nm_s_per_rad: np.ndarray
     coulomb_Nm: np.ndarray
     gear_ratio: np.ndarray
@@ -34,11 +36,13 @@ class JointParams(NamedTuple):
     pulse_s: np.ndarray  # spike expander: drive pulse width per output spike
     dsr_min: np.ndarray
     dsr_max: np.ndarray
+    arm_slot: np.ndarray  # which of J1–J4 the joint is (0–3), −1 for J5, J6
 
 
 class JointState(NamedTuple):
     """Per joint (arrays): angle and speed at the joint side, motor current, SPID integrator and
-    last error (spikes/s), drive voltage, end-stop hits."""
+    last error (spikes/s), drive voltage, end-stop hits; and the arm's pose (J1–J4, rad), which the
+    joints advanced keep up to date and the others hold."""
 
     theta_rad: np.ndarray
     omega_rad_s: np.ndarray
@@ -47,6 +51,7 @@ class JointState(NamedTuple):
     error: np.ndarray
     voltage_V: np.ndarray
     limit_hits: np.ndarray
+    pose_rad: np.ndarray
 
 INTEGRATOR_LIMIT = 2.0**17
 """18-bit signed integrator of the I block (spikes)."""
@@ -67,7 +72,8 @@ def parameters(joints, motor: J.Motor = J.MOTOR) -> JointParams:
     return JointParams(
         kt_Nm_per_A=col(lambda j: j.torque_constant_Nm_per_A), gravity_Nm=col(lambda j: j.gravity_Nm),
         resistance_ohm=col(lambda j: motor.resistance_ohm), inductance_H=col(lambda j: motor.inductance_H),
-        inertia_kg_m2=col(lambda j: motor.rotor_inertia_kg_m2 + j.load_inertia_kg_m2),
+        rotor_inertia_kg_m2=col(lambda j: motor.rotor_inertia_kg_m2),
+        load_inertia_kg_m2=col(lambda j: j.load_inertia_kg_m2),
         viscous_Nm_s_per_rad=col(lambda j: j.viscous_Nm_s_per_rad), coulomb_Nm=col(lambda j: j.coulomb_Nm),
         gear_ratio=col(lambda j: j.gear_ratio), counts_per_deg=col(lambda j: j.counts_per_deg),
         min_deg=col(lambda j: j.angle_min_deg), max_deg=col(lambda j: j.angle_max_deg),
@@ -76,15 +82,33 @@ def parameters(joints, motor: J.Motor = J.MOTOR) -> JointParams:
         ki_per_s=col(lambda j: J.F_CLK_HZ / (2.0**17 * (j.i_fd + 1))),
         kd_s=col(lambda j: J.F_CLK_HZ / (2.0**21 * (J.D_FD + 1))),
         pulse_s=col(lambda j: (j.se + 1) * 20e-9),
-        dsr_min=col(lambda j: j.dsr_min), dsr_max=col(lambda j: j.dsr_max))
+        dsr_min=col(lambda j: j.dsr_min), dsr_max=col(lambda j: j.dsr_max),
+        arm_slot=col(lambda j: arm.ARM_JOINTS.index(j.name) if j.name in arm.ARM_JOINTS else -1))
 
 
-def initial_state(n_joints: int, angle_deg=0.0) -> JointState:
-    """Joints at rest at `angle_deg` (one angle, or one per joint)."""
-    z = [np.zeros(n_joints) for _ in JointState._fields]
-    state = JointState(*z)
-    state.theta_rad[:] = np.deg2rad(np.broadcast_to(np.asarray(angle_deg, float), (n_joints,)))
+def initial_state(joints, angle_deg=0.0, pose_deg=(0.0,) * 4) -> JointState:
+    """`joints` (a sequence of Joint) at rest at `angle_deg` (one angle, or one per joint), the
+    other joints of the arm at `pose_deg` (J1–J4)."""
+    n = len(joints)
+    z = [np.zeros(n) for _ in JointState._fields[:-1]]
+    state = JointState(*z, pose_rad=np.deg2rad(np.array(pose_deg, float)))
+    state.theta_rad[:] = np.deg2rad(np.broadcast_to(np.asarray(angle_deg, float), (n,)))
+    for j, joint in enumerate(joints):
+        if joint.name in arm.ARM_JOINTS:
+            state.pose_rad[arm.ARM_JOINTS.index(joint.name)] = state.theta_rad[j]
     return state
+
+
+@jit
+def _loads(p, s, j):
+    """Joint j's gravity torque and inertia at the motor shaft (N·m, kg·m²) at the arm's pose."""
+    slot = int(p.arm_slot[j])
+    gravity, load = p.gravity_Nm[j], p.load_inertia_kg_m2[j]
+    if slot >= 1 and gravity != 0.0:
+        gravity *= arm.gravity_load_Nm(s.pose_rad, slot - 1) / arm.GRAVITY_AT_HOME_NM[slot - 1]
+    if slot == 0:
+        load *= arm.inertia_about_j1_kg_m2(s.pose_rad) / arm.INERTIA_AT_HOME_KG_M2
+    return gravity, p.rotor_inertia_kg_m2[j] + load
 
 
 @jit
@@ -122,13 +146,14 @@ def joint_step(p, s, j, voltage, dt_s):
     tau_e = p.inductance_H[j] / p.resistance_ohm[j]
     i_ss = (voltage - p.kt_Nm_per_A[j] * omega_m) / p.resistance_ohm[j]
     i = i_ss + (s.current_A[j] - i_ss) * np.exp(-dt_s / tau_e)
-    torque = p.kt_Nm_per_A[j] * i - p.viscous_Nm_s_per_rad[j] * omega_m - p.gravity_Nm[j] * np.cos(s.theta_rad[j])
+    gravity, inertia = _loads(p, s, j)
+    torque = p.kt_Nm_per_A[j] * i - p.viscous_Nm_s_per_rad[j] * omega_m - gravity
     tc = p.coulomb_Nm[j]
     if omega_m == 0.0 and abs(torque) <= tc:
         omega_m = 0.0  # stiction holds
     else:
         direction = np.sign(omega_m) if omega_m != 0.0 else np.sign(torque)
-        new = omega_m + (torque - tc * direction) / p.inertia_kg_m2[j] * dt_s
+        new = omega_m + (torque - tc * direction) / inertia * dt_s
         omega_m = 0.0 if omega_m != 0.0 and np.sign(new) != np.sign(omega_m) else new
     theta = s.theta_rad[j] + omega_m / gear * dt_s
     lo, hi = np.deg2rad(p.min_deg[j]), np.deg2rad(p.max_deg[j])
@@ -137,6 +162,8 @@ def joint_step(p, s, j, voltage, dt_s):
         omega_m = 0.0
         s.limit_hits[j] += 1.0
     s.theta_rad[j], s.omega_rad_s[j], s.current_A[j] = theta, omega_m / gear, i
+    if p.arm_slot[j] >= 0:
+        s.pose_rad[int(p.arm_slot[j])] = theta
 
 
 @jit

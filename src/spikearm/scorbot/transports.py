@@ -136,7 +136,7 @@ class SimulatedJoint:
 
     def __init__(self, joint, start_deg=0.0, tick_s=TICK_S):
         self.joint, self.name = joint, f"simulated://{joint.name}"
-        self.p, self.s = M.parameters([joint]), M.initial_state(1, start_deg)
+        self.p, self.s = M.parameters([joint]), M.initial_state([joint], start_deg)
         self.dsr = round(start_deg * joint.dsr_per_deg)
         self._n = int(round(tick_s / M.PHYSICS_DT_S))
         self._out = [np.zeros((self._n, 1)) for _ in range(3)]

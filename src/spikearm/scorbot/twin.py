@@ -135,7 +135,7 @@ class Twin:
         self._controller_ip = P.host_ip(feedback_host, "feedback host")
         self._feedback_ticks = max(1, round(udp_feedback_period_s / TICK_S))
         self._p = M.parameters(self.joints)
-        self._s = M.initial_state(len(self.joints))
+        self._s = M.initial_state(self.joints)
         self._refs = np.zeros(len(self.joints))
         self._current_point = []  # the move's point an echo reports (edscorbot-c-cpp's global current_point)
         self._lock = threading.Lock()
