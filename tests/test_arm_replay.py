@@ -18,8 +18,6 @@ from spikearm.robot.joints import JOINTS
 
 MIRROR = Path("/work/.mirror/RTC-research-group+ED-Scorbot/repo")
 DATA = "Accuracy-Precision_Tests/utils/accuracy_and_precision_test_data"
-GOAL_MEAN_RMS_DEG = 1.0
-"""The issue's goal: mean RMS error ≤ 1° per joint over its recordings."""
 REPEATS = 4
 """Each recording runs its 0 → ±40° → 0 motion this many times."""
 
@@ -83,9 +81,9 @@ def test_the_joint_model_tracks_the_real_arm(recordings, name):
     print("\n" + "\n".join(f"{name} {lb}: model RMS {rms:.2f}°, arm's repetition spread {sp:.2f}°"
                            for lb, rms, sp in rows))
     assert len(rows) == 15
-    assert np.mean([r[1] for r in rows]) <= GOAL_MEAN_RMS_DEG
+    assert np.mean([r[1] for r in rows]) <= R.GOAL_RMS_DEG
     for label, rms, spread in rows:
-        assert rms <= GOAL_MEAN_RMS_DEG + 2 * spread, (label, rms, spread)
+        assert rms <= R.GOAL_RMS_DEG + 2 * spread, (label, rms, spread)
 
 
 def test_cli_writes_the_errors_and_the_figure(recordings, tmp_path):
@@ -108,7 +106,7 @@ def test_bad_files_are_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "is not a references (SR) file" in err
 
 
-MULTI_JOINT_BOUND_DEG = {"J1": GOAL_MEAN_RMS_DEG, "J2": 1.5, "J3": 2.4, "J4": GOAL_MEAN_RMS_DEG}
+MULTI_JOINT_BOUND_DEG = {"J1": R.GOAL_RMS_DEG, "J2": 1.5, "J3": 2.4, "J4": R.GOAL_RMS_DEG}
 """Mean RMS error over the multi-joint recordings (validation, never fitted) the model keeps within:
 the goal on J1 and J4 (measured 0.73°, 0.46°); J2 and J3 miss it (1.18°, 1.85°), bounded here."""
 
@@ -127,7 +125,7 @@ def test_the_dataset_replay_reports_fitted_held_out_and_multi_joint_apart(replay
     groups = [r["group"] for r in data["recordings"]]
     assert (groups.count("fitted"), groups.count("held out"), groups.count("multi-joint")) == (36, 24, 22)
     for name, means in data["mean_rms_error_deg"].items():
-        assert means["fitted"] <= GOAL_MEAN_RMS_DEG and means["held out"] <= GOAL_MEAN_RMS_DEG, (name, means)
+        assert means["fitted"] <= R.GOAL_RMS_DEG and means["held out"] <= R.GOAL_RMS_DEG, (name, means)
         assert means["multi-joint"] <= MULTI_JOINT_BOUND_DEG[name], (name, means)
     assert png.stat().st_size > 10_000
 
@@ -136,11 +134,18 @@ def test_the_dataset_replay_reports_fitted_held_out_and_multi_joint_apart(replay
                                        "1.85°): the arm stops short of the model at large poses (docs/robot.md)")
 def test_every_joint_meets_the_goal_on_multi_joint_motion(replayed):
     means = replayed[0]["mean_rms_error_deg"]
-    assert all(m["multi-joint"] <= GOAL_MEAN_RMS_DEG for m in means.values()), means
+    assert all(m["multi-joint"] <= R.GOAL_RMS_DEG for m in means.values()), means
 
 
-def test_a_folder_without_recordings_is_one_line(tmp_path, capsys):
+def test_a_folder_without_recordings_or_with_a_stray_name_is_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["arm-replay", "--dataset", str(tmp_path)])
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no SR_*.csv with its COUNT_*.csv" in err
+    (tmp_path / "joint_1").mkdir()
+    for name in ("SR_mine.csv", "COUNT_mine.csv"):
+        (tmp_path / "joint_1" / name).write_text("m1,m2,m3,m4,elapsed_1,elapsed_2,exec_time\n0,0,0,0,0,0,0\n")
+    with pytest.raises(SystemExit):
+        main(["arm-replay", "--dataset", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "SR_mine.csv: a single-joint recording is named" in err, err

@@ -182,6 +182,9 @@ def replay_files(references, counters, joints=REPLAY_JOINTS, fit_joints=False):
     return JointFits(names, *(tuple(col) for col in zip(*rows)))
 
 
+GOAL_RMS_DEG = 1.0
+"""The joint model's goal: a mean RMS error per joint of at most this (deg) over recordings it was
+not fitted to."""
 FITTED_STEPS_DEG = (1, 5, 10)
 """The single-joint recordings the joint table is fitted on (their step, deg); the others are held out."""
 GROUPS = ("fitted", "held out", "multi-joint")
@@ -224,14 +227,19 @@ def replay_dataset(root) -> DatasetReplay:
                          f"accuracy_and_precision_test_data folder")
     rows = []
     for sr in pairs:
-        rec = Recording.read(sr, sr.with_name("COUNT_" + sr.name[3:]))
         folder = sr.parent.name
-        if folder.startswith("joint_"):
-            name = "J" + folder.split("_")[1]
-            step = int(sr.stem.split("_")[2])
-            group = GROUPS[0] if step in FITTED_STEPS_DEG else GROUPS[1]
-            errors = replay(rec, [name]).errors()
-        else:
-            group, errors = GROUPS[2], replay(rec).errors()
+        single = folder.startswith("joint_")
+        group = (GROUPS[0] if _step_deg(sr) in FITTED_STEPS_DEG else GROUPS[1]) if single else GROUPS[2]
+        rec = Recording.read(sr, sr.with_name("COUNT_" + sr.name[3:]))
+        errors = replay(rec, ["J" + folder.split("_")[1]] if single else REPLAY_JOINTS).errors()
         rows.append((group, f"{folder}/{sr.stem[3:]}", {n: e["rms_error_deg"] for n, e in errors.items()}))
     return DatasetReplay(tuple(rows))
+
+
+def _step_deg(sr: Path) -> int:
+    """The step (deg) of a single-joint recording named SR_0-40-0_STEP_EVERY_REPEATS.csv."""
+    parts = sr.stem.split("_")
+    if len(parts) != 5 or not parts[2].isdigit():
+        raise ValueError(f"{sr}: a single-joint recording is named SR_0-40-0_STEP_EVERY_REPEATS.csv (the lab's "
+                         f"names); rename it, or move it out of {sr.parent.name}/")
+    return int(parts[2])

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..experiments.arm_replay import GROUPS, REPLAY_JOINTS, DatasetReplay, JointFits, Replay
+from ..experiments.arm_replay import GOAL_RMS_DEG, GROUPS, REPLAY_JOINTS, DatasetReplay, JointFits, Replay
 from ..robot import kinematics
 from .base import figure, register
 
@@ -40,9 +40,9 @@ def joint_fit_figure(fits, ax=None):
 
 
 @register(DatasetReplay)
-def dataset_replay_figure(dataset, ax=None, goal_deg=1.0):
+def dataset_replay_figure(dataset, ax=None):
     """Per joint, the mean RMS error (bars, deg) of each group of recordings (fitted, held out,
-    multi-joint) and each recording's (dots), against the `goal_deg` line."""
+    multi-joint) and each recording's (dots), against the goal's line."""
     fig, (a,) = figure(ax, (1, 1), "the dataset replay", (7.5, 3.6), 110)
     means, width = dataset.means_deg(), 0.26
     colours = {"fitted": "0.6", "held out": "tab:blue", "multi-joint": "tab:orange"}
@@ -52,7 +52,7 @@ def dataset_replay_figure(dataset, ax=None, goal_deg=1.0):
         for k, name in enumerate(REPLAY_JOINTS):
             errors = [e[name] for grp, _, e in dataset.rows if grp == group and name in e]
             a.plot(np.full(len(errors), x[k]), errors, ".", color="k", ms=2.5)
-    a.axhline(goal_deg, color="tab:red", lw=0.8, ls="--", label=f"goal {goal_deg:g}°")
+    a.axhline(GOAL_RMS_DEG, color="tab:red", lw=0.8, ls="--", label=f"goal {GOAL_RMS_DEG:g}°")
     a.set_xticks(np.arange(len(REPLAY_JOINTS)), list(REPLAY_JOINTS))
     a.set_ylabel("RMS error (deg)")
     a.legend(fontsize=7, ncol=4, loc="upper left")
