@@ -1,6 +1,8 @@
 """Tuning a chip instance's comparator SHUNT gain in closed loop, and what it buys on other joints."""
 
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -39,6 +41,9 @@ def test_tune_cli_writes_the_scan_and_run_takes_its_choice(tmp_path):
     assert scan["parameter"] == "DESC_IGAIN_P" and len(scan["scan"]) == 31
     coarse, fine = scan["chosen"]
     assert all(next(r for r in scan["scan"] if r["bias"] == [coarse, fine])["completed"])
+    readme = (Path(__file__).parent.parent / "README.md").read_text()
+    shown = re.search(r"--seed 1 --comparator-shunt-gain (\d+),(\d+)", readme)  # the README's line after this tune
+    assert shown and [int(v) for v in shown.groups()] == [coarse, fine], (shown and shown.groups(), coarse, fine)
     t = task("J3", (1, 3, 0, 2))
     assert not loop.run([t], "snn", seed=1, mismatch_cv=0.2).metrics[0].completed
     run_json = tmp_path / "run.json"
