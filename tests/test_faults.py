@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from spikearm import loop
+from spikearm.cli import main
 from spikearm.loop.faults import Faults
 from spikearm.robot.joints import JOINTS
 
@@ -58,6 +59,15 @@ def test_a_stuck_encoder_stops_the_run_before_an_end_stop():
     assert r.status == ("encoder stuck",) and not m.completed and "encoder count frozen" in m.reason
     assert m.limit_violations == 0
     assert 1.5 - 0.002 <= r.t_s[-1] < 1.5 + 0.1  # frozen at 1.0 s, seen after 0.5 s of driving (1 ms samples)
+
+
+def test_a_run_a_fault_stopped_says_so_and_offers_no_chip_fix(capsys):
+    """The README's fault example: the stuck encoder ends the run; no tune or calibration helps."""
+    main(["run", "--joint", "J1", "--trajectory", "0,3,1,2", "--range", "-60,60",
+          "--faults", "loss=0.05,spurious_hz=2,encoder_stuck_s=1@2"])
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("J1 did not complete: encoder count frozen") and "(faults injected: --faults)" in last
+    assert last.endswith("no chip setting changes that") and "tune" not in last and "calibrate" not in last
 
 
 def test_a_short_feedback_gap_is_ridden_through_and_a_long_one_ends_the_run():

@@ -11,7 +11,7 @@ from ..experiments.calibrate_chip import calibrated_tasks
 from ..experiments.demo import compare_controllers, demo
 from ..io import write_json
 from ..loop.controllers import CONTROLLERS
-from ..loop.coupling import Coupling
+from ..loop.coupling import Coupling, Status
 from ..loop.faults import Faults
 from ..loop.task import memory_task
 from ..network.memory import Memory
@@ -118,14 +118,24 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
         click.echo(line)
 
 
+NOT_THE_CHIP = (Status.NO_FEEDBACK.label, Status.ENCODER_STUCK.label, Status.BOARD_SILENT.label,
+                Status.INTERRUPTED.label)
+"""Run ends a chip setting does not cause: the robot's feedback, its encoder, the board's link, the user."""
+
+
 def fixes(result) -> list:
     """Per snn joint that did not complete: why, and the commands that fix it on this chip instance —
-    the paper's network calibrated (calibrate-chip), or, with a memory or redundant units, tuned."""
+    the paper's network calibrated (calibrate-chip), or, with a memory or redundant units, tuned;
+    for a run ended by its feedback, encoder, board or user, why only."""
     out = []
     for task, m in zip(result.tasks, result.metrics):
         if m.completed or result.controller != "snn":
             continue
         s = result.settings
+        if m.status in NOT_THE_CHIP:
+            injected = " (faults injected: --faults)" if s.faults.any else ""
+            out.append(f"{task.joint.name} did not complete: {m.reason}{injected}; no chip setting changes that")
+            continue
         lo, hi = task.range_deg
         where = (f"--joint {task.joint.name} --range {lo:g},{hi:g} --coarse {task.coarse} --fine {task.fine} "
                  f"--offset {task.offset} --seed {s.seed} --mismatch {s.mismatch_cv:g}")
