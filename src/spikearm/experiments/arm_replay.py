@@ -49,7 +49,7 @@ class Recording:
 
     def pose_deg(self, sample: int) -> np.ndarray:
         """The arm's recorded pose (J1–J4, deg) at counter sample `sample`."""
-        return np.array([counts_to_deg(self.counts[sample, j], J.JOINTS[n]) for j, n in enumerate(REPLAY_JOINTS)])
+        return np.array([self.angle_deg(J.JOINTS[n], j)[sample] for j, n in enumerate(REPLAY_JOINTS)])
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,7 @@ def replay_dataset(root) -> DatasetReplay:
     """Every recording under `root` (the lab's accuracy_and_precision_test_data: joint_N/ folders of
     single-joint runs, SR_0-40-0_STEP_EVERY_4.csv, and a folder per multi-joint trajectory) replayed."""
     root = Path(root)
-    pairs = sorted(p for p in root.glob("*/SR_*.csv") if p.with_name("COUNT_" + p.name[3:]).is_file())
+    pairs = sorted(p for p in root.glob("*/SR_*.csv") if _counters(p).is_file())
     if not pairs:
         raise ValueError(f"{root}: no SR_*.csv with its COUNT_*.csv in any folder; give the dataset's "
                          f"accuracy_and_precision_test_data folder")
@@ -230,10 +230,15 @@ def replay_dataset(root) -> DatasetReplay:
         folder = sr.parent.name
         single = folder.startswith("joint_")
         group = (GROUPS[0] if _step_deg(sr) in FITTED_STEPS_DEG else GROUPS[1]) if single else GROUPS[2]
-        rec = Recording.read(sr, sr.with_name("COUNT_" + sr.name[3:]))
+        rec = Recording.read(sr, _counters(sr))
         errors = replay(rec, ["J" + folder.split("_")[1]] if single else REPLAY_JOINTS).errors()
         rows.append((group, f"{folder}/{sr.stem[3:]}", {n: e["rms_error_deg"] for n, e in errors.items()}))
     return DatasetReplay(tuple(rows))
+
+
+def _counters(sr: Path) -> Path:
+    """The COUNT file the lab logged beside the SR file `sr` (the same name after its prefix)."""
+    return sr.with_name("COUNT_" + sr.name[3:])
 
 
 def _step_deg(sr: Path) -> int:

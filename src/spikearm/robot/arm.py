@@ -12,6 +12,7 @@ with the pose. Units: kg, m, kg·m², rad; torques are at the joint side (N·m).
 import numpy as np
 
 from .._jit import jit
+from .joints import JOINTS
 
 ARM_JOINTS = ("J1", "J2", "J3", "J4")
 """The joints whose angles make the arm's pose (the others turn the gripper in place)."""
@@ -25,8 +26,9 @@ ELBOW_OFFSET_RAD = 0.20944
 """The elbow origin's pitch about +y."""
 JOINT_AXIS_SIGN = np.array([1.0, -1.0, -1.0])
 """J2 (shoulder), J3 (elbow), J4 (pitch): each axis along +y or −y."""
-JOINT_ORIGIN_X_M = np.array([0.0, 0.3, 0.25])
-"""Each of J2–J4 along the x axis of the link before it (0 for J2: the shoulder)."""
+JOINT_ORIGIN_X_M = np.array([0.0, JOINTS["J2"].dh_a_m, JOINTS["J3"].dh_a_m])
+"""Each of J2–J4 along the x axis of the link before it (0 for J2: the shoulder): the links'
+lengths, the URDF's as the DH table's (0.30 m, 0.25 m)."""
 JOINT_ORIGIN_Y_M = np.array([-0.096, 0.021, 0.058])
 """... and across the arm's plane (for the inertia about J1)."""
 
@@ -105,6 +107,11 @@ def inertia_about_j1_kg_m2(pose_rad):
         ixx, izz, ixz = LINK_INERTIA_KG_M2[i, 0], LINK_INERTIA_KG_M2[i, 1], LINK_INERTIA_KG_M2[i, 2]
         total += LINK_MASS_KG[i] * (x * x + y * y) + ixx * s * s + izz * c * c - 2.0 * ixz * s * c
     return total
+
+
+def arm_slot(joint) -> int:
+    """Which of ARM_JOINTS `joint` (a Joint) is, −1 for one that turns the gripper in place."""
+    return ARM_JOINTS.index(joint.name) if joint.name in ARM_JOINTS else -1
 
 
 HOME = np.zeros(4)

@@ -83,7 +83,7 @@ def parameters(joints, motor: J.Motor = J.MOTOR) -> JointParams:
         kd_s=col(lambda j: J.F_CLK_HZ / (2.0**21 * (J.D_FD + 1))),
         pulse_s=col(lambda j: (j.se + 1) * 20e-9),
         dsr_min=col(lambda j: j.dsr_min), dsr_max=col(lambda j: j.dsr_max),
-        arm_slot=col(lambda j: arm.ARM_JOINTS.index(j.name) if j.name in arm.ARM_JOINTS else -1))
+        arm_slot=col(arm.arm_slot))
 
 
 def initial_state(joints, angle_deg=0.0, pose_deg=(0.0,) * 4) -> JointState:
@@ -94,8 +94,8 @@ def initial_state(joints, angle_deg=0.0, pose_deg=(0.0,) * 4) -> JointState:
     state = JointState(*z, pose_rad=np.deg2rad(np.array(pose_deg, float)))
     state.theta_rad[:] = np.deg2rad(np.broadcast_to(np.asarray(angle_deg, float), (n,)))
     for j, joint in enumerate(joints):
-        if joint.name in arm.ARM_JOINTS:
-            state.pose_rad[arm.ARM_JOINTS.index(joint.name)] = state.theta_rad[j]
+        if arm.arm_slot(joint) >= 0:
+            state.pose_rad[arm.arm_slot(joint)] = state.theta_rad[j]
     return state
 
 
