@@ -96,6 +96,30 @@ def test_on_the_nominal_chip_the_redundant_loop_moves_as_the_single_one(k):
     assert counts[many.chip.neuron_slices["signal"]].sum() > 0
 
 
+def test_a_copy_fires_once_an_answer_so_one_copy_cannot_pass_a_vote():
+    """CV 0.3, seed 54, J1 up through every cell, 4 copies per AND unit. At the authors' refractory
+    period on the comparator core (SOIF_REFR_N (2, 250), 0.66 ms) copies fire bursts of spikes, and
+    cell 2 is requested before the joint is there; at the robust preset's
+    (parameters.REDUNDANT_REFRACTORY, ≈ 5.6 ms) no copy fires twice within 2 ms, and the run completes."""
+    task = loop.JointTask(joint("J1"), (0, 1, 2, 3), range_deg=(-60.0, 60.0), redundancy=4)
+    authors = (((2, "SOIF_REFR_N"), (2, 250)),)
+    runs = {name: loop.run([task], "snn", seed=54, mismatch_cv=0.3, biases=b) for name, b in
+            (("robust", ()), ("authors", authors))}
+
+    def fastest_repeat_s(run):
+        """The shortest interval between two spikes of one copy of a voted unit (s)."""
+        gaps = []
+        for name in ("cmpout_and", "signal_and"):
+            for i in range(run.chip.neuron_slices[name].start, run.chip.neuron_slices[name].stop):
+                t = run.spikes.of([i]).times_s
+                gaps.extend(np.diff(t))
+        return min(gaps)
+
+    assert runs["robust"].metrics[0].completed and fastest_repeat_s(runs["robust"]) > 2e-3
+    assert not runs["authors"].metrics[0].completed and fastest_repeat_s(runs["authors"]) < 1e-3
+    assert "requested before the joint was there (cells 2)" in runs["authors"].metrics[0].reason
+
+
 @pytest.mark.parametrize("k, small, large", [(1, (23, 53), (7, 16)), (2, (11, 31), (3, 9)), (4, (5, 18), (1, 5))])
 def test_the_redundant_networks_fit_the_board_as_the_capacity_table_says(k, small, large):
     """docs/model.md's capacity table: joints of C = 4 × F = 4 and of C = 16 × F = 8 that fit one

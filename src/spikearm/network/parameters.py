@@ -76,9 +76,14 @@ a burst (10 coincident events: 7–9 spikes at CV 0.2) and never on 1–3 stray 
 RELAY_CORE = WTA_CORE.with_values(SOIF_LEAK_N=RELAY_LEAK)
 """The closed loop's input relays (the outer ring): the WTA core's set with RELAY_LEAK."""
 
-REDUNDANT_SHUNT_GAIN = {2: (0, 22), 4: (0, 26)}
-"""The comparator core's `DESC_IGAIN_P` for AND units of k copies (network.redundancy): where the
-four-joint closed-loop suite completes on most untuned instances at CV 0.2 (100 each; docs/robust.md)."""
+REDUNDANT_SHUNT_GAIN = {2: (0, 22), 4: (0, 25)}
+"""The comparator core's `DESC_IGAIN_P` for AND units of k copies (network.redundancy): for k = 4
+the middle of the band where the four-joint closed-loop suite completes on most untuned instances
+at CV 0.3, its copies at REDUNDANT_REFRACTORY (100–200 each; docs/robust.md); k = 2's at CV 0.2."""
+REDUNDANT_REFRACTORY = (1, 240)
+"""The comparator core's `SOIF_REFR_N` for AND units of k > 1 copies: a refractory period of
+≈ 5.6 ms (the authors' (2, 250): 0.66 ms), so a copy fires at most once in its answer to a burst
+and a vote needs spikes of several copies, not one copy's several (docs/robust.md)."""
 PRESETS = {"robust": 4, "paper": 1}
 """Copies per AND unit (network.redundancy) of each named setting of the closed loop's network:
 `robust`, the default of spikearm's commands (its comparator SHUNT gain REDUNDANT_SHUNT_GAIN[4]),

@@ -306,11 +306,14 @@ def joint_network(coarse, fine, offset, fine_threshold=None, comparator_shunt_ga
     """One closed-loop joint's network: the bidirectional interpolator with end-stop clamp and stop
     input, its outer ring on the leaky relay core (a stray input event does not reach the WTA), on
     the deployed per-core sets (the comparator's SHUNT gain `DESC_IGAIN_P` replaced if given; with
-    `redundancy` k > 1 copies per AND unit, parameters.REDUNDANT_SHUNT_GAIN[k] if not); `kick_bits`
+    `redundancy` k > 1 copies per AND unit, parameters.REDUNDANT_SHUNT_GAIN[k] if not, and its
+    refractory period parameters.REDUNDANT_REFRACTORY); `kick_bits`
     (one neuron per unit): each AND unit's kick as a chip calibration sets it (with_kicks)."""
     comparator = parameters.COMPARATOR_CORE
-    if comparator_shunt_gain is None and check_redundancy(redundancy) > 1:
-        comparator_shunt_gain = parameters.REDUNDANT_SHUNT_GAIN[redundancy]
+    if check_redundancy(redundancy) > 1:
+        comparator = comparator.with_values(SOIF_REFR_N=parameters.REDUNDANT_REFRACTORY)
+        if comparator_shunt_gain is None:
+            comparator_shunt_gain = parameters.REDUNDANT_SHUNT_GAIN[redundancy]
     if comparator_shunt_gain is not None:
         comparator = comparator.with_values(DESC_IGAIN_P=comparator_shunt_gain)
     net = interpolator(coarse, fine, offset, fine_threshold, boundary="clamp", bidirectional=True,
