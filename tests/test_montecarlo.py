@@ -45,14 +45,12 @@ def test_a_shunt_gain_too_weak_for_the_and_gate_yields_nothing(two_workers):
 
 
 def test_a_loop_instance_counts_when_it_completes_every_trajectory_of_the_suite_for_any_worker_count():
-    """On Dask's processes or this process's threads: the closed loop's yield at SHUNT gain (0, 16)
-    and at the recommended (0, 24), seeds 0 and 1 (measured: neither instance completes the suite at
-    16, both at 24)."""
+    """The closed loop's yield at SHUNT gain (0, 16) and at the recommended (0, 24), seeds 0 and 1
+    (measured: neither instance completes the suite at 16, both at 24)."""
     shunt = BiasAxis.parse("2:DESC_IGAIN_P=0,16:24:8")
     two = run_yield("loop", [shunt], 2, 0.2, "local", workers=2)
     one = run_yield("loop", [shunt], 2, 0.2, "local", workers=1)
-    threads = run_yield("loop", [shunt], 2, 0.2, "threads", workers=2)
-    assert np.array_equal(one.ok, two.ok) and np.array_equal(threads.ok, two.ok)
+    assert np.array_equal(one.ok, two.ok)
     runs = [[loop_suite_completed(RunSettings(seed=seed, mismatch_cv=0.2, biases=point)) for seed in range(2)]
             for point in two.points]
     assert all(len(r) == len(LOOP_SUITE) for row in runs for r in row)

@@ -122,8 +122,7 @@ CALIBRATED = click.option("--calibrated", "calibration", type=click.Path(dir_oka
                                "the SHUNT gain and kicks it sets for that chip (one joint).")
 TUNED = click.option("--tuned", is_flag=True,
                      help="Tune each chip instance's comparator SHUNT gain first (spikearm tune).")
-SCHEDULER_HELP = ("local (a Dask cluster of one process per core), threads (this process's, one per core) or a "
-                  "Dask scheduler's address tcp://HOST:8786.")
+SCHEDULER_HELP = "local (a cluster of one process per core) or a Dask scheduler's address tcp://HOST:8786."
 PRESET = click.option("--preset", type=click.Choice(list(PRESETS)), default=DEFAULT_PRESET, show_default=True,
                       help="The closed loop's network: robust (4 copies per AND unit, `signal` their vote; completes "
                            "on ≥ 99 % of chips at CV 0.2) or paper (the authors' network and biases).")

@@ -172,7 +172,7 @@ def yield_cmd(network, instances, bias_axes, scheduler, workers, mismatch_cvs, p
 @MISMATCH
 @PRESET
 @REDUNDANCY
-@click.option("--scheduler", default="local", show_default=True, help=SCHEDULER_HELP)
+@click.option("--scheduler", default="local", show_default=True, help="local or tcp://HOST:8786.")
 @WORKERS
 @outputs("Write the report (JSON) here; finished runs are kept beside it until it is written (resume).",
          "Write completion rate per fault level (PNG) here.")

@@ -1,23 +1,16 @@
 """Many independent runs on a Dask cluster: a local one of one process per core by default, or
-any running scheduler by its address; or on threads of this process (`threads`: the compiled
-loops release the GIL). Results come back in the order asked, whatever the number of workers; a
-Dask worker that dies has its runs rerun elsewhere."""
-
-import os
-from concurrent.futures import ThreadPoolExecutor
-from concurrent.futures import as_completed as threads_completed
+any running scheduler by its address. Results come back in the order asked, whatever the number
+of workers; a worker that dies has its runs rerun elsewhere."""
 
 from ..progress import bar
 
 RETRIES = 2
 """Times a run is retried after its worker died."""
-SCHEDULERS = ("local", "threads")
-"""Besides a running scheduler's address: a local Dask cluster of processes, or threads here."""
 
 
 def check_scheduler(scheduler: str) -> None:
-    if not (scheduler in SCHEDULERS or (isinstance(scheduler, str) and scheduler.startswith("tcp://"))):
-        raise ValueError(f"scheduler {scheduler!r}: use local, threads or tcp://HOST:PORT (a running Dask scheduler)")
+    if not (scheduler == "local" or (isinstance(scheduler, str) and scheduler.startswith("tcp://"))):
+        raise ValueError(f"scheduler {scheduler!r}: use local or tcp://HOST:PORT (a running Dask scheduler)")
 
 
 def run_all(fn, calls, scheduler="local", workers=None, desc="runs", progress=False, on_result=None) -> list:
@@ -30,32 +23,20 @@ def run_all(fn, calls, scheduler="local", workers=None, desc="runs", progress=Fa
     results = [None] * len(calls)
     if not calls:
         return results
-    if scheduler == "threads":
-        pool = ThreadPoolExecutor(workers or os.cpu_count())
-        try:
-            futures = {pool.submit(fn, *args): k for k, args in enumerate(calls)}
-            _collect(threads_completed(futures), futures, results, desc, progress, on_result)
-        finally:
-            pool.shutdown(cancel_futures=True)  # a failed run: the others not yet started are dropped
-        return results
     cluster = None
     if scheduler == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
     client = Client(cluster if cluster is not None else scheduler)
     try:
         futures = {client.submit(fn, *args, pure=False, retries=RETRIES): k for k, args in enumerate(calls)}
-        _collect(as_completed(futures), futures, results, desc, progress, on_result)
+        for future in bar(as_completed(futures), total=len(futures), desc=desc, unit="run", show=progress,
+                           leave=False):
+            k = futures[future]
+            results[k] = future.result()
+            if on_result is not None:
+                on_result(k, results[k])
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
     return results
-
-
-def _collect(finished, futures, results, desc, progress, on_result) -> None:
-    """Each future's result into `results` at its index as `finished` yields it."""
-    for future in bar(finished, total=len(futures), desc=desc, unit="run", show=progress, leave=False):
-        k = futures[future]
-        results[k] = future.result()
-        if on_result is not None:
-            on_result(k, results[k])
