@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-CASES = ("paper", "paper_busy", "arm64", "large", "montecarlo", "loop1", "loop6")
+CASES = ("paper", "paper_busy", "arm64", "large", "montecarlo", "loop1", "loop6", "loop_yield")
 PEERED = {"paper", "paper_busy", "arm64"}
 THREADS = os.cpu_count() or 1
 """Brian2 cpp_standalone runs each peered case on one thread without OpenMP (timed by CPU time, as
@@ -63,6 +63,8 @@ def child_spikearm(name, quick):
 
     if name == "montecarlo":
         return _montecarlo(quick)
+    if name == "loop_yield":
+        return _loop_yield(quick)
     if name.startswith("loop"):
         return _loop(int(name[4:]), quick)
     t_build = time.perf_counter()
@@ -129,6 +131,26 @@ def _loop(n_joints, quick):
     wall = time.perf_counter() - t
     return {"neurons": result.chip.n_neurons, "synapses": result.chip.n_synapses, "simulated_s": float(result.t_s[-1]),
             "wall_s": wall, "spikes": int(result.spikes.ids.size)}
+
+
+def _loop_yield(quick):
+    """`spikearm yield --network loop --bias 2:DESC_IGAIN_P=0,24`: J1's suite (the robust preset's
+    network) on 500 (quick: 100) instances, a Dask worker per core, wall clock (the workers' CPU is
+    not this process's); `spikes` holds the instances that complete."""
+    from spikearm import loop
+    from spikearm.experiments.montecarlo import BiasAxis, run_yield
+    from spikearm.network.parameters import PRESETS
+    from spikearm.robot.joints import JOINTS
+
+    instances = 100 if quick else 500
+    task = loop.JointTask(JOINTS["J1"], (0, 1), 4, 4, 1, redundancy=PRESETS["robust"])
+    chip = loop.run([task], "snn", max_s=0.01).chip
+    t = time.perf_counter()
+    result = run_yield("loop", [BiasAxis.parse("2:DESC_IGAIN_P=0,24")], instances, 0.2, "local",
+                       redundancy=PRESETS["robust"])
+    wall = time.perf_counter() - t
+    return {"neurons": chip.n_neurons, "synapses": chip.n_synapses, "simulated_s": 0.0, "instances": instances,
+            "wall_s": wall, "spikes": int(result.ok.sum()), "instances_per_wall_s": instances / wall}
 
 
 def child_brian2(name, quick, engine):
@@ -213,6 +235,8 @@ def main():
                "peak_rss_mb": max(r["peak_rss_mb"] for r in ok), "notes": []}
         if case == "montecarlo":
             row["instance_s_per_wall_s"] = median(ok, "instance_s_per_wall_s")
+        if case == "loop_yield":
+            row["instances_per_wall_s"] = median(ok, "instances_per_wall_s")
         base = [r for r in runs.get("baseline", []) if "error" not in r]
         if base:
             row["baseline_s"] = median(base, "wall_s")
@@ -265,6 +289,9 @@ def print_table(results, machine):
               f"{fmt(r['ratio_vs_brian2_cython']):>9s} {r['peak_rss_mb']:7.0f}")
         if r.get("instance_s_per_wall_s"):
             print(f"{'':11s} Monte Carlo: {r['instance_s_per_wall_s']:.0f} instance-seconds per wall second")
+        if r.get("instances_per_wall_s"):
+            print(f"{'':11s} yield: {r['instances_per_wall_s']:.1f} closed-loop chip instances per wall second "
+                  f"({r['spikes']} completed)")
         if r.get("baseline_s"):
             print(f"{'':11s} baseline: {r['baseline_s']:.3g} s, {r['baseline_spikes']} spikes, "
                   f"{r['baseline_peak_rss_mb']:.0f} MB: {r['speedup_vs_baseline']:.3g}x faster now")
