@@ -131,17 +131,18 @@ def test_the_redundant_networks_fit_the_board_as_the_capacity_table_says(k, smal
 
 
 def test_untuned_chips_complete_the_loop_with_redundant_and_units_where_the_papers_network_fails():
-    """CV 0.2, J1's suite (up, down, 0-3-1-2: montecarlo.LOOP_SUITE), 40 untuned instances (seeds
-    0-39), through `spikearm yield` on two workers. Measured: the paper's network (one neuron per
-    unit, the authors' SHUNT gain) completes it on 17, the robust preset (4 copies per AND unit,
-    coarse and output votes, parameters.REDUNDANT_SHUNT_GAIN[4]) on 40; on 500 instances of the
-    four-joint suite the robust preset's yield is ≥ 0.99 (docs/robust.md). Floors: ≥ 37 and ≤ 26,
-    each more than 3 standard deviations of a 40-instance count inside the measured rate."""
-    curves = yield_curves("loop", (1, 4), (0.2,), 40, workers=2)
-    paper, robust = (int(curve[0].ok.sum()) for curve in curves.yields)
-    assert robust >= 37 and paper <= 26, (paper, robust)
+    """J1's suite (up, down, 0-3-1-2: montecarlo.LOOP_SUITE), 40 untuned instances (seeds 0-39) at
+    CV 0.2 and 0.3, through `spikearm yield` on two workers. Measured at CV 0.2: the paper's network
+    (one neuron per unit, the authors' SHUNT gain) completes it on 17, the robust preset (4 copies per
+    AND unit, coarse and output votes, parameters.REDUNDANT_SHUNT_GAIN[4], REDUNDANT_REFRACTORY) on
+    40; at CV 0.3 the robust preset on 194 of seeds 0-199 (40 of these 40). Floors: ≥ 37 and ≤ 26 at
+    CV 0.2, ≥ 35 at CV 0.3, each 3 standard deviations of a 40-instance count inside the measured rate."""
+    curves = yield_curves("loop", (1, 4), (0.2, 0.3), 40, workers=2)
+    (paper, _), (robust, robust_cv03) = ([int(y.ok.sum()) for y in curve] for curve in curves.yields)
+    assert robust >= 37 and paper <= 26 and robust_cv03 >= 35, (paper, robust, robust_cv03)
     rows = curves.to_dict()["curves"]
-    assert [(r["redundancy"], r["mismatch_cv"], r["instances"]) for r in rows] == [(1, 0.2, 40), (4, 0.2, 40)]
+    assert [(r["redundancy"], r["mismatch_cv"], r["instances"]) for r in rows] == [
+        (1, 0.2, 40), (1, 0.3, 40), (4, 0.2, 40), (4, 0.3, 40)]
 
 
 def test_the_commands_run_the_robust_preset_and_a_failed_paper_run_says_how_to_fix_it(tmp_path, capsys):
