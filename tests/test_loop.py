@@ -229,6 +229,25 @@ def test_a_move_longer_than_the_stall_time_completes_while_it_makes_progress():
     assert result.t_s[-1] <= coupling.max_s(2, 8)
 
 
+def test_a_joint_that_overshoots_a_turn_and_creeps_back_is_making_progress():
+    """The README's ideal-chip example (J1 0-9-4, C = 24 × F = 4, ±90°, CV 0): the joint passes
+    turning point 9 at speed (its signal waits for it to stand), overshoots into cell 10, stands
+    there in its friction, and creeps back into cell 9, where it stands still only more than the
+    stall time after it first got there. Coming back counts as progress: it reverses from rest in
+    cell 9 and completes (it stalled while only a first approach counted)."""
+    t = task("J1", (0, 9, 4), coarse=24, range_deg=(-90.0, 90.0))
+    result = loop.run([t], "snn", seed=0, mismatch_cv=0.0, coupling=loop.Coupling(settle_s=8.0), ideal_chip=True)
+    m, a = result.metrics[0], result.angle_deg[:, 0]
+    cell = np.floor((a + 90.0) / 7.5)
+    first_in_9 = np.argmax(cell == 9)
+    overshoot = np.argmax(cell == 10)
+    back_in_9 = overshoot + np.argmax(cell[overshoot:] == 9)
+    assert first_in_9 < overshoot < back_in_9 and cell.max() == 10
+    assert m.completed and m.reached == [0, 9, 4], m.reason
+    turned_s = result.advances[0][0][1]  # when point 9 was taken
+    assert turned_s > result.t_s[back_in_9] and turned_s - result.t_s[first_in_9] > loop.Coupling().stall_s
+
+
 def test_four_joints_at_once_each_on_its_own_network():
     tasks = [task(n, pts) for n, pts in
              (("J1", (0, 1, 2, 3)), ("J2", (0, 1, 2, 3)), ("J3", (0, 3, 1, 2)), ("J4", (0, 3, 1, 2)))]

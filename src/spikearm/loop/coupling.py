@@ -285,14 +285,16 @@ def mode(j, k, traj, flow):
 @jit
 def observe(j, t, cell, geo, wiring, traj, cs, flow):
     """Joint j is in fine cell `cell` at step t: progress if its coarse cell is closer to the
-    reference's than it has been since the last advance; a point passed without its signal is
-    then approached as one to stop at; start a burst if one is due — once the minimum gap has
-    passed, on a new cell or reference, or to refresh."""
+    reference's than it has been since the last advance or since it last moved away; a point
+    passed without its signal is then approached as one to stop at; start a burst if one is due —
+    once the minimum gap has passed, on a new cell or reference, or to refresh."""
     k = min(flow.k_point[j], traj.n_points[j] - 1)
     off = cell // geo.n_fine[j] - traj.points[j, k]
     distance = abs(off)
     if distance < flow.closest[j]:
         flow.closest[j], flow.progress_at[j] = distance, t
+    elif distance > flow.closest[j] != NOT_YET:  # moved away (past a stop point): coming back is progress
+        flow.closest[j] = distance
     if off * traj.modes[j, k] > 0:
         flow.passed[j] = 1
     since = t - flow.burst_at[j]
