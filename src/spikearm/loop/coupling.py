@@ -66,7 +66,9 @@ class Coupling:
     so far — a stray input event between bursts, or one in a burst's answer, is outvoted."""
     stall_s: float = 5.0
     """No progress for this long ends the run (`completed: false`, joint held where it is commanded):
-    no advance, and the joint's coarse cell no closer to its reference's than it has been since."""
+    no advance, and the joint's coarse cell no closer to its reference's than it has been since
+    (or since it last moved away: a joint that keeps leaving and re-entering the cell ends at the
+    run's time bound instead)."""
     settle_s: float = 2.0
     """Simulated after the last point is reached, to measure the final error."""
     feedback_gap_s: float = 0.5
