@@ -295,7 +295,7 @@ def observe(j, t, cell, geo, wiring, traj, cs, flow):
     distance = abs(off)
     if distance < flow.closest[j]:
         flow.closest[j], flow.progress_at[j] = distance, t
-    elif distance > flow.closest[j] != NOT_YET:  # moved away (past a stop point): coming back is progress
+    elif distance > flow.closest[j]:  # moved away (past a stop point): coming back is progress
         flow.closest[j] = distance
     if off * traj.modes[j, k] > 0:
         flow.passed[j] = 1
