@@ -64,6 +64,19 @@ def test_the_virtual_board_plays_an_input_at_its_timestamp_and_one_in_the_past_o
         chip.close()
 
 
+def test_the_model_plays_an_input_stamped_at_the_end_of_a_wait_in_the_next_one():
+    """An event stamped exactly where `wait_until` stops belongs to the next wait (a bridge's packets
+    arrive on slice boundaries): the model plays it then, and its outer cell answers."""
+    net = topologies.shifted_wta(4, 1, "wrap")
+    chip = program(net, RunSettings(mismatch_cv=0.0))
+    channel, out = int(chip.layout.channels("reference")[1]), chip.layout.ids("outR")[1]
+    chip.send(np.full(10, channel), np.full(10, 9_000))  # 9 ms: 360 steps of 25 µs, 9000.000000000002 µs in floats
+    chip.wait_until(9_000)
+    chip.wait_until(60_000)
+    times, ids = chip.receive()
+    assert out in ids and times[ids == out].min() >= 9_000
+
+
 def test_sweep_on_the_virtual_board_gives_the_same_cases_as_on_the_model(tmp_path):
     for kind in ("model", "virtual"):
         cli.main(["sweep", "interpolator", "--coarse", "4", "--fine", "4", "--offset", "1", "--seed", "3",

@@ -90,7 +90,7 @@ class ModelChip:
         steps = int(np.floor(t_us * 1e-6 / self.sim.dt_s + 1e-9)) - int(round(self.sim.time_s / self.sim.dt_s))
         if steps <= 0:
             return
-        end_us = (self.sim.time_s + steps * self.sim.dt_s) * 1e6
+        end_us = int(round((self.sim.time_s + steps * self.sim.dt_s) * 1e6))  # an event stamped then waits
         due = sorted(e for e in self._queued if e[0] < end_us)
         self._queued = [e for e in self._queued if e[0] >= end_us]
         times = np.maximum(np.array([t for t, _ in due], float) * 1e-6, self.sim.time_s)
