@@ -119,20 +119,22 @@ class PyNNChip:
 
     lead_us, margin_us = 0, 0
 
-    def __init__(self, network, backend="nest", preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6):
-        if preset == "paper" and mismatch_cv:
-            raise ValueError(f"the authors' SpiNNaker model (--preset paper) has no device mismatch, not "
-                             f"{mismatch_cv:g}: give --mismatch 0")
+    def __init__(self, model, layout, backend="nest", spacing_steps=0):
         self.sim = runtime(backend)
         self.name = f"pynn:{backend}"
-        net = lif.lif_network(network, seed, mismatch_cv)
-        self.layout, self.model = net.layout, _model(net, preset, seed, mismatch_cv, dt_s)
+        self.layout, self.model = layout, model
         self.step_ms = self.model["timestep_ms"]
-        self.spacing_steps = BURST_SPACING_STEPS if preset == "paper" else 0
+        self.spacing_steps = spacing_steps
         self.pops = pynn_build.build(self.sim, self.model, record=self.records)
         self._queued, self._set = [], {}  # events to send (µs, channel); per channel, the steps set to play
         self._inputs = [(name, s) for name, s in self.layout.input_slices.items()]
         self._now_ms = 0.0
+
+    @staticmethod
+    def of(model, layout, backend="nest", spacing_steps=0) -> "PyNNChip":
+        """A PyNN model description (pynn_build's JSON) with its `layout` on `backend` (NEST: NestChip);
+        a burst's spikes on one channel go at least `spacing_steps` steps apart."""
+        return (NestChip if backend == "nest" else PyNNChip)(model, layout, backend, spacing_steps)
 
     records = True
     """Do the populations record their spikes through PyNN (what `receive` reads)?"""
@@ -227,4 +229,9 @@ class NestChip(PyNNChip):
 def chip(network, backend="nest", preset="derived", seed=0, mismatch_cv=0.0, dt_s=25e-6) -> PyNNChip:
     """`network`'s PyNN model (its chip instance `seed`, `mismatch_cv`; time step `dt_s`) on `backend`
     behind the chip interface (NEST: NestChip)."""
-    return (NestChip if backend == "nest" else PyNNChip)(network, backend, preset, seed, mismatch_cv, dt_s)
+    if preset == "paper" and mismatch_cv:
+        raise ValueError(f"the authors' SpiNNaker model (--preset paper) has no device mismatch, not "
+                         f"{mismatch_cv:g}: give --mismatch 0")
+    net = lif.lif_network(network, seed, mismatch_cv)
+    return PyNNChip.of(_model(net, preset, seed, mismatch_cv, dt_s), net.layout, backend,
+                       BURST_SPACING_STEPS if preset == "paper" else 0)
