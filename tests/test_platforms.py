@@ -119,6 +119,9 @@ def test_the_exported_pynn_model_runs_on_its_own(tmp_path):
     (["sweep", "wta", "--chip", "pynn:nest", "--preset", "paper", "--mismatch", "0.2"], "has no device mismatch"),
     (["calibrate-chip", "--joint", "J1", "--chip", "pynn:nest", "--out", "c.json"], "digital platform"),
     (["board", "check", "--chip", "pynn:nest"], "digital platform"),
+    (["run", "--trajectory", "0,3,1,2", "--memory-chip", "pynn:nest"], "--memory-chip pynn:nest runs one --memory"),
+    (["run", "--memory-chip", "pynn:brian"], "--memory-chip 'pynn:brian': use model"),
+    (["run", "--trajectory", "0,3", "--memory-chip", "virtual"], "runs on the chip with its joint (model) or on a"),
 ])
 def test_platform_mistakes_get_one_line(argv, says, capsys, tmp_path, monkeypatch):
     from spikearm.cli import main
@@ -130,10 +133,18 @@ def test_platform_mistakes_get_one_line(argv, says, capsys, tmp_path, monkeypatc
     assert code.value.code == 2 and err.count("\n") == 1 and says in err, err
 
 
-def test_a_backend_that_is_not_installed_says_how_to_get_it():
-    """sPyNNaker is not installed here: one line naming it and how to install it."""
+def test_a_backend_that_is_not_installed_says_how_to_get_it(capsys, tmp_path):
+    """sPyNNaker is not installed here: one line naming it and how to install it, for a network or a
+    memory (`run --memory-chip pynn:spinnaker`, exit 2)."""
+    from spikearm.cli import main
+
     with pytest.raises(RuntimeError, match="pip install sPyNNaker"):
         pynn.runtime("spinnaker")
+    _memory()[1].save(tmp_path / "mem.json")
+    with pytest.raises(SystemExit) as code:
+        main(["run", "--memory", str(tmp_path / "mem.json"), "--memory-chip", "pynn:spinnaker"])
+    err = capsys.readouterr().err
+    assert code.value.code == 2 and err.count("\n") == 1 and "pip install sPyNNaker" in err, err
 
 
 def test_the_closed_loop_on_nest_reaches_every_point(tmp_path):
@@ -149,3 +160,93 @@ def test_the_closed_loop_on_nest_reaches_every_point(tmp_path):
     joint = run["joints"][0]
     assert joint["completed"] and joint["reached"] == [0, 3, 1, 2], joint
     assert run["settings"]["chip"] == "pynn:nest" and run["settings"]["mismatch_cv"] == 0.0
+
+
+def _memory(points=(0, 3, 1, 2)):
+    from spikearm.loop.task import JointTask, learn_memory
+    from spikearm.robot import joints as J
+
+    task = JointTask(J.joint("J1"), points, 4, 4, 1, (-60, 60))
+    return task, learn_memory(task)
+
+
+def test_the_memory_on_nest_steps_one_point_a_signal_and_answers_bursts_with_its_cell():
+    """The memory's PyNN model on NEST alone, 16 points: a stray cue event starts nothing, the cue's
+    burst starts point 0; each `signal` (two spikes, as the comparator's) starts exactly the next
+    point; a robot burst on any fine cell, once a point has run 100 ms, gets one relay spike, from
+    the relay of that point's mode and cell alone, 0.9–1.0 ms later."""
+    from spikearm.network import memory as M
+    from spikearm.platforms import pynn_memory
+
+    points = (0, 3, 1, 2, 0, 3, 2, 1, 3, 0, 2, 3, 1, 0, 3, 2)
+    task, mem = _memory(points)
+    chip = pynn_memory.chip(mem)
+    cue, signal, fine = (chip.layout.channels(n) for n in ("cue", "signal", "robot_fine"))
+    chip.send([cue[0]], [2_000])  # one stray event
+    chip.send(np.repeat(cue, M.CUE_SPIKES), np.full(M.CUE_SPIKES, 50_000))
+    steps_us = 50_000 + 300_000 * np.arange(1, len(points))
+    chip.send(np.repeat(signal, 2 * len(steps_us)), np.sort(np.concatenate([steps_us, steps_us + 800])))
+    bursts_us = np.concatenate([[40_000], (np.array([150_000, 250_000])[None] + steps_us[:, None] - 300_000).ravel(),
+                                [steps_us[-1] + 150_000]])
+    for k, t in enumerate(bursts_us):
+        chip.send(np.full(10, fine[k % len(fine)]), np.full(10, t))
+    chip.wait_until(int(steps_us[-1] + 300_000))
+    t_us, ids = chip.receive()
+    chip.close()
+    mem_ids = chip.layout.ids("mem")
+    point = (ids[np.isin(ids, mem_ids)] - mem_ids[0]) // mem.neurons
+    first_us = [t_us[np.isin(ids, mem_ids)][point == k].min() for k in range(len(points))]
+    assert 50_000 < first_us[0] < 55_000 and not np.any(t_us < 50_000)
+    assert np.all((first_us[1:] > steps_us) & (first_us[1:] < steps_us + 5_000)), first_us
+    relay_of = {M.MODE_RELAYS[m]: [] for m in M.MODE_RELAYS}
+    for name in relay_of:
+        s = chip.layout.neuron_slices[name]
+        relay_of[name] = [(t, i - s.start) for t, i in zip(t_us, ids) if s.start <= i < s.stop]
+    answers = sorted((t, name, cell) for name, rows in relay_of.items() for t, cell in rows)
+    assert len(answers) == len(bursts_us) - 1  # the burst at 40 ms, before the cue, gets none
+    for (t, name, cell), b in zip(answers, bursts_us[1:]):
+        k = int(np.searchsorted(np.concatenate([[50_000], steps_us]), b)) - 1
+        assert 900 <= t - b <= 1_000 and (name, cell) == (M.MODE_RELAYS[task.modes()[k]], points[k]), (t, b, k)
+
+
+def test_the_memory_on_nest_drives_the_dynapse2_models_loop_the_host_sending_only_the_cue(tmp_path, monkeypatch):
+    """`spikearm run --memory mem.json --memory-chip pynn:nest`: J1 0, 3, 1, 2 completes, its points
+    started on NEST one after the other; the host sent the bridge only the cue and the robot's
+    bursts, and every reference burst the DYNAP-SE2 model took came across the bridge from a relay
+    spike of the memory, in the packet after that spike's."""
+    import json
+
+    from spikearm.chip import bridge, interface
+    from spikearm.cli import main
+
+    host, joint, answers = [], [], []
+    for cls, log in ((bridge.BridgedChip, host), (interface.ModelChip, joint)):  # spies: the real send runs
+        def spy(self, channels, times_us, real=cls.send, log=log):
+            log.append((self, np.asarray(channels, np.int64).copy(), np.asarray(times_us, np.int64).copy()))
+            real(self, channels, times_us)
+        monkeypatch.setattr(cls, "send", spy)
+
+    def receive(self, real=bridge.BridgedChip.receive):
+        answers.append(real(self))
+        return answers[-1]
+    monkeypatch.setattr(bridge.BridgedChip, "receive", receive)
+    _, mem = _memory()
+    mem.save(tmp_path / "mem.json")
+    main(["run", "--memory", str(tmp_path / "mem.json"), "--memory-chip", "pynn:nest", "--json",
+          str(tmp_path / "r.json")])
+    run = json.loads((tmp_path / "r.json").read_text())
+    joint_row = run["joints"][0]
+    assert joint_row["completed"] and joint_row["reached"] == [0, 3, 1, 2], joint_row
+    assert run["settings"]["memories"][0]["runs_on"] == "pynn:nest"
+    assert run["settings"]["memories"][0]["points_started"] == [0, 1, 2, 3]
+    chip = host[0][0]
+    layout, model = chip.layout, chip.joint.layout
+    allowed = {int(c) for n in ("robot_coarse", "robot_fine", "cue") for c in layout.channels(n)}
+    sent = np.concatenate([c for _, c, _ in host])
+    assert set(np.unique(sent).tolist()) <= allowed and np.sum(sent == layout.channels("cue")[0]) == 10
+    references = np.concatenate([model.channels(n) for n in bridge.memory_network.RELAYS])
+    got_us = np.concatenate([t[np.isin(c, references)] for _, c, t in joint])
+    relays = np.concatenate([layout.ids(n) for n in bridge.memory_network.RELAYS])
+    relay_us = np.concatenate([t[np.isin(i, relays)] for t, i in answers])
+    assert relay_us.size >= 10 and got_us.size == 10 * relay_us.size  # a burst of 10 events a relay spike
+    assert np.array_equal(np.unique(got_us), np.unique((relay_us // bridge.SLICE_US + 2) * bridge.SLICE_US))

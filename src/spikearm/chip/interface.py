@@ -190,13 +190,13 @@ class Target:
     preset: str = "derived"
 
     @classmethod
-    def parse(cls, text: str, bitfile=None) -> "Target":
-        """`model`, `virtual`, `dynapse2`, `dynapse2:INDEX` or `pynn:BACKEND`."""
+    def parse(cls, text: str, bitfile=None, option="--chip") -> "Target":
+        """`model`, `virtual`, `dynapse2`, `dynapse2:INDEX` or `pynn:BACKEND`, as `option` gave it."""
         kind, _, index = str(text).partition(":")
         ok = index in pynn.BACKENDS if kind == "pynn" else kind in KINDS and (
             not index or (kind == "dynapse2" and index.isdigit()))
         if not ok:
-            raise ValueError(f"--chip {text!r}: use model, virtual, dynapse2, dynapse2:INDEX (a board's number "
+            raise ValueError(f"{option} {text!r}: use model, virtual, dynapse2, dynapse2:INDEX (a board's number "
                              f"in `spikearm board list`) or pynn:{' or pynn:'.join(pynn.BACKENDS)}")
         if bitfile is not None and kind != "dynapse2":
             raise ValueError(f"--bitfile {bitfile} loads a real board's FPGA: it goes with --chip dynapse2, not "

@@ -59,12 +59,13 @@ ROBOT_OPTIONS = options(
 
 
 def _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mismatch, joints, target=Target(),
-         calibration=None):
+         calibration=None, memory_target=Target()):
     """The run the options ask for: the memories' own points unless --trajectory/--file are given;
     with `calibration` (a calibrate-chip file) the paper's network as it sets it."""
     memories = [Memory.load(p) for p in memory_paths] or None
     own = memories and not (joints["trajectory"] or joints["file"])
-    k = copies(joints["preset"], joints["redundancy"], memory=bool(memories))
+    # a memory on another platform sends the DYNAP-SE2 its references as the host does
+    k = copies(joints["preset"], joints["redundancy"], memory=bool(memories) and memory_target.kind == "model")
     if calibration is not None:
         if memories or joints["shunt_gain"] or joints["redundancy"] not in (None, 1):
             raise ValueError("--calibrated sets the paper's network (redundancy 1, its SHUNT gain and kicks) for a "
@@ -76,7 +77,7 @@ def _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mis
         run_tasks = calibrated_tasks(calibration, run_tasks, seed, mismatch, target.kind)
     faults = Faults.parse(faults or "", seed=seed)
     return remote.closed_loop(run_tasks, controller, link, seed, mismatch, coupling, faults, memories, ideal_chip,
-                              target)
+                              target, memory_target)
 
 
 @cli.command("run")
@@ -95,11 +96,15 @@ def _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, mis
               show_default=True,
               help="Seconds run after the last point is reached, for the joint to settle there (a long move at full "
                    "drive winds the SPID's integrator up: it may need several seconds to come back).")
+@click.option("--memory-chip", default="model", show_default=True,
+              help="Where the --memory runs: model (on the chip, beside its joint) or pynn:nest|pynn:spinnaker (on "
+                   "that platform, bridged to the joint's network on the chip model by AER events; docs/platforms.md).")
 @STOP_AT_TURNS
 @CHIP
 @CALIBRATED
 def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval_ms, dialect, mqtt_ca, faults,
-            ideal_chip, memory_paths, settle_s, stop_at_turns, chip, bitfile, calibration, seed, mismatch, **joints):
+            ideal_chip, memory_paths, memory_chip, settle_s, stop_at_turns, chip, bitfile, calibration, seed, mismatch,
+            **joints):
     """Closed loop: a trajectory on simulated ED-Scorbot joints (or a robot) under one controller;
     with --chip virtual|dynapse2 and --robot, the network on a board in the loop with the arm."""
     coupling = Coupling(settle_s=settle_s, stop_at_turns=stop_at_turns)
@@ -108,7 +113,7 @@ def run_cmd(controller, json_path, plot, gif, robot, feedback_port, udp_interval
                                       dialect, mqtt_ca)
     target = Target.parse(chip, bitfile)
     result = _run(controller, link, faults, ideal_chip, memory_paths, coupling, seed, platform_cv(mismatch, target),
-                  joints, target, calibration)
+                  joints, target, calibration, Target.parse(memory_chip, option="--memory-chip"))
     elapsed = time.perf_counter() - t
     emit(result, json_path, plot, gif)
     turns = f"; turning points taken {result.settings.turns}" if result.settings.turns else ""

@@ -177,7 +177,7 @@ def _run_snn(setup, tasks, chip, dt_s, memories) -> tuple:
                       setup.cs, setup.flow, setup.traces, buffer)
     n = buffer.n[0]
     spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
-    recalled = None if memories is None else _recalled_cells(setup.flow, spikes, chip, memories)
+    recalled = None if memories is None else recalled_cells(setup.flow, spikes, chip, memories)
     return steps, spikes, recalled
 
 
@@ -219,7 +219,7 @@ def _cue(chip, sim, n_joints):
             deliver(chip.n_neurons + channel, 0, sim.net, sim.state)
 
 
-def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
+def recalled_cells(flow, spikes, chip, memories, window_s=0.05):
     """Each advance's cell as the memory had it: the cell of the point whose population fired
     most in the `window_s` before the signal (−1: none fired; an active point fires every
     ≈ 16–25 ms) — not the host's count. Returns per joint the memory's points in the order they
@@ -238,11 +238,18 @@ def _recalled_cells(flow, spikes, chip, memories, window_s=0.05):
     return orders
 
 
+def memory_rows(tasks, memories, recalled, runs_on="chip") -> tuple:
+    """Per joint's memory, what the run's settings report: joint, source, where it ran (`runs_on`: the
+    chip, beside its joint, or a platform bridged to it), what the host sent, the points in the
+    order they started."""
+    return tuple({"joint": t.joint.name, "source": m.source, "runs_on": runs_on, "host_sends": "cue only",
+                  "points_started": order} for t, m, order in zip(tasks, memories, recalled))
+
+
 def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults,
               biases, coupling) -> LoopSettings:
     """The run's settings as its result reports them."""
-    rows = () if memories is None else tuple({"joint": t.joint.name, "source": m.source, "host_sends": "cue only",
-                                             "points_started": order} for t, m, order in zip(tasks, memories, recalled))
+    rows = () if memories is None else memory_rows(tasks, memories, recalled)
     return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=biases,
                         ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
                         redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else (),

@@ -137,7 +137,9 @@ def memory_loop_figure(result, ax=None):
     ax.set_yticks(ticks, labels, fontsize=6)
     ax.set_ylim(-1, row)
     ax.set_ylabel("memory")
-    ax.set_title("trajectory memory on the chip (the host sent only the cue at t = 0)", fontsize=8, loc="left")
+    where = result.settings.memories[0]["runs_on"]
+    where = "the chip" if where == "chip" else f"{where}, bridged to the chip by AER events"
+    ax.set_title(f"trajectory memory on {where} (the host sent only the cue at t = 0)", fontsize=8, loc="left")
     return fig
 
 

@@ -23,8 +23,9 @@ from ..loop import coupling as C
 from ..loop.controllers import Clock, Traces
 from ..loop.coupling import Coupling, Status
 from ..loop.results import LATENCY_PARTS, Latency, LoopResult, LoopSettings
-from ..loop.run import result
+from ..loop.run import memory_rows, recalled_cells, result
 from ..loop.task import JointTask, comparators, geometry, trajectory
+from ..network import memory as memory_network
 from ..robot import joints as J
 from .client import NoAnswer
 from .pacing import TICK_S, Pacer, go_to_start
@@ -43,8 +44,8 @@ class _Run:
     """One run's state: the coupling's arrays, the chip's step grid (`origin_us`, `step_us`), the
     events received but not yet read, and the traces and latency kept per tick."""
 
-    def __init__(self, task, chip, coupling, max_s, dt_s):
-        self.task, self.chip, self.coupling, self.dt_s = task, chip, coupling, dt_s
+    def __init__(self, task, chip, coupling, max_s, dt_s, memory=None):
+        self.task, self.chip, self.coupling, self.dt_s, self.memory = task, chip, coupling, dt_s, memory
         self.step_us = int(round(dt_s * 1e6))
         self.per_tick = int(round(TICK_S / dt_s))
         tasks = (task,)
@@ -63,8 +64,14 @@ class _Run:
         self._compile()
 
     def start(self) -> None:
-        """Step 0 is now, on the chip's clock."""
+        """Step 0 is now, on the chip's clock; with a memory, its cue is sent then and the robot's first
+        position the chip's `cue_lead_s` later."""
         self.origin_us = on_grid(self.chip.now_us(), self.step_us)
+        if self.memory is not None:
+            cue = self.chip.layout.channels("cue")
+            self.chip.send(np.repeat(cue, memory_network.CUE_SPIKES),
+                           np.full(memory_network.CUE_SPIKES, self.origin_us + self.chip.lead_us))
+            self.flow.burst_at[0] = int(round(self.chip.cue_lead_s / self.dt_s)) - self.cs.gap
 
     def _compile(self) -> None:
         """Compile (or load) the coupling's steps on scratch state, before the real-time loop."""
@@ -133,14 +140,16 @@ class _Run:
 
 
 def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings = LoopSettings(),
-                coupling=Coupling(), max_s=None, paced=True) -> LoopResult:
+                coupling=Coupling(), max_s=None, paced=True, memory=None) -> LoopResult:
     """The `snn` closed loop of `task` on `chip` (programmed with the loop's network, on its own
     clock) and the robot `transport` links to (or a function that opens one), on the wall clock;
     `settings` say which chip instance it is. The result holds the latency budget; a stop
     (Ctrl-C, BoardSilent, NoAnswer) keeps the reason; nothing more is sent to the chip, which stays
     open for the caller (another run, or close). `paced=False`
-    (an unpaced model chip and a robot stepped in lock step) runs without the wall clock."""
-    run = _Run(task, chip, coupling, max_s or coupling.max_s(len(task.points), task.coarse), settings.dt_s)
+    (an unpaced model chip and a robot stepped in lock step) runs without the wall clock. `memory`
+    (network.memory.Memory, on a chip.bridge.BridgedChip): the memory gives the references, the host
+    sends its cue."""
+    run = _Run(task, chip, coupling, max_s or coupling.max_s(len(task.points), task.coarse), settings.dt_s, memory)
     reason = None
     link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
     try:
@@ -160,6 +169,10 @@ def run_on_chip(task: JointTask, transport, chip: Chip, settings: LoopSettings =
     latency = Latency(TICK_S * 1e3, run.parts_ms[:, :run.tick], run.age_ms[:run.tick], run.overruns)
     settings = replace(settings, transport=link.name, chip=chip.name, redundancy=(task.redundancy,),
                        comparators=comparators((task,)))
+    spikes = run.record()
+    if memory is not None:
+        recalled = recalled_cells(run.flow, spikes, chip.layout, [memory])
+        settings = replace(settings, memories=memory_rows((task,), [memory], recalled, chip.memory.name))
     out = result((task,), "snn", run.clock, max(run.t, 1), run.flow, run.traces, np.zeros(1), coupling,
-                 settings, run.record(), chip.layout, reason)
+                 settings, spikes, chip.layout, reason)
     return LoopResult(**{**out.__dict__, "latency": latency})

@@ -9,8 +9,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import loop
+from ..chip.bridge import BridgedChip
 from ..chip.instance import from_spec
-from ..chip.interface import Target, program
+from ..chip.interface import ModelChip, Target, program
 from ..chip.settings import RunSettings
 from ..dynapse2 import mismatch
 from ..engine import Simulator, SpikeRecord
@@ -21,6 +22,7 @@ from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult, LoopSettings
 from ..loop.run import result
 from ..loop.task import JointTask, comparators, geometry, network, trajectory
+from ..platforms import pynn, pynn_memory
 from ..progress import bar, log
 from ..robot import joints as J
 from . import onboard
@@ -52,11 +54,16 @@ class _State(NamedTuple):
 
 
 def closed_loop(tasks, controller="snn", robot: RobotLink | None = None, seed=0, mismatch_cv=mismatch.DEFAULT_CV,
-                coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False, chip=Target()) -> LoopResult:
+                coupling=Coupling(), faults=NO_FAULTS, memories=None, ideal_chip=False, chip=Target(),
+                memory_chip=Target()) -> LoopResult:
     """`tasks` in closed loop under `controller`: on the simulated joints (`robot` None; loop.run,
     which `memories` and `ideal_chip` are for), or, snn on one joint, on the robot `robot` links to
-    — with the chip model, or on `chip` (a board, or the virtual one)."""
+    — with the chip model, or on `chip` (a board, or the virtual one). `memory_chip` a PyNN
+    platform: the memory runs there, bridged to the joint's network on the chip model (`bridged`)."""
     mismatch.check_cv(mismatch_cv)
+    if memory_chip.kind != "model":
+        return bridged(tasks, controller, robot, RunSettings(seed, mismatch_cv, ideal_chip=ideal_chip), coupling,
+                       faults, memories, chip, memory_chip)
     if chip.kind != "model":
         return _on_board(tasks, controller, robot, RunSettings(seed, mismatch_cv, ideal_chip=ideal_chip), coupling,
                          faults, memories, chip)
@@ -92,6 +99,35 @@ def _on_board(tasks, controller, robot, settings, coupling, faults, memories, ta
         return onboard.run_on_chip(tasks[0], link, board, run_settings, coupling, paced=not simulated)
     finally:
         board.close()
+
+
+def bridged(tasks, controller, robot, settings, coupling, faults, memories, chip, memory_chip) -> LoopResult:
+    """The snn loop of one simulated joint whose memory runs on the PyNN platform `memory_chip`, bridged
+    (chip.bridge) to the joint's network on the chip model, in lock step (no wall clock)."""
+    if memory_chip.kind != "pynn":
+        raise ValueError(f"--memory-chip {memory_chip.kind}: the memory runs on the chip with its joint (model) or "
+                         f"on a PyNN platform, pynn:{' or pynn:'.join(pynn.BACKENDS)}")
+    for bad, what in ((not memories or len(memories) != 1, "one --memory (a memory file of one joint)"),
+                      (len(tasks) != 1 or controller != "snn", "one joint under snn (no --file, --controller)"),
+                      (chip.kind != "model", "--chip model: the bridge runs the DYNAP-SE2 model"),
+                      (robot is not None, "the simulated joint: no --robot"), (faults.any, "no --faults"),
+                      (settings.ideal_chip, "the network a chip holds: no --ideal-chip")):
+        if bad:
+            raise ValueError(f"--memory-chip pynn:{memory_chip.backend} runs {what}")
+    coupling = coupling.decided(BOARD_LOOP)
+    if coupling.min_gap_s <= pynn_memory.CUE_LEAD_S:
+        raise ValueError(f"the memory on {memory_chip.backend} gets the robot's first position "
+                         f"{pynn_memory.CUE_LEAD_S * 1e3:g} ms after its cue, inside min_gap_s: lengthen "
+                         f"min_gap_s beyond it")
+    joint = ModelChip.of(network(tasks), settings)
+    link = BridgedChip(joint, pynn_memory.chip(memories[0], memory_chip.backend), coupling.burst_spikes,
+                       pynn_memory.CUE_LEAD_S)
+    try:
+        run_settings = LoopSettings(seed=settings.seed, mismatch_cv=settings.mismatch_cv, turns=coupling.turns)
+        return onboard.run_on_chip(tasks[0], SimulatedJoint(tasks[0].joint), link, run_settings, coupling,
+                                   paced=False, memory=memories[0])
+    finally:
+        link.close()
 
 
 def run_udp(task, host, ref_port=P.UDP_REF_PORT, feedback_port=P.UDP_FEEDBACK_PORT,
