@@ -250,3 +250,26 @@ def test_the_memory_on_nest_drives_the_dynapse2_models_loop_the_host_sending_onl
     relay_us = np.concatenate([t[np.isin(i, relays)] for t, i in answers])
     assert relay_us.size >= 10 and got_us.size == 10 * relay_us.size  # a burst of 10 events a relay spike
     assert np.array_equal(np.unique(got_us), np.unique((relay_us // bridge.SLICE_US + 2) * bridge.SLICE_US))
+
+
+def test_the_memorys_own_pynn_model_runs_on_its_own_and_export_refuses_its_lif_form(tmp_path, capsys):
+    """`spikearm memory export`: the memory's PyNN model and its runner, which needs only PyNN and NEST:
+    the cue's burst starts point 0 (its 8 neurons keep firing), a robot burst 60 ms later gets one
+    spike of its relay (a stop point: reference_stop), nothing else answers. `export --memory
+    --format pynn` says why the DYNAP-SE2 memory's LIF form would not step, and what to run."""
+    from spikearm.cli import main
+
+    _memory()[1].save(tmp_path / "mem.json")
+    main(["memory", "export", "--memory", str(tmp_path / "mem.json"), "--out", str(tmp_path / "m.json")])
+    cue, burst = ",".join(["1"] * 10), ",".join(["61"] * 10)
+    done = subprocess.run([sys.executable, str(tmp_path / "m.py"), str(tmp_path / "m.json"), "--input", f"cue:0:{cue}",
+                           "--input", f"robot_fine:2:{burst}", "--duration-ms", "100"], capture_output=True, text=True,
+                          check=True, cwd=tmp_path)
+    counts = dict(line.split(": ") for line in done.stdout.splitlines() if line.endswith(" spikes"))
+    assert int(counts["mem"].split()[0]) >= 8 * 8, counts  # 8 neurons, ≥ 8 spikes each in 100 ms
+    assert counts["reference_stop"] == "1 spikes" and counts["reference"] == counts["reference_down"] == "0 spikes"
+    assert counts["signal_relay"] == "0 spikes"
+    with pytest.raises(SystemExit) as code:
+        main(["export", "--memory", str(tmp_path / "mem.json"), "--format", "pynn", "--out", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert code.value.code == 2 and "spikearm memory export" in err and err.count("\n") == 1, err

@@ -1,4 +1,4 @@
-"""`spikearm memory learn|recall|noise`: a spiking trajectory memory on the chip."""
+"""`spikearm memory learn|export|recall|noise`: a spiking trajectory memory on the chip (or another platform)."""
 
 import click
 import numpy as np
@@ -6,6 +6,7 @@ import numpy as np
 from ..dynapse2.mismatch import DEFAULT_CV
 from ..experiments import memory as memory_experiments
 from ..loop.task import JointTask
+from ..network.memory import Memory
 from .common import (
     JOINT_OPTIONS,
     MISMATCH,
@@ -54,6 +55,16 @@ def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, ran
     template = tasks(joint, "0,1", coarse, fine, JointTask.offset, range_deg, None, None)[0]
     points = parse_points(trajectory) if trajectory else None
     emit(memory_experiments.learn_demonstration(template, out, points, from_run, from_counts, neurons))
+
+
+@memory.command("export")
+@click.option("--memory", "memory_path", type=click.Path(dir_okay=False), required=True,
+              help="The memory file (`spikearm memory learn`).")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
+              help="The PyNN model (JSON) to write; its runner (.py) goes beside it.")
+def memory_export_cmd(memory_path, out):
+    """The memory's own PyNN model, for NEST or SpiNNaker (docs/platforms.md): what --memory-chip runs."""
+    emit(memory_experiments.export_model(Memory.load(memory_path), out))
 
 
 @memory.command("recall")

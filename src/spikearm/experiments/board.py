@@ -103,6 +103,10 @@ def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offse
     `loop.run` simulates for `memories` (one per joint, with their memories) or `tasks` (JointTasks),
     else `joints` joints of C × F (AND units of `redundancy` copies); a PyNN model by `mapping`
     (platforms.pynn.PRESETS)."""
+    if memories and fmt in ("nir", "pynn"):
+        raise ValueError(f"--format {fmt} with --memory: the DYNAP-SE2 memory steps through the NMDA gate, which a "
+                         f"LIF drops; write the memory's own PyNN model with `spikearm memory export --memory M "
+                         f"--out M_pynn.json` and the joint's network without --memory")
     if memories:
         net = with_memories([memory_task(m, offset, fine_threshold, redundancy=redundancy).network() for m in memories],
                             [m.network() for m in memories])

@@ -18,6 +18,7 @@ from ..loop.task import JointTask, learn_memory
 from ..network import memory as memory_network
 from ..network.memory import Memory
 from ..network.spec import Connection, Network, Population, one_to_one
+from ..platforms import pynn, pynn_memory
 from ..robot import joints as J
 from ..scorbot.logs import COUNTER_COLUMNS, counts_to_deg, read_log
 from ..words import count
@@ -261,3 +262,32 @@ def learn_demonstration(template, out, points=None, from_run=None, from_counts=N
     check_cam(table(net))
     mem.save(out)
     return LearnedMemory(mem, str(out), net.population("mem").size, int(table(net).repeat.sum()))
+
+
+@dataclass(frozen=True)
+class MemoryModel:
+    """A memory's own PyNN model (platforms.pynn_memory) written to `path`, its runner beside it."""
+
+    memory: Memory
+    path: str
+    runner: str
+    neurons: int
+    synapses: int
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "runner": self.runner, "joint": self.memory.joint,
+                "points": list(self.memory.points), "neurons": self.neurons, "synapses": self.synapses}
+
+    def summary(self) -> str:
+        return (f"wrote {self.path} and its runner {self.runner}: {self.memory.joint}'s memory of points "
+                f"{list(self.memory.points)} as a PyNN model, {count(self.neurons, 'neuron')}, "
+                f"{count(self.synapses, 'synapse')}; in closed loop: spikearm run --memory MEMORY.json "
+                f"--memory-chip pynn:nest")
+
+
+def export_model(memory: Memory, out) -> MemoryModel:
+    """Write `memory`'s PyNN model to `out` (JSON) and its runner beside it (platforms.pynn.write)."""
+    model = pynn_memory.model(memory)
+    runner = pynn.write(out, model)
+    return MemoryModel(memory, str(out), str(runner), sum(p["size"] for p in model["populations"]),
+                       sum(len(p["pre"]) for p in model["projections"]))
