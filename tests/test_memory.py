@@ -256,3 +256,50 @@ def test_stop_at_turns_with_a_memory_is_refused():
     with pytest.raises(ValueError, match="a memory on the chip steps on the comparator's signal.*drop --stop-at-turns"):
         loop.run([task], "snn", mismatch_cv=0.0, memories=[learn_memory(task)],
                  coupling=loop.Coupling(stop_at_turns=True))
+
+
+def test_an_ignition_point_starts_on_the_signal_not_on_one_noise_event_or_one_stray_signal_event():
+    """The ignition design, CV 0.2, seed 0, 4 points: a noise event on a start gate of point 1 (a
+    kick as the signal's), on a neuron of point 1 (as a start gate's spike) and one stray event on
+    `signal`, all while point 0 holds, start nothing; the signal's two spikes then start point 1
+    alone, within 20 ms."""
+    mem = learn_memory(JointTask(joint("J1"), memory_experiments.path(4), 4, 4), design="ignition")
+    chip = from_spec(memory_experiments.recall_network(mem), 0, 0.2)
+    noise = chip.channels("noise")
+    n_mem = chip.ids("mem").size
+    inp = (burst(chip.channels("cue")[0], 0.02, memory_network.CUE_SPIKES, 0.0)
+           + burst(noise[n_mem + 3], 0.15, 1, 0.0)  # start gate 3 of point 1
+           + burst(noise[mem.neurons + 2], 0.2, 1, 0.0)  # neuron 2 of point 1
+           + burst(chip.channels("signal")[0], 0.25, 1, 0.0)  # one stray signal event
+           + burst(chip.channels("signal")[0], 0.32, 2, 0.8e-3))
+    rec = Simulator(chip).run(0.5, inp)
+    started = memory_experiments.started_after(rec, chip, mem, np.array([0.0, 0.1, 0.32]))
+    assert list(started) == [0, 2, -1, -1], started  # point 0 from the cue, point 1 after the signal at 0.32 s
+    ids = chip.ids("mem")
+    first = rec.times_s[(rec.ids >= ids[mem.neurons]) & (rec.ids < ids[2 * mem.neurons])].min()
+    assert 0.32 < first < 0.34
+
+
+def test_the_ignition_memory_recalls_through_noise_the_gated_one_does_not():
+    """16-point paths, CV 0.2, 1 Hz Poisson noise on every memory neuron and on `signal`, seeds 0–29:
+    the ignition design recalls (measured 286 of 300 on seeds 0–299), the gated one does not (0 of 20)."""
+    noise = {"memory": 1.0, "signal": 1.0}
+    ignition = memory_experiments.hit_rates((16,), 30, 0.2, noise, design="ignition")[16]
+    gated = memory_experiments.hit_rates((16,), 10, 0.2, noise)[16]
+    assert ignition >= 25 / 30 and gated <= 2 / 10, (ignition, gated)
+
+
+def test_the_ignition_memory_recalls_at_cv_0_3():
+    """16 points, CV 0.3, no noise, seeds 0–29: measured 300 of 300 on seeds 0–299 (the gated design: 69 %)."""
+    assert memory_experiments.hit_rates((16,), 30, 0.3, design="ignition")[16] >= 26 / 30
+
+
+def test_an_ignition_memory_is_refused_by_the_closed_loop(tmp_path, one_line_error):
+    """It steps on two coincident signal spikes, the comparator answers with one: `run --memory` and
+    `export --memory` say so in one line; its file keeps its design."""
+    mem = learn_memory(JointTask(joint("J1"), (0, 3, 1, 2), 4, 4, 1, (-60, 60)), design="ignition")
+    mem.save(tmp_path / "m.json")
+    assert Memory.load(tmp_path / "m.json").design == "ignition"
+    for argv in (["run", "--memory", str(tmp_path / "m.json")],
+                 ["export", "--memory", str(tmp_path / "m.json"), "--out", str(tmp_path / "x.json")]):
+        assert "ignition design, which steps on two coincident signal spikes" in one_line_error(argv)

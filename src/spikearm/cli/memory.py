@@ -6,7 +6,7 @@ import numpy as np
 from ..dynapse2.mismatch import DEFAULT_CV
 from ..experiments import memory as memory_experiments
 from ..loop.task import JointTask
-from ..network.memory import Memory
+from ..network.memory import DESIGNS, Memory
 from .common import (
     JOINT_OPTIONS,
     MISMATCH,
@@ -32,6 +32,11 @@ def _rates_hz(text):
     return hz
 
 
+DESIGN = click.option("--design", type=click.Choice(DESIGNS), default="gated", show_default=True,
+                      help="How a point starts: gated (through its own neurons' NMDA gate) or ignition (when its "
+                           "start gates fire together: one noise event starts none; docs/memory.md).")
+
+
 @cli.group()
 def memory():
     """A spiking trajectory memory on the chip: learn it from a demonstration, measure its recall."""
@@ -48,13 +53,14 @@ def memory():
 @JOINT_OPTIONS["fine"]
 @JOINT_OPTIONS["range"]
 @click.option("--neurons", type=int, default=None, help="Neurons per point [8].")
+@DESIGN
 @click.option("--out", type=click.Path(dir_okay=False), required=True, callback=writable,
               help="Memory file (JSON) to write.")
-def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, range_deg, neurons, out):
+def memory_learn_cmd(joint, trajectory, from_run, from_counts, coarse, fine, range_deg, neurons, design, out):
     """One-shot Hebbian learning of a demonstration into the memory's CAM entries."""
     template = tasks(joint, "0,1", coarse, fine, JointTask.offset, range_deg, None, None)[0]
     points = parse_points(trajectory) if trajectory else None
-    emit(memory_experiments.learn_demonstration(template, out, points, from_run, from_counts, neurons))
+    emit(memory_experiments.learn_demonstration(template, out, points, from_run, from_counts, neurons, design))
 
 
 @memory.command("export")
@@ -73,11 +79,12 @@ def memory_export_cmd(memory_path, out):
               help="Chip instances (mismatch seeds 0..N-1) per length and CV.")
 @click.option("--mismatch", "cvs", default=f"{DEFAULT_CV:g}", show_default=True,
               help="Mismatch CVs, comma-separated, each in [0, 1).")
+@DESIGN
 @outputs("Write the hit rates (JSON) here.", "Write hit rate against mismatch (PNG) here.")
-def memory_recall_cmd(lengths, instances, cvs, json_path, plot):
+def memory_recall_cmd(lengths, instances, cvs, design, json_path, plot):
     """Recall hit rate (every point, in order, one per signal) without noise, by path length and mismatch."""
     levels = comma_list(cvs, float, f"mismatch {cvs!r} must be comma-separated CVs, e.g. 0,0.1,0.2")
-    emit(memory_experiments.recall_rates(_lengths(lengths), instances, levels), json_path, plot)
+    emit(memory_experiments.recall_rates(_lengths(lengths), instances, levels, design), json_path, plot)
 
 
 @memory.command("noise")
@@ -87,7 +94,9 @@ def memory_recall_cmd(lengths, instances, cvs, json_path, plot):
 @click.option("--instances", type=click.IntRange(min=1), default=20, show_default=True,
               help="Chip instances per point of the curves.")
 @MISMATCH
+@DESIGN
 @outputs("Write the analysis (JSON) here.", "Write the hit-rate figure (PNG) here.")
-def memory_noise_cmd(rates, lengths, instances, mismatch, json_path, plot):
+def memory_noise_cmd(rates, lengths, instances, mismatch, design, json_path, plot):
     """Recall hit rate against Poisson noise on the cue, the memory and the signal, by path length."""
-    emit(memory_experiments.noise_analysis(_rates_hz(rates), _lengths(lengths), instances, mismatch), json_path, plot)
+    emit(memory_experiments.noise_analysis(_rates_hz(rates), _lengths(lengths), instances, mismatch, design),
+         json_path, plot)

@@ -17,7 +17,7 @@ from ..loop.metrics import stop_angles_deg
 from ..loop.task import JointTask, learn_memory
 from ..network import memory as memory_network
 from ..network.memory import Memory
-from ..network.spec import Connection, Network, Population, one_to_one
+from ..network.spec import Connection, Network, Population
 from ..platforms import pynn, pynn_memory
 from ..robot import joints as J
 from ..scorbot.logs import COUNTER_COLUMNS, counts_to_deg, read_log
@@ -81,13 +81,22 @@ class Recall:
 
 
 def recall_network(memory: Memory) -> Network:
-    """The memory alone with a `noise` input: one channel per memory neuron (signal-strength AMPA)."""
+    """The memory alone with a `noise` input: one channel per memory neuron, each through the synapse
+    that starts its neuron (`gated`: the signal's; `ignition`: a start gate's into a point's neuron,
+    the signal's kick into a start gate), `mem`'s neurons first."""
     net = memory.network()
     n = net.population("mem").size
-    dendrite, mask, repeat = memory_network.SYNAPSES["signal"]
-    return Network(list(net.populations) + [Population("noise", n, virtual=True)],
-                   list(net.connections) + [Connection("noise", "mem", dendrite, one_to_one(n), mask, repeat)],
-                   net.core_parameters)
+    if memory.design == "ignition":
+        targets = ((net.population("start").size, "start", memory_network.IGNITION_SYNAPSES["kick"]),
+                   (n, "mem", memory_network.IGNITION_SYNAPSES["ignite"]))[::-1]
+    else:
+        targets = ((n, "mem", memory_network.SYNAPSES["signal"]),)
+    conns, start = list(net.connections), 0
+    for size, target, (dendrite, mask, repeat) in targets:
+        conns.append(Connection("noise", target, dendrite, np.stack([start + np.arange(size), np.arange(size)], 1),
+                                mask, repeat))
+        start += size
+    return Network(list(net.populations) + [Population("noise", start, virtual=True)], conns, net.core_parameters)
 
 
 def recall(memory: Memory, seed=0, mismatch_cv=0.2, noise_hz=None, dt_s=DEFAULT_DT_S, keep=False,
@@ -148,12 +157,13 @@ def path(k, coarse=4) -> tuple:
     return tuple(cycle[i % len(cycle)] for i in range(k))
 
 
-def hit_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cv=0.2, noise=None, seed0=0, coarse=4, fine=4):
-    """Hit rate (every point, in order) per path length over `instances` chip instances; `noise`
-    as recall's noise_hz. Returns {length: hit rate}."""
+def hit_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cv=0.2, noise=None, seed0=0, coarse=4, fine=4,
+              design="gated"):
+    """Hit rate (every point, in order) per path length over `instances` chip instances of a memory of
+    `design`; `noise` as recall's noise_hz. Returns {length: hit rate}."""
     out = {}
     for k in lengths:
-        mem = learn_memory(JointTask(J.joint("J1"), path(k, coarse), coarse, fine))
+        mem = learn_memory(JointTask(J.joint("J1"), path(k, coarse), coarse, fine), design=design)
         net = recall_network(mem)
         hits = [recall(mem, s, mismatch_cv, noise, chip=from_spec(net, s, mismatch_cv)).hit
                 for s in range(seed0, seed0 + instances)]
@@ -170,10 +180,11 @@ class NoiseAnalysis:
     instances: int
     mismatch_cv: float
     by_target: dict  # target → {rate: {length: hit rate}}
+    design: str = "gated"
 
     def to_dict(self) -> dict:
         return {"rates_hz": list(self.rates_hz), "path_lengths": list(self.lengths), "instances": self.instances,
-                "mismatch_cv": self.mismatch_cv, "rule": memory_network.RULE,
+                "mismatch_cv": self.mismatch_cv, "design": self.design, "rule": memory_network.RULE,
                 "hit_rate": {t: {str(r): {str(k): v for k, v in row.items()} for r, row in d.items()}
                              for t, d in self.by_target.items()}}
 
@@ -184,16 +195,17 @@ class NoiseAnalysis:
             + f" % (lengths {'/'.join(map(str, self.lengths))})" for target, by_rate in self.by_target.items())
 
 
-def noise_analysis(rates_hz=NOISE_RATES_HZ, lengths=PATH_LENGTHS, instances=20, mismatch_cv=0.2) -> NoiseAnalysis:
-    """Recall hit rate against Poisson noise on each of NOISE_TARGETS, by path length, each point
-    over `instances` chip instances at `mismatch_cv` (rate 0: mismatch alone)."""
+def noise_analysis(rates_hz=NOISE_RATES_HZ, lengths=PATH_LENGTHS, instances=20, mismatch_cv=0.2,
+                   design="gated") -> NoiseAnalysis:
+    """Recall hit rate of a memory of `design` against Poisson noise on each of NOISE_TARGETS, by path
+    length, each point over `instances` chip instances at `mismatch_cv` (rate 0: mismatch alone)."""
     mismatch.check_cv(mismatch_cv)
-    base = hit_rates(lengths, instances, mismatch_cv)
+    base = hit_rates(lengths, instances, mismatch_cv, design=design)
     by_target = {}
     for target in NOISE_TARGETS:
-        by_target[target] = {r: (base if r == 0 else hit_rates(lengths, instances, mismatch_cv, {target: r}))
-                             for r in rates_hz}
-    return NoiseAnalysis(tuple(rates_hz), tuple(lengths), instances, mismatch_cv, by_target)
+        by_target[target] = {r: (base if r == 0 else hit_rates(lengths, instances, mismatch_cv, {target: r},
+                                                                 design=design)) for r in rates_hz}
+    return NoiseAnalysis(tuple(rates_hz), tuple(lengths), instances, mismatch_cv, by_target, design)
 
 
 @dataclass(frozen=True)
@@ -203,9 +215,10 @@ class RecallRates:
     lengths: tuple
     instances: int
     rates: dict  # CV → {length: hit rate}
+    design: str = "gated"
 
     def to_dict(self) -> dict:
-        return {"instances": self.instances, "hit_rate": {
+        return {"instances": self.instances, "design": self.design, "hit_rate": {
             f"{cv:g}": {str(k): v for k, v in row.items()} for cv, row in self.rates.items()}}
 
     def summary(self) -> str:
@@ -215,11 +228,12 @@ class RecallRates:
                          for cv, row in self.rates.items() for k, v in row.items())
 
 
-def recall_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cvs=(0.2,)) -> RecallRates:
-    """`hit_rates` (no noise) of each path length at each of `mismatch_cvs`."""
+def recall_rates(lengths=PATH_LENGTHS, instances=100, mismatch_cvs=(0.2,), design="gated") -> RecallRates:
+    """`hit_rates` (no noise) of each path length at each of `mismatch_cvs`, a memory of `design`."""
     for cv in mismatch_cvs:
         mismatch.check_cv(cv)
-    return RecallRates(tuple(lengths), instances, {cv: hit_rates(lengths, instances, cv) for cv in mismatch_cvs})
+    return RecallRates(tuple(lengths), instances, {cv: hit_rates(lengths, instances, cv, design=design)
+                                                   for cv in mismatch_cvs}, design)
 
 
 @dataclass(frozen=True)
@@ -230,6 +244,7 @@ class LearnedMemory:
     path: str
     memory_neurons: int
     cam_entries: int
+    start_gates: int = 0
 
     def to_dict(self) -> dict:
         """The memory file's content (Memory.to_dict)."""
@@ -237,14 +252,17 @@ class LearnedMemory:
 
     def summary(self) -> str:
         m = self.memory
-        return (f"wrote {self.path}: {m.joint} points {list(m.points)} (C={m.coarse}, F={m.fine}), "
-                f"{self.memory_neurons} memory neurons ({m.neurons} per point), {self.cam_entries} CAM entries; "
+        return (f"wrote {self.path}: {m.joint} points {list(m.points)} (C={m.coarse}, F={m.fine}), {m.design} "
+                f"design, {self.memory_neurons} memory neurons ({m.neurons} per point)"
+                + (f" and {self.start_gates} start gates" if self.start_gates else "")
+                + f", {self.cam_entries} CAM entries; "
                 f"rule: {memory_network.RULE}")
 
 
-def learn_demonstration(template, out, points=None, from_run=None, from_counts=None, neurons=None) -> LearnedMemory:
-    """Learn the memory of one demonstration in `template`'s cells (a JointTask: joint, C, F,
-    range) and write it to `out`: the `points` given (coarse cells), the points a run reached
+def learn_demonstration(template, out, points=None, from_run=None, from_counts=None, neurons=None,
+                        design="gated") -> LearnedMemory:
+    """Learn the memory (of `design`) of one demonstration in `template`'s cells (a JointTask: joint,
+    C, F, range) and write it to `out`: the `points` given (coarse cells), the points a run reached
     (`from_run`, its JSON), or those a real arm's recorded motion shows (`from_counts`, a COUNT
     file); the memory must fit the chip's CAM."""
     given = [name for name, v in (("--trajectory", points), ("--from-run", from_run), ("--from-counts", from_counts))
@@ -257,11 +275,12 @@ def learn_demonstration(template, out, points=None, from_run=None, from_counts=N
     elif from_counts:
         points = demonstrated_points(template, *angles_from_counts(from_counts, template.joint))
     task = replace(template, points=tuple(points), start_deg=None)
-    mem = learn_memory(task, neurons or memory_network.NEURONS_PER_POINT, source=given[0][2:])
+    mem = learn_memory(task, neurons or memory_network.NEURONS_PER_POINT, source=given[0][2:], design=design)
     net = mem.network()
     check_cam(table(net))
     mem.save(out)
-    return LearnedMemory(mem, str(out), net.population("mem").size, int(table(net).repeat.sum()))
+    gates = sum(p.size for p in net.populations if p.name == "start")
+    return LearnedMemory(mem, str(out), net.population("mem").size, int(table(net).repeat.sum()), gates)
 
 
 @dataclass(frozen=True)

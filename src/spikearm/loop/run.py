@@ -157,6 +157,7 @@ def _matched(tasks, memories, controller, coupling) -> list:
                          f"{', '.join(t.joint.name for t in tasks)}; give one memory per joint of the run")
     memories = [by_joint[t.joint.name] for t in tasks]
     for t, m in zip(tasks, memories):
+        memory.check_drives_a_loop(m)
         if (m.points, m.coarse, m.modes) != (t.points, t.coarse, t.modes()):
             raise ValueError(f"{t.joint.name}: the memory holds points {list(m.points)} of C={m.coarse} "
                              f"(modes {list(m.modes)}), the run {list(t.points)} of C={t.coarse} (modes "

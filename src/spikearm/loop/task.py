@@ -133,12 +133,13 @@ def _joint_spec(*args):
     return joint_network(*args)
 
 
-def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points") -> memory.Memory:
-    """The memory of `task`'s points (its cells and modes) by the one-shot rule (network.memory.RULE);
-    `source` says where the points were demonstrated."""
+def learn_memory(task, neurons=memory.NEURONS_PER_POINT, source="points", design="gated") -> memory.Memory:
+    """The memory of `task`'s points (its cells and modes) by the one-shot rule (network.memory.RULE),
+    of `design` (network.memory.DESIGNS); `source` says where the points were demonstrated."""
+    memory.check_size(len(task.points), neurons, design)
     synapses = memory.hebbian_synapses(task.points, task.modes(), task.coarse, neurons)
     return memory.Memory(task.points, task.modes(), task.coarse, task.fine, neurons, synapses, source,
-                         task.joint.name, task.range_deg)
+                         task.joint.name, task.range_deg, design)
 
 
 def memory_task(learned, offset=1, fine_threshold=None, comparator_shunt_gain=None, redundancy=1) -> JointTask:

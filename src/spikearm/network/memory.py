@@ -1,5 +1,6 @@
 """A spiking sequence memory on the DYNAP-SE2 model: a chain of point populations that holds one
-trajectory point at a time and steps to the next on each `signal` spike (docs/memory.md).
+trajectory point at a time and steps to the next on each `signal` spike (docs/memory.md). Two
+designs (DESIGNS) of how a point starts; `gated` below, `ignition` at `ignition_memory`.
 
 Point k is a population of `neurons` neurons, `mem[k·n .. (k+1)·n)`, all on the memory core:
 - `hold`: all-to-all AMPA (τ ≈ 30 ms) inside the point keeps it firing once started, at the rate
@@ -46,6 +47,40 @@ gated priming's, W1 the signal's, W2 the hold's (and the block's and the cue's),
 cue's one W2 entry makes point 0 need several coincident cue events (docs/memory.md): the host's
 burst of CUE_SPIKES starts it, a stray event does not."""
 
+DESIGNS = ("gated", "ignition")
+"""How a point starts: `gated`, through the NMDA gate of its own neurons (one neuron's noise event
+can start it); `ignition`, when a population of start gates fires together (ignition_memory)."""
+def check_drives_a_loop(memory) -> None:
+    """Refuse a memory of a design that cannot step on the closed loop's `signal`: the ignition design
+    needs two coincident signal spikes (so that one stray event steps nothing), and the comparator
+    answers a reach with one (docs/memory.md)."""
+    if memory.design != "gated":
+        raise ValueError(f"{memory.joint}'s memory is of the {memory.design} design, which steps on two coincident "
+                         f"signal spikes; the closed loop's comparator answers with one. Learn it with --design gated "
+                         f"to run or export it with its joint (`spikearm memory recall|noise --design {memory.design}` "
+                         f"measure it alone)")
+
+
+START_NEURONS = 16
+"""Start gates per point of the `ignition` design."""
+START_CORE = MEMORY_CORE + 1
+"""The start gates' (logical) core: the memory chip's second."""
+IGNITION_SYNAPSES = {"next": ("NMDA", 0b0100, 4), "kick": ("AMPA", 0b0010, 5), "ignite": ("AMPA", 0b0010, 2),
+                     "hand_over": ("GABA", 0b1000, 2)}
+"""The `ignition` design's own synapses (dendrite, weight mask, CAM entries): every neuron of point k
+→ every start gate of point k+1 (`next`, NMDA, delayed ≈ 10 ms), `signal` → every start gate
+(`kick`), a point's start gates → its neurons (`ignite`), a point's start gates → the next point's,
+one to one (`hand_over`, GABA)."""
+START_CORE_PARAMETERS = parameters.RELAY_CORE.with_values(
+    SOIF_LEAK_N=(3, 50),  # a leaky membrane: the signal's kick opens the NMDA gate for a few ms only
+    DENM_NMREV_N=(0, 4), DENM_EGAIN_P=(5, 200),  # NMDA gate ≈ 1.2 pA, above the resting membrane
+    SYAM_W1_P=(5, 110),  # the kick: opens a primed gate, fires no unprimed one
+    DEGA_ITAU_P=(1, 118), DEGA_IGAIN_P=(1, 180),  # hand-over GABA τ ≈ 10 ms
+    SYPD_DLY0_P=(1, 200),  # `next` arrives ≈ 10 ms late: a point just started primes no gate the kick still holds open
+)
+"""The start gates' core: the input relay core's set (parameters.RELAY_CORE), less leaky, with the
+design's NMDA gate, kick weight, hand-over GABA and delay (docs/memory.md, "The ignition design")."""
+
 MEMORY_CORE_PARAMETERS = parameters.WTA_CORE.with_values(
     SOIF_REFR_N=(1, 60),  # refractory ≈ 16 ms: an active point fires ≤ ~60 Hz
     DEAM_ETAU_P=(1, 38),  # AMPA τ ≈ 30 ms: holds a point between its spikes
@@ -83,20 +118,27 @@ def check_points(points, coarse):
     return tuple(int(p) for p in pts)
 
 
-def capacity(neurons=NEURONS_PER_POINT) -> int:
-    """Points one memory core holds: its neurons less the signal relay, `neurons` per point (the
-    reference relays sit on the WTA core)."""
-    return (limits.NEURONS_PER_CORE - 1) // neurons
+def capacity(neurons=NEURONS_PER_POINT, design="gated") -> int:
+    """Points one memory holds: a memory core's neurons less the signal relay, `neurons` per point
+    (the reference relays sit on the WTA core); `ignition`: also its start core's, START_NEURONS per
+    point after the first."""
+    points = (limits.NEURONS_PER_CORE - 1) // neurons
+    return min(points, limits.NEURONS_PER_CORE // START_NEURONS + 1) if design == "ignition" else points
 
 
-def check_size(n_points, neurons):
+def check_size(n_points, neurons, design="gated"):
+    if design not in DESIGNS:
+        raise ValueError(f"memory design {design!r}: use {' or '.join(DESIGNS)}")
     if not isinstance(neurons, int) or isinstance(neurons, bool) or neurons < 2:
         raise ValueError(f"neurons per point {neurons!r} must be an integer ≥ 2 (a point holds itself by recurrence)")
-    k_max = capacity(neurons)
+    if design == "ignition" and n_points < 2:
+        raise ValueError("an ignition memory starts each point after the first from its start gates: give at least "
+                         "two points")
+    k_max = capacity(neurons, design)
     if n_points > k_max:
-        raise ValueError(f"{n_points} points need {n_points * neurons + 1} neurons, more than the "
-                         f"{limits.NEURONS_PER_CORE} of a core: at most {k_max} points of {neurons} neurons; "
-                         f"use fewer points or neurons per point")
+        raise ValueError(f"{n_points} points of {neurons} neurons do not fit a {design} memory's cores of "
+                         f"{limits.NEURONS_PER_CORE} neurons: at most {k_max} points; use fewer points or neurons "
+                         f"per point")
 
 
 def hebbian_synapses(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
@@ -149,15 +191,17 @@ class Memory:
     source: str = "points"
     joint: str = "J1"
     range_deg: tuple = None
+    design: str = "gated"
 
     def network(self) -> Network:
-        return sequence_memory(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
+        build = ignition_memory if self.design == "ignition" else sequence_memory
+        return build(self.synapses, len(self.points), self.coarse, self.fine, self.neurons)
 
     def to_dict(self) -> dict:
         return {"kind": KIND, "joint": self.joint, "range_deg": list(self.range_deg), "points": list(self.points),
                 "modes": list(self.modes),
-                "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "rule": RULE,
-                "source": self.source,
+                "coarse": self.coarse, "fine": self.fine, "neurons_per_point": self.neurons, "design": self.design,
+                "rule": RULE, "source": self.source,
                 "synapses": {role: np.asarray(p).tolist() for role, p in self.synapses.items()}}
 
     def save(self, path) -> None:
@@ -176,42 +220,83 @@ class Memory:
             raise ValueError(f"{path}: not a spikearm memory (kind {KIND!r}); make one with `{LEARN}`")
         try:
             syn = {role: np.asarray(d["synapses"][role], np.int64).reshape(-1, 2) for role in ROLES}
+            design = d.get("design", "gated")  # files before the ignition design
+            check_size(len(d["points"]), int(d["neurons_per_point"]), design)
             return Memory(tuple(d["points"]), tuple(d["modes"]), int(d["coarse"]), int(d["fine"]),
-                          int(d["neurons_per_point"]), syn, d["source"], d["joint"], tuple(d["range_deg"]))
+                          int(d["neurons_per_point"]), syn, d["source"], d["joint"], tuple(d["range_deg"]), design)
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(f"{path}: a damaged memory file ({err}); learn it again with `{LEARN}`") from None
+
+
+def _conn(role, source, target, pairs, table=None, **kw):
+    dendrite, mask, repeat = (table or SYNAPSES)[role]
+    return Connection(source, target, dendrite, pairs, weight_mask=mask, repeat=repeat, **kw)
+
+
+def _relays(synapses, coarse, fine) -> list:
+    """The reference relays' connections: each point's `relay` synapses and the robot bursts' clock."""
+    conns = []
+    relay = np.asarray(synapses["relay"]).reshape(-1, 2)
+    for k, name in enumerate(RELAYS):
+        mine = relay[:, 1] // coarse == k
+        if mine.any():
+            conns.append(_conn("relay", "mem", name, np.stack([relay[mine, 0], relay[mine, 1] % coarse], 1)))
+        conns.append(_conn("clock", "robot_fine", name, all_to_all(fine, coarse)))
+    return conns
+
+
+def _inputs_and_points(n_points, coarse, fine, neurons, core, relay_core) -> list:
+    """Populations both designs have: cue, signal, robot_fine (virtual), mem, the reference relays."""
+    return ([Population("cue", 1, virtual=True), Population("signal", 1, virtual=True),
+             Population("robot_fine", fine, virtual=True), Population("mem", n_points * neurons, core)]
+            + [Population(name, coarse, relay_core) for name in RELAYS])
 
 
 def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT, *, core=MEMORY_CORE,
                     core_parameters=MEMORY_CORE_PARAMETERS, relay_core=RELAY_CORE,
                     relay_parameters=RELAY_CORE_PARAMETERS):
-    """The memory network of `n_points` learned `synapses` (hebbian_synapses): inputs `cue[1]`, `signal[1]`
-    and `robot_fine[fine]` (virtual), the population `mem` (points × neurons) on `core` and the
+    """The `gated` memory network of `n_points` learned `synapses` (hebbian_synapses): inputs `cue[1]`,
+    `signal[1]` and `robot_fine[fine]` (virtual), the population `mem` (points × neurons) on `core` and the
     three reference relays of `coarse` cells on `relay_core`. A relay fires when a robot burst
     (`clock`, any fine cell) opens the NMDA gate its active point's `relay` synapses wait behind."""
     check_size(n_points, neurons)
     n = n_points * neurons
-    pops = [Population("cue", 1, virtual=True), Population("signal", 1, virtual=True),
-            Population("robot_fine", fine, virtual=True), Population("mem", n, core),
-            Population("signal_relay", 1, core)]
-    pops += [Population(name, coarse, relay_core) for name in RELAYS]
+    pops = _inputs_and_points(n_points, coarse, fine, neurons, core, relay_core) + [Population("signal_relay", 1, core)]
+    conns = [_conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
+             _conn("trigger", "signal", "signal_relay", [[0, 0]]),
+             _conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
+             _conn("signal", "signal_relay", "mem", all_to_all(1, n))]
+    conns += [_conn(role, "mem", "mem", synapses[role]) for role in ROLES[:-1] if len(synapses[role])]
+    return Network(pops, conns + _relays(synapses, coarse, fine), {core: core_parameters, relay_core: relay_parameters})
 
-    def conn(role, source, target, pairs):
-        dendrite, mask, repeat = SYNAPSES[role]
-        return Connection(source, target, dendrite, pairs, weight_mask=mask, repeat=repeat)
 
-    conns = [conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
-             conn("trigger", "signal", "signal_relay", [[0, 0]]),
-             conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
-             conn("signal", "signal_relay", "mem", all_to_all(1, n))]
-    conns += [conn(role, "mem", "mem", synapses[role]) for role in ROLES[:-1] if len(synapses[role])]
-    relay = np.asarray(synapses["relay"]).reshape(-1, 2)
-    for k, name in enumerate(RELAYS):
-        mine = relay[:, 1] // coarse == k
-        if mine.any():
-            conns.append(conn("relay", "mem", name, np.stack([relay[mine, 0], relay[mine, 1] % coarse], 1)))
-        conns.append(conn("clock", "robot_fine", name, all_to_all(fine, coarse)))
-    return Network(pops, conns, {core: core_parameters, relay_core: relay_parameters})
+def ignition_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT):
+    """The `ignition` memory network of `n_points` learned `synapses`: `sequence_memory`'s points, hold,
+    inhibit and relays, but a point k+1 starts when its START_NEURONS start gates (`start`, on
+    START_CORE; gate j of point k+1 is start[(k)·START_NEURONS + j]) fire together. A start gate fires
+    when the signal's kick opens the NMDA gate its point's predecessor waits behind (`next`, from the
+    learned successions); one gate's spikes do not start a point, most of its gates' do — so one noise
+    event on a memory neuron, or one stray signal event, starts none (docs/memory.md)."""
+    check_size(n_points, neurons, "ignition")
+    g = START_NEURONS
+    pops = _inputs_and_points(n_points, coarse, fine, neurons, MEMORY_CORE, RELAY_CORE)
+    pops.append(Population("start", (n_points - 1) * g, START_CORE))
+    succession = np.unique(np.asarray(synapses["next"]).reshape(-1, 2) // neurons, axis=0)  # (point k, point k+1)
+    gates = lambda b: (b - 1) * g + np.arange(g)  # noqa: E731 (the start gates of point b ≥ 1)
+    cells = lambda a: a * neurons + np.arange(neurons)  # noqa: E731 (the neurons of point a)
+    nxt = [(i, s) for a, b in succession for i in cells(a) for s in gates(b)]
+    ignite = [(s, i) for b in range(1, n_points) for s in gates(b) for i in cells(b)]
+    hand = [(s, t) for a, b in succession if a >= 1 for s, t in zip(gates(a), gates(b))]
+    conns = [_conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
+             _conn("kick", "signal", "start", all_to_all(1, (n_points - 1) * g), IGNITION_SYNAPSES),
+             _conn("next", "mem", "start", nxt, IGNITION_SYNAPSES, precise_delay=True),
+             _conn("ignite", "start", "mem", ignite, IGNITION_SYNAPSES)]
+    if hand:
+        conns.append(_conn("hand_over", "start", "start", hand, IGNITION_SYNAPSES))
+    conns += [_conn(role, "mem", "mem", synapses[role]) for role in ("hold", "inhibit") if len(synapses[role])]
+    return Network(pops, conns + _relays(synapses, coarse, fine),
+                   {MEMORY_CORE: MEMORY_CORE_PARAMETERS, RELAY_CORE: RELAY_CORE_PARAMETERS,
+                    START_CORE: START_CORE_PARAMETERS})
 
 
 def attach(joint, memory) -> Network:
