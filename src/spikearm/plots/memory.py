@@ -57,8 +57,8 @@ def memory_noise_figure(analysis, ax=None):
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("recall hit rate (%)")
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"Trajectory memory: every point in order, {count(analysis.instances, 'chip instance')} per point, "
-                 f"mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
+    fig.suptitle(f"Trajectory memory ({analysis.design} design): every point in order, "
+                 f"{count(analysis.instances, 'chip instance')} per point, mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
     return fig
 
 
@@ -76,5 +76,6 @@ def memory_mismatch_figure(result, ax=None):
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"Trajectory memory without noise, {count(result.instances, 'chip instance')} per point", fontsize=9)
+    ax.set_title(f"Trajectory memory ({result.design} design) without noise,\n"
+                 f"{count(result.instances, 'chip instance')} per point", fontsize=9)
     return fig
