@@ -50,17 +50,6 @@ burst of CUE_SPIKES starts it, a stray event does not."""
 DESIGNS = ("gated", "ignition")
 """How a point starts: `gated`, through the NMDA gate of its own neurons (one neuron's noise event
 can start it); `ignition`, when a population of start gates fires together (ignition_memory)."""
-def check_drives_a_loop(memory) -> None:
-    """Refuse a memory of a design that cannot step on the closed loop's `signal`: the ignition design
-    needs two coincident signal spikes (so that one stray event steps nothing), and the comparator
-    answers a reach with one (docs/memory.md)."""
-    if memory.design != "gated":
-        raise ValueError(f"{memory.joint}'s memory is of the {memory.design} design, which steps on two coincident "
-                         f"signal spikes; the closed loop's comparator answers with one. Learn it with --design gated "
-                         f"to run or export it with its joint (`spikearm memory recall|noise --design {memory.design}` "
-                         f"measure it alone)")
-
-
 START_NEURONS = 16
 """Start gates per point of the `ignition` design."""
 START_CORE = MEMORY_CORE + 1
@@ -245,10 +234,11 @@ def _relays(synapses, coarse, fine) -> list:
     return conns
 
 
-def _inputs_and_points(n_points, coarse, fine, neurons, core, relay_core) -> list:
-    """Populations both designs have: cue, signal, robot_fine (virtual), mem, the reference relays."""
+def _populations(n_points, coarse, fine, neurons, core, relay_core, own) -> list:
+    """Populations both designs have — cue, signal, robot_fine (virtual), mem — then the design's
+    `own`, then the reference relays."""
     return ([Population("cue", 1, virtual=True), Population("signal", 1, virtual=True),
-             Population("robot_fine", fine, virtual=True), Population("mem", n_points * neurons, core)]
+             Population("robot_fine", fine, virtual=True), Population("mem", n_points * neurons, core), *own]
             + [Population(name, coarse, relay_core) for name in RELAYS])
 
 
@@ -261,7 +251,7 @@ def sequence_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT,
     (`clock`, any fine cell) opens the NMDA gate its active point's `relay` synapses wait behind."""
     check_size(n_points, neurons)
     n = n_points * neurons
-    pops = _inputs_and_points(n_points, coarse, fine, neurons, core, relay_core) + [Population("signal_relay", 1, core)]
+    pops = _populations(n_points, coarse, fine, neurons, core, relay_core, [Population("signal_relay", 1, core)])
     conns = [_conn("cue", "cue", "mem", np.stack([np.zeros(neurons, np.int64), np.arange(neurons)], 1)),
              _conn("trigger", "signal", "signal_relay", [[0, 0]]),
              _conn("quench", "signal_relay", "signal_relay", [[0, 0]]),
@@ -279,8 +269,8 @@ def ignition_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT)
     event on a memory neuron, or one stray signal event, starts none (docs/memory.md)."""
     check_size(n_points, neurons, "ignition")
     g = START_NEURONS
-    pops = _inputs_and_points(n_points, coarse, fine, neurons, MEMORY_CORE, RELAY_CORE)
-    pops.append(Population("start", (n_points - 1) * g, START_CORE))
+    pops = _populations(n_points, coarse, fine, neurons, MEMORY_CORE, RELAY_CORE,
+                        [Population("start", (n_points - 1) * g, START_CORE)])
     succession = np.unique(np.asarray(synapses["next"]).reshape(-1, 2) // neurons, axis=0)  # (point k, point k+1)
     gates = lambda b: (b - 1) * g + np.arange(g)  # noqa: E731 (the start gates of point b ≥ 1)
     cells = lambda a: a * neurons + np.arange(neurons)  # noqa: E731 (the neurons of point a)
@@ -297,6 +287,17 @@ def ignition_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT)
     return Network(pops, conns + _relays(synapses, coarse, fine),
                    {MEMORY_CORE: MEMORY_CORE_PARAMETERS, RELAY_CORE: RELAY_CORE_PARAMETERS,
                     START_CORE: START_CORE_PARAMETERS})
+
+
+def check_drives_a_loop(memory) -> None:
+    """Refuse a memory of a design that cannot step on the closed loop's `signal`: the ignition design
+    needs two coincident signal spikes (so that one stray event steps nothing), and the comparator
+    answers a reach with one (docs/memory.md)."""
+    if memory.design != "gated":
+        raise ValueError(f"{memory.joint}'s memory is of the {memory.design} design, which steps on two coincident "
+                         f"signal spikes; the closed loop's comparator answers with one. Learn it with --design gated "
+                         f"to run or export it with its joint (`spikearm memory recall|noise --design {memory.design}` "
+                         f"measure it alone)")
 
 
 def attach(joint, memory) -> Network:

@@ -58,7 +58,8 @@ def memory_noise_figure(analysis, ax=None):
     axes[0].set_ylabel("recall hit rate (%)")
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Trajectory memory ({analysis.design} design): every point in order, "
-                 f"{count(analysis.instances, 'chip instance')} per point, mismatch CV {analysis.mismatch_cv:g}", fontsize=9)
+                 f"{count(analysis.instances, 'chip instance')} per point, mismatch CV {analysis.mismatch_cv:g}",
+                 fontsize=9)
     return fig
 
 
