@@ -294,12 +294,22 @@ def test_the_ignition_memory_recalls_at_cv_0_3():
     assert memory_experiments.hit_rates((16,), 30, 0.3, design="ignition")[16] >= 26 / 30
 
 
-def test_an_ignition_memory_is_refused_by_the_closed_loop(tmp_path, one_line_error):
-    """It steps on two coincident signal spikes, the comparator answers with one: `run --memory` and
-    `export --memory` say so in one line; its file keeps its design."""
+def test_an_ignition_memory_drives_the_closed_loop_and_keeps_its_design_in_its_file(tmp_path, monkeypatch):
+    """J1 0, 3, 1, 2 at CV 0 from an ignition memory: completes, the memory's points reached in order (the
+    first position IGNITION_CUE_LEAD_S after the cue: with the gated design's lead its first answer comes
+    before point 1's gates are primed and it reaches 0, 0, 3, 1); on a board it takes a core more."""
     mem = learn_memory(JointTask(joint("J1"), (0, 3, 1, 2), 4, 4, 1, (-60, 60)), design="ignition")
     mem.save(tmp_path / "m.json")
     assert Memory.load(tmp_path / "m.json").design == "ignition"
-    for argv in (["run", "--memory", str(tmp_path / "m.json")],
-                 ["export", "--memory", str(tmp_path / "m.json"), "--out", str(tmp_path / "x.json")]):
-        assert "ignition design, which steps on two coincident signal spikes" in one_line_error(argv)
+    r = loop.run([loop.task.memory_task(mem)], "snn", 0, 0.0, memories=[mem])
+    m = r.metrics[0]
+    assert m.completed and list(r.advances[0][1]) == [0, 3, 1, 2], (m.reason, r.advances[0][1])
+    assert r.settings.memories[0]["points_started"] == [0, 1, 2, 3]
+    spec = memory_network.with_memories([loop.task.memory_task(mem).network()], [mem.network()])
+    assert len(place(spec, Board(2)).usage()) == 5
+    with pytest.raises(ValueError, match="out of cores"):
+        place(spec, Board(1))
+    monkeypatch.setattr(memory_network, "IGNITION_CUE_LEAD_S", memory_network.CUE_LEAD_S)  # too early for its gates
+    r = loop.run([loop.task.memory_task(mem)], "snn", 0, 0.0, memories=[mem])
+    assert list(r.advances[0][1]) == [0, 0, 3, 1] and not r.metrics[0].completed
+    assert "the memory held cells [0, 0, 3, 1] at the advances" in r.metrics[0].reason

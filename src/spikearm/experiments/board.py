@@ -11,7 +11,7 @@ from ..hardware import capacity, configuration
 from ..hardware.placement import Board, place
 from ..loop.task import memory_task, network
 from ..network import topologies
-from ..network.memory import check_drives_a_loop, with_memories
+from ..network.memory import with_memories
 from ..platforms import nir_graph, pynn
 from ..words import count
 from . import recordings
@@ -107,8 +107,6 @@ def export(out, fmt="spikearm", board=Board(), coarse=4, fine=4, joints=1, offse
         raise ValueError(f"--format {fmt} with --memory: the DYNAP-SE2 memory steps through the NMDA gate, which a "
                          f"LIF drops; write the memory's own PyNN model with `spikearm memory export --memory M "
                          f"--out M_pynn.json` and the joint's network without --memory")
-    for m in memories:
-        check_drives_a_loop(m)
     if memories:
         net = with_memories([memory_task(m, offset, fine_threshold, redundancy=redundancy).network() for m in memories],
                             [m.network() for m in memories])

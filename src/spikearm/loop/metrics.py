@@ -113,6 +113,9 @@ def _explanations(task, controller, t_s, advances, status: Status, coupling: Cou
         out.append(f"did not settle on the last point within {coupling.settle_s:g} s (give it longer: --settle-s)")
     if points_started is not None and list(points_started) != list(range(len(task.points))):
         out.append(f"the memory's points started in the order {list(points_started)}, not one after the other")
+    elif points_started is not None and status == Status.COMPLETED and list(advances[1]) != list(task.points):
+        out.append(f"the memory held cells {[int(c) for c in advances[1]]} at the advances, not the points "
+                   f"{list(task.points)} (it lagged or ran ahead of the comparator)")
     return out
 
 

@@ -144,12 +144,12 @@ def _matched(tasks, memories, controller, coupling) -> list:
     """`memories` in the order of `tasks` (one per joint, by joint name), checked, or a one-line error."""
     if controller != "snn":
         raise ValueError("a memory drives the snn controller's network; drop --memory or use --controller snn")
-    if coupling.min_gap_s < memory.CUE_LEAD_S + coupling.answer_s:
-        needed_s = memory.CUE_LEAD_S + coupling.answer_s
-        raise ValueError(f"a memory run sends the robot's first position {memory.CUE_LEAD_S * 1e3:g} ms after the cue "
-                         f"and needs min_gap_s ≥ that + answer_s ({needed_s * 1e3:g} ms), "
-                         f"not {coupling.min_gap_s * 1e3:g} ms")
     memories = list(memories)
+    lead_s = memory.cue_lead_s(memories) if memories else memory.CUE_LEAD_S
+    if coupling.min_gap_s < lead_s + coupling.answer_s:
+        raise ValueError(f"a memory run sends the robot's first position {lead_s * 1e3:g} ms after the cue "
+                         f"and needs min_gap_s ≥ that + answer_s ({(lead_s + coupling.answer_s) * 1e3:g} ms), "
+                         f"not {coupling.min_gap_s * 1e3:g} ms")
     by_joint = {m.joint: m for m in memories}
     if len(by_joint) != len(memories) or sorted(by_joint) != sorted(t.joint.name for t in tasks):
         for_joints = ", ".join(m.joint for m in memories) or "(none)"
@@ -157,7 +157,6 @@ def _matched(tasks, memories, controller, coupling) -> list:
                          f"{', '.join(t.joint.name for t in tasks)}; give one memory per joint of the run")
     memories = [by_joint[t.joint.name] for t in tasks]
     for t, m in zip(tasks, memories):
-        memory.check_drives_a_loop(m)
         if (m.points, m.coarse, m.modes) != (t.points, t.coarse, t.modes()):
             raise ValueError(f"{t.joint.name}: the memory holds points {list(m.points)} of C={m.coarse} "
                              f"(modes {list(m.modes)}), the run {list(t.points)} of C={t.coarse} (modes "
@@ -173,7 +172,7 @@ def _run_snn(setup, tasks, chip, dt_s, memories) -> tuple:
     if memories is not None:
         _cue(chip, sim, len(tasks))
         # the first position after the lead
-        setup.flow.burst_at[:] = int(round(memory.CUE_LEAD_S / setup.clock.dt_s)) - setup.cs.gap
+        setup.flow.burst_at[:] = int(round(memory.cue_lead_s(memories) / setup.clock.dt_s)) - setup.cs.gap
     steps = snn_loop(setup.clock, sim.net, sim.state, setup.joints, setup.geo, wiring(chip, tasks), setup.traj,
                       setup.cs, setup.flow, setup.traces, buffer)
     n = buffer.n[0]

@@ -93,6 +93,15 @@ CUE_LEAD_S = 0.02
 """The host sends the robot's first position this long after the cue: point 0 fires its first
 spike within 15 ms of the burst (median 10 ms, 40 instances at CV 0.2), and its relay answers only
 a burst that comes while it is active."""
+IGNITION_CUE_LEAD_S = 0.04
+"""The same for the `ignition` design: its point 1's start gates are primed by point 0 only ≈ 10 ms
+(the delay on `next`) after point 0 starts; with the gated design's lead the comparator's first
+answer comes before they are, and the memory lags a point (J1 0, 3, 1, 2 at CV 0 reached 0, 0, 3, 1)."""
+
+
+def cue_lead_s(memories) -> float:
+    """How long after the cue the host sends the robot's first position to `memories` (s)."""
+    return max(IGNITION_CUE_LEAD_S if m.design == "ignition" else CUE_LEAD_S for m in memories)
 
 
 def check_points(points, coarse):
@@ -287,17 +296,6 @@ def ignition_memory(synapses, n_points, coarse, fine, neurons=NEURONS_PER_POINT)
     return Network(pops, conns + _relays(synapses, coarse, fine),
                    {MEMORY_CORE: MEMORY_CORE_PARAMETERS, RELAY_CORE: RELAY_CORE_PARAMETERS,
                     START_CORE: START_CORE_PARAMETERS})
-
-
-def check_drives_a_loop(memory) -> None:
-    """Refuse a memory of a design that cannot step on the closed loop's `signal`: the ignition design
-    needs two coincident signal spikes (so that one stray event steps nothing), and the comparator
-    answers a reach with one (docs/memory.md)."""
-    if memory.design != "gated":
-        raise ValueError(f"{memory.joint}'s memory is of the {memory.design} design, which steps on two coincident "
-                         f"signal spikes; the closed loop's comparator answers with one. Learn it with --design gated "
-                         f"to run or export it with its joint (`spikearm memory recall|noise --design {memory.design}` "
-                         f"measure it alone)")
 
 
 def attach(joint, memory) -> Network:
