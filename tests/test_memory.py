@@ -313,3 +313,15 @@ def test_an_ignition_memory_drives_the_closed_loop_and_keeps_its_design_in_its_f
     r = loop.run([loop.task.memory_task(mem)], "snn", 0, 0.0, memories=[mem])
     assert list(r.advances[0][1]) == [0, 0, 3, 1] and not r.metrics[0].completed
     assert "the memory held cells [0, 0, 3, 1] at the advances" in r.metrics[0].reason
+
+
+def test_an_ignition_memory_that_a_one_spike_comparator_leaves_at_point_0_says_what_to_do(tmp_path, capsys):
+    """CV 0.2, seed 2: the untuned comparator answers every reach with one `signal` spike, which the
+    ignition memory ignores by design; the run's summary names that and the gated design."""
+    from spikearm.cli import main
+
+    learn_memory(JointTask(joint("J1"), (0, 3, 1, 2), 4, 4, 1, (-60, 60)), design="ignition").save(tmp_path / "m.json")
+    main(["run", "--memory", str(tmp_path / "m.json"), "--seed", "2", "--json", str(tmp_path / "r.json")])
+    out = capsys.readouterr().out
+    assert "started in the order [0]" in out and "learn the memory with --design gated" in out, out
+    assert json.loads((tmp_path / "r.json").read_text())["settings"]["memories"][0]["design"] == "ignition"

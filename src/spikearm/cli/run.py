@@ -152,6 +152,9 @@ def fixes(result) -> list:
             memory = " --memory-driven" if s.memories else ""
             fix = (f"Tune this chip's comparator: spikearm tune {where} --redundancy {task.redundancy}{memory}, then "
                    f"run with the --comparator-shunt-gain it finds")
+            if any(row["joint"] == task.joint.name and row["design"] == "ignition" for row in s.memories):
+                fix += (", or learn the memory with --design gated (an ignition memory ignores a comparator "
+                        "answer of one signal spike)")
         out.append(f"{task.joint.name} did not complete: {m.reason}. {fix}{robust}")
     return out
 

@@ -239,11 +239,11 @@ def recalled_cells(flow, spikes, chip, memories, window_s=0.05):
 
 
 def memory_rows(tasks, memories, recalled, runs_on="chip") -> tuple:
-    """Per joint's memory, what the run's settings report: joint, source, where it ran (`runs_on`: the
-    chip, beside its joint, or a platform bridged to it), what the host sent, the points in the
-    order they started."""
-    return tuple({"joint": t.joint.name, "source": m.source, "runs_on": runs_on, "host_sends": "cue only",
-                  "points_started": order} for t, m, order in zip(tasks, memories, recalled))
+    """Per joint's memory, what the run's settings report: joint, source, design, where it ran
+    (`runs_on`: the chip, beside its joint, or a platform bridged to it), what the host sent, the
+    points in the order they started."""
+    return tuple({"joint": t.joint.name, "source": m.source, "design": m.design, "runs_on": runs_on,
+                  "host_sends": "cue only", "points_started": order} for t, m, order in zip(tasks, memories, recalled))
 
 
 def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults,
