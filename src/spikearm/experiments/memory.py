@@ -87,8 +87,8 @@ def recall_network(memory: Memory) -> Network:
     net = memory.network()
     n = net.population("mem").size
     if memory.design == "ignition":
-        targets = ((net.population("start").size, "start", memory_network.IGNITION_SYNAPSES["kick"]),
-                   (n, "mem", memory_network.IGNITION_SYNAPSES["ignite"]))[::-1]
+        targets = ((n, "mem", memory_network.IGNITION_SYNAPSES["ignite"]),
+                   (net.population("start").size, "start", memory_network.IGNITION_SYNAPSES["kick"]))
     else:
         targets = ((n, "mem", memory_network.SYNAPSES["signal"]),)
     conns, start = list(net.connections), 0
