@@ -119,6 +119,11 @@ def test_too_many_points_for_a_core_is_refused():
     k = memory_network.capacity() + 1
     with pytest.raises(ValueError, match=f"at most {memory_network.capacity()} points"):
         memory_network.hebbian_synapses(memory_experiments.path(k), [0] * k, 4)
+    k = memory_network.capacity(design="ignition")  # 17: its start gates fill a core
+    assert k == 17
+    learn_memory(JointTask(joint("J1"), memory_experiments.path(k), 4, 4), design="ignition").network()
+    with pytest.raises(ValueError, match="at most 17 points; use fewer points$"):
+        learn_memory(JointTask(joint("J1"), memory_experiments.path(k + 1), 4, 4), design="ignition")
 
 
 def test_closed_loop_memory_reaches_every_point_with_only_the_cue():

@@ -134,9 +134,11 @@ def check_size(n_points, neurons, design="gated"):
                          "two points")
     k_max = capacity(neurons, design)
     if n_points > k_max:
-        raise ValueError(f"{n_points} points of {neurons} neurons do not fit a {design} memory's cores of "
-                         f"{limits.NEURONS_PER_CORE} neurons: at most {k_max} points; use fewer points or neurons "
-                         f"per point")
+        why = (f"{START_NEURONS} start gates a point after the first on one core" if design == "ignition" else
+               f"{neurons} neurons a point on one core")
+        raise ValueError(f"{n_points} points do not fit a memory of the {design} design ({why} of "
+                         f"{limits.NEURONS_PER_CORE} neurons): at most {k_max} points; use fewer points"
+                         + ("" if design == "ignition" else " or neurons per point"))
 
 
 def hebbian_synapses(points, modes, coarse, neurons=NEURONS_PER_POINT) -> dict:
