@@ -133,6 +133,18 @@ def test_platform_mistakes_get_one_line(argv, says, capsys, tmp_path, monkeypatc
     assert code.value.code == 2 and err.count("\n") == 1 and says in err, err
 
 
+def test_a_memory_on_nest_of_other_points_than_the_run_is_one_line(capsys, tmp_path):
+    """`--memory` of 0, 3, 1, 2 with `--trajectory 0,3`: the memory would give other references."""
+    from spikearm.cli import main
+
+    _memory()[1].save(tmp_path / "mem.json")
+    with pytest.raises(SystemExit) as code:
+        main(["run", "--memory", str(tmp_path / "mem.json"), "--memory-chip", "pynn:nest", "--trajectory", "0,3",
+              "--range", "-60,60"])
+    err = capsys.readouterr().err
+    assert code.value.code == 2 and err.count("\n") == 1 and "the memory holds points [0, 3, 1, 2]" in err, err
+
+
 def test_a_backend_that_is_not_installed_says_how_to_get_it(capsys, tmp_path):
     """sPyNNaker is not installed here: one line naming it and how to install it, for a network or a
     memory (`run --memory-chip pynn:spinnaker`, exit 2)."""

@@ -157,11 +157,16 @@ def _matched(tasks, memories, controller, coupling) -> list:
                          f"{', '.join(t.joint.name for t in tasks)}; give one memory per joint of the run")
     memories = [by_joint[t.joint.name] for t in tasks]
     for t, m in zip(tasks, memories):
-        if (m.points, m.coarse, m.modes) != (t.points, t.coarse, t.modes()):
-            raise ValueError(f"{t.joint.name}: the memory holds points {list(m.points)} of C={m.coarse} "
-                             f"(modes {list(m.modes)}), the run {list(t.points)} of C={t.coarse} (modes "
-                             f"{list(t.modes())}); run the memory's own trajectory (loop.task.memory_task)")
+        check_recalls(t, m)
     return memories
+
+
+def check_recalls(task, memory) -> None:
+    """Refuse a run of `task` whose references would come from a `memory` of other points or cells."""
+    if (memory.points, memory.coarse, memory.modes) != (task.points, task.coarse, task.modes()):
+        raise ValueError(f"{task.joint.name}: the memory holds points {list(memory.points)} of C={memory.coarse} "
+                         f"(modes {list(memory.modes)}), the run {list(task.points)} of C={task.coarse} (modes "
+                         f"{list(task.modes())}); run the memory's own trajectory (loop.task.memory_task)")
 
 
 def _run_snn(setup, tasks, chip, dt_s, memories) -> tuple:

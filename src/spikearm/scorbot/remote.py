@@ -20,7 +20,7 @@ from ..loop.controllers import Clock, Traces
 from ..loop.coupling import Coupling, Status
 from ..loop.faults import NO_FAULTS
 from ..loop.results import LoopResult, LoopSettings
-from ..loop.run import result
+from ..loop.run import check_recalls, result
 from ..loop.task import JointTask, comparators, geometry, network, trajectory
 from ..platforms import pynn, pynn_memory
 from ..progress import bar, log
@@ -114,6 +114,7 @@ def bridged(tasks, controller, robot, settings, coupling, faults, memories, chip
                       (settings.ideal_chip, "the network a chip holds: no --ideal-chip")):
         if bad:
             raise ValueError(f"--memory-chip pynn:{memory_chip.backend} runs {what}")
+    check_recalls(tasks[0], memories[0])
     coupling = coupling.decided(BOARD_LOOP)
     if coupling.min_gap_s <= pynn_memory.CUE_LEAD_S:
         raise ValueError(f"the memory on {memory_chip.backend} gets the robot's first position "
