@@ -233,14 +233,19 @@ def _conn(role, source, target, pairs, table=None, **kw):
     return Connection(source, target, dendrite, pairs, weight_mask=mask, repeat=repeat, **kw)
 
 
+def relay_pairs(synapses, coarse) -> dict:
+    """The learned `relay` synapses by reference relay: name → (memory neuron, cell) pairs (maybe none)."""
+    relay = np.asarray(synapses["relay"]).reshape(-1, 2)
+    return {name: np.stack([relay[mine, 0], relay[mine, 1] % coarse], 1)
+            for k, name in enumerate(RELAYS) for mine in [relay[:, 1] // coarse == k]}
+
+
 def _relays(synapses, coarse, fine) -> list:
     """The reference relays' connections: each point's `relay` synapses and the robot bursts' clock."""
     conns = []
-    relay = np.asarray(synapses["relay"]).reshape(-1, 2)
-    for k, name in enumerate(RELAYS):
-        mine = relay[:, 1] // coarse == k
-        if mine.any():
-            conns.append(_conn("relay", "mem", name, np.stack([relay[mine, 0], relay[mine, 1] % coarse], 1)))
+    for name, pairs in relay_pairs(synapses, coarse).items():
+        if len(pairs):
+            conns.append(_conn("relay", "mem", name, pairs))
         conns.append(_conn("clock", "robot_fine", name, all_to_all(fine, coarse)))
     return conns
 

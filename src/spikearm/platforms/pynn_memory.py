@@ -27,6 +27,7 @@ import numpy as np
 
 from ..dynapse2.build import Layout
 from ..network import memory as memory_network
+from ..network.spec import all_to_all
 from . import pynn
 
 CELL = {"tau_m": 10.0, "cm": 1.0, "v_rest": -65.0, "v_reset": -65.0, "v_thresh": -50.0}
@@ -71,13 +72,11 @@ def model(memory) -> dict:
         pairs = np.asarray(memory.synapses[role]).reshape(-1, 2)
         if len(pairs):
             projections.append(_projection(role, "mem", "mem", pairs[:, 0], pairs[:, 1]))
-    relay = np.asarray(memory.synapses["relay"]).reshape(-1, 2)
-    for k, name in enumerate(memory_network.RELAYS):
-        mine = relay[:, 1] // c == k
-        if mine.any():
-            projections.append(_projection("relay", "mem", name, relay[mine, 0], relay[mine, 1] % c))
-        projections.append(_projection("clock", "robot_fine", name, np.repeat(np.arange(f), c),
-                                       np.tile(np.arange(c), f)))
+    clock = all_to_all(f, c)
+    for name, pairs in memory_network.relay_pairs(memory.synapses, c).items():
+        if len(pairs):
+            projections.append(_projection("relay", "mem", name, pairs[:, 0], pairs[:, 1]))
+        projections.append(_projection("clock", "robot_fine", name, clock[:, 0], clock[:, 1]))
     return {"kind": "spikearm.pynn", "preset": "memory", "timestep_ms": TIMESTEP_MS,
             "lost": ["the DYNAP-SE2 memory's NMDA gate: a point's start is a sum of currents below and above "
                      "threshold instead (platforms.pynn_memory)", "device mismatch"],
