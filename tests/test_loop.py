@@ -450,3 +450,22 @@ def test_stop_at_turns_waits_at_turns_only():
     held = loop.run([t], "lookahead", coupling=loop.Coupling(confirm_stops=False)).metrics[0]
     assert held.segment_s[0] == plain.segment_s[0] and held.completed
     assert held.stops == 3 and plain.stops == 1
+
+
+def test_a_run_stopped_at_its_verdict_completes_exactly_when_the_whole_run_does():
+    """J1's suite on chip instances 0-3 at the comparator's SHUNT gain (0, 16), where the loop stalls,
+    and at (0, 24), where it completes (measured: 0 of 12 and 12 of 12 runs complete): each run cut
+    at its verdict gets the whole run's `completed`, in fewer steps, and says it was cut."""
+    verdicts = []
+    for gain in (16, 24):
+        for seed in range(4):
+            for points in ((0, 1, 2, 3), (3, 2, 1, 0), (0, 3, 1, 2)):
+                task = loop.JointTask(JOINTS["J1"], points, 4, 4, 1, (-60.0, 60.0))
+                biases = (((2, "DESC_IGAIN_P"), (0, gain)),)
+                whole = loop.run([task], "snn", seed, 0.2, biases=biases)
+                cut = loop.run([task], "snn", seed, 0.2, biases=biases, until_verdict=True)
+                assert cut.metrics[0].completed == whole.metrics[0].completed, (gain, seed, points)
+                assert len(cut.t_s) < len(whole.t_s) - 400  # ≥ 0.4 s less simulated
+                assert cut.settings.to_dict()["until_verdict"] and "until_verdict" not in whole.settings.to_dict()
+                verdicts.append(whole.metrics[0].completed)
+    assert verdicts == [False] * 12 + [True] * 12

@@ -63,11 +63,12 @@ def suite_runs(network: str, seed: int) -> list:
 
 
 def loop_suite_completed(settings: RunSettings, network: str = "loop", redundancy: int = 1,
-                         calibrated: bool = False) -> list:
+                         calibrated: bool = False, until_failure: bool = False) -> list:
     """Per run of `network`'s closed-loop cases (suite_runs): did it complete on the instance `settings`
     makes, its AND units of `redundancy` copies (`calibrated`: one, the chip calibrated first by
     calibrate_chip — once per network: every suite joint's is the same, whatever its range; a failed
-    calibration fails the runs)?"""
+    calibration fails the runs)? Each run stops at its verdict (loop.run's `until_verdict`);
+    `until_failure`: the cases after the first failed one are not run."""
     if calibrated and (redundancy != 1 or settings.biases):
         raise ValueError("a calibrated chip is the paper's network (redundancy 1) at the biases its calibration "
                          "sets: drop --redundancy and --bias")
@@ -80,10 +81,14 @@ def loop_suite_completed(settings: RunSettings, network: str = "loop", redundanc
                 calibrations[network] = calibrate_chip(task, settings)
             if not calibrations[network].ok:
                 done.append(False)
+                if until_failure:
+                    break
                 continue
             task = calibrations[network].calibrated(task)
         done.append(loop.run([task], "snn", settings.seed, settings.mismatch_cv, dt_s=settings.dt_s,
-                             biases=settings.biases).metrics[0].completed)
+                             biases=settings.biases, until_verdict=True).metrics[0].completed)
+        if until_failure and not done[-1]:
+            break
     return done
 
 
@@ -147,8 +152,12 @@ def bias_points(axes) -> list:
 def instance_ok(network: str, point: tuple, seed: int, cv: float, redundancy: int = 1,
                 calibrated: bool = False) -> bool:
     """Does chip instance `seed` (mismatch `cv`) get every case of `network` (its AND units of
-    `redundancy` copies; `calibrated` first) right at bias `point`?"""
-    return wrong_cases(network, RunSettings(seed=seed, mismatch_cv=cv, biases=point), redundancy, calibrated) == 0
+    `redundancy` copies; `calibrated` first) right at bias `point`? A closed-loop suite stops at its
+    first failed run."""
+    settings = RunSettings(seed=seed, mismatch_cv=cv, biases=point)
+    if network in LOOPS:
+        return all(loop_suite_completed(settings, network, redundancy, calibrated, until_failure=True))
+    return wrong_cases(network, settings, redundancy, calibrated) == 0
 
 
 @dataclass(frozen=True)

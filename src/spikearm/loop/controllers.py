@@ -39,12 +39,14 @@ STEPPED_PERIOD_S = 0.25
 
 
 class Clock(NamedTuple):
-    """Steps of a run: how many at most, their length (s), and how often the joints advance and are sampled."""
+    """Steps of a run: how many at most, their length (s), and how often the joints advance and are
+    sampled; `until_verdict` (snn): stop once every joint's `completed` is decided (`decided`)."""
 
     n_steps: int
     dt_s: float
     joint_every: int
     record_every: int
+    until_verdict: bool = False
 
 
 class Joints(NamedTuple):
@@ -133,9 +135,74 @@ def snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spi
         if physics:
             _joint_physics(t, clock, joints, geo, cs, flow, traces)
             _record(t, clock, joints, traj, flow, traces)
+            if clock.until_verdict and t % clock.record_every == 0 and decided(t // clock.record_every, clock, geo,
+                                                                                  traj, flow, traces):
+                return t + 1
         if over:
             return t + 1
     return clock.n_steps
+
+
+VERDICT_MARGIN = 0.98
+"""`decided` takes a sample as settled only this far inside the metrics' bounds (angle, speed)."""
+EDGE_MARGIN_DEG = 1e-6
+"""`decided` takes an advance as premature, or as not, only this far past a cell's edge."""
+
+
+@jit
+def decided(r, clock, geo, traj, flow, traces):
+    """Whether, with sample r recorded, every joint's `completed` (loop.metrics.measure) is decided,
+    kept in `flow.verdict`: no, once the joint stopped short of completing (stalled, no feedback,
+    stuck) or a point was requested before the joint was in its cell; yes, once it
+    completed, every advance surely inside its cell and a sample since the last point became its
+    reference settled there (within a fine cell of its centre, slower than STOP_SPEED_DEG_S by the
+    central difference, VERDICT_MARGIN to spare). Nothing later changes either: a premature advance
+    stays in the record, and a joint that is not running takes no more advances. Borderline cases
+    stay undecided: the run goes on to its end."""
+    done = True
+    for j in range(flow.status.shape[0]):
+        if flow.verdict[j] >= 0:
+            continue
+        early = _premature(j, clock, geo, flow, traces)
+        if early > 0 or flow.status[j] not in (Status.RUNNING, Status.COMPLETED):
+            flow.verdict[j] = 0
+        elif flow.status[j] == Status.COMPLETED and early < 0 and _settled(j, r, clock, geo, traj, flow, traces):
+            flow.verdict[j] = 1
+        done = done and flow.verdict[j] >= 0
+    return done
+
+
+@jit
+def _premature(j, clock, geo, flow, traces):
+    """1: one of joint j's advances was surely requested before the joint was in the point's coarse
+    cell (± a fine cell) at the first sample after it, as `measure` reads it; −1: surely none; 0:
+    one is too close to its cell's edge to tell."""
+    out = -1
+    for a in range(flow.n_adv[j]):
+        i = -(-flow.advance_step[j, a] // clock.record_every)
+        lo = geo.lo_deg[j] + flow.advance_cell[j, a] * geo.coarse_w_deg[j] - geo.fine_w_deg[j]
+        hi = lo + geo.coarse_w_deg[j] + 2.0 * geo.fine_w_deg[j]
+        angle = traces.theta_deg[i, j]
+        if angle < lo - EDGE_MARGIN_DEG or angle > hi + EDGE_MARGIN_DEG:
+            return 1
+        if not lo + EDGE_MARGIN_DEG < angle < hi - EDGE_MARGIN_DEG:
+            out = 0
+    return out
+
+
+@jit
+def _settled(j, r, clock, geo, traj, flow, traces):
+    """Whether sample r − 1 surely has joint j settled on its last point as `measure` tests it."""
+    i, rec_dt = r - 1, clock.record_every * clock.dt_s
+    if i < 1:
+        return False
+    n = traj.n_points[j]
+    active_s = flow.advance_step[j, n - 2] * clock.dt_s if n >= 2 else 0.0
+    last_deg = geo.lo_deg[j] + (traj.points[j, n - 1] + 0.5) * geo.coarse_w_deg[j]
+    near = abs(traces.theta_deg[i, j] - last_deg) < VERDICT_MARGIN * geo.fine_w_deg[j]
+    slow = abs(traces.theta_deg[r, j] - traces.theta_deg[i - 1, j]) / (2.0 * rec_dt) < \
+        VERDICT_MARGIN * J.STOP_SPEED_DEG_S
+    return near and slow and i * rec_dt >= active_s + rec_dt
 
 
 @jit

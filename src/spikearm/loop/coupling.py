@@ -228,6 +228,7 @@ class Flow(NamedTuple):
     next_spurious: np.ndarray  # step of the joint's next spurious input event (−1: not drawn yet)
     confirm: np.ndarray  # the burst whose answer held a stop point's first signal (−1: none)
     passed: np.ndarray  # 1: the joint went past the point it should pass without its signal
+    verdict: np.ndarray  # controllers.decided: will the joint's run complete (1), not (0), undecided (−1)
 
 
 def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -> Flow:
@@ -244,7 +245,7 @@ def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -
                 spid_cell=np.array(start_cells, np.int64), ref_sent_at=full(-cs.refresh),
                 votes=np.zeros((n, max_coarse), np.int64), pend_cmd=full(-1),
                 pend_cmd_due=full(-1), pend_sig_due=full(-1), next_spurious=full(-1),
-                confirm=full(-1), passed=full(0))
+                confirm=full(-1), passed=full(0), verdict=full(-1))
 
 
 class SpikeBuffer(NamedTuple):

@@ -25,6 +25,9 @@ class LoopSettings(RunSettings):
     comparators: tuple = ()
     turns: str = ""
     """How the joints took their turning points (Coupling.turns), "" without a signal to hold."""
+    until_verdict: bool = False
+    """The run stopped once every joint's `completed` was decided (a yield's run): its traces and
+    the metrics other than `completed` cover the run up to there."""
 
     def to_dict(self) -> dict:
         """JSON-ready: seed, mismatch CV, time step (s), and only what is not the default."""
@@ -43,6 +46,8 @@ class LoopSettings(RunSettings):
             out["biases"] = {f"{core}:{name}": list(pair) for (core, name), pair in dict(self.biases).items()}
         if self.turns:
             out["turns"] = self.turns
+        if self.until_verdict:
+            out["until_verdict"] = True
         if any(k != 1 for k in self.redundancy):
             out["redundancy"] = list(self.redundancy)
         if any(g is not None or k is not None for g, k in self.comparators):

@@ -59,15 +59,20 @@ class _Setup(NamedTuple):
 
 
 def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupling=Coupling(), dt_s=DEFAULT_DT_S,
-        max_s=None, faults=NO_FAULTS, memories=None, biases=(), ideal_chip=False) -> LoopResult:
+        max_s=None, faults=NO_FAULTS, memories=None, biases=(), ideal_chip=False, until_verdict=False) -> LoopResult:
     """Run `tasks` (JointTask per joint) in closed loop with `controller` (one of CONTROLLERS);
     `seed` and `mismatch_cv` make the chip instance (snn), `biases` replace some of its per-core
     biases (network.spec.with_biases), `max_s` bounds the run (s), `faults` are injected
     (loop.faults; a controller without a chip meets those off the AER link). `memories` (snn; one
     network.memory.Memory per joint, matched by joint name): each joint's references come from its
     memory on the chip, the host sends its cue. `ideal_chip` (snn) simulates a network beyond the
-    chip's limits; the run's settings then say `"ideal_chip": true`."""
+    chip's limits; the run's settings then say `"ideal_chip": true`. `until_verdict` (snn, no
+    memories) stops the run once each joint's `completed` is decided (controllers.decided), the same
+    verdict as the whole run's: a yield's runs."""
     tasks = _checked(tasks, controller)
+    if until_verdict and (controller != "snn" or memories is not None):
+        raise ValueError("until_verdict stops an snn run without memories at its verdict; drop it for "
+                         f"{'a memory run' if controller == 'snn' else controller}")
     coupling = turns_decided(coupling, controller, faults, memories)
     biases = tuple((key, tuple(pair) if isinstance(pair, list) else pair) for key, pair in dict(biases).items())
     if memories is not None:
@@ -82,7 +87,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     geo = geometry(tasks)
     step_s = dt_s if controller == "snn" else M.PHYSICS_DT_S
     clock = Clock(int(round(max_s / step_s)), step_s, max(1, int(round(M.PHYSICS_DT_S / step_s))),
-                  max(1, int(round(RECORD_DT_S / step_s))))
+                  max(1, int(round(RECORD_DT_S / step_s))), bool(until_verdict))
     if controller != "snn":
         faults = faults.without_aer()
     cs = coupling.steps(step_s, faults)
@@ -103,7 +108,7 @@ def run(tasks, controller="snn", seed=0, mismatch_cv=mismatch.DEFAULT_CV, coupli
     else:
         steps = _run_baseline(setup, tasks, controller)
     settings = _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults, biases,
-                         coupling)
+                         coupling, clock.until_verdict)
     return result(tasks, controller, clock, steps, flow, setup.traces, joints.state.limit_hits, coupling, settings,
                   spikes, chip)
 
@@ -252,14 +257,14 @@ def memory_rows(tasks, memories, recalled, runs_on="chip") -> tuple:
 
 
 def _settings(tasks, controller, seed, mismatch_cv, dt_s, ideal_chip, memories, recalled, faults,
-              biases, coupling) -> LoopSettings:
+              biases, coupling, until_verdict=False) -> LoopSettings:
     """The run's settings as its result reports them."""
     rows = () if memories is None else memory_rows(tasks, memories, recalled)
     return LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=dt_s, biases=biases,
                         ideal_chip=ideal_chip and controller == "snn", memories=rows, faults=faults,
                         redundancy=tuple(t.redundancy for t in tasks) if controller == "snn" else (),
                         comparators=comparators(tasks) if controller == "snn" else (),
-                        turns=coupling.turns if controller in SIGNALLED else "")
+                        turns=coupling.turns if controller in SIGNALLED else "", until_verdict=until_verdict)
 
 
 def result(tasks, controller, clock, steps, flow, traces, limit_hits, coupling, settings, spikes, chip,
