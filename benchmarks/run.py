@@ -281,8 +281,9 @@ def print_table(results, machine):
         if "error" in r:
             print(f"{r['name']:11s} error: {r['error']}")
             continue
+        real = r["simulated_s"] / r["spikearm_s"] if r["simulated_s"] else None  # a yield simulates many runs
         print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} "
-              f"{fmt(r['spikearm_s']):>10s} {fmt(r['simulated_s'] / r['spikearm_s']):>7s} {fmt(r['brian2_cpp_s']):>9s} "
+              f"{fmt(r['spikearm_s']):>10s} {fmt(real):>7s} {fmt(r['brian2_cpp_s']):>9s} "
               f"{fmt(r.get('brian2_cpp_all_s')):>9s} {fmt(r['brian2_cpp_compile_s']):>9s} "
               f"{fmt(r['brian2_cython_s']):>11s} "
               f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r.get('ratio_vs_brian2_cpp_all')):>7s} "
@@ -291,7 +292,7 @@ def print_table(results, machine):
             print(f"{'':11s} Monte Carlo: {r['instance_s_per_wall_s']:.0f} instance-seconds per wall second")
         if r.get("instances_per_wall_s"):
             print(f"{'':11s} yield: {r['instances_per_wall_s']:.1f} closed-loop chip instances per wall second "
-                  f"({r['spikes']} completed)")
+                  f"({r['spikearm_spikes']} completed)")
         if r.get("baseline_s"):
             print(f"{'':11s} baseline: {r['baseline_s']:.3g} s, {r['baseline_spikes']} spikes, "
                   f"{r['baseline_peak_rss_mb']:.0f} MB: {r['speedup_vs_baseline']:.3g}x faster now")

@@ -469,3 +469,33 @@ def test_a_run_stopped_at_its_verdict_completes_exactly_when_the_whole_run_does(
                 assert cut.settings.to_dict()["until_verdict"] and "until_verdict" not in whole.settings.to_dict()
                 verdicts.append(whole.metrics[0].completed)
     assert verdicts == [False] * 12 + [True] * 12
+
+
+@pytest.mark.parametrize("where", ["simulated", "remote"])
+def test_a_spike_record_that_outgrows_its_start_keeps_every_spike(where, monkeypatch):
+    """J1 0-3-1-2 (≈ 20 000 spikes): a run whose spike record starts with room for 64 spikes, and
+    grows as the run goes, has every spike, and every angle, of the run started with the default room
+    — on the simulated joint and over a robot link (a lock-step one)."""
+    import sys
+    from pathlib import Path
+
+    from spikearm.loop import coupling
+    from spikearm.scorbot.remote import run_remote
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from lockstep_robot import LockstepRobot
+
+    t = task(points=(0, 3, 1, 2))
+
+    def one_run():
+        if where == "remote":
+            return run_remote(t, LockstepRobot(t.joint), seed=0, mismatch_cv=0.2, paced=False)
+        return loop.run([t], "snn", 0, 0.2)
+
+    whole = one_run()
+    monkeypatch.setattr(coupling, "SPIKES_AT_START", 64)
+    grown = one_run()
+    assert whole.spikes.ids.size > 10_000 and whole.metrics[0].completed
+    np.testing.assert_array_equal(grown.spikes.steps, whole.spikes.steps)
+    np.testing.assert_array_equal(grown.spikes.ids, whole.spikes.ids)
+    np.testing.assert_array_equal(grown.angle_deg, whole.angle_deg)

@@ -119,14 +119,20 @@ def _read_joint(j, t, joints, geo, wiring, traj, cs, flow):
 
 
 @jit
-def snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spikes):
-    """Until every joint has completed or stalled (+ settle), or clock.n_steps pass; returns steps run.
+def snn_loop(at, clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spikes):
+    """From `at` = (a joint step, finished_at as end_of_step keeps it) until every joint has
+    completed or stalled (+ settle), or clock.n_steps pass, or, at a joint step, `spikes` has no
+    room for a joint step's spikes (grow it and go on from there). Returns ((steps run,
+    finished_at), over).
 
     Per joint step: each joint's fine cell to the coupling, one coupled network step, the joint
     physics; then coupled network steps until the next joint step."""
-    finished_at = -1
-    for t in range(clock.n_steps):
+    t0, finished_at = at
+    room = clock.joint_every * state.spiked.shape[0]
+    for t in range(t0, clock.n_steps):
         physics = t % clock.joint_every == 0
+        if physics and spikes.n[0] + room > spikes.step.shape[0]:
+            return (t, finished_at), False
         if physics:
             for j in range(flow.k_point.shape[0]):
                 _read_joint(j, t, joints, geo, wiring, traj, cs, flow)
@@ -137,10 +143,10 @@ def snn_loop(clock, net, state, joints, geo, wiring, traj, cs, flow, traces, spi
             _record(t, clock, joints, traj, flow, traces)
             if clock.until_verdict and t % clock.record_every == 0 and decided(t // clock.record_every, clock, geo,
                                                                                   traj, flow, traces):
-                return t + 1
+                return (t + 1, finished_at), True
         if over:
-            return t + 1
-    return clock.n_steps
+            return (t + 1, finished_at), True
+    return (clock.n_steps, finished_at), True
 
 
 VERDICT_MARGIN = 0.98

@@ -248,6 +248,10 @@ def new_flow(start_cells, max_points: int, max_coarse: int, cs: CouplingSteps) -
                 confirm=full(-1), passed=full(0), verdict=full(-1))
 
 
+SPIKES_AT_START = 1 << 16
+"""A run's spike record starts with room for this many spikes (≈ 30 s of one joint's loop) and grows."""
+
+
 class SpikeBuffer(NamedTuple):
     """The network's spikes as step and neuron, up to the buffer's length; `n[0]` held."""
 
@@ -256,8 +260,18 @@ class SpikeBuffer(NamedTuple):
     n: np.ndarray
 
     @staticmethod
-    def empty(capacity: int = 4_000_000) -> "SpikeBuffer":
-        return SpikeBuffer(np.zeros(capacity, np.int64), np.zeros(capacity, np.int64), np.zeros(1, np.int64))
+    def empty(capacity: int | None = None) -> "SpikeBuffer":
+        capacity = SPIKES_AT_START if capacity is None else capacity
+        return SpikeBuffer(np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.zeros(1, np.int64))
+
+    def with_room(self, spikes: int) -> "SpikeBuffer":
+        """This buffer if `spikes` more fit, else a copy of it with room for them and at least twice as long."""
+        n, capacity = int(self.n[0]), self.step.shape[0]
+        if n + spikes <= capacity:
+            return self
+        grown = SpikeBuffer.empty(max(2 * capacity, n + spikes))
+        grown.step[:n], grown.id[:n], grown.n[0] = self.step[:n], self.id[:n], n
+        return grown
 
 
 @jit

@@ -183,8 +183,12 @@ def _run_snn(setup, tasks, chip, dt_s, memories) -> tuple:
         _cue(chip, sim, len(tasks))
         # the first position after the lead
         setup.flow.burst_at[:] = int(round(memory.cue_lead_s(memories) / setup.clock.dt_s)) - setup.cs.gap
-    steps = snn_loop(setup.clock, sim.net, sim.state, setup.joints, setup.geo, wiring(chip, tasks), setup.traj,
-                      setup.cs, setup.flow, setup.traces, buffer)
+    at, over, links = (0, -1), False, wiring(chip, tasks)
+    while not over:
+        buffer = buffer.with_room(setup.clock.joint_every * chip.n_neurons)
+        at, over = snn_loop(at, setup.clock, sim.net, sim.state, setup.joints, setup.geo, links, setup.traj,
+                            setup.cs, setup.flow, setup.traces, buffer)
+    steps = at[0]
     n = buffer.n[0]
     spikes = SpikeRecord((buffer.step[:n] + 1).astype(np.int32), buffer.id[:n], dt_s, 0.0, steps * dt_s)
     recalled = None if memories is None else recalled_cells(setup.flow, spikes, chip, memories)

@@ -162,7 +162,7 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
                 C.new_flow([task.start_cell], len(task.points), task.coarse, cs), C.SpikeBuffer.empty(),
                 Traces.empty(clock.n_steps // steps_per_tick + 1, 1))
     link = transport() if callable(transport) else transport  # Unreachable: no run, nothing sent
-    t, reason = 0, None
+    t, reason, spikes = 0, None, st.spikes
     try:
         log.info("compiling the loop's steps (the first run on this machine only, about 20 s)")
         _compile(task, sim, st)
@@ -172,13 +172,13 @@ def run_remote(task: JointTask, transport, seed=0, mismatch_cv=mismatch.DEFAULT_
         go_to_start(link, task, coupling, pacer)
         log.info(f"running {task.joint.name} through {list(task.points)} in closed loop on {link.name}")
         task = replace(task, start_deg=task.cell_centre_deg(task.points[0]))
-        t, reason = _ticks(link, task, coupling, clock, sim, st, pacer)
+        t, reason, spikes = _ticks(link, task, coupling, clock, sim, st, pacer)
     except NoAnswer as err:  # silent from the start
         st.flow.status[0], reason = Status.NO_FEEDBACK, str(err)
     finally:
         link.close()
-    n = st.spikes.n[0]
-    record = SpikeRecord((st.spikes.step[:n] + 1).astype(np.int32), st.spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
+    n = spikes.n[0]
+    record = SpikeRecord((spikes.step[:n] + 1).astype(np.int32), spikes.id[:n], sim.dt_s, 0.0, t * sim.dt_s)
     settings = LoopSettings(seed=seed, mismatch_cv=mismatch_cv, dt_s=sim.dt_s, faults=faults, transport=link.name,
                             redundancy=(task.redundancy,), comparators=comparators((task,)), turns=coupling.turns)
     return result((task,), "snn", clock, t, st.flow, st.traces, np.zeros(1), coupling, settings, record, chip,
@@ -195,7 +195,7 @@ def _compile(task, sim, st):
 
 def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
     """The loop itself, tick by tick, until the run is over, its time is up or feedback stops;
-    returns the network steps run and, if the robot fell silent, why."""
+    returns the network steps run, if the robot fell silent why, and the network's spikes."""
     geo, wiring, traj, cs, flow, spikes, traces = st
     t, finished_at, over = 0, -1, False
     pacer.start()
@@ -206,11 +206,12 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
         except NoAnswer as err:
             if flow.status[0] == Status.RUNNING:
                 flow.status[0] = Status.NO_FEEDBACK
-                return t, str(err)
+                return t, str(err), spikes
             break
         count = J.ENCODER_CENTRE + np.floor(angle * task.joint.counts_per_deg + 1e-6)
         # the robot's drive is not seen here: no stuck-encoder watch
         C.read_position(0, t, count, 0.0, task.joint.counts_per_deg, geo, wiring, traj, cs, flow)
+        spikes = spikes.with_room(clock.joint_every * sim.chip.n_neurons)
         done, finished_at, over = C.coupled_steps(t, clock.joint_every, sim.dt_s, sim.net, sim.state, wiring, traj,
                                                   cs, flow, spikes, finished_at)
         link.command(round(task.cell_centre_deg(flow.command[0]) * task.joint.dsr_per_deg))
@@ -224,4 +225,4 @@ def _ticks(link, task, coupling, clock, sim, st, pacer) -> tuple:
                                   f"{traj.n_points[0]}")
         pacer.wait(t * sim.dt_s)
     shown.close()
-    return t, None
+    return t, None, spikes
