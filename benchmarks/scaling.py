@@ -1,4 +1,4 @@
-"""Wall time per simulated second against network size, spikearm and Brian2 (cython target).
+"""Time per simulated second against network size (and instances), spikearm and Brian2 cpp_standalone.
 
     python benchmarks/scaling.py [--no-peer] [--json PATH] [--png PATH]
 
@@ -6,8 +6,10 @@ Networks of 1 … 3 226 instances of the paper's interpolator (31 … 100 006 ne
 own mismatch (CV 0.2), dt 25 µs, under two loads: `bursts`, the full-network sweep's first case
 (bursts, 500 ms read-out, 100 ms gap: mostly quiet, as in the sweeps and the Monte Carlo yield),
 and `poisson`, 100 Hz Poisson spikes on every input (always busy). Each point runs in its own child
-process (see run.py). Brian2 runs its cython target (its generated code is compiled once and
-cached, where cpp_standalone compiles every network anew), timed after a warm-up step.
+process (see run.py). Brian2 runs cpp_standalone (its compile is not timed) on one thread without
+OpenMP, timed by CPU time as spikearm is in that comparison, and with OpenMP on every core, timed by
+the wall clock as spikearm is in that one (spikearm steps one network on one thread). A ratio
+counts only where both engines' spike counts agree within run.py's tolerance.
 """
 
 import argparse
@@ -21,11 +23,17 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from run import SPIKE_TOLERANCE, THREADS  # noqa: E402
+
 INSTANCES = (1, 10, 100, 1000, 3226)
+NEURONS_PER_INSTANCE = 31
 PEER_MAX_INSTANCES = 1000
 """Brian2 is run up to this size (its 100 006-neuron points take minutes on two shared cores)."""
 LOADS = {"bursts": 0.6, "poisson": 0.2}
 """Load → simulated seconds."""
+PEERS = {"cpp_standalone": 0, "cpp_all": THREADS}
+"""Brian2's runs → OpenMP threads (0: none, timed by CPU time; else by the wall clock)."""
 
 
 def _network(instances, load):
@@ -57,18 +65,18 @@ def child(instances, load, engine):
         sim = Simulator(chip, 25e-6)
         sim.run(250e-6)  # compiled kernels load from the cache; not timed
         sim.reset()
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         spikes = int(sim.count_spikes(duration, inputs).sum())
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
     else:
-        sys.path.insert(0, HERE)
         import peer_brian2
 
         with tempfile.TemporaryDirectory() as work:
-            out = peer_brian2.run(chip, inputs, duration, 25e-6, engine, workdir=work)
-        wall, spikes = out["run_s"], out["spikes"]
-    return {"neurons": chip.n_neurons, "simulated_s": duration, "wall_s": wall, "spikes": spikes,
-            "wall_per_simulated_s": wall / duration}
+            out = peer_brian2.run(chip, inputs, duration, 25e-6, "cpp_standalone", workdir=work,
+                                  threads=PEERS[engine])
+        spikes, timed = out["spikes"], out["run_s"]
+        wall, cpu = (timed, None) if PEERS[engine] else (None, timed)
+    return {"neurons": chip.n_neurons, "simulated_s": duration, "wall_s": wall, "cpu_s": cpu, "spikes": spikes}
 
 
 def spawn(instances, load, engine):
@@ -79,28 +87,63 @@ def spawn(instances, load, engine):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def ratios(rows) -> list:
+    """Per size and load, Brian2's time over spikearm's at equal threads (one: CPU over CPU; all:
+    wall over wall), where the spike counts agree; a row per ratio."""
+    out = []
+    mine = {(r["instances"], r["load"]): r for r in rows if r["engine"] == "spikearm" and "error" not in r}
+    for r in rows:
+        mate = mine.get((r["instances"], r["load"]))
+        if r["engine"] == "spikearm" or "error" in r or mate is None:
+            continue
+        clock = "wall_s" if PEERS[r["engine"]] else "cpu_s"
+        agree = abs(r["spikes"] - mate["spikes"]) <= SPIKE_TOLERANCE * max(mate["spikes"], 1)
+        out.append({"instances": r["instances"], "load": r["load"], "engine": r["engine"], "neurons": r["neurons"],
+                    "clock": clock, "spikes": [mate["spikes"], r["spikes"]],
+                    "ratio": r[clock] / mate[clock] if agree and mate[clock] else None})
+    return out
+
+
+STYLES = {"spikearm": ("o-", "spikearm, 1 thread, CPU s"), "cpp_standalone": ("s--", "Brian2 cpp, 1 thread, CPU s"),
+          "cpp_all": ("^:", f"Brian2 cpp, {THREADS} threads, wall s")}
+COLOURS = {"bursts": "tab:blue", "poisson": "tab:red"}
+
+
 def plot(rows, path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    styles = {"spikearm": "o-", "cython": "s--"}
-    colours = {"bursts": "tab:blue", "poisson": "tab:red"}
-    for engine in styles:
+    fig, (ax, rx) = plt.subplots(1, 2, figsize=(11, 4.4))
+    for engine, (style, label) in STYLES.items():
+        clock = "wall_s" if PEERS.get(engine) else "cpu_s"
         for load in LOADS:
-            pts = sorted((r["neurons"], r["wall_per_simulated_s"]) for r in rows
+            pts = sorted((r["neurons"], r[clock] / r["simulated_s"]) for r in rows
                          if r["engine"] == engine and r["load"] == load and "error" not in r)
             if pts:
-                label = f"{'spikearm' if engine == 'spikearm' else 'Brian2 ' + engine}, {load}"
-                ax.plot(*zip(*pts), styles[engine], color=colours[load], label=label)
+                ax.plot(*zip(*pts), style, color=COLOURS[load], label=f"{label}, {load}")
     ax.axhline(1.0, color="grey", lw=0.8, ls=":")
     ax.text(35, 1.1, "real time", color="grey", fontsize=8)
-    ax.set(xscale="log", yscale="log", xlabel="neurons (interpolator instances × 31)",
-           ylabel="wall s per simulated s", title="spikearm against Brian2, dt 25 µs, CV 0.2")
-    ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
+    ax.set(xscale="log", yscale="log", xlabel="neurons", ylabel="s per simulated s", ylim=(1e-5, None),
+           title="time per simulated second, dt 25 µs, CV 0.2")
+    for r_engine, style in (("cpp_standalone", "s--"), ("cpp_all", "^:")):
+        for load in LOADS:
+            pts = sorted((q["neurons"], q["ratio"]) for q in ratios(rows)
+                         if q["engine"] == r_engine and q["load"] == load and q["ratio"])
+            if pts:
+                rx.plot(*zip(*pts), style, color=COLOURS[load],
+                        label=f"{'1 thread, CPU' if r_engine == 'cpp_standalone' else f'{THREADS} threads, wall'}, "
+                              f"{load}")
+    rx.axhline(1.0, color="grey", lw=0.8, ls=":")
+    rx.set(xscale="log", yscale="log", xlabel="neurons", ylabel="Brian2 cpp time / spikearm time",
+           title="spikearm's speed-up at equal threads (spikes agree)")
+    for a in (ax, rx):
+        top = a.secondary_xaxis("top", functions=(lambda n: n / NEURONS_PER_INSTANCE,
+                                                  lambda i: i * NEURONS_PER_INSTANCE))
+        top.set_xlabel("interpolator instances", fontsize=8)
+        a.grid(True, which="both", lw=0.3)
+        a.legend(fontsize=7, loc="lower right" if a is ax else "upper right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
@@ -110,14 +153,15 @@ def main():
     ap.add_argument("--no-peer", action="store_true", help="spikearm only (no Brian2)")
     ap.add_argument("--json", default=os.path.join(HERE, "scaling.json"))
     ap.add_argument("--png", default=os.path.join(HERE, "scaling.png"))
+    ap.add_argument("--instances", default=",".join(map(str, INSTANCES)), help="sizes, in interpolator instances")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         instances, load, engine = args.child.split(",")
         return print(json.dumps(child(int(instances), load, engine)))
-    engines = ["spikearm"] + ([] if args.no_peer else ["cython"])
+    engines = ["spikearm"] + ([] if args.no_peer else list(PEERS))
     rows = []
-    for instances in INSTANCES:
+    for instances in map(int, args.instances.split(",")):
         for load in LOADS:
             for engine in engines:
                 if engine != "spikearm" and instances > PEER_MAX_INSTANCES:
@@ -125,8 +169,11 @@ def main():
                 row = {"instances": instances, "load": load, "engine": engine, **spawn(instances, load, engine)}
                 print(json.dumps(row), file=sys.stderr, flush=True)
                 rows.append(row)
-    with open(args.json, "w") as f:
-        json.dump({"rows": rows}, f, indent=1)
+    machine = {"cpus": os.cpu_count(), "load_average": os.getloadavg(), "date": time.strftime("%Y-%m-%d")}
+    sys.path.insert(0, os.path.join(HERE, "..", "src"))
+    from spikearm.io import write_json
+
+    write_json(args.json, {"machine": machine, "rows": rows, "ratios": ratios(rows)})
     plot(rows, args.png)
 
 
