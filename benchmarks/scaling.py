@@ -110,12 +110,16 @@ COLOURS = {"bursts": "tab:blue", "poisson": "tab:red"}
 
 
 def plot(rows, path):
+    """Time per simulated second against size; beside it, Brian2's time over spikearm's where rated."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
-    fig, (ax, rx) = plt.subplots(1, 2, figsize=(11, 4.4))
+    rated = [q for q in ratios(rows) if q["ratio"]]
+    fig, panels = plt.subplots(1, 2 if rated else 1, figsize=(11 if rated else 6.4, 4.4), squeeze=False)
+    ax = panels[0, 0]
     for engine, (style, label) in STYLES.items():
         clock = "wall_s" if PEERS.get(engine) else "cpu_s"
         for load in LOADS:
@@ -127,21 +131,23 @@ def plot(rows, path):
     ax.text(35, 1.1, "real time", color="grey", fontsize=8)
     ax.set(xscale="log", yscale="log", xlabel="neurons", ylabel="s per simulated s", ylim=(1e-5, None),
            title="time per simulated second, dt 25 µs, CV 0.2")
-    for r_engine, style in (("cpp_standalone", "s--"), ("cpp_all", "^:")):
-        for load in LOADS:
-            pts = sorted((q["neurons"], q["ratio"]) for q in ratios(rows)
-                         if q["engine"] == r_engine and q["load"] == load and q["ratio"])
-            if pts:
-                rx.plot(*zip(*pts), style, color=COLOURS[load],
-                        label=f"{'1 thread, CPU' if r_engine == 'cpp_standalone' else f'{THREADS} threads, wall'}, "
-                              f"{load}")
-    rx.axhline(1.0, color="grey", lw=0.8, ls=":")
-    rx.set(xscale="log", yscale="log", xlabel="neurons", ylabel="Brian2 cpp time / spikearm time",
-           title="spikearm's speed-up at equal threads (spikes agree)")
-    for a in (ax, rx):
+    if rated:
+        rx = panels[0, 1]
+        for r_engine, style in (("cpp_standalone", "s--"), ("cpp_all", "^:")):
+            for load in LOADS:
+                pts = sorted((q["neurons"], q["ratio"]) for q in rated if q["engine"] == r_engine and q["load"] == load)
+                if pts:
+                    threads = "1 thread, CPU" if r_engine == "cpp_standalone" else f"{THREADS} threads, wall"
+                    rx.plot(*zip(*pts), style, color=COLOURS[load], label=f"{threads}, {load}")
+        rx.axhline(1.0, color="grey", lw=0.8, ls=":")
+        rx.set(xscale="log", yscale="log", xlabel="neurons", ylabel="Brian2 cpp time / spikearm time",
+               title="spikearm's speed-up at equal threads (spikes agree)")
+    for a in fig.axes:
         top = a.secondary_xaxis("top", functions=(lambda n: n / NEURONS_PER_INSTANCE,
                                                   lambda i: i * NEURONS_PER_INSTANCE))
         top.set_xlabel("interpolator instances", fontsize=8)
+        for axis in (a.xaxis, top.xaxis):
+            axis.set_minor_formatter(NullFormatter())
         a.grid(True, which="both", lw=0.3)
         a.legend(fontsize=7, loc="lower right" if a is ax else "upper right")
     fig.tight_layout()
