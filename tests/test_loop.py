@@ -8,7 +8,11 @@ import pytest
 
 from spikearm import loop, trajectory_file
 from spikearm.cli import main
+from spikearm.loop import coupling
 from spikearm.robot.joints import JOINTS, STOP_SPEED_DEG_S
+from spikearm.scorbot.remote import run_remote
+
+from lockstep_robot import LockstepRobot
 
 RANGE = (-60.0, 60.0)
 
@@ -476,15 +480,6 @@ def test_a_spike_record_that_outgrows_its_start_keeps_every_spike(where, monkeyp
     """J1 0-3-1-2 (≈ 20 000 spikes): a run whose spike record starts with room for 64 spikes, and
     grows as the run goes, has every spike, and every angle, of the run started with the default room
     — on the simulated joint and over a robot link (a lock-step one)."""
-    import sys
-    from pathlib import Path
-
-    from spikearm.loop import coupling
-    from spikearm.scorbot.remote import run_remote
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from lockstep_robot import LockstepRobot
-
     t = task(points=(0, 3, 1, 2))
 
     def one_run():
