@@ -93,11 +93,8 @@ def loop_suite_completed(settings: RunSettings, network: str = "loop", redundanc
 
 
 def wrong_cases(network: str, settings: RunSettings, redundancy: int = 1, calibrated: bool = False) -> int:
-    """How many cases of `network`'s sweep (for `loop` and `suite`: closed-loop runs, suite_runs) the
-    instance gets wrong; `redundancy` (closed loop only): copies per AND unit; `calibrated` (closed
-    loop only): each joint's chip calibrated first."""
-    if network in LOOPS:
-        return sum(not ok for ok in loop_suite_completed(settings, network, redundancy, calibrated))
+    """How many cases of `network`'s sweep (not a closed loop: loop_suite_completed) the instance gets
+    wrong; `redundancy` and `calibrated` are the closed loop's, refused here."""
     if redundancy != 1 or calibrated:
         raise ValueError(REDUNDANT_ONLY.format(redundancy) if redundancy != 1 else CALIBRATED_ONLY)
     return sum(not case["as_expected"] for case in sweep_of(network, settings).cases)
