@@ -36,6 +36,11 @@ PEERS = {"cpp_standalone": 0, "cpp_all": THREADS}
 """Brian2's runs → OpenMP threads (0: none, timed by CPU time; else by the wall clock)."""
 
 
+def clock(engine) -> str:
+    """The row key an engine's time is compared by: Brian2 with OpenMP by the wall clock, else CPU time."""
+    return "wall_s" if PEERS.get(engine) else "cpu_s"
+
+
 def _network(instances, load):
     """(chip arrays, input spikes, simulated seconds) of a point."""
     from spikearm.chip.instance import from_spec
@@ -96,11 +101,11 @@ def ratios(rows) -> list:
         mate = mine.get((r["instances"], r["load"]))
         if r["engine"] == "spikearm" or "error" in r or mate is None:
             continue
-        clock = "wall_s" if PEERS[r["engine"]] else "cpu_s"
+        key = clock(r["engine"])
         agree = abs(r["spikes"] - mate["spikes"]) <= SPIKE_TOLERANCE * max(mate["spikes"], 1)
         out.append({"instances": r["instances"], "load": r["load"], "engine": r["engine"], "neurons": r["neurons"],
-                    "clock": clock, "spikes": [mate["spikes"], r["spikes"]],
-                    "ratio": r[clock] / mate[clock] if agree and mate[clock] else None})
+                    "clock": key, "spikes": [mate["spikes"], r["spikes"]],
+                    "ratio": r[key] / mate[key] if agree and mate[key] else None})
     return out
 
 
@@ -121,9 +126,9 @@ def plot(rows, path):
     fig, panels = plt.subplots(1, 2 if rated else 1, figsize=(11 if rated else 6.4, 4.4), squeeze=False)
     ax = panels[0, 0]
     for engine, (style, label) in STYLES.items():
-        clock = "wall_s" if PEERS.get(engine) else "cpu_s"
+        key = clock(engine)
         for load in LOADS:
-            pts = sorted((r["neurons"], r[clock] / r["simulated_s"]) for r in rows
+            pts = sorted((r["neurons"], r[key] / r["simulated_s"]) for r in rows
                          if r["engine"] == engine and r["load"] == load and "error" not in r)
             if pts:
                 ax.plot(*zip(*pts), style, color=COLOURS[load], label=f"{label}, {load}")
