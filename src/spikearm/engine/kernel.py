@@ -341,22 +341,46 @@ def deliver_spikes(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
-def network_step(t, dt_s, i0_A, net, state, threads=False):
+def network_step(t, dt_s, i0_A, net, state, threads=1):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
-    `spiked` holds this step's spikes, by id. `threads`: the blocks of neurons split across Numba's
-    threads when THREADS_FROM_AWAKE are awake (the same spikes and states either way)."""
+    `spiked` holds this step's spikes, by id. `threads` > 1: the neurons, in runs of whole blocks,
+    split across that many of Numba's threads when THREADS_FROM_AWAKE are awake (the same spikes
+    and states either way)."""
     deliver_spikes(t, dt_s, i0_A, net, state)
-    if threads and state.n_awake[0] >= THREADS_FROM_AWAKE:
-        step_blocks_threads(t, dt_s, i0_A, net, state)
+    if threads > 1 and state.n_awake[0] >= THREADS_FROM_AWAKE:
+        step_parts_threads(t, dt_s, i0_A, net, state, threads)
     else:
-        step_blocks(t, dt_s, i0_A, net, state)
+        step_whole(0, 1, t, dt_s, i0_A, net, state)
     gather_spikes(state)
 
 
-def _step_blocks(t, dt_s, i0_A, net, state):
-    """`network_step`'s neurons, by blocks. An awake neuron falls asleep after a step that leaves it
-    not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive at most the
-    leak or above I_0 with dc + AMPA + NMDA below it."""
+def _step_part(part, n_parts, t, dt_s, i0_A, net, state):
+    """Step t of the blocks of part `part` of `n_parts` runs of whole blocks (`step_block`)."""
+    n_blocks = state.block_awake.shape[0]
+    for b in range(part * n_blocks // n_parts, (part + 1) * n_blocks // n_parts):
+        step_block(b, t, dt_s, i0_A, net, state)
+
+
+step_whole = jit_inline(_step_part)
+step_part = jit(_step_part)
+"""`_step_part` inlined (the whole network as one part) and called (a thread's part): a parallel
+loop must not inline it, as Numba would move reads of arrays that the loop also writes, through
+another name, out of the loop."""
+
+
+@jit_threads
+def step_parts_threads(t, dt_s, i0_A, net, state, n_parts):
+    """`_step_part` for each of `n_parts` parts, on Numba's threads."""
+    for part in prange(n_parts):
+        step_part(part, n_parts, t, dt_s, i0_A, net, state)
+
+
+@jit_inline
+def step_block(b, t, dt_s, i0_A, net, state):
+    """Advance block b's awake neurons by step t, its spikes listed in `spiked` from b · BLOCK on.
+    An awake neuron falls asleep after a step that leaves it not refractory, with no pulse due for
+    QUIET_STEPS, and either at I_0 with its drive at most the leak or above I_0 with dc + AMPA +
+    NMDA below it."""
     leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
     nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
     imem, syn, ahp, refr_left, pending, spiked = state.imem, state.syn, state.ahp, state.refr_left, state.pending, \
@@ -365,10 +389,8 @@ def _step_blocks(t, dt_s, i0_A, net, state):
                                                           state.asleep_at, state.due)
     slot = t & (pending.shape[0] - 1)
     n = imem.shape[0]
-    for b in prange(block_awake.shape[0]):  # blocks apart: each writes only its own neurons and spikes
-        block_fired[b] = 0
-        if block_awake[b] == 0:
-            continue
+    block_fired[b] = 0
+    if block_awake[b] > 0:
         for i in range(np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))):  # unsigned: see `deliver`
             if not is_awake[i]:
                 continue
@@ -409,10 +431,6 @@ def _step_blocks(t, dt_s, i0_A, net, state):
                 asleep_at[i] = t
 
 
-step_blocks = jit_inline(_step_blocks)
-step_blocks_threads = jit_threads(_step_blocks)
-
-
 @jit_inline
 def gather_spikes(state):
     """Each block's spikes, written from its first id on, into `spiked`'s front in block order (as
@@ -430,7 +448,7 @@ def gather_spikes(state):
 @jit
 def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe, threads):
     """Advance `n_steps` from absolute step `t0` with input `events`, spikes into `out`, traces
-    into `probe`, on Numba's threads if `threads`; return the steps done. While the network is at
+    into `probe`, on `threads` of Numba's threads (`network_step`); return the steps done. While the network is at
     rest, steps up to the next input are skipped. On return every neuron's state is that after the last step done.
 
     Stops early (returning fewer steps) when the spike buffer could overflow in the next step.

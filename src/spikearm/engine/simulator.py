@@ -171,7 +171,7 @@ class Simulator:
                                 np.zeros(1, np.int64))
             with numba_threads(self.threads):
                 k = run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
-                              out, Probe(probe.ids, probe.imem[done:], probe.syn[done:]), self.threads > 1)
+                              out, Probe(probe.ids, probe.imem[done:], probe.syn[done:]), self.threads)
             done += k
             self._step += k
             if grow and done < n_steps and out.n[0] + self.chip.n_neurons > self._capacity:
