@@ -26,7 +26,7 @@ adds in each of its `syn_pulse` steps, from `syn_delay` steps on); `State` what 
 `state.spiked[:state.n_spiked[0]]` holds the neurons that fired in the last step, by id.
 
 A step's neurons are stepped block by block (BLOCK ids each), and each block writes only its own
-neurons' state and its own spikes: the blocks can run on Numba's threads (`network_step`'s
+neurons' state and its own spikes: runs of whole blocks can go to Numba's threads (`network_step`'s
 `threads`), and the spikes, gathered in block order, are those of one thread.
 """
 
@@ -448,8 +448,9 @@ def gather_spikes(state):
 @jit
 def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe, threads):
     """Advance `n_steps` from absolute step `t0` with input `events`, spikes into `out`, traces
-    into `probe`, on `threads` of Numba's threads (`network_step`); return the steps done. While the network is at
-    rest, steps up to the next input are skipped. On return every neuron's state is that after the last step done.
+    into `probe`, on `threads` of Numba's threads (`network_step`); return the steps done. While
+    the network is at rest, steps up to the next input are skipped. On return every neuron's state
+    is that after the last step done.
 
     Stops early (returning fewer steps) when the spike buffer could overflow in the next step.
     """

@@ -97,8 +97,9 @@ def numba_threads(threads: int):
 
 class Simulator:
     """Steps one chip instance; state persists across `run` calls until `reset`. `threads` > 1
-    splits each step's neurons, by blocks of 64 ids, across that many threads: the same spikes and
-    states as one thread, faster for networks of thousands of neurons (benchmarks/README.md)."""
+    splits each step's neurons, in runs of whole blocks of 64 ids, across that many threads: the
+    same spikes and states as one thread; faster for networks of thousands of neurons only where
+    the machine has that many cores free (benchmarks/README.md, "One network on every core")."""
 
     def __init__(self, chip: ChipArrays, dt_s: float = DEFAULT_DT_S, threads: int = 1):
         if not (isinstance(dt_s, (int, float)) and np.isfinite(dt_s) and 0 < dt_s <= 1e-3):
