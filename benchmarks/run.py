@@ -3,10 +3,9 @@
     python benchmarks/run.py [--quick] [--json PATH] [--cases paper,arm64,...] [--baseline SRC]
 
 Each case runs in its own child process per engine and repetition (so peak memory is the case's
-own), engines alternating: spikearm on one thread and on every core, Brian2 cpp_standalone on one
-thread and with OpenMP on every core, Brian2 cython, spikearm, ... — each timed around its run
-alone: one thread by CPU time on both sides, every core by the wall clock on both sides (docs in
-benchmarks/README.md).
+own), engines alternating: spikearm, Brian2 cpp_standalone on one thread and with OpenMP on every
+core, Brian2 cython, spikearm, ... — each timed around its run alone: one thread by CPU time on both
+sides, every core by the wall clock on both sides (docs in benchmarks/README.md).
 Medians are reported; a ratio is printed only when both engines' total spike counts agree
 within 5 %. `--baseline SRC` also runs the spikearm found in the source directory SRC (e.g. an
 export of main's `src/`) in the same alternation, for a before/after ratio of one run.
@@ -28,11 +27,10 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASES = ("paper", "paper_busy", "arm64", "large", "montecarlo", "loop1", "loop6", "loop_yield")
 PEERED = {"paper", "paper_busy", "arm64"}
-THREADED = PEERED | {"large"}
 THREADS = os.cpu_count() or 1
-"""Each peered case runs on one thread (spikearm's `cpu_s` against Brian2 cpp_standalone without
-OpenMP, by CPU time) and on every core (spikearm's Simulator `threads` against Brian2 with OpenMP,
-both by the wall clock); `large` runs on both too, without a peer."""
+"""Brian2 cpp_standalone runs each peered case on one thread without OpenMP (timed by CPU time, as
+spikearm's `cpu_s`) and with OpenMP on every core (timed by the wall clock, as spikearm's `wall_s`);
+spikearm steps one network on one thread."""
 SPIKE_TOLERANCE = 0.05
 
 
@@ -60,7 +58,7 @@ def _network(name, quick):
     return chip, inputs, duration, 1e-4
 
 
-def child_spikearm(name, quick, threads=1):
+def child_spikearm(name, quick):
     from spikearm.engine import Simulator
 
     if name == "montecarlo":
@@ -71,7 +69,7 @@ def child_spikearm(name, quick, threads=1):
         return _loop(int(name[4:]), quick)
     t_build = time.perf_counter()
     chip, inputs, duration, dt = _network(name, quick)
-    sim = Simulator(chip, dt, threads=threads)
+    sim = Simulator(chip, dt)
     sim.run(10 * dt)  # compiled kernels load from the cache; not timed
     sim.reset()
     build_s = time.perf_counter() - t_build
@@ -167,8 +165,8 @@ def child_brian2(name, quick, engine):
 
 
 def child(args):
-    if args.engine in ("spikearm", "spikearm_all"):
-        out = child_spikearm(args.child, args.quick, THREADS if args.engine == "spikearm_all" else 1)
+    if args.engine == "spikearm":
+        out = child_spikearm(args.child, args.quick)
     else:
         out = child_brian2(args.child, args.quick, args.engine)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -217,8 +215,7 @@ def main():
     reps = 2 if args.quick else 3
     results = []
     for case in cases:
-        engines = (["spikearm"] + (["spikearm_all"] if case in THREADED else [])
-                   + (["baseline"] if args.baseline else [])
+        engines = (["spikearm"] + (["baseline"] if args.baseline else [])
                    + (["cpp_standalone", "cpp_all", "cython"] if peer and case in PEERED else []))
         runs = {e: [] for e in engines}
         for _ in range(reps if case != "large" else 1):
@@ -236,12 +233,6 @@ def main():
                "brian2_cpp_all_s": None, "brian2_cython_s": None, "ratio_vs_brian2_cpp": None,
                "ratio_vs_brian2_cpp_all": None, "ratio_vs_brian2_cython": None, "brian2_threads": THREADS,
                "peak_rss_mb": max(r["peak_rss_mb"] for r in ok), "notes": []}
-        every_core = [r for r in runs.get("spikearm_all", []) if "error" not in r]
-        if every_core:
-            row["spikearm_all_s"] = median(every_core, "wall_s")
-            if every_core[0]["spikes"] != row["spikearm_spikes"]:
-                row["notes"].append(f"spikearm on {THREADS} threads: {every_core[0]['spikes']} spikes, not the "
-                                    f"{row['spikearm_spikes']} of one thread")
         if case == "montecarlo":
             row["instance_s_per_wall_s"] = median(ok, "instance_s_per_wall_s")
         if case == "loop_yield":
@@ -262,8 +253,7 @@ def main():
             row[f"{key}_s"] = median(good, "wall_s")
             if e == "cpp_standalone":
                 row["brian2_cpp_compile_s"] = median(good, "compile_s")
-            mine = {"cpp_standalone": row["spikearm_cpu_s"],  # CPU vs CPU, wall vs wall at equal threads
-                    "cpp_all": row.get("spikearm_all_s")}.get(e, row["spikearm_s"])
+            mine = median(ok, "cpu_s") if e == "cpp_standalone" else row["spikearm_s"]  # CPU vs CPU, wall vs wall
             if abs(spikes - row["spikearm_spikes"]) <= SPIKE_TOLERANCE * max(row["spikearm_spikes"], 1) and mine:
                 row[f"ratio_vs_{key}"] = row[f"{key}_s"] / mine
             else:
@@ -282,10 +272,9 @@ def main():
 def print_table(results, machine):
     fmt = lambda v, spec=".3g": "-" if v is None else format(v, spec)  # noqa: E731
     print(f"machine: {machine['platform']}, {machine['cpus']} CPUs, Python {machine['python']}, {machine['date']}")
-    print(f"the run alone; spikearm s: one thread; vs cpp: Brian2 cpp_standalone without OpenMP, both by CPU time; "
-          f"vs {THREADS}t: both on {THREADS} threads (Brian2 with OpenMP), by the wall clock; cython by the wall clock")
-    print(f"{'case':11s} {'neurons':>8s} {'synapses':>9s} {'sim s':>6s} {'spikearm s':>10s} "
-          f"{f'{THREADS}t s':>7s} {'x real':>7s} "
+    print(f"the run alone; spikearm on one thread; vs cpp: Brian2 cpp_standalone without OpenMP, both by CPU time; "
+          f"vs {THREADS}t: with OpenMP on {THREADS} threads, both by the wall clock; cython by the wall clock")
+    print(f"{'case':11s} {'neurons':>8s} {'synapses':>9s} {'sim s':>6s} {'spikearm s':>10s} {'x real':>7s} "
           f"{'b2 cpp s':>9s} {f'cpp {THREADS}t s':>9s} {'(compile)':>9s} {'b2 cython s':>11s} {'vs cpp':>7s} "
           f"{f'vs {THREADS}t':>7s} {'vs cython':>9s} {'RSS MB':>7s}")
     for r in results:
@@ -294,8 +283,7 @@ def print_table(results, machine):
             continue
         real = r["simulated_s"] / r["spikearm_s"] if r["simulated_s"] else None  # a yield simulates many runs
         print(f"{r['name']:11s} {r['neurons']:8d} {r['synapses']:9d} {r['simulated_s']:6.2f} "
-              f"{fmt(r['spikearm_s']):>10s} {fmt(r.get('spikearm_all_s')):>7s} {fmt(real):>7s} "
-              f"{fmt(r['brian2_cpp_s']):>9s} "
+              f"{fmt(r['spikearm_s']):>10s} {fmt(real):>7s} {fmt(r['brian2_cpp_s']):>9s} "
               f"{fmt(r.get('brian2_cpp_all_s')):>9s} {fmt(r['brian2_cpp_compile_s']):>9s} "
               f"{fmt(r['brian2_cython_s']):>11s} "
               f"{fmt(r['ratio_vs_brian2_cpp']):>7s} {fmt(r.get('ratio_vs_brian2_cpp_all')):>7s} "

@@ -6,10 +6,10 @@ Networks of 1 … 3 226 instances of the paper's interpolator (31 … 100 006 ne
 own mismatch (CV 0.2), dt 25 µs, under two loads: `bursts`, the full-network sweep's first case
 (bursts, 500 ms read-out, 100 ms gap: mostly quiet, as in the sweeps and the Monte Carlo yield),
 and `poisson`, 100 Hz Poisson spikes on every input (always busy). Each point runs in its own child
-process (see run.py). Each engine runs on one thread, timed by CPU time, and on every core, timed
-by the wall clock: spikearm's Simulator with `threads`, Brian2 cpp_standalone (its compile is not
-timed) without and with OpenMP. A ratio compares equal threads and counts only where both engines'
-spike counts agree within run.py's tolerance.
+process (see run.py). Brian2 runs cpp_standalone (its compile is not timed) on one thread without
+OpenMP, timed by CPU time as spikearm is in that comparison, and with OpenMP on every core, timed by
+the wall clock as spikearm is in that one (spikearm steps one network on one thread). A ratio
+counts only where both engines' spike counts agree within run.py's tolerance.
 """
 
 import argparse
@@ -32,17 +32,13 @@ PEER_MAX_INSTANCES = 1000
 """Brian2 is run up to this size (its 100 006-neuron points take minutes on two shared cores)."""
 LOADS = {"bursts": 0.6, "poisson": 0.2}
 """Load → simulated seconds."""
-SPIKEARM = {"spikearm": 1, "spikearm_all": THREADS}
-"""spikearm's runs → Simulator threads."""
 PEERS = {"cpp_standalone": 0, "cpp_all": THREADS}
-"""Brian2's runs → OpenMP threads (0: none)."""
-MATE = {"cpp_standalone": "spikearm", "cpp_all": "spikearm_all"}
-"""Brian2's run → spikearm's on as many threads."""
+"""Brian2's runs → OpenMP threads (0: none, timed by CPU time; else by the wall clock)."""
 
 
 def clock(engine) -> str:
-    """The row key an engine's time is compared by: on several threads the wall clock, else CPU time."""
-    return "wall_s" if PEERS.get(engine) or SPIKEARM.get(engine, 1) > 1 else "cpu_s"
+    """The row key an engine's time is compared by: Brian2 with OpenMP by the wall clock, else CPU time."""
+    return "wall_s" if PEERS.get(engine) else "cpu_s"
 
 
 def _network(instances, load):
@@ -68,10 +64,10 @@ def _network(instances, load):
 
 def child(instances, load, engine):
     chip, inputs, duration = _network(instances, load)
-    if engine in SPIKEARM:
+    if engine == "spikearm":
         from spikearm.engine import Simulator
 
-        sim = Simulator(chip, 25e-6, threads=SPIKEARM[engine])
+        sim = Simulator(chip, 25e-6)
         sim.run(250e-6)  # compiled kernels load from the cache; not timed
         sim.reset()
         t, cpu = time.perf_counter(), time.process_time()
@@ -100,10 +96,10 @@ def ratios(rows) -> list:
     """Per size and load, Brian2's time over spikearm's at equal threads (one: CPU over CPU; all:
     wall over wall), where the spike counts agree; a row per ratio."""
     out = []
-    mine = {(r["instances"], r["load"], r["engine"]): r for r in rows if r["engine"] in SPIKEARM and "error" not in r}
+    mine = {(r["instances"], r["load"]): r for r in rows if r["engine"] == "spikearm" and "error" not in r}
     for r in rows:
-        mate = mine.get((r["instances"], r["load"], MATE.get(r["engine"])))
-        if r["engine"] in SPIKEARM or "error" in r or mate is None:
+        mate = mine.get((r["instances"], r["load"]))
+        if r["engine"] == "spikearm" or "error" in r or mate is None:
             continue
         key = clock(r["engine"])
         agree = abs(r["spikes"] - mate["spikes"]) <= SPIKE_TOLERANCE * max(mate["spikes"], 1)
@@ -113,9 +109,7 @@ def ratios(rows) -> list:
     return out
 
 
-STYLES = {"spikearm": ("o-", "spikearm, 1 thread, CPU s"),
-          "spikearm_all": ("D-.", f"spikearm, {THREADS} threads, wall s"),
-          "cpp_standalone": ("s--", "Brian2 cpp, 1 thread, CPU s"),
+STYLES = {"spikearm": ("o-", "spikearm, 1 thread, CPU s"), "cpp_standalone": ("s--", "Brian2 cpp, 1 thread, CPU s"),
           "cpp_all": ("^:", f"Brian2 cpp, {THREADS} threads, wall s")}
 COLOURS = {"bursts": "tab:blue", "poisson": "tab:red"}
 
@@ -176,12 +170,12 @@ def main():
     if args.child:
         instances, load, engine = args.child.split(",")
         return print(json.dumps(child(int(instances), load, engine)))
-    engines = list(SPIKEARM) + ([] if args.no_peer else list(PEERS))
+    engines = ["spikearm"] + ([] if args.no_peer else list(PEERS))
     rows = []
     for instances in map(int, args.instances.split(",")):
         for load in LOADS:
             for engine in engines:
-                if engine in PEERS and instances > PEER_MAX_INSTANCES:
+                if engine != "spikearm" and instances > PEER_MAX_INSTANCES:
                     continue
                 row = {"instances": instances, "load": load, "engine": engine, **spawn(instances, load, engine)}
                 print(json.dumps(row), file=sys.stderr, flush=True)

@@ -3,19 +3,13 @@ stepped every step), spike for spike, and in the final state up to the float32 r
 decays the compiled engine takes in closed form (measured ≤ 5e-5 relative, or under 2e-19 A:
 currents a million times under I_0, after thousands of steps' decay)."""
 
-import hashlib
-import os
-import subprocess
-import sys
-
-import numba
 import numpy as np
 import pytest
 
 from spikearm.chip.instance import from_spec
 from spikearm.chip.settings import RunSettings
 from spikearm.dynapse2 import limits
-from spikearm.engine import InputSpikes, Simulator, SpikeRecord, kernel
+from spikearm.engine import InputSpikes, Simulator, kernel
 from spikearm.engine.inputs import burst, poisson
 from spikearm.experiments.sweeps import sweep_interpolator
 from spikearm.network import spec, topologies
@@ -119,59 +113,3 @@ def test_the_paper_sweep_with_long_sleeps_matches_the_reference():
     first = sweep.inputs.times_s < 1.8
     sim = Simulator(sweep.layout)
     assert_same_as_reference(sim, 1.8, InputSpikes(sweep.inputs.times_s[first], sweep.inputs.channels[first]))
-
-
-def _threaded_run(threads: int) -> tuple:
-    """(spike steps, ids, final state arrays, traced membranes (A)) of a 3-joint arm network, 9
-    blocks of neurons, on `threads` threads: Poisson input for 0.12 s, then 0.03 s on its own with
-    two neurons traced."""
-    part = spec.compose({"wta": topologies.shifted_wta(32, 1), "cmp": topologies.comparator(32)})
-    chip = from_spec(topologies.joints([part] * 3), seed=4, mismatch_cv=0.2, ideal_chip=True)
-    sim = Simulator(chip, 1e-4, threads=threads)
-    first = sim.run(0.12, poisson(np.arange(chip.n_inputs), 100.0, 0.0, 0.12, np.random.default_rng(1)))
-    traced = sim.run(0.03, trace_ids=[5, chip.n_neurons - 1])
-    record = SpikeRecord.join([first, traced])
-    return record.steps, record.ids, [a.copy() for a in sim.state], traced.imem_A
-
-
-def _digest(run: tuple) -> str:
-    h = hashlib.sha256()
-    for a in (run[0], run[1], *run[2], run[3]):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
-
-
-THREADS_CHILD = """
-import sys
-sys.path[:0] = {paths!r}
-import test_engine_reference as t
-print(*(t._digest(t._threaded_run(k)) for k in (3, 4)))
-"""
-
-
-@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="a machine with one core runs one thread")
-def test_threads_give_the_spikes_and_states_of_one_thread():
-    """Blocks of neurons split across threads (Simulator's `threads`): the same spikes in the same
-    order and the same state, bit for bit, on 1, 2, 3 and 4 threads (3 and 4 in a child allowed
-    them), across a second run with traces."""
-    steps, ids, state, imem = one = _threaded_run(1)
-    assert len(ids) > 10_000
-    blocks_in_step = {(s, i // kernel.BLOCK) for s, i in zip(steps.tolist(), ids.tolist())}
-    assert len(blocks_in_step) > len(set(steps.tolist())) + 1000  # steps whose spikes span blocks: order matters
-    assert np.ptp(imem) > 0  # the traced neurons moved
-    two = _threaded_run(2)
-    assert np.array_equal(two[0], steps) and np.array_equal(two[1], ids)
-    for a, b, name in zip(two[2], state, kernel.State._fields):
-        assert np.array_equal(a, b), name
-    assert np.array_equal(two[3], imem)
-    child = subprocess.run([sys.executable, "-c", THREADS_CHILD.format(paths=sys.path)], capture_output=True,
-                           text=True, env={**os.environ, "NUMBA_NUM_THREADS": "4"}, check=True)
-    assert child.stdout.split() == [_digest(one)] * 2
-
-
-@pytest.mark.parametrize("threads", [0, -2, 2.0, True, numba.config.NUMBA_NUM_THREADS + 1])
-def test_a_thread_count_numba_cannot_run_is_refused(threads):
-    chip = from_spec(topologies.comparator(4), seed=0)
-    with pytest.raises(ValueError, match=rf"threads {threads!r}: use a whole number from 1 to "
-                                         rf"{numba.config.NUMBA_NUM_THREADS} .*NUMBA_NUM_THREADS"):
-        Simulator(chip, threads=threads)

@@ -68,8 +68,5 @@ the loop five times its own work."""
 jit_inline = njit(cache=True, nogil=True, inline="always", _nrt=False)
 """As `jit`, inlined into its callers."""
 
-jit_threads = njit(cache=True, nogil=True, parallel=True, _nrt=False)
-"""As `jit`, its `prange` loops split across Numba's threads (elsewhere `prange` is `range`)."""
-
 jit_arrays = njit(cache=True, nogil=True)
 """As `jit`, with reference counting: for a compiled function that makes arrays."""

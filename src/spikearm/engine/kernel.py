@@ -24,31 +24,22 @@ next input.
 `Net` holds a chip instance's arrays as the kernel uses them (per synapse the current its pulse
 adds in each of its `syn_pulse` steps, from `syn_delay` steps on); `State` what changes in time.
 `state.spiked[:state.n_spiked[0]]` holds the neurons that fired in the last step, by id.
-
-A step's neurons are stepped block by block (BLOCK ids each), and each block writes only its own
-neurons' state and its own spikes: runs of whole blocks can go to Numba's threads (`network_step`'s
-`threads`), and the spikes, gathered in block order, are those of one thread.
 """
 
 from typing import NamedTuple
 
 import numpy as np
-from numba import prange
 
-from .._jit import jit, jit_inline, jit_threads
+from .._jit import jit, jit_inline
 
 AMPA, NMDA, GABA, SHUNT = 0, 1, 2, 3
 MAX_LOG_STEP = 30.0
 SYN_FLOOR_A = 1e-21
 """Synaptic currents below this (far under I_0) are zero."""
 BLOCK = 64
-"""Neurons per block: blocks without an awake neuron are passed over at once; blocks are what
-threads share out."""
+"""Neurons per block: blocks without an awake neuron are passed over at once."""
 QUIET_STEPS = 32
 """A neuron may sleep only this many steps after its last pulse (busy ones would wake at once)."""
-THREADS_FROM_AWAKE = 256
-"""`network_step` shares a step out across threads only with this many neurons awake: fewer take
-less time than starting the threads (≈ 1 µs against ≈ 20 ns a neuron)."""
 REST_BLOCK = 64
 """Steps per block of the bound on a sleeping membrane's way back to I_0 (`surely_at_rest`)."""
 
@@ -78,10 +69,9 @@ class Net(NamedTuple):
 class State(NamedTuple):
     """What the kernel advances: membrane and synaptic currents (A), refractory steps left, the
     ring of pending synaptic pulses (slot, dendrite, neuron; a power of two of slots) and the last
-    step's spikes (and how many each block of BLOCK ids fired); which neurons are awake (a flag per
-    neuron, those woken since the last step, a count per block and in all), the last step a
-    sleeping neuron's currents were brought to, the last step a pulse is due for each neuron, and
-    the lanes of a catch-up."""
+    step's spikes; which neurons are awake (a flag per neuron, those woken since the last step,
+    a count per block of BLOCK ids and in all), the last step a sleeping neuron's currents were
+    brought to, the last step a pulse is due for each neuron, and the lanes of a catch-up."""
 
     imem: np.ndarray
     syn: np.ndarray
@@ -94,7 +84,6 @@ class State(NamedTuple):
     woken: np.ndarray  # neurons woken since the last step, woken[:n_woken[0]]
     n_woken: np.ndarray  # (1,)
     block_awake: np.ndarray  # awake neurons per block of BLOCK consecutive ids
-    block_fired: np.ndarray  # the last step's spikes per block, each listed from spiked[block · BLOCK] on
     n_awake: np.ndarray  # (1,)
     asleep_at: np.ndarray  # a sleeping neuron's state is that after this step
     due: np.ndarray  # last step with a pulse pending for the neuron
@@ -341,56 +330,23 @@ def deliver_spikes(t, dt_s, i0_A, net, state):
 
 
 @jit_inline
-def network_step(t, dt_s, i0_A, net, state, threads=1):
+def network_step(t, dt_s, i0_A, net, state):
     """Advance every awake neuron by one step t (a sleeping one would not change); afterwards
-    `spiked` holds this step's spikes, by id. `threads` > 1: the neurons, in runs of whole blocks,
-    split across that many of Numba's threads when THREADS_FROM_AWAKE are awake (the same spikes
-    and states either way)."""
-    deliver_spikes(t, dt_s, i0_A, net, state)
-    if threads > 1 and state.n_awake[0] >= THREADS_FROM_AWAKE:
-        step_parts_threads(t, dt_s, i0_A, net, state, threads)
-    else:
-        step_whole(0, 1, t, dt_s, i0_A, net, state)
-    gather_spikes(state)
-
-
-def _step_part(part, n_parts, t, dt_s, i0_A, net, state):
-    """Step t of the blocks of part `part` of `n_parts` runs of whole blocks (`step_block`)."""
-    n_blocks = state.block_awake.shape[0]
-    for b in range(part * n_blocks // n_parts, (part + 1) * n_blocks // n_parts):
-        step_block(b, t, dt_s, i0_A, net, state)
-
-
-step_whole = jit_inline(_step_part)
-step_part = jit(_step_part)
-"""`_step_part` inlined (the whole network as one part) and called (a thread's part): a parallel
-loop must not inline it, as Numba would move reads of arrays that the loop also writes, through
-another name, out of the loop."""
-
-
-@jit_threads
-def step_parts_threads(t, dt_s, i0_A, net, state, n_parts):
-    """`_step_part` for each of `n_parts` parts, on Numba's threads."""
-    for part in prange(n_parts):
-        step_part(part, n_parts, t, dt_s, i0_A, net, state)
-
-
-@jit_inline
-def step_block(b, t, dt_s, i0_A, net, state):
-    """Advance block b's awake neurons by step t, its spikes listed in `spiked` from b · BLOCK on.
-    An awake neuron falls asleep after a step that leaves it not refractory, with no pulse due for
-    QUIET_STEPS, and either at I_0 with its drive at most the leak or above I_0 with dc + AMPA +
-    NMDA below it."""
+    `spiked` holds this step's spikes, by id. An awake neuron falls asleep after a step that
+    leaves it not refractory, with no pulse due for QUIET_STEPS, and either at I_0 with its drive
+    at most the leak or above I_0 with dc + AMPA + NMDA below it."""
     leak, gain, thr, dc, tau_mem, refr_steps = net.leak, net.gain, net.thr, net.dc, net.tau_mem, net.refr_steps
     nmda_thr, syn_decay, ahp_decay, ahp_jump = net.nmda_thr, net.syn_decay, net.ahp_decay, net.ahp_jump
-    imem, syn, ahp, refr_left, pending, spiked = state.imem, state.syn, state.ahp, state.refr_left, state.pending, \
-        state.spiked
-    is_awake, block_awake, block_fired, asleep_at, due = (state.is_awake, state.block_awake, state.block_fired,
-                                                          state.asleep_at, state.due)
+    imem, syn, ahp, refr_left, pending, spiked, n_spiked = state.imem, state.syn, state.ahp, state.refr_left, \
+        state.pending, state.spiked, state.n_spiked
+    is_awake, block_awake, n_awake, asleep_at, due = (state.is_awake, state.block_awake, state.n_awake,
+                                                      state.asleep_at, state.due)
+    deliver_spikes(t, dt_s, i0_A, net, state)
     slot = t & (pending.shape[0] - 1)
     n = imem.shape[0]
-    block_fired[b] = 0
-    if block_awake[b] > 0:
+    for b in range(block_awake.shape[0]):
+        if block_awake[b] == 0:
+            continue
         for i in range(np.uint64(b * BLOCK), np.uint64(min(n, (b + 1) * BLOCK))):  # unsigned: see `deliver`
             if not is_awake[i]:
                 continue
@@ -417,8 +373,8 @@ def step_block(b, t, dt_s, i0_A, net, state):
             else:
                 x = membrane(x, i_in, syn[SHUNT, i], leak[i], gain[i], tau_mem[i], dt_s, i0_A)
                 if x >= thr[i]:
-                    spiked[b * BLOCK + block_fired[b]] = i
-                    block_fired[b] += 1
+                    spiked[n_spiked[0]] = i
+                    n_spiked[0] += 1
                     ahp[i] += ahp_jump[i]
                     refr_left[i] = refr_steps[i]
                     x = i0_A
@@ -428,29 +384,15 @@ def step_block(b, t, dt_s, i0_A, net, state):
             if sleeps:
                 is_awake[i] = False
                 block_awake[b] -= 1
+                n_awake[0] -= 1
                 asleep_at[i] = t
 
 
-@jit_inline
-def gather_spikes(state):
-    """Each block's spikes, written from its first id on, into `spiked`'s front in block order (as
-    one pass over the ids would list them), and the awake neurons counted."""
-    spiked, block_fired, block_awake = state.spiked, state.block_fired, state.block_awake
-    fired, awake = 0, 0
-    for b in range(block_fired.shape[0]):
-        for k in range(block_fired[b]):
-            spiked[fired + k] = spiked[b * BLOCK + k]  # never ahead of what it reads
-        fired += block_fired[b]
-        awake += block_awake[b]
-    state.n_spiked[0], state.n_awake[0] = fired, awake
-
-
 @jit
-def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe, threads):
+def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe):
     """Advance `n_steps` from absolute step `t0` with input `events`, spikes into `out`, traces
-    into `probe`, on `threads` of Numba's threads (`network_step`); return the steps done. While
-    the network is at rest, steps up to the next input are skipped. On return every neuron's state
-    is that after the last step done.
+    into `probe`; return the steps done. While the network is at rest, steps up to the next input
+    are skipped. On return every neuron's state is that after the last step done.
 
     Stops early (returning fewer steps) when the spike buffer could overflow in the next step.
     """
@@ -472,7 +414,7 @@ def run_steps(t0, n_steps, dt_s, i0_A, net, state, events, out, probe, threads):
         while events.next[0] < n_ev and events.step[events.next[0]] <= t:
             deliver(n + events.channel[events.next[0]], t, net, state)
             events.next[0] += 1
-        network_step(t, dt_s, i0_A, net, state, threads)
+        network_step(t, dt_s, i0_A, net, state)
         for s in range(n_spiked[0]):
             out.step[out.n[0]] = t
             out.id[out.n[0]] = spiked[s]

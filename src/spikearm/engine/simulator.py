@@ -1,10 +1,8 @@
 """Simulator: holds a built chip instance's state and advances it in time with the compiled kernel."""
 
-import contextlib
 from dataclasses import dataclass
 from functools import cached_property
 
-import numba
 import numpy as np
 
 from ..dynapse2 import limits
@@ -75,36 +73,12 @@ def synapse_steps(chip: ChipArrays, dt_s: float, syn_decay: np.ndarray) -> tuple
     return delay, pulse, (chip.syn_jump_A.astype(float) * share).astype(np.float32)
 
 
-def checked_threads(threads) -> int:
-    """`threads` if it is a thread count Numba can run (1 .. NUMBA_NUM_THREADS), else a ValueError."""
-    most = numba.config.NUMBA_NUM_THREADS
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= most:
-        raise ValueError(f"threads {threads!r}: use a whole number from 1 to {most} (this machine's cores; "
-                         "NUMBA_NUM_THREADS sets it)")
-    return int(threads)
-
-
-@contextlib.contextmanager
-def numba_threads(threads: int):
-    """Numba's parallel loops started from this thread use `threads` threads inside the block."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(before)
-
-
 class Simulator:
-    """Steps one chip instance; state persists across `run` calls until `reset`. `threads` > 1
-    splits each step's neurons, in runs of whole blocks of 64 ids, across that many threads: the
-    same spikes and states as one thread; faster for networks of thousands of neurons only where
-    the machine has that many cores free (benchmarks/README.md, "One network on every core")."""
+    """Steps one chip instance; state persists across `run` calls until `reset`."""
 
-    def __init__(self, chip: ChipArrays, dt_s: float = DEFAULT_DT_S, threads: int = 1):
+    def __init__(self, chip: ChipArrays, dt_s: float = DEFAULT_DT_S):
         if not (isinstance(dt_s, (int, float)) and np.isfinite(dt_s) and 0 < dt_s <= 1e-3):
             raise ValueError(f"time step {dt_s!r} s is out of range: use 0 < dt_s ≤ 1e-3 (default {DEFAULT_DT_S})")
-        self.threads = checked_threads(threads)
         self.chip, self.dt_s = chip, float(dt_s)
         n = chip.n_neurons
         f32 = np.float32
@@ -118,7 +92,7 @@ class Simulator:
             imem=np.zeros(n, f32), syn=np.zeros((4, n), f32), ahp=np.zeros(n, f32), refr_left=np.zeros(n, np.int64),
             pending=np.zeros((ring, 4, n), f32), spiked=np.zeros(n, np.int64), n_spiked=np.zeros(1, np.int64),
             is_awake=np.zeros(n, bool), woken=np.zeros(n, np.int64), n_woken=np.zeros(1, np.int64),
-            block_awake=np.zeros(-(-n // BLOCK), np.int64), block_fired=np.zeros(-(-n // BLOCK), np.int64),
+            block_awake=np.zeros(-(-n // BLOCK), np.int64),
             n_awake=np.zeros(1, np.int64), asleep_at=np.zeros(n, np.int64), due=np.zeros(n, np.int64),
             lane_id=np.zeros(n, np.int64), lane_steps=np.zeros(n, np.int64))
         self.net = Net(
@@ -170,9 +144,8 @@ class Simulator:
         while done < n_steps:
             out = Spikes(np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32),
                                 np.zeros(1, np.int64))
-            with numba_threads(self.threads):
-                k = run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
-                              out, Probe(probe.ids, probe.imem[done:], probe.syn[done:]), self.threads)
+            k = run_steps(self._step, n_steps - done, self.dt_s, limits.I0_A, self.net, self.state, events,
+                                 out, Probe(probe.ids, probe.imem[done:], probe.syn[done:]))
             done += k
             self._step += k
             if grow and done < n_steps and out.n[0] + self.chip.n_neurons > self._capacity:
