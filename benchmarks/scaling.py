@@ -93,8 +93,9 @@ def spawn(instances, load, engine):
 
 
 def ratios(rows) -> list:
-    """Per size and load, Brian2's time over spikearm's at equal threads (one: CPU over CPU; all:
-    wall over wall), where the spike counts agree; a row per ratio."""
+    """Per size and load, Brian2's time over spikearm's (one thread) where the spike counts agree:
+    Brian2 on one thread by CPU time, on every core by the wall clock, spikearm by the same clock; a
+    row per ratio."""
     out = []
     mine = {(r["instances"], r["load"]): r for r in rows if r["engine"] == "spikearm" and "error" not in r}
     for r in rows:
@@ -142,11 +143,11 @@ def plot(rows, path):
             for load in LOADS:
                 pts = sorted((q["neurons"], q["ratio"]) for q in rated if q["engine"] == r_engine and q["load"] == load)
                 if pts:
-                    threads = "1 thread, CPU" if r_engine == "cpp_standalone" else f"{THREADS} threads, wall"
-                    rx.plot(*zip(*pts), style, color=COLOURS[load], label=f"{threads}, {load}")
+                    threads = "1 thread, CPU s" if r_engine == "cpp_standalone" else f"{THREADS} threads, wall s"
+                    rx.plot(*zip(*pts), style, color=COLOURS[load], label=f"Brian2 cpp {threads}, {load}")
         rx.axhline(1.0, color="grey", lw=0.8, ls=":")
         rx.set(xscale="log", yscale="log", xlabel="neurons", ylabel="Brian2 cpp time / spikearm time",
-               title="spikearm's speed-up at equal threads (spikes agree)")
+               title="Brian2's time / spikearm's on 1 thread (spikes agree)")
     for a in fig.axes:
         top = a.secondary_xaxis("top", functions=(lambda n: n / NEURONS_PER_INSTANCE,
                                                   lambda i: i * NEURONS_PER_INSTANCE))
