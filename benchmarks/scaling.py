@@ -139,12 +139,12 @@ def plot(rows, path):
            title="time per simulated second, dt 25 µs, CV 0.2")
     if rated:
         rx = panels[0, 1]
-        for r_engine, style in (("cpp_standalone", "s--"), ("cpp_all", "^:")):
+        for r_engine in PEERS:
+            style, label = STYLES[r_engine]
             for load in LOADS:
                 pts = sorted((q["neurons"], q["ratio"]) for q in rated if q["engine"] == r_engine and q["load"] == load)
                 if pts:
-                    threads = "1 thread, CPU s" if r_engine == "cpp_standalone" else f"{THREADS} threads, wall s"
-                    rx.plot(*zip(*pts), style, color=COLOURS[load], label=f"Brian2 cpp {threads}, {load}")
+                    rx.plot(*zip(*pts), style, color=COLOURS[load], label=f"{label}, {load}")
         rx.axhline(1.0, color="grey", lw=0.8, ls=":")
         rx.set(xscale="log", yscale="log", xlabel="neurons", ylabel="Brian2 cpp time / spikearm time",
                title="Brian2's time / spikearm's on 1 thread (spikes agree)")
